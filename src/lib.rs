@@ -1,0 +1,2 @@
+//! svm-insert: single-view metrology in the wild.
+pub mod camera;
