@@ -5,3 +5,5 @@
 //! in [`camera`].
 pub mod camera;
 pub mod prop;
+pub mod estimate;
+pub mod objects;
