@@ -73,6 +73,15 @@ const HEIGHT_SEARCH_M: (f64, f64) = (0.05, 200.0);
 /// Negative log density charged, without an outlier model, to a box that cannot stand on the
 /// ground for the hypothesised angles (a large penalty, ≈ a 10σ miss).
 const INVALID_NLL: f64 = 50.0;
+/// Half-width (in ln h) of the bracket searched around the best candidate camera height.
+const HEIGHT_BRACKET_LN: f64 = 0.35;
+/// Tolerance of the camera-height search in ln h (0.02 %).
+const HEIGHT_TOL_LN: f64 = 2e-4;
+/// Coarse search grid: pitch steps over ±PITCH_SEARCH_RAD and vfov steps over VFOV_SEARCH_RAD.
+const PITCH_GRID: usize = 20;
+const VFOV_GRID: usize = 6;
+/// Candidates of the coarse grid refined with the full profile.
+const GRID_KEEP: usize = 3;
 /// An object counts as an inlier when its posterior inlier probability exceeds this.
 const INLIER_THRESHOLD: f64 = 0.5;
 /// A quantity is said to be decided by the objects when they shrink its prior std by this factor.
@@ -81,7 +90,9 @@ const OBJECTS_DECIDE_FACTOR: f64 = 0.7;
 /// Errors of the estimator.
 #[derive(Debug, Error)]
 pub enum EstimateError {
-    #[error("no usable scale reference: {0}; pass --camera-height, or objects standing on the ground")]
+    #[error(
+        "no usable scale reference: {0}; pass --camera-height, or objects standing on the ground"
+    )]
     NoReference(String),
     #[error("invalid input: {0}")]
     Invalid(String),
@@ -173,6 +184,9 @@ pub struct CameraKnowledge {
     pub focal_px: Knowledge,
     pub height_m: Knowledge,
     pub principal_point: Option<DVec2>,
+    /// A known horizon row (roll-rectified frame, pixels) and its source. It overrides `pitch`:
+    /// the pitch then follows the focal, `θ = atan((cy − v0)/f)`.
+    pub horizon_row: Option<(f64, Source)>,
 }
 
 impl Default for CameraKnowledge {
@@ -183,6 +197,7 @@ impl Default for CameraKnowledge {
             focal_px: Knowledge::Unknown,
             height_m: Knowledge::Unknown,
             principal_point: None,
+            horizon_row: None,
         }
     }
 }
@@ -291,6 +306,12 @@ struct Ref {
     v_t: f64,
     v_b: f64,
     prior: HeightPrior,
+    /// Upper end of the outliers' implied heights (metres) and its log.
+    span_m: f64,
+    ln_span_m: f64,
+    /// ln of the box height and of OUTLIER_SPAN box heights (pixels).
+    ln_box_px: f64,
+    ln_span_px: f64,
 }
 
 /// Per-object terms that depend only on the camera angles (θ, f), not on its height.
@@ -305,9 +326,8 @@ struct AngleTerms {
     valid: bool,
 }
 
-fn gauss_nll(x: f64, var: f64) -> f64 {
-    0.5 * (x * x / var + var.ln() + (2.0 * std::f64::consts::PI).ln())
-}
+/// ln(2π).
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
 /// `ln(exp(a) + exp(b))`.
 fn log_add(a: f64, b: f64) -> f64 {
@@ -330,9 +350,21 @@ struct Problem<'a> {
     pitch: Knowledge,
     focal: Knowledge,
     height: Knowledge,
+    ln_eps: f64,
+    ln_one_minus_eps: f64,
+    horizon_row: Option<f64>,
 }
 
 impl Problem<'_> {
+    /// The pitch to use for a hypothesis: the hypothesis itself, or the one a known horizon row
+    /// implies at this focal.
+    fn effective_pitch(&self, pitch: f64, focal: f64) -> f64 {
+        match self.horizon_row {
+            Some(v0) => camera::pitch_from_horizon_row(v0, focal, self.cy),
+            None => pitch,
+        }
+    }
+
     fn angle_terms(&self, pitch: f64, focal: f64, out: &mut Vec<AngleTerms>) {
         out.clear();
         let noise = self.opts.noise_frac;
@@ -357,7 +389,10 @@ impl Problem<'_> {
             } else {
                 let at = pitch + ((r.v_t - self.cy) / focal).atan();
                 let ab = pitch + ((r.v_b - self.cy) / focal).atan();
-                if ab <= 1e-6 || ab >= std::f64::consts::FRAC_PI_2 || at <= -std::f64::consts::FRAC_PI_2 {
+                if ab <= 1e-6
+                    || ab >= std::f64::consts::FRAC_PI_2
+                    || at <= -std::f64::consts::FRAC_PI_2
+                {
                     AngleTerms::invalid()
                 } else {
                     let (tt, tb) = (at.tan(), ab.tan());
@@ -378,47 +413,40 @@ impl Problem<'_> {
         }
     }
 
-    /// Negative log density of the box tops of one object (pixels), and its inlier posterior.
-    fn object_nll(&self, r: &Ref, t: &AngleTerms, h: f64) -> (f64, f64) {
-        let eps = if self.robust { self.opts.outlier_prior } else { 0.0 };
-        let span = OUTLIER_SPAN * r.prior.mean;
+    /// Negative log density of the box top of one object (pixels), and its inlier posterior.
+    fn object_nll(&self, r: &Ref, t: &AngleTerms, h: f64, ln_h: f64) -> (f64, f64) {
         if !t.valid {
             // The box cannot stand on the ground for these angles: only the outlier model explains
-            // it (or a large penalty without one).
-            // Outlier density in pixels: uniform over OUTLIER_SPAN box heights, the pixel
-            // counterpart of the uniform implied height below.
-            let box_px = r.v_b - r.v_t;
-            let lo = if self.robust {
-                -(eps.ln()) + (OUTLIER_SPAN * box_px).ln()
+            // it, with a density in pixels uniform over OUTLIER_SPAN box heights (the pixel
+            // counterpart of the uniform implied height below); a large penalty without one.
+            let nll = if self.robust {
+                -self.ln_eps + r.ln_span_px
             } else {
-                INVALID_NLL + box_px.ln()
+                INVALID_NLL + r.ln_box_px
             };
-            return (lo, 0.0);
+            return (nll, 0.0);
         }
-        let x = h * t.g - r.prior.mean;
-        let var = r.prior.sigma.powi(2) + (h * t.sigma_g).powi(2);
-        let log_in = (1.0 - eps).ln() - gauss_nll(x, var);
-        let nll_h = if self.robust {
-            let implied = h * t.g;
-            let log_out = if implied <= span {
-                eps.ln() - span.ln()
-            } else {
-                f64::NEG_INFINITY
-            };
+        let implied = h * t.g;
+        let x = implied - r.prior.mean;
+        let var = r.prior.sigma * r.prior.sigma + (h * t.sigma_g).powi(2);
+        let log_in = self.ln_one_minus_eps - 0.5 * (x * x / var + var.ln() + LN_2PI);
+        let (nll_h, w) = if self.robust && implied <= r.span_m {
+            let log_out = self.ln_eps - r.ln_span_m;
             let l = log_add(log_in, log_out);
             (-l, (log_in - l).exp())
         } else {
             (-log_in, 1.0)
         };
         // Density of the observed top row: the height density times |∂(h·g)/∂v_t| = h·|∂g/∂v_t|.
-        (nll_h.0 - h.ln() - t.log_jac, nll_h.1)
+        (nll_h - ln_h - t.log_jac, w)
     }
 
     fn height_prior_nll(&self, h: f64) -> f64 {
         match self.height {
             Knowledge::Prior { mean, sigma, .. } => 0.5 * ((h - mean) / sigma).powi(2),
             _ => {
-                let z = (h.ln() - CAMERA_HEIGHT_PRIOR_MEDIAN_M.ln()) / CAMERA_HEIGHT_PRIOR_LOG_SIGMA;
+                let z =
+                    (h.ln() - CAMERA_HEIGHT_PRIOR_MEDIAN_M.ln()) / CAMERA_HEIGHT_PRIOR_LOG_SIGMA;
                 0.5 * z * z + h.ln()
             }
         }
@@ -446,11 +474,12 @@ impl Problem<'_> {
         if !(h.is_finite() && h > 0.0) {
             return f64::INFINITY;
         }
+        let ln_h = h.ln();
         let data: f64 = self
             .refs
             .iter()
             .zip(terms)
-            .map(|(r, t)| self.object_nll(r, t, h).0)
+            .map(|(r, t)| self.object_nll(r, t, h, ln_h).0)
             .sum();
         let prior = match self.height {
             Knowledge::Fixed { .. } => 0.0,
@@ -459,32 +488,47 @@ impl Problem<'_> {
         data + prior
     }
 
+    /// The camera heights the objects imply one by one, sorted.
+    fn implied_heights(&self, terms: &[AngleTerms]) -> Vec<f64> {
+        let mut v: Vec<f64> = self
+            .refs
+            .iter()
+            .zip(terms)
+            .filter(|(_, t)| t.valid && t.g > 0.0)
+            .map(|(r, t)| (r.prior.mean / t.g).clamp(HEIGHT_SEARCH_M.0, HEIGHT_SEARCH_M.1))
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v
+    }
+
     /// Best camera height for fixed angles: (h, nll).
     fn best_height(&self, terms: &[AngleTerms]) -> (f64, f64) {
         if let Knowledge::Fixed { value, .. } = self.height {
             return (value, self.nll(terms, value));
         }
-        // Candidates: each object's own implied camera height, and the prior's median.
-        let mut best = (CAMERA_HEIGHT_PRIOR_MEDIAN_M, self.nll(terms, CAMERA_HEIGHT_PRIOR_MEDIAN_M));
-        if let Knowledge::Prior { mean, .. } = self.height {
-            if mean > 0.0 {
-                let v = self.nll(terms, mean);
-                if v < best.1 {
-                    best = (mean, v);
-                }
+        // Candidates: the quartiles of the objects' implied camera heights (robust to a minority
+        // of outliers), and the prior's centre.
+        let implied = self.implied_heights(terms);
+        let mut candidates = vec![match self.height {
+            Knowledge::Prior { mean, .. } if mean > 0.0 => mean,
+            _ => CAMERA_HEIGHT_PRIOR_MEDIAN_M,
+        }];
+        if !implied.is_empty() {
+            let n = implied.len();
+            candidates.extend([implied[n / 4], implied[n / 2], implied[(3 * n) / 4]]);
+        }
+        let mut best = (f64::NAN, f64::INFINITY);
+        for h in candidates {
+            let v = self.nll(terms, h);
+            if v < best.1 {
+                best = (h, v);
             }
         }
-        for (r, t) in self.refs.iter().zip(terms) {
-            if t.valid && t.g > 0.0 {
-                let h = (r.prior.mean / t.g).clamp(HEIGHT_SEARCH_M.0, HEIGHT_SEARCH_M.1);
-                let v = self.nll(terms, h);
-                if v < best.1 {
-                    best = (h, v);
-                }
-            }
-        }
-        let (lo, hi) = (best.0.ln() - 0.35, best.0.ln() + 0.35);
-        let (x, v) = golden(|x| self.nll(terms, x.exp()), lo, hi, 1e-6);
+        let (lo, hi) = (
+            best.0.ln() - HEIGHT_BRACKET_LN,
+            best.0.ln() + HEIGHT_BRACKET_LN,
+        );
+        let (x, v) = golden(|x| self.nll(terms, x.exp()), lo, hi, HEIGHT_TOL_LN);
         if v < best.1 {
             (x.exp(), v)
         } else {
@@ -492,14 +536,35 @@ impl Problem<'_> {
         }
     }
 
+    /// A cheap approximation of [`Problem::profile`] for the coarse search: the NLL at the median
+    /// implied camera height.
+    fn quick_profile(&self, pitch: f64, focal: f64, buf: &mut Vec<AngleTerms>) -> f64 {
+        let pitch = self.effective_pitch(pitch, focal);
+        self.angle_terms(pitch, focal, buf);
+        let h = match self.height {
+            Knowledge::Fixed { value, .. } => value,
+            _ => {
+                let implied = self.implied_heights(buf);
+                if implied.is_empty() {
+                    CAMERA_HEIGHT_PRIOR_MEDIAN_M
+                } else {
+                    implied[implied.len() / 2]
+                }
+            }
+        };
+        self.nll(buf, h) + self.angle_prior_nll(pitch, focal)
+    }
+
     /// Total negative log posterior, profiled over the camera height.
     fn profile(&self, pitch: f64, focal: f64, buf: &mut Vec<AngleTerms>) -> (f64, f64) {
+        let pitch = self.effective_pitch(pitch, focal);
         self.angle_terms(pitch, focal, buf);
         let (h, v) = self.best_height(buf);
         (h, v + self.angle_prior_nll(pitch, focal))
     }
 
     fn full(&self, pitch: f64, focal: f64, h: f64, buf: &mut Vec<AngleTerms>) -> f64 {
+        let pitch = self.effective_pitch(pitch, focal);
         self.angle_terms(pitch, focal, buf);
         self.nll(buf, h) + self.angle_prior_nll(pitch, focal)
     }
@@ -559,7 +624,11 @@ fn validate_knowledge(name: &str, k: Knowledge, lo: f64, hi: f64) -> Result<()> 
             bad(format!("{value} is outside [{lo}, {hi}]"))
         }
         Knowledge::Prior { mean, sigma, .. }
-            if !(mean.is_finite() && mean >= lo && mean <= hi && sigma.is_finite() && sigma > 0.0) =>
+            if !(mean.is_finite()
+                && mean >= lo
+                && mean <= hi
+                && sigma.is_finite()
+                && sigma > 0.0) =>
         {
             bad(format!("prior {mean} ± {sigma} is not valid"))
         }
@@ -576,7 +645,9 @@ pub fn estimate(
     opts: &EstimateOptions,
 ) -> Result<Estimate> {
     if !(width.is_finite() && height.is_finite() && width >= 1.0 && height >= 1.0) {
-        return Err(EstimateError::Invalid(format!("image size {width}×{height}")));
+        return Err(EstimateError::Invalid(format!(
+            "image size {width}×{height}"
+        )));
     }
     for p in [opts.priors.person, opts.priors.car] {
         if !(p.mean.is_finite() && p.mean > 0.0 && p.sigma.is_finite() && p.sigma > 0.0) {
@@ -585,6 +656,18 @@ pub fn estimate(
                 p.mean, p.sigma
             )));
         }
+    }
+    if !(opts.outlier_prior > 0.0 && opts.outlier_prior < 1.0) {
+        return Err(EstimateError::Invalid(format!(
+            "outlier prior {} must be in (0, 1)",
+            opts.outlier_prior
+        )));
+    }
+    if !(opts.noise_frac.is_finite() && opts.noise_frac > 0.0) {
+        return Err(EstimateError::Invalid(format!(
+            "detector noise {} must be positive",
+            opts.noise_frac
+        )));
     }
     let half_pi = std::f64::consts::FRAC_PI_2;
     validate_knowledge("pitch", known.pitch, -half_pi + 1e-3, half_pi - 1e-3)?;
@@ -600,9 +683,8 @@ pub fn estimate(
 
     let mut refs = Vec::new();
     for (index, o) in objects.iter().enumerate() {
-        o.validate(width, height).map_err(|why| {
-            EstimateError::Invalid(format!("object {index}: {why}"))
-        })?;
+        o.validate(width, height)
+            .map_err(|why| EstimateError::Invalid(format!("object {index}: {why}")))?;
         if !o.usable {
             continue;
         }
@@ -613,6 +695,8 @@ pub fn estimate(
         if bot.y <= top.y {
             continue;
         }
+        let span_m = OUTLIER_SPAN * base.mean * ratio;
+        let box_px = bot.y - top.y;
         refs.push(Ref {
             index,
             v_t: top.y,
@@ -621,6 +705,10 @@ pub fn estimate(
                 mean: base.mean * ratio,
                 sigma: base.sigma * ratio,
             },
+            span_m,
+            ln_span_m: span_m.ln(),
+            ln_box_px: box_px.ln(),
+            ln_span_px: (OUTLIER_SPAN * box_px).ln(),
         });
     }
     if refs.is_empty() && !matches!(known.height_m, Knowledge::Fixed { .. }) {
@@ -641,6 +729,13 @@ pub fn estimate(
         pitch: known.pitch,
         focal: known.focal_px,
         height: known.height_m,
+        horizon_row: known.horizon_row.map(|(v, _)| v),
+        ln_eps: opts.outlier_prior.ln(),
+        ln_one_minus_eps: if opts.method == Method::Map {
+            (1.0 - opts.outlier_prior).ln()
+        } else {
+            0.0
+        },
     };
 
     let (pitch, focal, h_cam, cov) = match opts.method {
@@ -658,7 +753,14 @@ pub fn estimate(
         used[r.index] = Some((*r, *t));
     }
     for (index, o) in objects.iter().enumerate() {
-        out.push(object_result(&problem, &camera, cov.2, index, o, used[index]));
+        out.push(object_result(
+            &problem,
+            &camera,
+            cov.2,
+            index,
+            o,
+            used[index],
+        ));
     }
 
     let decided = |k: Knowledge, posterior_sigma: f64, default_sigma: f64| match k {
@@ -683,7 +785,10 @@ pub fn estimate(
         let dv_df = height / (focal * focal + 0.25 * height * height);
         VFOV_PRIOR_SIGMA_RAD / dv_df
     };
-    let horizon_source = decided(known.pitch, cov.0, PITCH_PRIOR_SIGMA_RAD);
+    let horizon_source = match known.horizon_row {
+        Some((_, source)) => source,
+        None => decided(known.pitch, cov.0, PITCH_PRIOR_SIGMA_RAD),
+    };
     let focal_source = decided(known.focal_px, cov.1, focal_default_sigma);
     let height_source = match known.height_m {
         Knowledge::Fixed { source, .. } => source,
@@ -718,7 +823,7 @@ fn object_result(
     let rect_bot = camera.rectify(DVec2::new(o.centre_x(), o.bottom()));
     let (height_m, sigma, inlier_prob, is_used) = match used {
         Some((r, t)) if t.valid => {
-            let (_, w) = problem.object_nll(&r, &t, h);
+            let (_, w) = problem.object_nll(&r, &t, h, h.ln());
             let meas = h * t.g;
             let meas_var = (h * t.sigma_g).powi(2) + (t.g * h_sigma).powi(2);
             let (hm, var) = match problem.opts.method {
@@ -740,7 +845,9 @@ fn object_result(
             }
         }
     };
-    let distance = camera.distance_of_bottom_row(rect_bot.y).unwrap_or(f64::NAN);
+    let distance = camera
+        .distance_of_bottom_row(rect_bot.y)
+        .unwrap_or(f64::NAN);
     let reprojected = if height_m.is_finite() && distance.is_finite() {
         let v_t = if problem.approximate {
             // The baselines' own (approximate) model: v_t = v_b − (v_b − v0)·h_obj/h_cam.
@@ -770,27 +877,30 @@ fn object_result(
 fn solve_map(problem: &Problem, image_height: f64) -> (f64, f64, f64, (f64, f64, f64)) {
     let mut buf = Vec::new();
     let focal_of_vfov = |v: f64| 0.5 * image_height / (0.5 * v).tan();
-    let pitch_free = !matches!(problem.pitch, Knowledge::Fixed { .. });
+    let pitch_free =
+        problem.horizon_row.is_none() && !matches!(problem.pitch, Knowledge::Fixed { .. });
     let focal_free = !matches!(problem.focal, Knowledge::Fixed { .. });
     let pitch0 = knowledge_value(problem.pitch).unwrap_or(0.0);
-    let focal0 = knowledge_value(problem.focal).unwrap_or_else(|| focal_of_vfov(VFOV_PRIOR_MEAN_RAD));
+    let focal0 =
+        knowledge_value(problem.focal).unwrap_or_else(|| focal_of_vfov(VFOV_PRIOR_MEAN_RAD));
 
     // Search in (pitch, ln focal).
     let mut best = (pitch0, focal0.ln());
     let mut best_v = problem.profile(best.0, focal0, &mut buf).1;
     if pitch_free || focal_free {
         let pitches: Vec<f64> = if pitch_free {
-            (0..=20)
-                .map(|i| -PITCH_SEARCH_RAD + 2.0 * PITCH_SEARCH_RAD * i as f64 / 20.0)
+            (0..=PITCH_GRID)
+                .map(|i| -PITCH_SEARCH_RAD + 2.0 * PITCH_SEARCH_RAD * i as f64 / PITCH_GRID as f64)
                 .chain(std::iter::once(pitch0))
                 .collect()
         } else {
             vec![pitch0]
         };
         let focals: Vec<f64> = if focal_free {
-            (0..=6)
+            (0..=VFOV_GRID)
                 .map(|i| {
-                    let v = VFOV_SEARCH_RAD.0 + (VFOV_SEARCH_RAD.1 - VFOV_SEARCH_RAD.0) * i as f64 / 6.0;
+                    let v = VFOV_SEARCH_RAD.0
+                        + (VFOV_SEARCH_RAD.1 - VFOV_SEARCH_RAD.0) * i as f64 / VFOV_GRID as f64;
                     focal_of_vfov(v).ln()
                 })
                 .chain(std::iter::once(focal0.ln()))
@@ -798,13 +908,18 @@ fn solve_map(problem: &Problem, image_height: f64) -> (f64, f64, f64, (f64, f64,
         } else {
             vec![focal0.ln()]
         };
+        let mut grid = Vec::with_capacity(pitches.len() * focals.len());
         for &p in &pitches {
             for &lf in &focals {
-                let v = problem.profile(p, lf.exp(), &mut buf).1;
-                if v < best_v {
-                    best_v = v;
-                    best = (p, lf);
-                }
+                grid.push((problem.quick_profile(p, lf.exp(), &mut buf), p, lf));
+            }
+        }
+        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for &(_, p, lf) in grid.iter().take(GRID_KEEP) {
+            let v = problem.profile(p, lf.exp(), &mut buf).1;
+            if v < best_v {
+                best_v = v;
+                best = (p, lf);
             }
         }
         // Local refinement: Nelder–Mead over the free coordinates.
@@ -817,15 +932,23 @@ fn solve_map(problem: &Problem, image_height: f64) -> (f64, f64, f64, (f64, f64,
                 problem.profile(p, lf.exp(), &mut Vec::new()).1
             },
             best,
-            (if pitch_free { steps.0 } else { 0.0 }, if focal_free { steps.1 } else { 0.0 }),
+            (
+                if pitch_free { steps.0 } else { 0.0 },
+                if focal_free { steps.1 } else { 0.0 },
+            ),
         );
         best = (p, lf);
     }
-    let (pitch, focal) = (best.0, best.1.exp());
+    let focal = best.1.exp();
+    let pitch = problem.effective_pitch(best.0, focal);
     let (h, _) = problem.profile(pitch, focal, &mut buf);
 
     // Laplace approximation over the free coordinates (pitch, ln f, ln h).
-    let free = [pitch_free, focal_free, !matches!(problem.height, Knowledge::Fixed { .. })];
+    let free = [
+        pitch_free,
+        focal_free,
+        !matches!(problem.height, Knowledge::Fixed { .. }),
+    ];
     let x0 = [pitch, focal.ln(), h.ln()];
     let f = |x: [f64; 3]| problem.full(x[0], x[1].exp(), x[2].exp(), &mut Vec::new());
     let steps = [2e-3, 4e-3, 4e-3];
@@ -921,28 +1044,28 @@ fn nelder_mead_2d(
     x0: (f64, f64),
     step: (f64, f64),
 ) -> (f64, f64) {
-    const ITERS: usize = 80;
-    const TOL: f64 = 1e-7;
+    const ITERS: usize = 60;
+    const TOL: f64 = 1e-5;
     if step.0 == 0.0 && step.1 == 0.0 {
         return x0;
     }
     if step.0 == 0.0 || step.1 == 0.0 {
         // One free coordinate: golden section around the start.
-        let (i, s) = if step.0 != 0.0 { (0, step.0) } else { (1, step.1) };
+        let (i, s) = if step.0 != 0.0 {
+            (0, step.0)
+        } else {
+            (1, step.1)
+        };
         let c = if i == 0 { x0.0 } else { x0.1 };
         let (x, _) = golden(
             |x| if i == 0 { f(x, x0.1) } else { f(x0.0, x) },
             c - 2.0 * s,
             c + 2.0 * s,
-            1e-6,
+            1e-5,
         );
         return if i == 0 { (x, x0.1) } else { (x0.0, x) };
     }
-    let mut pts = [
-        (x0.0, x0.1),
-        (x0.0 + step.0, x0.1),
-        (x0.0, x0.1 + step.1),
-    ];
+    let mut pts = [(x0.0, x0.1), (x0.0 + step.0, x0.1), (x0.0, x0.1 + step.1)];
     let mut vals = pts.map(|p| f(p.0, p.1));
     for _ in 0..ITERS {
         let mut order = [0, 1, 2];
@@ -983,7 +1106,9 @@ fn nelder_mead_2d(
             }
         }
     }
-    let i = (0..3).min_by(|&a, &b| vals[a].total_cmp(&vals[b])).unwrap_or(0);
+    let i = (0..3)
+        .min_by(|&a, &b| vals[a].total_cmp(&vals[b]))
+        .unwrap_or(0);
     pts[i]
 }
 
@@ -1009,12 +1134,16 @@ fn solve_fixed_height(
         }
         (den > 0.0 && num > 0.0).then(|| den / num)
     };
-    let (v0, h) = match (problem.height, pitch_known) {
-        (Knowledge::Fixed { value, .. }, p) => {
+    let (v0, h) = match (problem.height, pitch_known, problem.horizon_row) {
+        (Knowledge::Fixed { value, .. }, _, Some(v0)) => (v0, value),
+        (_, _, Some(v0)) => (v0, fit_known_v0(v0).unwrap_or(CAMERA_HEIGHT_PRIOR_MEDIAN_M)),
+        (Knowledge::Fixed { value, .. }, p, None) => {
             let v0 = camera::horizon_row_from_pitch(p.unwrap_or(0.0), focal, cy);
             (v0, value)
         }
-        (_, Some(p)) if matches!(problem.pitch, Knowledge::Fixed { .. }) || refs.len() < 2 => {
+        (_, Some(p), None)
+            if matches!(problem.pitch, Knowledge::Fixed { .. }) || refs.len() < 2 =>
+        {
             let v0 = camera::horizon_row_from_pitch(p, focal, cy);
             (v0, fit_known_v0(v0).unwrap_or(CAMERA_HEIGHT_PRIOR_MEDIAN_M))
         }
@@ -1061,7 +1190,9 @@ fn solve_fixed_height(
         .collect();
     let sd = if per.len() >= 2 {
         let m = per.iter().sum::<f64>() / per.len() as f64;
-        (per.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (per.len() - 1) as f64 / per.len() as f64)
+        (per.iter().map(|x| (x - m).powi(2)).sum::<f64>()
+            / (per.len() - 1) as f64
+            / per.len() as f64)
             .sqrt()
     } else {
         h * PERSON_HEIGHT_PRIOR.sigma / PERSON_HEIGHT_PRIOR.mean
@@ -1071,7 +1202,10 @@ fn solve_fixed_height(
 
 /// The paper's L_vt: mean over objects of `|v_t,det − v_t| / box height`.
 pub fn l_vt(detected_tops: &[f64], reprojected_tops: &[f64], box_heights: &[f64]) -> f64 {
-    let n = detected_tops.len().min(reprojected_tops.len()).min(box_heights.len());
+    let n = detected_tops
+        .len()
+        .min(reprojected_tops.len())
+        .min(box_heights.len());
     if n == 0 {
         return f64::NAN;
     }
@@ -1107,7 +1241,10 @@ mod tests {
                 let foot = cam.project(glam::DVec3::new(x, 0.0, -z)).unwrap();
                 let head = cam.project(glam::DVec3::new(x, h, -z)).unwrap();
                 let w = 0.25 * (foot.y - head.y);
-                Object::new(ObjectClass::Person, [foot.x - w, head.y, foot.x + w, foot.y])
+                Object::new(
+                    ObjectClass::Person,
+                    [foot.x - w, head.y, foot.x + w, foot.y],
+                )
             })
             .filter(|o| o.validate(cam.width, cam.height).is_ok())
             .collect()
@@ -1127,7 +1264,12 @@ mod tests {
             let cam = Camera::new(1920.0, 1080.0, f, pitch.to_radians(), 0.0, 2.4).unwrap();
             let objs = scene(
                 &cam,
-                &[(5.0, -1.0, 1.7), (10.0, 1.5, 1.7), (14.0, 0.5, 1.7), (25.0, 0.0, 1.7)],
+                &[
+                    (5.0, -1.0, 1.7),
+                    (10.0, 1.5, 1.7),
+                    (14.0, 0.5, 1.7),
+                    (25.0, 0.0, 1.7),
+                ],
             );
             assert!(objs.len() >= 2);
             let known = CameraKnowledge {
@@ -1155,7 +1297,12 @@ mod tests {
         let cam = Camera::new(1920.0, 1080.0, f, 0.1, 0.0, 1.6).unwrap();
         let objs = scene(
             &cam,
-            &[(4.0, -1.0, 1.7), (6.0, 1.0, 1.72), (8.0, 0.0, 1.68), (5.0, 2.0, 1.0)],
+            &[
+                (4.0, -1.0, 1.7),
+                (6.0, 1.0, 1.72),
+                (8.0, 0.0, 1.68),
+                (5.0, 2.0, 1.0),
+            ],
         );
         let known = CameraKnowledge {
             pitch: fixed(0.1),
@@ -1187,7 +1334,13 @@ mod tests {
         let cam = Camera::new(1920.0, 1080.0, f, 12f64.to_radians(), 0.0, 3.0).unwrap();
         let objs = scene(
             &cam,
-            &[(4.0, -1.0, 1.7), (7.0, 1.0, 1.7), (12.0, 0.0, 1.7), (20.0, -2.0, 1.7), (30.0, 3.0, 1.7)],
+            &[
+                (4.0, -1.0, 1.7),
+                (7.0, 1.0, 1.7),
+                (12.0, 0.0, 1.7),
+                (20.0, -2.0, 1.7),
+                (30.0, 3.0, 1.7),
+            ],
         );
         let known = CameraKnowledge {
             focal_px: fixed(f),
@@ -1195,7 +1348,11 @@ mod tests {
         };
         let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
         let c = e.camera.camera;
-        assert!((c.pitch.to_degrees() - 12.0).abs() < 1.0, "{}", c.pitch.to_degrees());
+        assert!(
+            (c.pitch.to_degrees() - 12.0).abs() < 1.0,
+            "{}",
+            c.pitch.to_degrees()
+        );
         assert!((c.height_m - 3.0).abs() < 0.1, "{}", c.height_m);
         assert_eq!(e.camera.horizon_source, Source::Objects);
         assert!(e.camera.pitch_sigma > 0.0 && e.camera.pitch_sigma < 0.05);
@@ -1214,7 +1371,11 @@ mod tests {
         };
         let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
         // Axis-aligned boxes of a rolled view: small error from the box centre line.
-        assert!((e.camera.camera.height_m - 2.0).abs() < 0.06, "{}", e.camera.camera.height_m);
+        assert!(
+            (e.camera.camera.height_m - 2.0).abs() < 0.06,
+            "{}",
+            e.camera.camera.height_m
+        );
     }
 
     #[test]

@@ -1,9 +1,13 @@
 //! svm-insert: single-view metrology in the wild.
 //!
-//! Pipeline: [`camera`] (model and conversions) → detect → calibrate/estimate → scene (placement)
-//! → render → composite. See each module's "Conventions" section; the conventions are stated once,
-//! in [`camera`].
+//! Pipeline: [`camera`] (model and conversions) → detect → calibrate/[`estimate`] → scene
+//! (placement) → render → composite; [`cli`] is the command line over it. The conventions
+//! (pixels x right, y down; metres; pitch positive looking down; roll positive when the horizon's
+//! right end is higher) are stated once, in [`camera`].
 pub mod camera;
-pub mod prop;
+pub mod cli;
 pub mod estimate;
+pub mod io;
 pub mod objects;
+pub mod prop;
+pub mod report;

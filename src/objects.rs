@@ -57,7 +57,9 @@ impl std::str::FromStr for ObjectClass {
         match s.trim().to_ascii_lowercase().as_str() {
             "person" | "people" | "pedestrian" => Ok(ObjectClass::Person),
             "car" | "cars" => Ok(ObjectClass::Car),
-            other => Err(format!("unknown object class {other:?} (expected person or car)")),
+            other => Err(format!(
+                "unknown object class {other:?} (expected person or car)"
+            )),
         }
     }
 }
@@ -196,12 +198,10 @@ pub fn parse_objects(text: &str, width: f64, height: f64) -> Result<Vec<Object>,
         serde_json::Value::Object(map) => match (map.get("annotations"), map.get("objects")) {
             (Some(serde_json::Value::Array(items)), _) => coco(items)?,
             (_, Some(serde_json::Value::Array(items))) => plain(items)?,
-            _ => {
-                return Err(ObjectsError::Format(
-                    "expected a list of objects, an \"objects\" list or a COCO \"annotations\" list"
-                        .into(),
-                ))
-            }
+            _ => return Err(ObjectsError::Format(
+                "expected a list of objects, an \"objects\" list or a COCO \"annotations\" list"
+                    .into(),
+            )),
         },
         _ => {
             return Err(ObjectsError::Format(
@@ -221,12 +221,11 @@ fn plain(items: &[serde_json::Value]) -> Result<Vec<Object>, ObjectsError> {
         .iter()
         .enumerate()
         .map(|(index, v)| {
-            let p: PlainObject = serde_json::from_value(v.clone()).map_err(|e| {
-                ObjectsError::BadObject {
+            let p: PlainObject =
+                serde_json::from_value(v.clone()).map_err(|e| ObjectsError::BadObject {
                     index,
                     why: e.to_string(),
-                }
-            })?;
+                })?;
             let class = p
                 .class
                 .parse()
@@ -266,7 +265,11 @@ fn coco(items: &[serde_json::Value]) -> Result<Vec<Object>, ObjectsError> {
             Some(k) => {
                 return Err(ObjectsError::BadObject {
                     index,
-                    why: format!("{} keypoint values, expected {}", k.len(), 3 * COCO_KEYPOINTS),
+                    why: format!(
+                        "{} keypoint values, expected {}",
+                        k.len(),
+                        3 * COCO_KEYPOINTS
+                    ),
                 })
             }
             None => None,
@@ -312,7 +315,9 @@ mod tests {
         assert!(parse_objects("not json", 640.0, 480.0).is_err());
         assert!(parse_objects("{}", 640.0, 480.0).is_err());
         let outside = r#"[{"class":"person","bbox":[10,20,30,1000]}]"#;
-        let e = parse_objects(outside, 640.0, 480.0).unwrap_err().to_string();
+        let e = parse_objects(outside, 640.0, 480.0)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("outside"), "{e}");
         let inverted = r#"[{"class":"person","bbox":[30,20,10,100]}]"#;
         assert!(parse_objects(inverted, 640.0, 480.0).is_err());

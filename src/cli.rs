@@ -1,0 +1,363 @@
+//! The command line: argument definitions (clap) and the commands, as a thin layer over the library.
+//!
+//! # Conventions
+//! Degrees and metres on the command line; see [`crate::camera`] for the signs. Exit codes: 0 on
+//! success, 2 for bad input (the message names the file and the problem), 1 for internal errors.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand};
+use glam::DVec2;
+use thiserror::Error;
+
+use crate::camera;
+use crate::estimate::{
+    self, CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Source,
+};
+use crate::io::{self, IoError, DEFAULT_MAX_PIXELS};
+use crate::objects::{self, Object, ObjectClass};
+use crate::report::{EstimateJson, ImageInfo};
+
+/// Largest camera height accepted from the command line (metres): a tall building's roof.
+const MAX_CAMERA_HEIGHT_M: f64 = 1000.0;
+/// Largest |roll| accepted (degrees).
+const MAX_ROLL_DEG: f64 = 90.0;
+/// Largest |pitch| accepted (degrees).
+const MAX_PITCH_DEG: f64 = 89.0;
+/// Range of vertical FOV accepted (degrees).
+const VFOV_RANGE_DEG: (f64, f64) = (1.0, 179.0);
+
+/// Errors of a command, split by who must act.
+#[derive(Debug, Error)]
+pub enum CliError {
+    /// Bad input: exit code 2.
+    #[error("{0}")]
+    Input(String),
+    /// Internal failure: exit code 1.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl CliError {
+    /// The process exit code.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Internal(_) => 1,
+        }
+    }
+}
+
+impl From<IoError> for CliError {
+    fn from(e: IoError) -> Self {
+        match e {
+            IoError::Write { .. } => CliError::Internal(e.to_string()),
+            _ => CliError::Input(e.to_string()),
+        }
+    }
+}
+
+/// svm-insert: measure the world in a single photo and put things into it at their true size.
+#[derive(Debug, Parser)]
+#[command(
+    name = "svm-insert",
+    version,
+    about,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub insert: InsertArgs,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Estimate the camera (horizon, FOV, metric height) from the people and cars in a photo.
+    Estimate(EstimateArgs),
+}
+
+/// What is known of the camera, and how to estimate the rest.
+#[derive(Debug, Clone, Args)]
+pub struct CameraArgs {
+    /// Objects file (JSON list `[{"class","bbox":[x1,y1,x2,y2]}]` or COCO annotations).
+    #[arg(long, value_name = "FILE")]
+    pub objects: Option<PathBuf>,
+    /// Horizon row (pixels, y down) at the image's centre column.
+    #[arg(
+        long,
+        value_name = "PX",
+        conflicts_with = "pitch",
+        allow_negative_numbers = true
+    )]
+    pub horizon_y: Option<f64>,
+    /// Camera pitch in degrees, positive looking down.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub pitch: Option<f64>,
+    /// Camera roll in degrees, positive when the horizon's right end is higher.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub roll: Option<f64>,
+    /// Vertical field of view in degrees.
+    #[arg(long, value_name = "DEG", conflicts_with_all = ["focal_px", "focal_35mm"], allow_negative_numbers = true)]
+    pub vfov: Option<f64>,
+    /// Focal length in pixels.
+    #[arg(
+        long,
+        value_name = "F",
+        conflicts_with = "focal_35mm",
+        allow_negative_numbers = true
+    )]
+    pub focal_px: Option<f64>,
+    /// Focal length in 35 mm-equivalent millimetres (diagonal definition).
+    #[arg(long = "focal-35mm", value_name = "MM", allow_negative_numbers = true)]
+    pub focal_35mm: Option<f64>,
+    /// Principal point in pixels (default: the image centre).
+    #[arg(long, value_name = "X,Y", value_parser = parse_pair)]
+    pub principal_point: Option<(f64, f64)>,
+    /// Camera height above the ground in metres (skips the metric estimate).
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    pub camera_height: Option<f64>,
+    /// Estimation method.
+    #[arg(long, default_value = "map", value_parser = parse_method)]
+    pub method: Method,
+    /// Height prior of a class, `CLASS=MEAN,SIGMA` in metres (repeatable), e.g. person=1.70,0.09.
+    #[arg(long = "prior", value_name = "CLASS=MEAN,SIGMA", value_parser = parse_prior)]
+    pub priors: Vec<(ObjectClass, HeightPrior)>,
+    /// Refuse images with more pixels than this (decompression-bomb guard).
+    #[arg(long, default_value_t = DEFAULT_MAX_PIXELS, value_name = "N")]
+    pub max_pixels: u64,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct EstimateArgs {
+    /// The photo (JPEG or PNG).
+    pub photo: PathBuf,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    /// Write the `svm-insert/estimate@1` JSON to FILE (`-` for standard output).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// The main job: insert props next to the people in a photo.
+#[derive(Debug, Clone, Args)]
+pub struct InsertArgs {
+    /// The photo (JPEG or PNG).
+    #[arg(required = true)]
+    pub photo: Option<PathBuf>,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+}
+
+fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected X,Y, got {s:?}"))?;
+    let a: f64 = a.trim().parse().map_err(|_| format!("bad number {a:?}"))?;
+    let b: f64 = b.trim().parse().map_err(|_| format!("bad number {b:?}"))?;
+    if !(a.is_finite() && b.is_finite()) {
+        return Err("values must be finite".into());
+    }
+    Ok((a, b))
+}
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    s.parse()
+}
+
+fn parse_prior(s: &str) -> Result<(ObjectClass, HeightPrior), String> {
+    let (class, rest) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected CLASS=MEAN,SIGMA, got {s:?}"))?;
+    let class: ObjectClass = class.parse()?;
+    let (mean, sigma) = parse_pair(rest)?;
+    if !(mean > 0.0 && mean < 100.0 && sigma > 0.0 && sigma < mean) {
+        return Err(format!(
+            "prior {mean},{sigma}: need 0 < sigma < mean < 100 m"
+        ));
+    }
+    Ok((class, HeightPrior { mean, sigma }))
+}
+
+fn check_range(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64, CliError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(v)
+    } else {
+        Err(CliError::Input(format!(
+            "{name} {v} is outside the physical range [{lo}, {hi}]"
+        )))
+    }
+}
+
+impl CameraArgs {
+    /// What the user fixed, as estimator knowledge, for a `width × height` image.
+    pub fn knowledge(&self, width: f64, height: f64) -> Result<CameraKnowledge, CliError> {
+        let user = |value: f64| Knowledge::Fixed {
+            value,
+            source: Source::User,
+        };
+        let pp = match self.principal_point {
+            Some((x, y)) => {
+                check_range("principal point x", x, 0.0, width)?;
+                check_range("principal point y", y, 0.0, height)?;
+                DVec2::new(x, y)
+            }
+            None => DVec2::new(0.5 * width, 0.5 * height),
+        };
+        let roll = match self.roll {
+            Some(r) => check_range("--roll", r, -MAX_ROLL_DEG, MAX_ROLL_DEG)?.to_radians(),
+            None => 0.0,
+        };
+        let focal = if let Some(v) = self.vfov {
+            let v = check_range("--vfov", v, VFOV_RANGE_DEG.0, VFOV_RANGE_DEG.1)?;
+            Some(
+                camera::focal_from_vfov(v.to_radians(), height)
+                    .map_err(|e| CliError::Input(e.to_string()))?,
+            )
+        } else if let Some(f) = self.focal_px {
+            Some(check_range("--focal-px", f, 1.0, 1e6)?)
+        } else if let Some(mm) = self.focal_35mm {
+            let mm = check_range("--focal-35mm", mm, 1.0, 5000.0)?;
+            Some(
+                camera::focal_px_from_35mm(mm, width, height)
+                    .map_err(|e| CliError::Input(e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        let pitch = match self.pitch {
+            Some(p) => user(check_range("--pitch", p, -MAX_PITCH_DEG, MAX_PITCH_DEG)?.to_radians()),
+            None => Knowledge::Unknown,
+        };
+        let horizon_row = match self.horizon_y {
+            Some(y) => {
+                if !y.is_finite() || y.abs() > 100.0 * height.max(width) {
+                    return Err(CliError::Input(format!(
+                        "--horizon-y {y} is not a plausible row"
+                    )));
+                }
+                // The horizon point on the centre column, in the roll-rectified frame.
+                let rect =
+                    camera::Camera::with_principal_point(width, height, 1.0, pp, 0.0, roll, 1.0)
+                        .map_err(|e| CliError::Input(e.to_string()))?;
+                Some((rect.rectify(DVec2::new(pp.x, y)).y, Source::User))
+            }
+            None => None,
+        };
+        let height_m = match self.camera_height {
+            Some(h) => user(check_range(
+                "--camera-height",
+                h,
+                0.01,
+                MAX_CAMERA_HEIGHT_M,
+            )?),
+            None => Knowledge::Unknown,
+        };
+        Ok(CameraKnowledge {
+            pitch,
+            roll: user(roll),
+            focal_px: focal.map(user).unwrap_or(Knowledge::Unknown),
+            height_m,
+            principal_point: Some(pp),
+            horizon_row,
+        })
+    }
+
+    /// Estimator options from the method and priors.
+    pub fn options(&self) -> EstimateOptions {
+        let mut opts = EstimateOptions {
+            method: self.method,
+            ..Default::default()
+        };
+        for &(class, prior) in &self.priors {
+            match class {
+                ObjectClass::Person => opts.priors.person = prior,
+                ObjectClass::Car => opts.priors.car = prior,
+            }
+        }
+        opts
+    }
+
+    /// Read the objects for a `width × height` photo.
+    pub fn read_objects(&self, width: f64, height: f64) -> Result<Vec<Object>, CliError> {
+        match &self.objects {
+            Some(path) => {
+                let text = io::read_text(path)?;
+                objects::parse_objects(&text, width, height)
+                    .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
+            }
+            None if self.camera_height.is_some() => Ok(Vec::new()),
+            None => Err(CliError::Input(
+                "no objects given: pass --objects FILE with the people/cars in the photo, or --camera-height M"
+                    .into(),
+            )),
+        }
+    }
+}
+
+/// The result of estimating one photo.
+pub struct PhotoEstimate {
+    pub width: u32,
+    pub height: u32,
+    pub objects: Vec<Object>,
+    pub estimate: estimate::Estimate,
+    pub json: EstimateJson,
+}
+
+/// Estimate the camera of a photo from the command-line knowledge.
+pub fn estimate_photo(photo: &Path, args: &CameraArgs) -> Result<PhotoEstimate, CliError> {
+    let (w, h) = io::image_dimensions(photo, args.max_pixels)?;
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let known = args.knowledge(wf, hf)?;
+    let objects = args.read_objects(wf, hf)?;
+    let opts = args.options();
+    let est = estimate::estimate(wf, hf, &objects, &known, &opts).map_err(|e| match e {
+        estimate::EstimateError::NoReference(_) | estimate::EstimateError::Invalid(_) => {
+            CliError::Input(format!("{}: {e}", photo.display()))
+        }
+        estimate::EstimateError::Camera(_) => CliError::Input(format!("{}: {e}", photo.display())),
+    })?;
+    let json = EstimateJson::new(
+        ImageInfo {
+            path: photo.display().to_string(),
+            width: w,
+            height: h,
+        },
+        &objects,
+        &est,
+    );
+    Ok(PhotoEstimate {
+        width: w,
+        height: h,
+        objects,
+        estimate: est,
+        json,
+    })
+}
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Some(Command::Estimate(a)) => run_estimate(&a),
+        None => Err(CliError::Input(
+            "the insert command needs the renderer, which is not built yet".into(),
+        )),
+    }
+}
+
+fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
+    let r = estimate_photo(&a.photo, &a.camera)?;
+    let text = r.json.to_json();
+    match a.json.as_deref() {
+        Some(p) if p == Path::new("-") => println!("{text}"),
+        Some(p) => {
+            io::check_output(p, &a.photo, true)?;
+            io::write_atomic(p, format!("{text}\n").as_bytes())?;
+            print!("{}", r.json.summary());
+        }
+        None => print!("{}", r.json.summary()),
+    }
+    Ok(())
+}

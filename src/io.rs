@@ -1,0 +1,223 @@
+//! File input and output: atomic writes and guarded image loading.
+//!
+//! # Conventions
+//! Every output is written to a temporary file in the destination's folder and renamed over the
+//! destination once complete, so an interrupted run never leaves a half-written file. Images larger
+//! than [`DEFAULT_MAX_PIXELS`] are refused from their header, before any pixel is decoded.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+/// Largest image accepted by default (pixels): 100 MP, four times a 24 MP camera — a guard against
+/// decompression bombs, configurable with `--max-pixels`.
+pub const DEFAULT_MAX_PIXELS: u64 = 100_000_000;
+
+/// Errors of file input/output.
+#[derive(Debug, Error)]
+pub enum IoError {
+    #[error("{path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a readable image: {why}")]
+    Image { path: PathBuf, why: String },
+    #[error("{path}: image of {width}×{height} pixels exceeds the limit of {limit} pixels (--max-pixels)")]
+    TooLarge {
+        path: PathBuf,
+        width: u32,
+        height: u32,
+        limit: u64,
+    },
+    #[error("{path}: refusing to overwrite the input photo")]
+    WouldOverwriteInput { path: PathBuf },
+    #[error("{path}: exists (pass --force to overwrite)")]
+    Exists { path: PathBuf },
+}
+
+/// Read a whole file.
+pub fn read(path: &Path) -> Result<Vec<u8>, IoError> {
+    fs::read(path).map_err(|source| IoError::Read {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Read a whole text file.
+pub fn read_text(path: &Path) -> Result<String, IoError> {
+    fs::read_to_string(path).map_err(|source| IoError::Read {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Write `bytes` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// Write to `path` atomically with a writer callback.
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut fs::File) -> std::io::Result<()>,
+) -> Result<(), IoError> {
+    let err = |source| IoError::Write {
+        path: path.to_owned(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        write(&mut f)?;
+        f.sync_all()?;
+        drop(f);
+        fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = fs::remove_file(&tmp);
+        return Err(err(e));
+    }
+    Ok(())
+}
+
+/// Check an output path: never the input photo; existing files only with `force`.
+pub fn check_output(output: &Path, input: &Path, force: bool) -> Result<(), IoError> {
+    let same = match (fs::canonicalize(output), fs::canonicalize(input)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => output == input,
+    };
+    if same {
+        return Err(IoError::WouldOverwriteInput {
+            path: output.to_owned(),
+        });
+    }
+    if output.exists() && !force {
+        return Err(IoError::Exists {
+            path: output.to_owned(),
+        });
+    }
+    Ok(())
+}
+
+/// Image dimensions from the header only (no pixel decoding), with the pixel limit enforced.
+pub fn image_dimensions(path: &Path, max_pixels: u64) -> Result<(u32, u32), IoError> {
+    let bytes = read(path)?;
+    dimensions_of(path, &bytes, max_pixels)
+}
+
+fn dimensions_of(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<(u32, u32), IoError> {
+    let bad = |why: String| IoError::Image {
+        path: path.to_owned(),
+        why,
+    };
+    if bytes.is_empty() {
+        return Err(bad("the file is empty".into()));
+    }
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| bad(e.to_string()))?;
+    if reader.format().is_none() {
+        return Err(bad("unknown image format (expected JPEG or PNG)".into()));
+    }
+    let (w, h) = reader.into_dimensions().map_err(|e| bad(e.to_string()))?;
+    if w == 0 || h == 0 {
+        return Err(bad("the image has no pixels".into()));
+    }
+    if u64::from(w) * u64::from(h) > max_pixels {
+        return Err(IoError::TooLarge {
+            path: path.to_owned(),
+            width: w,
+            height: h,
+            limit: max_pixels,
+        });
+    }
+    Ok((w, h))
+}
+
+/// Decode an image to 8-bit RGB (16-bit, grey, palette, alpha and CMYK JPEGs are converted),
+/// refusing images over `max_pixels` before decoding.
+pub fn load_rgb(path: &Path, max_pixels: u64) -> Result<image::RgbImage, IoError> {
+    let bytes = read(path)?;
+    decode_rgb(path, &bytes, max_pixels)
+}
+
+/// [`load_rgb`] on bytes already read.
+pub fn decode_rgb(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<image::RgbImage, IoError> {
+    dimensions_of(path, bytes, max_pixels)?;
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| IoError::Image {
+            path: path.to_owned(),
+            why: e.to_string(),
+        })?;
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(max_pixels.saturating_mul(16));
+    reader.limits(limits);
+    let img = reader.decode().map_err(|e| IoError::Image {
+        path: path.to_owned(),
+        why: e.to_string(),
+    })?;
+    Ok(img.to_rgb8())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_and_guards() {
+        let dir = std::env::temp_dir().join(format!("svm-io-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("a.txt");
+        write_atomic(&p, b"hello").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"hello");
+        assert!(matches!(
+            check_output(&p, &dir.join("x"), false),
+            Err(IoError::Exists { .. })
+        ));
+        assert!(check_output(&p, &dir.join("x"), true).is_ok());
+        assert!(matches!(
+            check_output(&p, &p, true),
+            Err(IoError::WouldOverwriteInput { .. })
+        ));
+        // No temporary file is left behind.
+        let left: Vec<_> = fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(left.len(), 1);
+        // A write into a missing folder fails cleanly.
+        assert!(write_atomic(&dir.join("missing/b.txt"), b"x").is_err());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn image_guards() {
+        let p = Path::new("x.png");
+        assert!(dimensions_of(p, b"", 100).is_err());
+        assert!(dimensions_of(p, b"this is text, not an image", 100).is_err());
+        let mut png = Vec::new();
+        image::RgbImage::new(20, 10)
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
+        assert_eq!(dimensions_of(p, &png, 1000).unwrap(), (20, 10));
+        assert!(matches!(
+            dimensions_of(p, &png, 100),
+            Err(IoError::TooLarge { .. })
+        ));
+        assert!(decode_rgb(p, &png[..png.len() / 2], 1000).is_err());
+    }
+}
