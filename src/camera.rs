@@ -349,7 +349,8 @@ impl Camera {
             });
         }
         let t = self.height_m / -ray.y;
-        Ok(self.centre() + ray * t)
+        let p = self.centre() + ray * t;
+        Ok(DVec3::new(p.x, 0.0, p.z))
     }
 
     /// Depression angle (radians below the horizontal) of the ray through rectified row `v`.

@@ -11,3 +11,4 @@ pub mod io;
 pub mod objects;
 pub mod prop;
 pub mod report;
+pub mod scene;
