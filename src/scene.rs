@@ -60,7 +60,9 @@ impl std::str::FromStr for PlaceMode {
             "largest" => Ok(PlaceMode::Largest),
             n => match n.parse::<usize>() {
                 Ok(k) if k > 0 => Ok(PlaceMode::Count(k)),
-                _ => Err(format!("--place {n:?}: expected all, largest or a positive count")),
+                _ => Err(format!(
+                    "--place {n:?}: expected all, largest or a positive count"
+                )),
             },
         }
     }
@@ -102,7 +104,12 @@ pub fn facing_camera_yaw(position: DVec3, extra: f64) -> f64 {
 
 /// Image box of a prop's bounding cylinder at a ground point.
 fn image_box(camera: &Camera, at: DVec3, size: PropSize) -> Option<[f64; 4]> {
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     for &(dx, dz) in &[(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
         for &y in &[0.0, size.height] {
             let p = camera
@@ -153,12 +160,16 @@ pub fn place_beside_people(
             continue;
         }
         if !usable.get(i).copied().unwrap_or(false) {
-            layout.notes.push(format!("person #{i}: skipped (not a usable reference)"));
+            layout
+                .notes
+                .push(format!("person #{i}: skipped (not a usable reference)"));
             continue;
         }
         let [x1, y1, x2, y2] = o.bbox;
         if x1 < margin || y1 < margin || x2 > camera.width - margin || y2 > camera.height - margin {
-            layout.notes.push(format!("person #{i}: skipped (too close to the image border)"));
+            layout.notes.push(format!(
+                "person #{i}: skipped (too close to the image border)"
+            ));
             continue;
         }
         let crowded = objects.iter().enumerate().any(|(j, p)| {
@@ -167,7 +178,9 @@ pub fn place_beside_people(
                 && overlap(&o.bbox, &p.bbox) > OVERLAP_FRAC * area(&o.bbox).min(area(&p.bbox))
         });
         if crowded {
-            layout.notes.push(format!("person #{i}: skipped (overlaps another person)"));
+            layout
+                .notes
+                .push(format!("person #{i}: skipped (overlaps another person)"));
             continue;
         }
         anchors.push(i);
@@ -186,9 +199,9 @@ pub fn place_beside_people(
         let o = &objects[i];
         let foot = DVec2::new(o.centre_x(), o.bottom());
         let Ok(ground) = camera.ground_point(foot) else {
-            layout
-                .notes
-                .push(format!("person #{i}: skipped (feet at or above the horizon)"));
+            layout.notes.push(format!(
+                "person #{i}: skipped (feet at or above the horizon)"
+            ));
             continue;
         };
         // The person's half-width on the ground, from the box (at the foot depth).
@@ -205,7 +218,11 @@ pub fn place_beside_people(
         };
         let base = half + SIDE_GAP_M + size.radius;
         // Try the side toward the image centre first, then the other, then farther out.
-        let toward_centre = if foot.x < 0.5 * camera.width { 1.0 } else { -1.0 };
+        let toward_centre = if foot.x < 0.5 * camera.width {
+            1.0
+        } else {
+            -1.0
+        };
         let mut placed = None;
         'search: for step in OFFSET_STEPS {
             for dir in [toward_centre, -toward_centre] {
@@ -215,7 +232,10 @@ pub fn place_beside_people(
                 };
                 // The prop's foot must be on the ground below the horizon, in the frame, and clear
                 // of every object and every prop already placed.
-                if camera.ground_point(DVec2::new(0.5 * (b[0] + b[2]), b[3])).is_err() {
+                if camera
+                    .ground_point(DVec2::new(0.5 * (b[0] + b[2]), b[3]))
+                    .is_err()
+                {
                     continue;
                 }
                 if !inside_frame(camera, &b) {
@@ -224,7 +244,11 @@ pub fn place_beside_people(
                 if objects.iter().any(|p| overlap(&b, &p.bbox) > 0.0) {
                     continue;
                 }
-                if layout.placements.iter().any(|p| overlap(&b, &p.image_box) > 0.0) {
+                if layout
+                    .placements
+                    .iter()
+                    .any(|p| overlap(&b, &p.image_box) > 0.0)
+                {
                     continue;
                 }
                 placed = Some(Placement {
@@ -262,7 +286,8 @@ pub fn place_at_points(
         let ground = camera
             .ground_point(p)
             .map_err(|_| SceneError::AtAboveHorizon { x: p.x, y: p.y })?;
-        let b = image_box(camera, ground, size).ok_or(SceneError::AtAboveHorizon { x: p.x, y: p.y })?;
+        let b =
+            image_box(camera, ground, size).ok_or(SceneError::AtAboveHorizon { x: p.x, y: p.y })?;
         layout.placements.push(Placement {
             position: ground,
             yaw: facing_camera_yaw(ground, extra_yaw),
@@ -274,7 +299,8 @@ pub fn place_at_points(
 }
 
 fn check_size(size: PropSize) -> Result<(), SceneError> {
-    if size.radius.is_finite() && size.radius > 0.0 && size.height.is_finite() && size.height > 0.0 {
+    if size.radius.is_finite() && size.radius > 0.0 && size.height.is_finite() && size.height > 0.0
+    {
         Ok(())
     } else {
         Err(SceneError::BadProp {
@@ -297,7 +323,10 @@ mod tests {
         let foot = c.project(DVec3::new(x, 0.0, -z)).unwrap();
         let head = c.project(DVec3::new(x, 1.7, -z)).unwrap();
         let w = 0.22 * (foot.y - head.y);
-        Object::new(ObjectClass::Person, [foot.x - w, head.y, foot.x + w, foot.y])
+        Object::new(
+            ObjectClass::Person,
+            [foot.x - w, head.y, foot.x + w, foot.y],
+        )
     }
 
     const CHAIR: PropSize = PropSize {
@@ -313,7 +342,9 @@ mod tests {
         assert_eq!(l.placements.len(), 2, "{:?}", l.notes);
         for p in &l.placements {
             let a = p.anchor.unwrap();
-            let foot = c.ground_point(DVec2::new(objs[a].centre_x(), objs[a].bottom())).unwrap();
+            let foot = c
+                .ground_point(DVec2::new(objs[a].centre_x(), objs[a].bottom()))
+                .unwrap();
             // Same depth as the person's feet, to the side.
             assert!((p.position.z - foot.z).abs() < 1e-9);
             assert!((p.position.x - foot.x).abs() > 0.5);
@@ -323,7 +354,8 @@ mod tests {
             }
             assert!(inside_frame(&c, &p.image_box));
         }
-        let l = place_beside_people(&c, &objs, &[true, true], CHAIR, PlaceMode::Largest, 0.0).unwrap();
+        let l =
+            place_beside_people(&c, &objs, &[true, true], CHAIR, PlaceMode::Largest, 0.0).unwrap();
         assert_eq!(l.placements.len(), 1);
         assert_eq!(l.placements[0].anchor, Some(0));
     }

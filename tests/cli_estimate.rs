@@ -1,0 +1,291 @@
+//! End-to-end tests of `svm-insert estimate`: a synthetic photo whose people were projected with a
+//! known camera, the JSON schema, and bad inputs.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use glam::DVec3;
+use svm_insert::camera::{focal_from_vfov, Camera};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_svm-insert"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("svm-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn write_photo(dir: &Path, w: u32, h: u32) -> PathBuf {
+    let p = dir.join("photo.png");
+    image::RgbImage::from_pixel(w, h, image::Rgb([90, 100, 110]))
+        .save(&p)
+        .unwrap();
+    p
+}
+
+/// People at several depths projected with a known camera (1.70 m tall, on the ground).
+fn write_objects(dir: &Path, cam: &Camera) -> PathBuf {
+    let mut items = Vec::new();
+    for (x, z) in [(-1.5, 5.0), (1.0, 8.0), (2.5, 12.0), (-3.0, 18.0)] {
+        let foot = cam.project(DVec3::new(x, 0.0, -z)).unwrap();
+        let head = cam.project(DVec3::new(x, 1.7, -z)).unwrap();
+        let w = 0.2 * (foot.y - head.y);
+        items.push(serde_json::json!({
+            "class": "person",
+            "bbox": [foot.x - w, head.y, foot.x + w, foot.y],
+            "score": 0.9
+        }));
+    }
+    let p = dir.join("objects.json");
+    std::fs::write(&p, serde_json::to_string(&items).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn estimate_json_follows_the_schema_and_recovers_the_camera() {
+    let dir = scratch("schema");
+    let f = focal_from_vfov(55f64.to_radians(), 720.0).unwrap();
+    let cam = Camera::new(1280.0, 720.0, f, 6f64.to_radians(), 0.0, 2.2).unwrap();
+    let photo = write_photo(&dir, 1280, 720);
+    let objects = write_objects(&dir, &cam);
+    let out = dir.join("est.json");
+    let horizon_y = cam.horizon_row();
+    let st = bin()
+        .args(["estimate"])
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&objects)
+        .args([
+            "--vfov",
+            "55",
+            "--horizon-y",
+            &horizon_y.to_string(),
+            "--json",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(v["schema"], "svm-insert/estimate@1");
+    assert_eq!(v["image"]["width"], 1280);
+    assert_eq!(v["image"]["height"], 720);
+    let c = &v["camera"];
+    for key in [
+        "focal_px",
+        "vfov_deg",
+        "pitch_deg",
+        "roll_deg",
+        "height_m",
+        "height_sigma_m",
+    ] {
+        assert!(c[key].is_number(), "camera.{key}");
+    }
+    assert!(c["principal_point_px"].as_array().unwrap().len() == 2);
+    assert!((c["vfov_deg"].as_f64().unwrap() - 55.0).abs() < 1e-6);
+    assert!((c["pitch_deg"].as_f64().unwrap() - 6.0).abs() < 1e-6);
+    assert!((c["horizon"]["y_at_left_px"].as_f64().unwrap() - horizon_y).abs() < 1e-6);
+    assert!((c["horizon"]["y_at_right_px"].as_f64().unwrap() - horizon_y).abs() < 1e-6);
+    assert!(
+        (c["height_m"].as_f64().unwrap() - 2.2).abs() < 0.03,
+        "{}",
+        c["height_m"]
+    );
+    assert_eq!(c["sources"]["horizon"], "user");
+    assert_eq!(c["sources"]["focal"], "user");
+    assert_eq!(c["sources"]["height"], "objects");
+    let objs = v["objects"].as_array().unwrap();
+    assert_eq!(objs.len(), 4);
+    for o in objs {
+        assert_eq!(o["class"], "person");
+        assert_eq!(o["bbox_px"].as_array().unwrap().len(), 4);
+        assert_eq!(o["inlier"], true);
+        assert!((o["height_m"].as_f64().unwrap() - 1.7).abs() < 0.03);
+        assert!(o["height_sigma_m"].as_f64().unwrap() > 0.0);
+        let top = o["bbox_px"][1].as_f64().unwrap();
+        assert!((o["reprojected_top_px"].as_f64().unwrap() - top).abs() < 2.0);
+        assert_eq!(o["score"], 0.9);
+    }
+
+    // Standard output and the pitch form give the same camera.
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&objects)
+        .args(["--focal-px", &f.to_string(), "--pitch", "6", "--json", "-"])
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    let w: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert!(
+        (w["camera"]["height_m"].as_f64().unwrap() - c["height_m"].as_f64().unwrap()).abs() < 1e-6
+    );
+}
+
+#[test]
+fn horizon_unknown_is_estimated_from_the_people() {
+    let dir = scratch("nohorizon");
+    let f = focal_from_vfov(55f64.to_radians(), 720.0).unwrap();
+    let cam = Camera::new(1280.0, 720.0, f, 10f64.to_radians(), 0.0, 3.0).unwrap();
+    let photo = write_photo(&dir, 1280, 720);
+    let objects = write_objects(&dir, &cam);
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&objects)
+        .args(["--vfov", "55", "--json", "-"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(v["camera"]["sources"]["horizon"], "objects");
+    assert!((v["camera"]["pitch_deg"].as_f64().unwrap() - 10.0).abs() < 1.0);
+    assert!((v["camera"]["height_m"].as_f64().unwrap() - 3.0).abs() < 0.15);
+}
+
+#[test]
+fn coco_objects_are_read() {
+    let dir = scratch("coco");
+    let photo = write_photo(&dir, 640, 480);
+    let coco = dir.join("coco.json");
+    std::fs::write(
+        &coco,
+        r#"{"annotations":[{"bbox":[100,150,40,150],"category_id":1},{"bbox":[300,200,20,60],"category_id":1},{"bbox":[10,10,5,5],"category_id":44}]}"#,
+    )
+    .unwrap();
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&coco)
+        .args(["--json", "-"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(v["objects"].as_array().unwrap().len(), 2);
+    assert_eq!(v["objects"][0]["bbox_px"][2], 140.0);
+}
+
+#[test]
+fn bad_inputs_exit_2_with_one_line() {
+    let dir = scratch("bad");
+    let photo = write_photo(&dir, 640, 480);
+    let good = dir.join("o.json");
+    std::fs::write(&good, r#"[{"class":"person","bbox":[100,150,140,300]}]"#).unwrap();
+    let text_jpg = dir.join("text.jpg");
+    std::fs::write(&text_jpg, "hello, I am not a photo").unwrap();
+    let empty = dir.join("empty.png");
+    std::fs::write(&empty, "").unwrap();
+    let broken = dir.join("broken.json");
+    std::fs::write(&broken, "[{\"class\": ").unwrap();
+    let outside = dir.join("outside.json");
+    std::fs::write(
+        &outside,
+        r#"[{"class":"person","bbox":[100,150,140,3000]}]"#,
+    )
+    .unwrap();
+    let p = |x: &Path| x.to_str().unwrap().to_owned();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![p(&dir.join("missing.png")), "--objects".into(), p(&good)],
+            "missing.png",
+        ),
+        (vec![p(&empty), "--objects".into(), p(&good)], "empty"),
+        (vec![p(&text_jpg), "--objects".into(), p(&good)], "text.jpg"),
+        (
+            vec![p(&photo), "--objects".into(), p(&broken)],
+            "broken.json",
+        ),
+        (vec![p(&photo), "--objects".into(), p(&outside)], "outside"),
+        (vec![p(&photo)], "--objects"),
+        (
+            vec![
+                p(&photo),
+                "--objects".into(),
+                p(&good),
+                "--camera-height".into(),
+                "-3".into(),
+            ],
+            "camera-height",
+        ),
+        (
+            vec![
+                p(&photo),
+                "--objects".into(),
+                p(&good),
+                "--camera-height".into(),
+                "NaN".into(),
+            ],
+            "camera-height",
+        ),
+        (
+            vec![
+                p(&photo),
+                "--objects".into(),
+                p(&good),
+                "--vfov".into(),
+                "200".into(),
+            ],
+            "vfov",
+        ),
+        (
+            vec![
+                p(&photo),
+                "--objects".into(),
+                p(&good),
+                "--pitch".into(),
+                "95".into(),
+            ],
+            "pitch",
+        ),
+        (
+            vec![
+                p(&photo),
+                "--objects".into(),
+                p(&good),
+                "--max-pixels".into(),
+                "1000".into(),
+            ],
+            "limit",
+        ),
+    ];
+    for (args, needle) in cases {
+        let st = bin().arg("estimate").args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert_eq!(st.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"));
+    }
+    // --json never overwrites the photo.
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&good)
+        .arg("--json")
+        .arg(&photo)
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert!(image::open(&photo).is_ok());
+}
