@@ -9,6 +9,7 @@ pub mod cli;
 pub mod estimate;
 pub mod io;
 pub mod objects;
+pub mod overlay;
 pub mod prop;
 pub mod report;
 pub mod scene;

@@ -1,0 +1,243 @@
+//! Diagnostic overlay in the style of the paper's figures: detected boxes in green, boxes with the
+//! reprojected top in blue, the horizon dashed, a 1 m ground grid, and the camera printed at the top.
+//!
+//! # Conventions
+//! Drawn over an sRGB photo in pixel coordinates (x right, y down); the ground grid lies on the
+//! plane `y = 0` of the world frame of [`crate::camera`], lines every [`GRID_STEP_M`] metres.
+
+use glam::{DVec2, DVec3};
+use image::{Rgb, RgbImage};
+
+use crate::camera::Camera;
+use crate::estimate::Estimate;
+use crate::objects::Object;
+
+/// Ground-grid spacing (metres).
+pub const GRID_STEP_M: f64 = 1.0;
+/// Grid half-width to each side of the camera (metres).
+const GRID_HALF_WIDTH_M: f64 = 20.0;
+/// Grid depth (metres ahead of the camera).
+const GRID_DEPTH_M: f64 = 40.0;
+/// Colours.
+const GREEN: Rgb<u8> = Rgb([40, 220, 60]);
+const BLUE: Rgb<u8> = Rgb([40, 120, 255]);
+const HORIZON: Rgb<u8> = Rgb([255, 220, 40]);
+const GRID: Rgb<u8> = Rgb([230, 230, 230]);
+const RED: Rgb<u8> = Rgb([255, 60, 60]);
+/// Dash and gap length of the horizon line (pixels).
+const DASH_PX: f64 = 14.0;
+
+/// Draw the overlay over a copy of the photo.
+pub fn draw(photo: &RgbImage, estimate: &Estimate, objects: &[Object]) -> RgbImage {
+    let mut img = photo.clone();
+    let cam = &estimate.camera.camera;
+    let thick = ((img.width().min(img.height()) as f64) / 400.0)
+        .round()
+        .max(1.0) as i64;
+    draw_grid(&mut img, cam, (thick / 2).max(1));
+    // Horizon, dashed.
+    let line = cam.horizon_line();
+    let (a, b) = (
+        DVec2::new(0.0, line.y_at_left),
+        DVec2::new(cam.width, line.y_at_right),
+    );
+    let len = (b - a).length();
+    let mut t = 0.0;
+    while t < len {
+        let p = a + (b - a) * (t / len);
+        let q = a + (b - a) * ((t + DASH_PX).min(len) / len);
+        draw_line(&mut img, p, q, HORIZON, thick);
+        t += 2.0 * DASH_PX;
+    }
+    for (o, r) in objects.iter().zip(&estimate.objects) {
+        let colour = if !o.usable || (r.used && !r.inlier) {
+            RED
+        } else {
+            GREEN
+        };
+        draw_box(&mut img, o.bbox, colour, thick);
+        if r.used && r.reprojected_top_px.is_finite() {
+            let mut rb = o.bbox;
+            rb[1] = r.reprojected_top_px;
+            let inset = 2.0 * thick as f64;
+            rb[0] += inset;
+            rb[2] -= inset;
+            draw_box(&mut img, rb, BLUE, thick);
+        }
+    }
+    let text = format!(
+        "camera height {:.2} m  f {:.0} mm (35mm eq.)  pitch {:+.1} deg  roll {:+.1} deg",
+        cam.height_m,
+        cam.focal_35mm(),
+        cam.pitch.to_degrees(),
+        cam.roll.to_degrees()
+    );
+    let scale = ((img.width() as f64) / 900.0).ceil().max(1.0) as u32;
+    draw_banner(&mut img, &text, scale);
+    img
+}
+
+fn draw_grid(img: &mut RgbImage, cam: &Camera, thick: i64) {
+    let steps = (GRID_HALF_WIDTH_M / GRID_STEP_M) as i64;
+    let depth_steps = (GRID_DEPTH_M / GRID_STEP_M) as i64;
+    // The camera's forward and right directions on the ground.
+    let fwd = {
+        let f = cam.rotation() * DVec3::NEG_Z;
+        DVec3::new(f.x, 0.0, f.z).normalize_or(DVec3::NEG_Z)
+    };
+    let right = DVec3::new(-fwd.z, 0.0, fwd.x);
+    let seg = |img: &mut RgbImage, p: DVec3, q: DVec3| {
+        // Draw in short pieces so that the part behind the camera is simply skipped.
+        const PIECES: usize = 40;
+        for k in 0..PIECES {
+            let a = p + (q - p) * (k as f64 / PIECES as f64);
+            let b = p + (q - p) * ((k + 1) as f64 / PIECES as f64);
+            if let (Ok(pa), Ok(pb)) = (cam.project(a), cam.project(b)) {
+                draw_line(img, pa, pb, GRID, thick);
+            }
+        }
+    };
+    for i in -steps..=steps {
+        let x = i as f64 * GRID_STEP_M;
+        seg(img, right * x + fwd * 0.5, right * x + fwd * GRID_DEPTH_M);
+    }
+    for j in 1..=depth_steps {
+        let z = j as f64 * GRID_STEP_M;
+        seg(
+            img,
+            fwd * z - right * GRID_HALF_WIDTH_M,
+            fwd * z + right * GRID_HALF_WIDTH_M,
+        );
+    }
+}
+
+fn draw_box(img: &mut RgbImage, b: [f64; 4], c: Rgb<u8>, thick: i64) {
+    let [x1, y1, x2, y2] = b;
+    let p = |x, y| DVec2::new(x, y);
+    draw_line(img, p(x1, y1), p(x2, y1), c, thick);
+    draw_line(img, p(x2, y1), p(x2, y2), c, thick);
+    draw_line(img, p(x2, y2), p(x1, y2), c, thick);
+    draw_line(img, p(x1, y2), p(x1, y1), c, thick);
+}
+
+/// A line of the given thickness (square pen), clipped to the image.
+pub fn draw_line(img: &mut RgbImage, a: DVec2, b: DVec2, c: Rgb<u8>, thick: i64) {
+    if !(a.is_finite() && b.is_finite()) {
+        return;
+    }
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    // Clip the segment to the (slightly enlarged) image rectangle (Liang–Barsky).
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    let d = b - a;
+    for (p, q) in [
+        (-d.x, a.x + 2.0),
+        (d.x, w + 2.0 - a.x),
+        (-d.y, a.y + 2.0),
+        (d.y, h + 2.0 - a.y),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    if t0 > t1 {
+        return;
+    }
+    let (a, b) = (a + d * t0, a + d * t1);
+    let n = (b - a).abs().max_element().ceil().max(1.0) as usize;
+    let r0 = -(thick - 1) / 2;
+    for k in 0..=n {
+        let p = a + (b - a) * (k as f64 / n as f64);
+        for dy in r0..r0 + thick {
+            for dx in r0..r0 + thick {
+                let (x, y) = (p.x.floor() as i64 + dx, p.y.floor() as i64 + dy);
+                if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+                    img.put_pixel(x as u32, y as u32, c);
+                }
+            }
+        }
+    }
+}
+
+/// Text on a dark band across the top of the image (8×8 bitmap font, scaled).
+fn draw_banner(img: &mut RgbImage, text: &str, scale: u32) {
+    use font8x8::UnicodeFonts;
+    let band = (8 * scale + 6 * scale).min(img.height());
+    for y in 0..band {
+        for x in 0..img.width() {
+            let p = img.get_pixel_mut(x, y);
+            for ch in p.0.iter_mut() {
+                *ch /= 3;
+            }
+        }
+    }
+    let mut x0 = 3 * scale;
+    let y0 = 3 * scale;
+    for ch in text.chars() {
+        let glyph = font8x8::BASIC_FONTS.get(ch).unwrap_or([0; 8]);
+        for (gy, row) in glyph.iter().enumerate() {
+            for gx in 0..8 {
+                if row & (1 << gx) != 0 {
+                    for sy in 0..scale {
+                        for sx in 0..scale {
+                            let (x, y) = (x0 + gx * scale + sx, y0 + gy as u32 * scale + sy);
+                            if x < img.width() && y < img.height() {
+                                img.put_pixel(x, y, Rgb([255, 255, 255]));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        x0 += 8 * scale;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimate::{estimate, CameraKnowledge, EstimateOptions, Knowledge, Source};
+    use crate::objects::ObjectClass;
+
+    #[test]
+    fn overlay_draws_boxes_horizon_and_grid() {
+        let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
+        let cam = Camera::new(640.0, 480.0, f, 0.05, 0.0, 1.6).unwrap();
+        let foot = cam.project(DVec3::new(0.5, 0.0, -5.0)).unwrap();
+        let head = cam.project(DVec3::new(0.5, 1.7, -5.0)).unwrap();
+        let objs = vec![Object::new(
+            ObjectClass::Person,
+            [foot.x - 20.0, head.y, foot.x + 20.0, foot.y],
+        )];
+        let fixed = |v| Knowledge::Fixed {
+            value: v,
+            source: Source::User,
+        };
+        let known = CameraKnowledge {
+            pitch: fixed(0.05),
+            focal_px: fixed(f),
+            ..Default::default()
+        };
+        let e = estimate(640.0, 480.0, &objs, &known, &EstimateOptions::default()).unwrap();
+        let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
+        let img = draw(&photo, &e, &objs);
+        let count = |c: Rgb<u8>| img.pixels().filter(|p| **p == c).count();
+        assert!(count(GREEN) > 100);
+        assert!(count(BLUE) > 100);
+        assert!(count(HORIZON) > 200);
+        assert!(count(GRID) > 500);
+        // The horizon row carries the dashes; nothing is drawn far above it except the banner.
+        let v0 = cam.horizon_row().round() as u32;
+        assert!((0..640).any(|x| *img.get_pixel(x, v0) == HORIZON));
+        // Banner text is white.
+        assert!((0..20).any(|y| (0..640).any(|x| *img.get_pixel(x, y) == Rgb([255, 255, 255]))));
+    }
+}
