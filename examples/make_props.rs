@@ -314,7 +314,8 @@ fn wood_texture() -> image::RgbaImage {
     const FRAME: u32 = 10;
     image::RgbaImage::from_fn(SIDE, SIDE, |x, y| {
         let plank = y / PLANK;
-        let frame = x < FRAME || x >= SIDE - FRAME || y < FRAME || y >= SIDE - FRAME;
+        let inner = FRAME..SIDE - FRAME;
+        let frame = !inner.contains(&x) || !inner.contains(&y);
         let gap = y % PLANK == 0
             || (frame
                 && (x == FRAME || x == SIDE - FRAME - 1 || y == FRAME || y == SIDE - FRAME - 1));

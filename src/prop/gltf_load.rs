@@ -136,15 +136,11 @@ impl<'a> Loader<'a> {
                 gltf::buffer::Source::Uri(uri) => self.fetch(uri)?,
             };
             if data.len() < buffer.length() {
-                return Err(PropError::BadAccessor {
+                return Err(PropError::ShortBuffer {
                     path: self.path.to_path_buf(),
-                    accessor: usize::MAX,
-                    why: format!(
-                        "buffer {} holds {} bytes but declares {}",
-                        buffer.index(),
-                        data.len(),
-                        buffer.length()
-                    ),
+                    buffer: buffer.index(),
+                    actual: data.len(),
+                    declared: buffer.length(),
                 });
             }
             data.truncate(buffer.length());

@@ -119,6 +119,14 @@ pub enum PropError {
         accessor: usize,
         why: String,
     },
+    /// A buffer holds fewer bytes than it declares.
+    #[error("{}: buffer {buffer} holds {actual} bytes but declares {declared}", .path.display())]
+    ShortBuffer {
+        path: PathBuf,
+        buffer: usize,
+        actual: usize,
+        declared: usize,
+    },
     /// A triangle index points past the vertices of its primitive.
     #[error("{}: index {index} out of range ({vertex_count} vertices)", .path.display())]
     IndexOutOfRange {
@@ -366,7 +374,7 @@ pub fn model_matrix(bounds: &Aabb, scale: PropScale, yaw: f32, ground: Vec2) -> 
         }
     }
     let extent = bounds.size().y;
-    if !(extent.is_finite() && extent >= MIN_VERTICAL_EXTENT) || !bounds.min.is_finite() {
+    if !(extent.is_finite() && extent >= MIN_VERTICAL_EXTENT && bounds.min.is_finite()) {
         return Err(PropError::InvalidPlacement {
             name: "bounds height",
             value: extent,
