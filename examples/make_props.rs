@@ -390,14 +390,21 @@ fn write_glb(asset: &Asset, path: &Path) -> Result<(), Box<dyn Error>> {
         );
         accessors
             .push(json!({"bufferView": v, "componentType": GL_FLOAT, "count": n, "type": "VEC3"}));
-        let v = push_view(
-            &mut bin,
-            &mut views,
-            bytemuck::cast_slice(&m.uvs),
-            Some(GL_ARRAY_BUFFER),
-        );
-        accessors
-            .push(json!({"bufferView": v, "componentType": GL_FLOAT, "count": n, "type": "VEC2"}));
+        let mut attributes =
+            json!({"POSITION": accessors.len() - 2, "NORMAL": accessors.len() - 1});
+        // Texture coordinates only where a texture uses them (keeps the Khronos validator quiet).
+        if asset.materials[m.material].image.is_some() {
+            let v = push_view(
+                &mut bin,
+                &mut views,
+                bytemuck::cast_slice(&m.uvs),
+                Some(GL_ARRAY_BUFFER),
+            );
+            accessors.push(
+                json!({"bufferView": v, "componentType": GL_FLOAT, "count": n, "type": "VEC2"}),
+            );
+            attributes["TEXCOORD_0"] = json!(accessors.len() - 1);
+        }
         let v = push_view(
             &mut bin,
             &mut views,
@@ -406,10 +413,9 @@ fn write_glb(asset: &Asset, path: &Path) -> Result<(), Box<dyn Error>> {
         );
         accessors.push(json!({"bufferView": v, "componentType": GL_UNSIGNED_INT,
             "count": m.indices.len(), "type": "SCALAR"}));
-        let a = accessors.len() - 4;
         meshes.push(json!({"name": m.name, "primitives": [{
-            "attributes": {"POSITION": a, "NORMAL": a + 1, "TEXCOORD_0": a + 2},
-            "indices": a + 3, "material": m.material, "mode": 4}]}));
+            "attributes": attributes,
+            "indices": accessors.len() - 1, "material": m.material, "mode": 4}]}));
     }
     let mut images = Vec::new();
     for (name, bytes) in &asset.images {
