@@ -863,3 +863,31 @@ fn non_png_jpeg_texture_is_refused() {
     write_json(&path, &simple_quad_gltf("q.bin", Some("t.gif")));
     assert_err(&path, |e| matches!(e, PropError::Texture { .. }), "gif");
 }
+
+#[test]
+fn demo_photo_and_its_objects_file_agree() {
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    let img = image::open(demo.join("vtest.jpg")).unwrap();
+    assert_eq!((img.width(), img.height()), (768, 576));
+    let objects: Value =
+        serde_json::from_slice(&std::fs::read(demo.join("vtest.objects.json")).unwrap()).unwrap();
+    let objects = objects.as_array().unwrap();
+    assert_eq!(objects.len(), 6);
+    for o in objects {
+        assert_eq!(o["class"], "person");
+        let b: Vec<f64> = o["bbox"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(b.len(), 4);
+        assert!(
+            b[0] >= 0.0 && b[1] >= 0.0 && b[2] <= 768.0 && b[3] <= 576.0,
+            "{b:?}"
+        );
+        // Standing people: taller than wide, and at least 50 px tall in this frame.
+        let (w, h) = (b[2] - b[0], b[3] - b[1]);
+        assert!(w > 0.0 && h > 1.5 * w && h > 50.0, "{b:?}");
+    }
+}
