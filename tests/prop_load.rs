@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use glam::{Mat4, Quat, Vec2, Vec3};
 use serde_json::{json, Value};
-use svm_insert::prop::{Prop, PropError, PropScale, MAX_DATA_URI_BYTES, MAX_TOTAL_VERTICES};
+use svm_insert::prop::{
+    Prop, PropError, PropScale, MAX_DATA_URI_BYTES, MAX_TOTAL_INDICES, MAX_TOTAL_VERTICES,
+};
 
 fn asset(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -890,4 +892,50 @@ fn demo_photo_and_its_objects_file_agree() {
         let (w, h) = (b[2] - b[0], b[3] - b[1]);
         assert!(w > 0.0 && h > 1.5 * w && h > 50.0, "{b:?}");
     }
+}
+
+#[test]
+fn sparse_accessors_are_refused_as_unsupported() {
+    let dir = scratch("sparse");
+    let (b, offs) = quad_buffer(QUAD);
+    std::fs::write(dir.join("q.bin"), &b).unwrap();
+    let mut doc = quad_gltf(
+        "q.bin",
+        b.len(),
+        offs,
+        None,
+        true,
+        json!([{"mesh": 0}]),
+        json!([0]),
+    );
+    doc["accessors"][0]["sparse"] = json!({"count": 1,
+        "indices": {"bufferView": 3, "componentType": 5123},
+        "values": {"bufferView": 0}});
+    let path = dir.join("sparse.gltf");
+    write_json(&path, &doc);
+    assert_err(
+        &path,
+        |e| matches!(e, PropError::Unsupported { .. }),
+        "sparse",
+    );
+}
+
+#[test]
+fn obj_face_bomb_is_refused_before_expansion() {
+    let dir = scratch("objbomb");
+    // One polygon with enough corners to triangulate into more than MAX_TOTAL_INDICES indices.
+    let corners = MAX_TOTAL_INDICES / 3 + 3;
+    let mut s = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\nf");
+    s.reserve(corners * 2);
+    for _ in 0..corners {
+        s.push_str(" 1");
+    }
+    s.push('\n');
+    let path = dir.join("bomb.obj");
+    std::fs::write(&path, s).unwrap();
+    assert_err(
+        &path,
+        |e| matches!(e, PropError::TooLarge { what, .. } if what.contains("index")),
+        "face bomb",
+    );
 }

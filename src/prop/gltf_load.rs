@@ -219,20 +219,30 @@ impl<'a> Loader<'a> {
             &[DataType::F32],
         )?;
         let n = pos.count;
-        let raw_indices: Vec<u64> = match primitive.indices() {
-            Some(acc) => {
-                let e = elements(
-                    self.path,
-                    &self.buffers,
-                    &acc,
-                    Dimensions::Scalar,
-                    &[DataType::U8, DataType::U16, DataType::U32],
-                )?;
-                (0..e.count).map(|i| e.index(i)).collect()
-            }
+        let index_acc = match primitive.indices() {
+            Some(acc) => Some(elements(
+                self.path,
+                &self.buffers,
+                &acc,
+                Dimensions::Scalar,
+                &[DataType::U8, DataType::U16, DataType::U32],
+            )?),
+            None => None,
+        };
+        let raw_count = index_acc.as_ref().map_or(n, |e| e.count);
+        // A list, strip or fan of k indices gives at most 3k triangle-list indices: reserve that
+        // before allocating anything, so a huge accessor fails fast.
+        self.budget
+            .check(self.path, n, raw_count.saturating_mul(3))?;
+        let raw_indices: Vec<u64> = match &index_acc {
+            Some(e) => (0..e.count).map(|i| e.index(i)).collect(),
             None => (0..n as u64).collect(),
         };
         let tri = triangulate(mode, &raw_indices);
+        drop(raw_indices);
+        if tri.is_empty() {
+            return Ok(None);
+        }
         self.budget.take(self.path, n, tri.len())?;
         let mut indices = Vec::with_capacity(tri.len());
         for i in tri {

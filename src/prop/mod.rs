@@ -413,6 +413,15 @@ struct Budget {
 impl Budget {
     /// Reserves room for `vertices` more vertices and `indices` more indices, or fails.
     fn take(&mut self, path: &Path, vertices: usize, indices: usize) -> Result<()> {
+        self.check(path, vertices, indices)?;
+        self.vertices += vertices;
+        self.indices += indices;
+        Ok(())
+    }
+
+    /// Fails when `vertices` more vertices or `indices` more indices would not fit; reserves
+    /// nothing.
+    fn check(&self, path: &Path, vertices: usize, indices: usize) -> Result<()> {
         let v = self.vertices.saturating_add(vertices);
         if v > MAX_TOTAL_VERTICES {
             return Err(PropError::TooLarge {
@@ -431,8 +440,6 @@ impl Budget {
                 limit: MAX_TOTAL_INDICES as u64,
             });
         }
-        self.vertices = v;
-        self.indices = i;
         Ok(())
     }
 }

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use super::uri::{read_capped, resolve_path};
 use super::{
     decode_texture, flat_shade, Budget, Primitive, Prop, PropError, Result, Texture,
-    MAX_TEXTURE_SIDE,
+    MAX_TEXTURE_SIDE, MAX_TOTAL_INDICES,
 };
 
 /// Diffuse colour of faces without a material or a `Kd`: 0.8 grey, Blender's default material
@@ -30,6 +30,7 @@ const MAX_TOTAL_TEXELS: u64 = MAX_TEXTURE_SIDE as u64 * MAX_TEXTURE_SIDE as u64;
 /// Loads an `.obj` file and the `.mtl` files it names.
 pub(super) fn load(path: &Path) -> Result<Prop> {
     let bytes = read_capped(path, path)?;
+    precheck_faces(path, &bytes)?;
     let options = tobj::LoadOptions {
         single_index: true,
         triangulate: true,
@@ -66,6 +67,9 @@ pub(super) fn load(path: &Path) -> Result<Prop> {
     let mut prop = Prop::default();
     for model in models {
         let mesh = model.mesh;
+        if mesh.indices.is_empty() {
+            continue;
+        }
         let n = mesh.positions.len() / 3;
         budget.take(path, n, mesh.indices.len())?;
         let positions: Vec<[f32; 3]> = mesh
@@ -182,6 +186,30 @@ pub(super) fn load(path: &Path) -> Result<Prop> {
         prop.primitives.push(primitive);
     }
     Ok(prop)
+}
+
+/// Counts the triangle-list indices the `f` lines will produce (a face of k corners gives
+/// 3(k − 2)) and refuses the file before `tobj` expands it when that exceeds
+/// [`MAX_TOTAL_INDICES`]; with one index per corner this also bounds the vertex count.
+fn precheck_faces(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut indices = 0usize;
+    for line in bytes.split(|&b| b == b'\n') {
+        let mut words = line
+            .split(|b| b.is_ascii_whitespace())
+            .filter(|w| !w.is_empty());
+        if words.next() == Some(&b"f"[..]) {
+            indices = indices.saturating_add(3 * words.count().saturating_sub(2));
+        }
+    }
+    if indices > MAX_TOTAL_INDICES {
+        return Err(PropError::TooLarge {
+            path: path.to_path_buf(),
+            what: "the index count",
+            size: indices as u64,
+            limit: MAX_TOTAL_INDICES as u64,
+        });
+    }
+    Ok(())
 }
 
 /// The file name in a `map_Kd` value: the whole value, or its last word when options come first.
