@@ -939,3 +939,30 @@ fn obj_face_bomb_is_refused_before_expansion() {
         "face bomb",
     );
 }
+
+#[test]
+fn jpeg_texture_is_decoded_to_rgba8() {
+    let dir = scratch("jpeg");
+    let (b, _) = quad_buffer(QUAD);
+    std::fs::write(dir.join("q.bin"), &b).unwrap();
+    // 16 × 8, left half sRGB (200, 40, 40), right half (40, 40, 200).
+    let rgb = image::RgbImage::from_fn(16, 8, |x, _| {
+        if x < 8 {
+            image::Rgb([200, 40, 40])
+        } else {
+            image::Rgb([40, 40, 200])
+        }
+    });
+    let mut jpg = std::io::Cursor::new(Vec::new());
+    rgb.write_to(&mut jpg, image::ImageFormat::Jpeg).unwrap();
+    std::fs::write(dir.join("t.jpg"), jpg.into_inner()).unwrap();
+    let path = dir.join("jpeg.gltf");
+    write_json(&path, &simple_quad_gltf("q.bin", Some("t.jpg")));
+    let prop = Prop::load(&path).unwrap();
+    let t = prop.primitives[0].texture.as_ref().unwrap();
+    assert_eq!((t.width, t.height, t.rgba8.len()), (16, 8, 16 * 8 * 4));
+    let texel = |x: usize, y: usize| &t.rgba8[(y * 16 + x) * 4..(y * 16 + x) * 4 + 4];
+    let (l, r) = (texel(2, 4), texel(13, 4));
+    assert!(l[0] > 150 && l[2] < 90 && l[3] == 255, "{l:?}");
+    assert!(r[2] > 150 && r[0] < 90 && r[3] == 255, "{r:?}");
+}
