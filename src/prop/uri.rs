@@ -126,9 +126,10 @@ fn resolve_relative(asset: &Path, shown: &str, reference: &str) -> Result<PathBu
             s => rel.push(s),
         }
     }
-    // `push` of a segment can still be absolute or a prefix on some platforms; refuse then.
+    // Second line of defence: a segment that the platform still reads as a root, a prefix or a
+    // parent (e.g. a Windows drive) is refused too.
     if rel.components().any(|c| !matches!(c, Component::Normal(_))) {
-        return Err(unsafe_path(asset, shown, "absolute paths are not allowed"));
+        return Err(unsafe_path(asset, shown, "not a plain relative path"));
     }
     if rel.as_os_str().is_empty() {
         return Err(unsafe_path(asset, shown, "empty path"));
