@@ -139,6 +139,12 @@ pub struct EstimateArgs {
     /// Write the `svm-insert/estimate@1` JSON to FILE (`-` for standard output).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Write a diagnostic image: boxes (green), reprojected tops (blue), horizon, 1 m ground grid.
+    #[arg(long, value_name = "FILE")]
+    pub overlay: Option<PathBuf>,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The main job: insert props next to the people in a photo.
@@ -348,16 +354,49 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
 }
 
 fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
+    for out in [&a.json, &a.overlay].into_iter().flatten() {
+        if out != Path::new("-") {
+            io::check_output(out, &a.photo, a.force)?;
+        }
+    }
     let r = estimate_photo(&a.photo, &a.camera)?;
+    if let Some(path) = &a.overlay {
+        let photo = io::load_rgb(&a.photo, a.camera.max_pixels)?;
+        let img = crate::overlay::draw(&photo, &r.estimate, &r.objects);
+        save_image(path, &img)?;
+    }
     let text = r.json.to_json();
     match a.json.as_deref() {
         Some(p) if p == Path::new("-") => println!("{text}"),
         Some(p) => {
-            io::check_output(p, &a.photo, true)?;
             io::write_atomic(p, format!("{text}\n").as_bytes())?;
             print!("{}", r.json.summary());
         }
         None => print!("{}", r.json.summary()),
     }
+    Ok(())
+}
+
+/// Encode an image by the output's extension (PNG or JPEG) and write it atomically.
+pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), CliError> {
+    let format = match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
+        Some("png") => image::ImageFormat::Png,
+        Some("jpg") | Some("jpeg") => image::ImageFormat::Jpeg,
+        _ => {
+            return Err(CliError::Input(format!(
+                "{}: unknown output format (use .png, .jpg or .jpeg)",
+                path.display()
+            )))
+        }
+    };
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
+        .map_err(|e| CliError::Internal(format!("{}: cannot encode: {e}", path.display())))?;
+    io::write_atomic(path, &bytes)?;
     Ok(())
 }
