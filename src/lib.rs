@@ -4,4 +4,6 @@
 //! → render → composite. See each module's "Conventions" section; the conventions are stated once,
 //! in [`camera`].
 pub mod camera;
+pub mod composite;
 pub mod prop;
+pub mod render;

@@ -1,0 +1,99 @@
+// Shared declarations of every svm-insert shader: the per-frame globals, the shadow map and the
+// shadow/contact-occlusion helpers. Prepended to each pass's shader at load time
+// (src/render/shaders.rs); it must not declare entry points.
+//
+// Conventions: world frame y up, ground y = 0, metres; `sun_dir` points from the scene TOWARD the
+// sun; colours are linear; the fragment outputs are premultiplied by alpha.
+
+const MAX_FOOTPRINTS: u32 = 32u;
+
+struct Footprint {
+    // centre.x, centre.z (world), axis u.x, axis u.z (unit, ground plane)
+    centre_u: vec4<f32>,
+    // axis v.x, axis v.z (unit), half-length along u, half-length along v (metres)
+    v_half: vec4<f32>,
+    // x: contact-shadow radius (metres), yzw unused
+    params: vec4<f32>,
+};
+
+struct Globals {
+    view_proj: mat4x4<f32>,
+    light_view_proj: mat4x4<f32>,
+    // Camera-to-world rotation in the upper 3x3, camera centre in the last column.
+    cam_to_world: mat4x4<f32>,
+    // x: focal (px), y: cx, z: cy (full-image pixels), w: unused
+    intrinsics: vec4<f32>,
+    // x0, y0 of the rendered rectangle in full-image pixels, its width, height
+    rect: vec4<f32>,
+    // unit vector toward the sun, w: sun intensity
+    sun_dir: vec4<f32>,
+    // linear ambient rgb, w: unused
+    ambient: vec4<f32>,
+    // x: 1 / shadow-map size, y: receiver depth bias, z: PCF radius (shadow-map texels),
+    // w: shadow opacity of the sun on the ground
+    shadow: vec4<f32>,
+    // x: number of footprints, y: contact-shadow strength, zw unused
+    counts: vec4<f32>,
+    footprints: array<Footprint, 32>,
+};
+
+@group(0) @binding(0) var<uniform> globals: Globals;
+@group(0) @binding(1) var shadow_map: texture_depth_2d;
+@group(0) @binding(2) var shadow_sampler: sampler_comparison;
+
+struct InstanceIn {
+    @location(3) model_0: vec4<f32>,
+    @location(4) model_1: vec4<f32>,
+    @location(5) model_2: vec4<f32>,
+    @location(6) model_3: vec4<f32>,
+    @location(7) normal_0: vec4<f32>,
+    @location(8) normal_1: vec4<f32>,
+    @location(9) normal_2: vec4<f32>,
+};
+
+fn instance_model(i: InstanceIn) -> mat4x4<f32> {
+    return mat4x4<f32>(i.model_0, i.model_1, i.model_2, i.model_3);
+}
+
+fn instance_normal(i: InstanceIn) -> mat3x3<f32> {
+    return mat3x3<f32>(i.normal_0.xyz, i.normal_1.xyz, i.normal_2.xyz);
+}
+
+// Fraction of sunlight reaching world point `p` (1 = lit), from the shadow map with PCF.
+fn sun_visibility(p: vec3<f32>, bias: f32) -> f32 {
+    let clip = globals.light_view_proj * vec4<f32>(p, 1.0);
+    let ndc = clip.xyz / clip.w;
+    let uv = vec2<f32>(0.5 * ndc.x + 0.5, 0.5 - 0.5 * ndc.y);
+    if (uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0) {
+        return 1.0;
+    }
+    let depth = clamp(ndc.z - bias, 0.0, 1.0);
+    let texel = globals.shadow.x;
+    let radius = globals.shadow.z;
+    // 5x5 grid of bilinear comparison taps spread over `radius` texels (PCF).
+    var sum = 0.0;
+    for (var j = -2; j <= 2; j = j + 1) {
+        for (var i = -2; i <= 2; i = i + 1) {
+            let o = vec2<f32>(f32(i), f32(j)) * (0.5 * radius * texel);
+            sum = sum + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, depth);
+        }
+    }
+    return sum / 25.0;
+}
+
+// Contact shadow (ambient occlusion of the ground under the props) at ground point (x, z):
+// 0 = no occlusion. Falls off smoothly from each prop's footprint over its radius.
+fn contact_occlusion(xz: vec2<f32>) -> f32 {
+    var keep = 1.0;
+    let n = u32(globals.counts.x);
+    for (var k = 0u; k < min(n, MAX_FOOTPRINTS); k = k + 1u) {
+        let fp = globals.footprints[k];
+        let d = xz - fp.centre_u.xy;
+        let a = abs(vec2<f32>(dot(d, fp.centre_u.zw), dot(d, fp.v_half.xy))) - fp.v_half.zw;
+        let outside = length(max(a, vec2<f32>(0.0)));
+        let r = max(fp.params.x, 1e-4);
+        let occ = 1.0 - smoothstep(0.0, r, outside);
+        keep = keep * (1.0 - globals.counts.y * occ * occ);
+    }
+    return 1.0 - keep;
+}

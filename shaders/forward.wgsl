@@ -1,0 +1,57 @@
+// Forward pass: the props, lit by the sun (with shadow map) and the photo-tinted ambient, written
+// premultiplied by alpha into a multisampled colour target. Needs common.wgsl.
+
+struct Material {
+    base_color: vec4<f32>,
+};
+
+@group(1) @binding(0) var<uniform> material: Material;
+@group(1) @binding(1) var base_texture: texture_2d<f32>;
+@group(1) @binding(2) var base_sampler: sampler;
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+};
+
+@vertex
+fn vs_main(
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    inst: InstanceIn,
+) -> VertexOut {
+    let world = instance_model(inst) * vec4<f32>(position, 1.0);
+    var out: VertexOut;
+    out.clip = globals.view_proj * world;
+    out.world = world.xyz;
+    out.normal = instance_normal(inst) * normal;
+    out.uv = uv;
+    return out;
+}
+
+// Offset of the shadow lookup along the normal (metres), against self-shadow acne.
+const NORMAL_OFFSET_M: f32 = 0.01;
+
+@fragment
+fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    let tex = textureSample(base_texture, base_sampler, in.uv);
+    let base = material.base_color * tex;
+    var n = normalize(in.normal);
+    if (!front) {
+        n = -n;
+    }
+    let l = globals.sun_dir.xyz;
+    let ndl = max(dot(n, l), 0.0);
+    var vis = 1.0;
+    if (ndl > 0.0) {
+        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y);
+    }
+    // Hemisphere ambient: full from the sky above, a little less from the ground below.
+    let hemi = 0.75 + 0.25 * n.y;
+    let light = globals.ambient.rgb * hemi + vec3<f32>(globals.sun_dir.w * ndl * vis);
+    let rgb = base.rgb * light;
+    return vec4<f32>(rgb * base.a, base.a);
+}

@@ -1,0 +1,311 @@
+//! Compositing a rendered [`Frame`] over the photo, in linear light, and exporting its layers.
+//!
+//! # Conventions
+//! Photos are 8-bit sRGB. Compositing decodes to linear light with the exact sRGB transfer
+//! function (IEC 61966-2-1), computes `out = prop + (1 − α) · photo · (1 − shadow)` (the prop is
+//! premultiplied), and re-encodes with rounding to nearest. Pixels where the prop alpha and the
+//! shadow are both exactly 0 are copied unchanged, so the photo outside the prop and its shadow
+//! is bit-identical to the input.
+
+use std::path::{Path, PathBuf};
+
+use image::{GrayImage, Rgb, RgbImage, RgbaImage};
+use thiserror::Error;
+
+use crate::render::{Frame, DEFAULT_AMBIENT};
+
+/// Errors of compositing and layer export.
+#[derive(Debug, Error)]
+pub enum CompositeError {
+    #[error("photo is {photo_w}×{photo_h} but the frame is {frame_w}×{frame_h}")]
+    SizeMismatch {
+        photo_w: u32,
+        photo_h: u32,
+        frame_w: u32,
+        frame_h: u32,
+    },
+    #[error("frame buffers do not match its rectangle")]
+    BadFrame,
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot encode {path}: {source}")]
+    Image {
+        path: PathBuf,
+        source: image::ImageError,
+    },
+}
+
+/// sRGB-encoded value (0..1) → linear.
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear value → sRGB-encoded (0..1), clamped to [0, 1].
+pub fn linear_to_srgb(l: f32) -> f32 {
+    let l = l.clamp(0.0, 1.0);
+    if l <= 0.003_130_8 {
+        l * 12.92
+    } else {
+        1.055 * l.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+fn encode_u8(l: f32) -> u8 {
+    (linear_to_srgb(l) * 255.0).round() as u8
+}
+
+fn decode_lut() -> [f32; 256] {
+    let mut lut = [0.0; 256];
+    for (i, v) in lut.iter_mut().enumerate() {
+        *v = srgb_to_linear(i as f32 / 255.0);
+    }
+    lut
+}
+
+fn check(photo_w: u32, photo_h: u32, frame: &Frame) -> Result<(), CompositeError> {
+    if photo_w != frame.width || photo_h != frame.height {
+        return Err(CompositeError::SizeMismatch {
+            photo_w,
+            photo_h,
+            frame_w: frame.width,
+            frame_h: frame.height,
+        });
+    }
+    let r = frame.rect;
+    if frame.prop.len() != r.area()
+        || frame.shadow.len() != r.area()
+        || r.x + r.width > frame.width
+        || r.y + r.height > frame.height
+    {
+        return Err(CompositeError::BadFrame);
+    }
+    Ok(())
+}
+
+/// Composite the frame over the photo (see the module doc).
+pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeError> {
+    check(photo.width(), photo.height(), frame)?;
+    let lut = decode_lut();
+    let mut out = photo.clone();
+    let r = frame.rect;
+    for y in 0..r.height {
+        for x in 0..r.width {
+            let i = (y * r.width + x) as usize;
+            let p = frame.prop[i];
+            let m = frame.shadow[i].clamp(0.0, 1.0);
+            let a = p[3].clamp(0.0, 1.0);
+            if a <= 0.0 && m <= 0.0 {
+                continue;
+            }
+            let px = out.get_pixel_mut(r.x + x, r.y + y);
+            let keep = (1.0 - a) * (1.0 - m);
+            let c = |k: usize| encode_u8(p[k] + keep * lut[px.0[k] as usize]);
+            *px = Rgb([c(0), c(1), c(2)]);
+        }
+    }
+    Ok(out)
+}
+
+/// Linear luminance weights of Rec. 709 / sRGB primaries.
+const LUMA: [f32; 3] = [0.2126, 0.7152, 0.0722];
+/// Linear mid grey (18 % reflectance): the photo brightness that gives the default ambient.
+const MID_GREY: f32 = 0.18;
+/// Range of the ambient's brightness scale relative to the default.
+const AMBIENT_SCALE_RANGE: (f32, f32) = (0.5, 1.5);
+/// Range of each channel's tint relative to grey (keeps strongly coloured photos plausible).
+const TINT_RANGE: (f32, f32) = (0.7, 1.3);
+/// Sample every N-th pixel in x and y when averaging the photo.
+const AMBIENT_STRIDE: u32 = 4;
+
+/// Ambient light tinted from the photo: its mean linear colour, normalised to grey and scaled by
+/// its brightness relative to mid grey, around [`DEFAULT_AMBIENT`].
+pub fn ambient_from_photo(photo: &RgbImage) -> [f32; 3] {
+    let lut = decode_lut();
+    let mut sum = [0.0f64; 3];
+    let mut n = 0u64;
+    for y in (0..photo.height()).step_by(AMBIENT_STRIDE as usize) {
+        for x in (0..photo.width()).step_by(AMBIENT_STRIDE as usize) {
+            let p = photo.get_pixel(x, y);
+            for k in 0..3 {
+                sum[k] += f64::from(lut[p.0[k] as usize]);
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return [DEFAULT_AMBIENT; 3];
+    }
+    let mean = sum.map(|s| (s / n as f64) as f32);
+    let lum: f32 = (0..3).map(|k| LUMA[k] * mean[k]).sum();
+    if lum <= 1e-6 {
+        return [DEFAULT_AMBIENT * AMBIENT_SCALE_RANGE.0; 3];
+    }
+    let scale = (lum / MID_GREY).clamp(AMBIENT_SCALE_RANGE.0, AMBIENT_SCALE_RANGE.1);
+    mean.map(|c| DEFAULT_AMBIENT * scale * (c / lum).clamp(TINT_RANGE.0, TINT_RANGE.1))
+}
+
+/// Files written by [`write_layers`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayerPaths {
+    /// Prop colour, 8-bit sRGB RGBA with straight (unpremultiplied) alpha, full image size.
+    pub prop: PathBuf,
+    /// Shadow matte, 8-bit grey: 0 = no shadow, 255 = black, full image size.
+    pub shadow: PathBuf,
+}
+
+/// The prop as a straight-alpha sRGB RGBA image of the full frame size.
+pub fn prop_layer(frame: &Frame) -> Result<RgbaImage, CompositeError> {
+    check(frame.width, frame.height, frame)?;
+    let mut img = RgbaImage::new(frame.width, frame.height);
+    let r = frame.rect;
+    for y in 0..r.height {
+        for x in 0..r.width {
+            let p = frame.prop[(y * r.width + x) as usize];
+            let a = p[3].clamp(0.0, 1.0);
+            if a <= 0.0 {
+                continue;
+            }
+            let c = |k: usize| encode_u8(p[k] / a);
+            img.put_pixel(
+                r.x + x,
+                r.y + y,
+                image::Rgba([c(0), c(1), c(2), (a * 255.0).round() as u8]),
+            );
+        }
+    }
+    Ok(img)
+}
+
+/// The shadow matte as an 8-bit grey image of the full frame size.
+pub fn shadow_layer(frame: &Frame) -> Result<GrayImage, CompositeError> {
+    check(frame.width, frame.height, frame)?;
+    let mut img = GrayImage::new(frame.width, frame.height);
+    let r = frame.rect;
+    for y in 0..r.height {
+        for x in 0..r.width {
+            let m = frame.shadow[(y * r.width + x) as usize].clamp(0.0, 1.0);
+            img.put_pixel(r.x + x, r.y + y, image::Luma([(m * 255.0).round() as u8]));
+        }
+    }
+    Ok(img)
+}
+
+/// Write `prop.png` and `shadow.png` into `dir` (created if missing).
+pub fn write_layers(dir: &Path, frame: &Frame) -> Result<LayerPaths, CompositeError> {
+    std::fs::create_dir_all(dir).map_err(|source| CompositeError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let paths = LayerPaths {
+        prop: dir.join("prop.png"),
+        shadow: dir.join("shadow.png"),
+    };
+    prop_layer(frame)?
+        .save(&paths.prop)
+        .map_err(|source| CompositeError::Image {
+            path: paths.prop.clone(),
+            source,
+        })?;
+    shadow_layer(frame)?
+        .save(&paths.shadow)
+        .map_err(|source| CompositeError::Image {
+            path: paths.shadow.clone(),
+            source,
+        })?;
+    Ok(paths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::PixelRect;
+
+    fn frame(w: u32, h: u32, rect: PixelRect, a: f32, m: f32) -> Frame {
+        Frame {
+            width: w,
+            height: h,
+            rect,
+            prop: vec![[0.5 * a, 0.25 * a, 0.0, a]; rect.area()],
+            shadow: vec![m; rect.area()],
+        }
+    }
+
+    #[test]
+    fn srgb_round_trip_is_exact_for_all_bytes() {
+        let lut = decode_lut();
+        for i in 0..=255u8 {
+            assert_eq!(encode_u8(lut[i as usize]), i);
+        }
+    }
+
+    #[test]
+    fn untouched_outside_and_linear_inside() {
+        let photo = RgbImage::from_fn(8, 6, |x, y| Rgb([(x * 30) as u8, (y * 40) as u8, 77]));
+        let rect = PixelRect {
+            x: 2,
+            y: 1,
+            width: 3,
+            height: 2,
+        };
+        // Shadow only: 50 % in linear light, not in sRGB.
+        let out = composite(&photo, &frame(8, 6, rect, 0.0, 0.5)).unwrap();
+        for (x, y, p) in out.enumerate_pixels() {
+            let q = photo.get_pixel(x, y);
+            if rect.contains(x, y) {
+                let l = srgb_to_linear(f32::from(q.0[2]) / 255.0) * 0.5;
+                assert_eq!(p.0[2], encode_u8(l));
+                assert_ne!(p.0[2], q.0[2] / 2);
+            } else {
+                assert_eq!(p, q);
+            }
+        }
+        // Opaque prop replaces the photo.
+        let out = composite(&photo, &frame(8, 6, rect, 1.0, 0.3)).unwrap();
+        let p = out.get_pixel(3, 2);
+        assert_eq!(p.0, [encode_u8(0.5), encode_u8(0.25), 0]);
+    }
+
+    #[test]
+    fn size_mismatch_is_an_error() {
+        let photo = RgbImage::new(4, 4);
+        assert!(composite(&photo, &Frame::empty(5, 4)).is_err());
+        assert_eq!(composite(&photo, &Frame::empty(4, 4)).unwrap(), photo);
+    }
+
+    #[test]
+    fn ambient_follows_photo_tint() {
+        let bluish = RgbImage::from_pixel(16, 16, Rgb([90, 110, 160]));
+        let a = ambient_from_photo(&bluish);
+        assert!(a[2] > a[1] && a[1] > a[0], "{a:?}");
+        let grey = RgbImage::from_pixel(16, 16, Rgb([118, 118, 118]));
+        let g = ambient_from_photo(&grey);
+        assert!((g[0] - g[2]).abs() < 1e-5);
+        assert!((g[0] - DEFAULT_AMBIENT).abs() < 0.05, "{g:?}");
+    }
+
+    #[test]
+    fn layers_unpremultiply() {
+        let rect = PixelRect {
+            x: 1,
+            y: 1,
+            width: 1,
+            height: 1,
+        };
+        let f = frame(3, 3, rect, 0.5, 0.2);
+        let p = prop_layer(&f).unwrap();
+        assert_eq!(
+            p.get_pixel(1, 1).0,
+            [encode_u8(0.5), encode_u8(0.25), 0, 128]
+        );
+        assert_eq!(p.get_pixel(0, 0).0, [0, 0, 0, 0]);
+        let s = shadow_layer(&f).unwrap();
+        assert_eq!(s.get_pixel(1, 1).0, [51]);
+    }
+}

@@ -1,0 +1,122 @@
+//! Forward pass: the props, shaded and shadowed, into a 4x-multisampled premultiplied colour
+//! target resolved to one sample per pixel.
+//!
+//! # Conventions
+//! Colour target [`super::COLOR_FORMAT`] (linear, premultiplied alpha, cleared to transparent);
+//! depth [`super::DEPTH_FORMAT`] with reverse-Z (cleared to 0, `Greater`). Faces are not culled
+//! (props may be open or single-sided); back faces are shaded with the flipped normal.
+
+use super::mesh::vertex_layout;
+use super::shadow::draw_geometry;
+use super::{instance_layout, shaders, DrawItem, COLOR_FORMAT, DEPTH_FORMAT};
+
+/// The forward pipeline.
+#[derive(Debug)]
+pub struct ForwardPass {
+    pipeline: wgpu::RenderPipeline,
+}
+
+/// Attachments of one forward pass.
+pub struct ForwardTargets<'a> {
+    /// Multisampled colour (None when rendering with one sample: draw straight into `resolve`).
+    pub msaa_color: Option<&'a wgpu::TextureView>,
+    pub resolve: &'a wgpu::TextureView,
+    pub depth: &'a wgpu::TextureView,
+}
+
+impl ForwardPass {
+    pub fn new(
+        device: &wgpu::Device,
+        globals_layout: &wgpu::BindGroupLayout,
+        material_layout: &wgpu::BindGroupLayout,
+        samples: u32,
+    ) -> Self {
+        let module = shaders::module(device, "forward.wgsl", shaders::FORWARD);
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("forward"),
+            bind_group_layouts: &[Some(globals_layout), Some(material_layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("forward"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout()), Some(instance_layout())],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Greater),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        Self { pipeline }
+    }
+
+    /// Record the forward pass.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &ForwardTargets<'_>,
+        globals: &wgpu::BindGroup,
+        instances: &wgpu::Buffer,
+        items: &[DrawItem<'_>],
+    ) {
+        let (view, resolve_target) = match targets.msaa_color {
+            Some(m) => (m, Some(targets.resolve)),
+            None => (targets.resolve, None),
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("forward"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: if resolve_target.is_some() {
+                        wgpu::StoreOp::Discard
+                    } else {
+                        wgpu::StoreOp::Store
+                    },
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: targets.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            ..Default::default()
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, globals, &[]);
+        pass.set_vertex_buffer(1, instances.slice(..));
+        for item in items {
+            draw_geometry(&mut pass, item.prop, item.index, true);
+        }
+    }
+}

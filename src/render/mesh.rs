@@ -1,0 +1,255 @@
+//! GPU upload of a [`Prop`]: vertex/index buffers and one material bind group per primitive,
+//! created once and reused across frames.
+//!
+//! # Conventions
+//! Vertices are interleaved `[position xyz, normal xyz, uv]` (32 bytes, [`Vertex`]). Positions are
+//! in the prop's own frame; the instance's model matrix places them in the world. Textures are
+//! uploaded as `Rgba8UnormSrgb` (sampled as linear), base colours are linear.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+use wgpu::util::DeviceExt;
+
+use super::RenderError;
+use crate::prop::{Primitive, Prop};
+
+/// One interleaved vertex.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct Vertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub uv: [f32; 2],
+}
+
+/// Vertex attributes of [`Vertex`] (shader locations 0–2).
+pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 3] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2];
+
+/// Buffer layout of [`Vertex`].
+pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
+    wgpu::VertexBufferLayout {
+        array_stride: std::mem::size_of::<Vertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &VERTEX_ATTRIBUTES,
+    }
+}
+
+/// Material uniform of the forward shader.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct MaterialUniform {
+    base_color: [f32; 4],
+}
+
+/// One uploaded primitive.
+#[derive(Debug)]
+pub struct GpuPrimitive {
+    pub vertices: wgpu::Buffer,
+    pub indices: wgpu::Buffer,
+    pub index_count: u32,
+    pub material: wgpu::BindGroup,
+}
+
+/// A prop on the GPU, ready to be drawn any number of times. Create with
+/// [`super::Renderer::upload`].
+#[derive(Debug)]
+pub struct GpuProp {
+    pub primitives: Vec<GpuPrimitive>,
+    /// Axis-aligned bounds of all positions in the prop's own frame.
+    pub bounds_min: Vec3,
+    pub bounds_max: Vec3,
+}
+
+/// Bind group layout of a material (group 1 of the forward pass).
+pub fn material_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("material"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 2,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                count: None,
+            },
+        ],
+    })
+}
+
+/// Everything [`upload`] needs from the renderer.
+pub struct UploadContext<'a> {
+    pub device: &'a wgpu::Device,
+    pub queue: &'a wgpu::Queue,
+    pub layout: &'a wgpu::BindGroupLayout,
+    pub sampler: &'a wgpu::Sampler,
+    /// 1×1 white texture used when a primitive has none.
+    pub white: &'a wgpu::TextureView,
+    pub max_texture_dimension: u32,
+}
+
+/// Upload a prop. Errors on an empty prop, inconsistent arrays, out-of-range indices or a
+/// malformed texture.
+pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderError> {
+    let mut bounds_min = Vec3::splat(f32::INFINITY);
+    let mut bounds_max = Vec3::splat(f32::NEG_INFINITY);
+    let mut primitives = Vec::with_capacity(prop.primitives.len());
+    for (k, prim) in prop.primitives.iter().enumerate() {
+        check_primitive(k, prim, ctx.max_texture_dimension)?;
+        if prim.indices.is_empty() {
+            continue;
+        }
+        for p in &prim.positions {
+            let v = Vec3::from_array(*p);
+            bounds_min = bounds_min.min(v);
+            bounds_max = bounds_max.max(v);
+        }
+        let vertices: Vec<Vertex> = (0..prim.positions.len())
+            .map(|i| Vertex {
+                position: prim.positions[i],
+                normal: prim.normals[i],
+                uv: prim.uvs[i],
+            })
+            .collect();
+        let vbuf = ctx
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("prop vertices"),
+                contents: bytemuck::cast_slice(&vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+        let ibuf = ctx
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("prop indices"),
+                contents: bytemuck::cast_slice(&prim.indices),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+        let ubuf = ctx
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("material"),
+                contents: bytemuck::bytes_of(&MaterialUniform {
+                    base_color: prim.base_color,
+                }),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+        let own_view = prim.texture.as_ref().map(|t| {
+            let tex = ctx.device.create_texture_with_data(
+                ctx.queue,
+                &wgpu::TextureDescriptor {
+                    label: Some("base colour"),
+                    size: wgpu::Extent3d {
+                        width: t.width,
+                        height: t.height,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                &t.rgba8,
+            );
+            tex.create_view(&wgpu::TextureViewDescriptor::default())
+        });
+        let view = own_view.as_ref().unwrap_or(ctx.white);
+        let material = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("material"),
+            layout: ctx.layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: ubuf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(ctx.sampler),
+                },
+            ],
+        });
+        primitives.push(GpuPrimitive {
+            vertices: vbuf,
+            indices: ibuf,
+            index_count: prim.indices.len() as u32,
+            material,
+        });
+    }
+    if primitives.is_empty() {
+        return Err(RenderError::InvalidProp("the prop has no triangles".into()));
+    }
+    Ok(GpuProp {
+        primitives,
+        bounds_min,
+        bounds_max,
+    })
+}
+
+fn check_primitive(k: usize, p: &Primitive, max_dim: u32) -> Result<(), RenderError> {
+    let n = p.positions.len();
+    if p.normals.len() != n || p.uvs.len() != n {
+        return Err(RenderError::InvalidProp(format!(
+            "primitive {k}: {n} positions but {} normals and {} uvs",
+            p.normals.len(),
+            p.uvs.len()
+        )));
+    }
+    if p.indices.len() % 3 != 0 {
+        return Err(RenderError::InvalidProp(format!(
+            "primitive {k}: {} indices is not a multiple of 3",
+            p.indices.len()
+        )));
+    }
+    if let Some(bad) = p.indices.iter().find(|&&i| i as usize >= n) {
+        return Err(RenderError::InvalidProp(format!(
+            "primitive {k}: index {bad} out of range ({n} vertices)"
+        )));
+    }
+    if p.positions.iter().flatten().any(|c| !c.is_finite()) {
+        return Err(RenderError::InvalidProp(format!(
+            "primitive {k}: non-finite position"
+        )));
+    }
+    if let Some(t) = &p.texture {
+        if t.width == 0 || t.height == 0 || t.width > max_dim || t.height > max_dim {
+            return Err(RenderError::InvalidProp(format!(
+                "primitive {k}: texture size {}×{} not in 1..={max_dim}",
+                t.width, t.height
+            )));
+        }
+        if t.rgba8.len() != (t.width as usize) * (t.height as usize) * 4 {
+            return Err(RenderError::InvalidProp(format!(
+                "primitive {k}: texture has {} bytes, expected {}",
+                t.rgba8.len(),
+                t.width as usize * t.height as usize * 4
+            )));
+        }
+    }
+    Ok(())
+}
