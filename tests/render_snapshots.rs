@@ -13,12 +13,16 @@ use svm_insert::camera::{focal_from_vfov, Camera};
 use svm_insert::composite::{ambient_from_photo, composite};
 use svm_insert::render::{Instance, Lighting};
 
-/// Mean absolute error allowed over all channels (8-bit levels).
-const MAX_MEAN_ERROR: f64 = 1.0;
+// Errors are measured over the pixels that the render touched (where the reference or the actual
+// composite differs from the background photo), so that a small prop cannot hide in the
+// unchanged background.
+/// Mean absolute error allowed over the touched pixels' channels (8-bit levels).
+const MAX_MEAN_ERROR: f64 = 2.0;
 /// A channel differing by more than this counts as a "bad" pixel…
 const BAD_PIXEL_LEVELS: u8 = 24;
-/// …and at most this fraction of pixels may be bad (anti-aliased edges differ across drivers).
-const MAX_BAD_FRACTION: f64 = 0.005;
+/// …and at most this fraction of the touched pixels may be bad (anti-aliased edges differ across
+/// drivers).
+const MAX_BAD_FRACTION: f64 = 0.02;
 
 fn snapshot_path(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -26,7 +30,7 @@ fn snapshot_path(name: &str) -> PathBuf {
         .join(format!("{name}.png"))
 }
 
-fn compare(name: &str, img: &RgbImage) {
+fn compare(name: &str, background: &RgbImage, img: &RgbImage) {
     let path = snapshot_path(name);
     if std::env::var_os("SVM_UPDATE_SNAPSHOTS").is_some() {
         img.save(&path).unwrap();
@@ -44,14 +48,19 @@ fn compare(name: &str, img: &RgbImage) {
     assert_eq!(reference.dimensions(), img.dimensions(), "{name}: size");
     let mut sum = 0u64;
     let mut bad = 0usize;
-    for (a, b) in img.pixels().zip(reference.pixels()) {
+    let mut n = 0usize;
+    for ((a, b), bg) in img.pixels().zip(reference.pixels()).zip(background.pixels()) {
+        if a == bg && b == bg {
+            continue;
+        }
+        n += 1;
         let d = (0..3).map(|k| a.0[k].abs_diff(b.0[k])).max().unwrap_or(0);
         sum += (0..3).map(|k| u64::from(a.0[k].abs_diff(b.0[k]))).sum::<u64>();
         if d > BAD_PIXEL_LEVELS {
             bad += 1;
         }
     }
-    let n = (img.width() * img.height()) as usize;
+    assert!(n > 100, "{name}: only {n} pixels rendered");
     let mean = sum as f64 / (3 * n) as f64;
     let frac = bad as f64 / n as f64;
     if mean > MAX_MEAN_ERROR || frac > MAX_BAD_FRACTION {
@@ -85,7 +94,7 @@ fn snapshot_chair_default_light() {
     let frame = r
         .render(&cam, &[Instance { prop: &gpu, model }], &lighting)
         .unwrap();
-    compare("chair_default_light", &composite(&img, &frame).unwrap());
+    compare("chair_default_light", &img, &composite(&img, &frame).unwrap());
 }
 
 #[test]
@@ -134,5 +143,5 @@ fn snapshot_two_props_roll_low_sun() {
         ..Default::default()
     };
     let frame = r.render(&cam, &instances, &lighting).unwrap();
-    compare("two_props_roll_low_sun", &composite(&img, &frame).unwrap());
+    compare("two_props_roll_low_sun", &img, &composite(&img, &frame).unwrap());
 }
