@@ -47,7 +47,11 @@ fn check_pole(pitch_deg: f64, vfov_deg: f64, h_cam: f64, roll_deg: f64, lateral_
     let gpu = r.upload(&pole).unwrap();
     let model = Mat4::from_translation(Vec3::new(lateral_m as f32, 0.0, -distance as f32));
     let frame = r
-        .render(&cam, &[Instance { prop: &gpu, model }], &Lighting::default())
+        .render(
+            &cam,
+            &[Instance { prop: &gpu, model }],
+            &Lighting::default(),
+        )
         .unwrap();
 
     let mut top = f64::INFINITY;

@@ -54,12 +54,18 @@ fn shadow_falls_away_from_the_sun() {
     let left = -half - 0.3;
     // Sun on the left (azimuth +90°): shadow on the right.
     let f = render_cube(90.0);
-    let (sr, sl) = (shadow_at_ground(&f, right, z), shadow_at_ground(&f, left, z));
+    let (sr, sl) = (
+        shadow_at_ground(&f, right, z),
+        shadow_at_ground(&f, left, z),
+    );
     assert!(sr > 0.4, "right of the cube should be in shadow: {sr}");
     assert!(sl < 0.05, "left of the cube should be lit: {sl}");
     // Sun on the right: mirrored.
     let f = render_cube(-90.0);
-    let (sr, sl) = (shadow_at_ground(&f, right, z), shadow_at_ground(&f, left, z));
+    let (sr, sl) = (
+        shadow_at_ground(&f, right, z),
+        shadow_at_ground(&f, left, z),
+    );
     assert!(sl > 0.4, "left of the cube should be in shadow: {sl}");
     assert!(sr < 0.05, "right of the cube should be lit: {sr}");
     // Far away on the ground: no shadow at all.
@@ -112,7 +118,11 @@ fn chair_self_consistent_and_grounded() {
     let cam = camera();
     let model = Mat4::from_translation(Vec3::new(0.0, 0.0, -4.0));
     let frame = r
-        .render(&cam, &[Instance { prop: &gpu, model }], &Lighting::default())
+        .render(
+            &cam,
+            &[Instance { prop: &gpu, model }],
+            &Lighting::default(),
+        )
         .unwrap();
     let front_leg = cam.project(DVec3::new(0.2, 0.0, -4.0 + 0.22)).unwrap();
     let mut lowest = 0;

@@ -49,13 +49,19 @@ fn compare(name: &str, background: &RgbImage, img: &RgbImage) {
     let mut sum = 0u64;
     let mut bad = 0usize;
     let mut n = 0usize;
-    for ((a, b), bg) in img.pixels().zip(reference.pixels()).zip(background.pixels()) {
+    for ((a, b), bg) in img
+        .pixels()
+        .zip(reference.pixels())
+        .zip(background.pixels())
+    {
         if a == bg && b == bg {
             continue;
         }
         n += 1;
         let d = (0..3).map(|k| a.0[k].abs_diff(b.0[k])).max().unwrap_or(0);
-        sum += (0..3).map(|k| u64::from(a.0[k].abs_diff(b.0[k]))).sum::<u64>();
+        sum += (0..3)
+            .map(|k| u64::from(a.0[k].abs_diff(b.0[k])))
+            .sum::<u64>();
         if d > BAD_PIXEL_LEVELS {
             bad += 1;
         }
@@ -94,7 +100,11 @@ fn snapshot_chair_default_light() {
     let frame = r
         .render(&cam, &[Instance { prop: &gpu, model }], &lighting)
         .unwrap();
-    compare("chair_default_light", &img, &composite(&img, &frame).unwrap());
+    compare(
+        "chair_default_light",
+        &img,
+        &composite(&img, &frame).unwrap(),
+    );
 }
 
 #[test]
@@ -143,5 +153,9 @@ fn snapshot_two_props_roll_low_sun() {
         ..Default::default()
     };
     let frame = r.render(&cam, &instances, &lighting).unwrap();
-    compare("two_props_roll_low_sun", &img, &composite(&img, &frame).unwrap());
+    compare(
+        "two_props_roll_low_sun",
+        &img,
+        &composite(&img, &frame).unwrap(),
+    );
 }

@@ -69,14 +69,34 @@ pub fn box_prop(lo: Vec3, hi: Vec3, color: [f32; 4]) -> Prop {
 /// facing +z, standing on y = 0. The seat carries a small checker texture.
 pub fn chair() -> Prop {
     let wood = [0.45, 0.25, 0.12, 1.0];
-    let mut legs = box_primitive(Vec3::new(-0.22, 0.0, -0.22), Vec3::new(-0.18, 0.43, -0.18), wood);
+    let mut legs = box_primitive(
+        Vec3::new(-0.22, 0.0, -0.22),
+        Vec3::new(-0.18, 0.43, -0.18),
+        wood,
+    );
     for (x, z) in [(0.18, -0.22), (-0.22, 0.18), (0.18, 0.18)] {
-        add_box(&mut legs, Vec3::new(x, 0.0, z), Vec3::new(x + 0.04, 0.43, z + 0.04));
+        add_box(
+            &mut legs,
+            Vec3::new(x, 0.0, z),
+            Vec3::new(x + 0.04, 0.43, z + 0.04),
+        );
     }
     // Backrest posts and panel.
-    add_box(&mut legs, Vec3::new(-0.22, 0.47, -0.22), Vec3::new(-0.18, 1.0, -0.18));
-    add_box(&mut legs, Vec3::new(0.18, 0.47, -0.22), Vec3::new(0.22, 1.0, -0.18));
-    add_box(&mut legs, Vec3::new(-0.18, 0.7, -0.215), Vec3::new(0.18, 0.95, -0.185));
+    add_box(
+        &mut legs,
+        Vec3::new(-0.22, 0.47, -0.22),
+        Vec3::new(-0.18, 1.0, -0.18),
+    );
+    add_box(
+        &mut legs,
+        Vec3::new(0.18, 0.47, -0.22),
+        Vec3::new(0.22, 1.0, -0.18),
+    );
+    add_box(
+        &mut legs,
+        Vec3::new(-0.18, 0.7, -0.215),
+        Vec3::new(0.18, 0.95, -0.185),
+    );
     let mut seat = box_primitive(
         Vec3::new(-0.24, 0.43, -0.24),
         Vec3::new(0.24, 0.47, 0.24),
@@ -125,7 +145,11 @@ pub fn photo(cam: &svm_insert::camera::Camera) -> RgbImage {
             let mut h = x.wrapping_mul(374_761_393) ^ y.wrapping_mul(668_265_263);
             h = (h ^ (h >> 13)).wrapping_mul(1_274_126_177);
             let n = (h >> 24) as i32 % 24 - 12;
-            let tile = if ((x / 40) + (y / 40)) % 2 == 0 { 10 } else { 0 };
+            let tile = if ((x / 40) + (y / 40)) % 2 == 0 {
+                10
+            } else {
+                0
+            };
             let g = (130 + n + tile).clamp(0, 255) as u8;
             Rgb([g, g.saturating_sub(6), g.saturating_sub(14)])
         }

@@ -1,0 +1,208 @@
+//! Renderer benchmark: device start-up, first frame, and steady-state render + shadow +
+//! read-back + composite at 1920×1080 and 4000×3000 with a procedural 1 m chair.
+//!
+//! Run: `cargo run --release --example bench_render [-- --frames N]`. Prints a Markdown table.
+
+use std::time::{Duration, Instant};
+
+use glam::{Mat4, Quat, Vec3};
+use image::{Rgb, RgbImage};
+use svm_insert::camera::{focal_from_vfov, Camera};
+use svm_insert::composite::{ambient_from_photo, composite};
+use svm_insert::prop::{Primitive, Prop, Texture};
+use svm_insert::render::{Instance, Lighting, Renderer, RendererOptions};
+
+/// Steady-state frames measured per row (after one warm-up frame).
+const DEFAULT_FRAMES: usize = 10;
+
+fn add_box(p: &mut Primitive, lo: Vec3, hi: Vec3) {
+    let faces = [
+        (Vec3::X, Vec3::NEG_Z, Vec3::Y),
+        (Vec3::NEG_X, Vec3::Z, Vec3::Y),
+        (Vec3::Y, Vec3::X, Vec3::NEG_Z),
+        (Vec3::NEG_Y, Vec3::X, Vec3::Z),
+        (Vec3::Z, Vec3::X, Vec3::Y),
+        (Vec3::NEG_Z, Vec3::NEG_X, Vec3::Y),
+    ];
+    let c = 0.5 * (lo + hi);
+    let h = 0.5 * (hi - lo);
+    for (n, u, v) in faces {
+        let base = p.positions.len() as u32;
+        for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            p.positions
+                .push((c + n * h + u * (su * h) + v * (sv * h)).to_array());
+            p.normals.push(n.to_array());
+            p.uvs.push([0.5 * (su + 1.0), 0.5 * (1.0 - sv)]);
+        }
+        p.indices
+            .extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+}
+
+fn empty(color: [f32; 4]) -> Primitive {
+    Primitive {
+        positions: vec![],
+        normals: vec![],
+        uvs: vec![],
+        indices: vec![],
+        base_color: color,
+        texture: None,
+    }
+}
+
+/// A 1 m chair of boxes with a textured seat.
+fn chair() -> Prop {
+    let mut wood = empty([0.45, 0.25, 0.12, 1.0]);
+    for (x, z) in [(-0.22, -0.22), (0.18, -0.22), (-0.22, 0.18), (0.18, 0.18)] {
+        add_box(
+            &mut wood,
+            Vec3::new(x, 0.0, z),
+            Vec3::new(x + 0.04, 0.43, z + 0.04),
+        );
+    }
+    add_box(
+        &mut wood,
+        Vec3::new(-0.22, 0.47, -0.22),
+        Vec3::new(-0.18, 1.0, -0.18),
+    );
+    add_box(
+        &mut wood,
+        Vec3::new(0.18, 0.47, -0.22),
+        Vec3::new(0.22, 1.0, -0.18),
+    );
+    add_box(
+        &mut wood,
+        Vec3::new(-0.18, 0.7, -0.215),
+        Vec3::new(0.18, 0.95, -0.185),
+    );
+    let mut seat = empty([1.0; 4]);
+    add_box(
+        &mut seat,
+        Vec3::new(-0.24, 0.43, -0.24),
+        Vec3::new(0.24, 0.47, 0.24),
+    );
+    let n = 64u32;
+    let rgba8 = (0..n * n)
+        .flat_map(|i| {
+            let on = ((i % n) / 8 + (i / n) / 8) % 2 == 0;
+            if on {
+                [200, 60, 40, 255]
+            } else {
+                [240, 220, 180, 255]
+            }
+        })
+        .collect();
+    seat.texture = Some(Texture {
+        width: n,
+        height: n,
+        rgba8,
+    });
+    Prop {
+        primitives: vec![wood, seat],
+    }
+}
+
+fn photo(w: u32, h: u32) -> RgbImage {
+    RgbImage::from_fn(w, h, |x, y| {
+        let v = ((x * 7 + y * 13) % 64) as u8;
+        Rgb([100 + v, 110 + v, 90 + v])
+    })
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+struct Row {
+    label: String,
+    rect: String,
+    first_ms: f64,
+    render_ms: f64,
+    composite_ms: f64,
+    total_ms: f64,
+}
+
+fn bench(
+    r: &Renderer,
+    w: u32,
+    h: u32,
+    distance: f32,
+    label: &str,
+    frames: usize,
+) -> Result<Row, Box<dyn std::error::Error>> {
+    let f = focal_from_vfov(55f64.to_radians(), f64::from(h))?;
+    let cam = Camera::new(f64::from(w), f64::from(h), f, 8f64.to_radians(), 0.0, 1.6)?;
+    let img = photo(w, h);
+    let lighting = Lighting {
+        ambient: ambient_from_photo(&img),
+        ..Default::default()
+    };
+    let gpu = r.upload(&chair())?;
+    let model =
+        Mat4::from_rotation_translation(Quat::from_rotation_y(0.6), Vec3::new(0.4, 0.0, -distance));
+    let inst = [Instance { prop: &gpu, model }];
+    let t0 = Instant::now();
+    let frame = r.render(&cam, &inst, &lighting)?;
+    let _ = composite(&img, &frame)?;
+    let first_ms = ms(t0.elapsed());
+    let (mut rt, mut ct, mut tt) = (vec![], vec![], vec![]);
+    for _ in 0..frames {
+        let t0 = Instant::now();
+        let frame = r.render(&cam, &inst, &lighting)?;
+        let t1 = Instant::now();
+        let out = composite(&img, &frame)?;
+        let t2 = Instant::now();
+        std::hint::black_box(out);
+        rt.push(ms(t1 - t0));
+        ct.push(ms(t2 - t1));
+        tt.push(ms(t2 - t0));
+    }
+    Ok(Row {
+        label: format!("{w}×{h} {label}"),
+        rect: format!("{}×{}", frame.rect.width, frame.rect.height),
+        first_ms,
+        render_ms: median(rt),
+        composite_ms: median(ct),
+        total_ms: median(tt),
+    })
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let frames = args
+        .iter()
+        .position(|a| a == "--frames")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(DEFAULT_FRAMES)
+        .max(1);
+    let t0 = Instant::now();
+    let r = Renderer::new(&RendererOptions::default())?;
+    let startup = ms(t0.elapsed());
+    println!("adapter: {}", r.adapter_description());
+    println!(
+        "msaa: {}x, steady state = median of {frames} frames",
+        r.msaa_samples()
+    );
+    println!("device start-up (instance, adapter, device, pipelines): {startup:.1} ms\n");
+    let rows = [
+        bench(&r, 1920, 1080, 4.0, "chair at 4 m", frames)?,
+        bench(&r, 1920, 1080, 2.2, "chair at 2.2 m (large)", frames)?,
+        bench(&r, 4000, 3000, 4.0, "chair at 4 m", frames)?,
+        bench(&r, 4000, 3000, 2.2, "chair at 2.2 m (large)", frames)?,
+    ];
+    println!("| scene | rendered rect | first frame (ms) | render+shadow+read-back (ms) | composite (ms) | steady total (ms) |");
+    println!("|---|---|---:|---:|---:|---:|");
+    for row in rows {
+        println!(
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            row.label, row.rect, row.first_ms, row.render_ms, row.composite_ms, row.total_ms
+        );
+    }
+    Ok(())
+}
