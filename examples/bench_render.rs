@@ -1,7 +1,8 @@
 //! Renderer benchmark: device start-up, first frame, and steady-state render + shadow +
 //! read-back + composite at 1920×1080 and 4000×3000 with a procedural 1 m chair.
 //!
-//! Run: `cargo run --release --example bench_render [-- --frames N]`. Prints a Markdown table.
+//! Run: `cargo run --release --example bench_render [-- --frames N --msaa 1|4 --shadow-map SIZE]`.
+//! Prints a Markdown table.
 
 use std::time::{Duration, Instant};
 
@@ -174,15 +175,23 @@ fn bench(
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let frames = args
-        .iter()
-        .position(|a| a == "--frames")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(DEFAULT_FRAMES)
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|s| s.parse::<u32>().ok())
+    };
+    let frames = flag("--frames")
+        .map_or(DEFAULT_FRAMES, |n| n as usize)
         .max(1);
+    let defaults = RendererOptions::default();
+    let options = RendererOptions {
+        msaa_samples: flag("--msaa").unwrap_or(defaults.msaa_samples),
+        shadow_map_size: flag("--shadow-map").unwrap_or(defaults.shadow_map_size),
+        ..defaults
+    };
     let t0 = Instant::now();
-    let r = Renderer::new(&RendererOptions::default())?;
+    let r = Renderer::new(&options)?;
     let startup = ms(t0.elapsed());
     println!("adapter: {}", r.adapter_description());
     println!(

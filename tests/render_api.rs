@@ -1,0 +1,149 @@
+//! API behaviour of the renderer on a real adapter (lavapipe in CI): empty scenes, large photos,
+//! the full-frame fallback, error cases and layer export.
+
+mod render_support;
+
+use glam::{Mat4, Vec3};
+use render_support::{box_prop, chair, photo, renderer};
+use svm_insert::camera::{focal_from_vfov, Camera};
+use svm_insert::composite::{composite, write_layers};
+use svm_insert::prop::{Primitive, Prop};
+use svm_insert::render::{Instance, Lighting, RenderError};
+
+fn camera(w: u32, h: u32) -> Camera {
+    let f = focal_from_vfov(55f64.to_radians(), f64::from(h)).unwrap();
+    Camera::new(f64::from(w), f64::from(h), f, 8f64.to_radians(), 0.0, 1.6).unwrap()
+}
+
+#[test]
+fn no_instances_gives_an_empty_frame_and_an_unchanged_photo() {
+    let cam = camera(320, 240);
+    let frame = renderer().render(&cam, &[], &Lighting::default()).unwrap();
+    assert!(frame.rect.is_empty());
+    let img = photo(&cam);
+    assert_eq!(composite(&img, &frame).unwrap(), img);
+}
+
+#[test]
+fn large_photo_4000x3000_renders_a_cropped_rect() {
+    let cam = camera(4000, 3000);
+    let r = renderer();
+    let gpu = r.upload(&chair()).unwrap();
+    let model = Mat4::from_translation(Vec3::new(0.3, 0.0, -4.0));
+    let frame = r
+        .render(
+            &cam,
+            &[Instance { prop: &gpu, model }],
+            &Lighting::default(),
+        )
+        .unwrap();
+    assert_eq!((frame.width, frame.height), (4000, 3000));
+    assert!(frame.rect.width > 100 && frame.rect.width < 4000);
+    assert_eq!(frame.prop.len(), frame.rect.area());
+    let opaque = frame.prop.iter().filter(|p| p[3] > 0.99).count();
+    assert!(opaque > 10_000, "{opaque}");
+    // The foot of the front-right leg is where the camera model says.
+    let foot = cam
+        .project(glam::DVec3::new(0.3 + 0.2, 0.0, -4.0 + 0.22))
+        .unwrap();
+    assert!(frame.prop_at(foot.x as u32, foot.y as u32 - 2)[3] > 0.5);
+    assert!(frame.prop_at(foot.x as u32, foot.y as u32 + 3)[3] < 0.5);
+}
+
+#[test]
+fn prop_reaching_behind_the_camera_falls_back_to_the_full_frame() {
+    let cam = camera(320, 240);
+    let r = renderer();
+    // A long low wall from in front of the camera to behind it.
+    let wall = r
+        .upload(&box_prop(
+            Vec3::new(0.5, 0.0, -6.0),
+            Vec3::new(0.7, 0.4, 2.0),
+            [0.5, 0.5, 0.5, 1.0],
+        ))
+        .unwrap();
+    let frame = r
+        .render(
+            &cam,
+            &[Instance {
+                prop: &wall,
+                model: Mat4::IDENTITY,
+            }],
+            &Lighting::default(),
+        )
+        .unwrap();
+    assert_eq!(frame.rect.area(), 320 * 240);
+    assert!(frame.prop.iter().any(|p| p[3] > 0.5));
+    // Its near end is clipped, not wrapped: nothing is drawn in the top-left corner (sky).
+    assert_eq!(frame.prop_at(2, 2)[3], 0.0);
+}
+
+#[test]
+fn errors_are_reported() {
+    let r = renderer();
+    assert!(matches!(
+        r.upload(&Prop::default()),
+        Err(RenderError::InvalidProp(_))
+    ));
+    let bad = Prop {
+        primitives: vec![Primitive {
+            positions: vec![[0.0; 3]; 3],
+            normals: vec![[0.0, 1.0, 0.0]; 3],
+            uvs: vec![[0.0; 2]; 3],
+            indices: vec![0, 1, 7],
+            base_color: [1.0; 4],
+            texture: None,
+        }],
+    };
+    assert!(matches!(r.upload(&bad), Err(RenderError::InvalidProp(_))));
+    let cube = r
+        .upload(&box_prop(Vec3::ZERO, Vec3::ONE, [1.0; 4]))
+        .unwrap();
+    let cam = camera(320, 240);
+    let singular = Instance {
+        prop: &cube,
+        model: Mat4::ZERO,
+    };
+    assert!(matches!(
+        r.render(&cam, &[singular], &Lighting::default()),
+        Err(RenderError::InvalidInstance(_))
+    ));
+    let huge = camera(100_000, 240);
+    assert!(matches!(
+        r.render(&huge, &[], &Lighting::default()),
+        Err(RenderError::TooLarge { .. })
+    ));
+    let night = Lighting {
+        sun_elevation: -0.1,
+        ..Default::default()
+    };
+    assert!(matches!(
+        r.render(&cam, &[], &night),
+        Err(RenderError::InvalidLighting(_))
+    ));
+}
+
+#[test]
+fn layers_are_written_at_full_size() {
+    let cam = camera(320, 240);
+    let r = renderer();
+    let gpu = r.upload(&chair()).unwrap();
+    let model = Mat4::from_translation(Vec3::new(0.0, 0.0, -4.0));
+    let frame = r
+        .render(
+            &cam,
+            &[Instance { prop: &gpu, model }],
+            &Lighting::default(),
+        )
+        .unwrap();
+    let dir = std::env::temp_dir().join(format!("svm-render-layers-{}", std::process::id()));
+    let paths = write_layers(&dir, &frame).unwrap();
+    let prop = image::open(&paths.prop).unwrap().to_rgba8();
+    let shadow = image::open(&paths.shadow).unwrap().to_luma8();
+    assert_eq!(prop.dimensions(), (320, 240));
+    assert_eq!(shadow.dimensions(), (320, 240));
+    assert!(prop.pixels().any(|p| p.0[3] == 255));
+    assert!(shadow.pixels().any(|p| p.0[0] > 50));
+    assert_eq!(prop.get_pixel(0, 0).0[3], 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
