@@ -16,10 +16,14 @@ use crate::estimate::{
 };
 use crate::io::{self, IoError, DEFAULT_MAX_PIXELS};
 use crate::objects::{self, Object, ObjectClass};
+use crate::prop::PropScale;
 use crate::report::{EstimateJson, ImageInfo};
+use crate::scene::{self, PlaceMode};
 
 /// Largest camera height accepted from the command line (metres): a tall building's roof.
 const MAX_CAMERA_HEIGHT_M: f64 = 1000.0;
+/// Tallest prop accepted (metres): a house.
+const MAX_PROP_HEIGHT_M: f32 = 100.0;
 /// Largest |roll| accepted (degrees).
 const MAX_ROLL_DEG: f64 = 90.0;
 /// Largest |pitch| accepted (degrees).
@@ -153,8 +157,72 @@ pub struct InsertArgs {
     /// The photo (JPEG or PNG).
     #[arg(required = true)]
     pub photo: Option<PathBuf>,
+    /// The prop to insert: glTF 2.0 (.glb, .gltf) or OBJ (+ MTL).
+    #[arg(long, required = true, value_name = "FILE")]
+    pub prop: Option<PathBuf>,
+    /// Height of the prop in metres (scaled uniformly), or `native` to keep the asset's size.
+    #[arg(long, default_value = "native", value_parser = parse_prop_height)]
+    pub height: PropScale,
+    /// Turn of the prop away from facing the camera, degrees counter-clockwise seen from above
+    /// (default: a three-quarter view).
+    #[arg(long, value_name = "DEG", default_value_t = scene::DEFAULT_THREE_QUARTER_DEG, allow_negative_numbers = true)]
+    pub yaw: f64,
+    /// Which people get a prop beside them: all, largest, or the N largest.
+    #[arg(long, default_value = "all", value_parser = parse_place)]
+    pub place: PlaceMode,
+    /// Stand a prop at this image point on the ground instead (repeatable).
+    #[arg(long = "at", value_name = "X,Y", value_parser = parse_pair)]
+    pub at: Vec<(f64, f64)>,
+    /// Sun elevation above the ground, degrees.
+    #[arg(long, default_value_t = 45.0, value_name = "DEG")]
+    pub sun_elevation: f64,
+    /// Sun azimuth, degrees: 0 behind the camera, 90 on its left, 180 in front, −90 on its right.
+    #[arg(
+        long,
+        default_value_t = 45.0,
+        value_name = "DEG",
+        allow_negative_numbers = true
+    )]
+    pub sun_azimuth: f64,
+    /// Shadow edge softness, 0 (hard) … 1 (soft).
+    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    pub shadow_softness: f32,
+    /// Output image (.png or .jpg); default `PHOTO.svm.png` beside the photo.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Also write the prop layer (RGBA), the shadow matte and the camera JSON into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub layers: Option<PathBuf>,
+    /// Write a diagnostic image: boxes (green), reprojected tops (blue), horizon, 1 m ground grid.
+    #[arg(long, value_name = "FILE")]
+    pub overlay: Option<PathBuf>,
+    /// Write the `svm-insert/estimate@1` JSON of the camera to FILE (`-` for standard output).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
     #[command(flatten)]
     pub camera: CameraArgs,
+}
+
+fn parse_prop_height(s: &str) -> Result<PropScale, String> {
+    if s.eq_ignore_ascii_case("native") {
+        return Ok(PropScale::Native);
+    }
+    let h: f32 = s
+        .parse()
+        .map_err(|_| format!("expected a height in metres or `native`, got {s:?}"))?;
+    if !(h.is_finite() && h > 0.0 && h <= MAX_PROP_HEIGHT_M) {
+        return Err(format!(
+            "--height {s}: must be in (0, {MAX_PROP_HEIGHT_M}] metres"
+        ));
+    }
+    Ok(PropScale::Height(h))
+}
+
+fn parse_place(s: &str) -> Result<PlaceMode, String> {
+    s.parse()
 }
 
 fn parse_pair(s: &str) -> Result<(f64, f64), String> {
@@ -347,9 +415,7 @@ pub fn estimate_photo(photo: &Path, args: &CameraArgs) -> Result<PhotoEstimate, 
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Some(Command::Estimate(a)) => run_estimate(&a),
-        None => Err(CliError::Input(
-            "the insert command needs the renderer, which is not built yet".into(),
-        )),
+        None => crate::insert::run(&cli.insert),
     }
 }
 

@@ -8,6 +8,7 @@ pub mod camera;
 pub mod cli;
 pub mod composite;
 pub mod estimate;
+pub mod insert;
 pub mod io;
 pub mod objects;
 pub mod overlay;
