@@ -161,7 +161,7 @@ pub struct InsertArgs {
     #[arg(long, required = true, value_name = "FILE")]
     pub prop: Option<PathBuf>,
     /// Height of the prop in metres (scaled uniformly), or `native` to keep the asset's size.
-    #[arg(long, default_value = "native", value_parser = parse_prop_height)]
+    #[arg(long, default_value = "native", value_parser = parse_prop_height, allow_negative_numbers = true)]
     pub height: PropScale,
     /// Turn of the prop away from facing the camera, degrees counter-clockwise seen from above
     /// (default: a three-quarter view).
@@ -174,7 +174,12 @@ pub struct InsertArgs {
     #[arg(long = "at", value_name = "X,Y", value_parser = parse_pair)]
     pub at: Vec<(f64, f64)>,
     /// Sun elevation above the ground, degrees.
-    #[arg(long, default_value_t = 45.0, value_name = "DEG")]
+    #[arg(
+        long,
+        default_value_t = 45.0,
+        value_name = "DEG",
+        allow_negative_numbers = true
+    )]
     pub sun_elevation: f64,
     /// Sun azimuth, degrees: 0 behind the camera, 90 on its left, 180 in front, −90 on its right.
     #[arg(
@@ -185,7 +190,12 @@ pub struct InsertArgs {
     )]
     pub sun_azimuth: f64,
     /// Shadow edge softness, 0 (hard) … 1 (soft).
-    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    #[arg(
+        long,
+        default_value_t = 0.5,
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
     pub shadow_softness: f32,
     /// Output image (.png or .jpg); default `PHOTO.svm.png` beside the photo.
     #[arg(short = 'o', long = "output", value_name = "FILE")]

@@ -1,0 +1,207 @@
+//! End-to-end tests of the main command on the shipped demo photo and props (lavapipe in CI).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_svm-insert"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("svm-insert-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn demo() -> (PathBuf, PathBuf) {
+    (
+        root().join("assets/demo/vtest.jpg"),
+        root().join("assets/demo/vtest.objects.json"),
+    )
+}
+
+#[test]
+fn demo_composite_changes_only_pixels_near_people() {
+    let dir = scratch("demo");
+    let (photo, objects) = demo();
+    let out = dir.join("out.png");
+    let layers = dir.join("layers");
+    let overlay = dir.join("overlay.png");
+    let st = bin()
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&objects)
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .args(["--height", "1.0", "-o"])
+        .arg(&out)
+        .arg("--layers")
+        .arg(&layers)
+        .arg("--overlay")
+        .arg(&overlay)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&st.stderr);
+    assert!(stderr.contains("placed"), "{stderr}");
+    let input = image::open(&photo).unwrap().to_rgb8();
+    let result = image::open(&out).unwrap().to_rgb8();
+    assert_eq!(input.dimensions(), result.dimensions());
+    // The chairs stand on the plaza between the people (rows ~180–380 of the demo), not in the
+    // sky or on the lawn at the bottom.
+    let changed: Vec<(u32, u32)> = input
+        .enumerate_pixels()
+        .filter(|(x, y, p)| *p != result.get_pixel(*x, *y))
+        .map(|(x, y, _)| (x, y))
+        .collect();
+    assert!(changed.len() > 500, "only {} pixels changed", changed.len());
+    assert!(changed.iter().all(|&(_, y)| (150..420).contains(&y)));
+    // Layers and the camera JSON are written.
+    let prop = image::open(layers.join("prop.png")).unwrap().to_rgba8();
+    assert!(prop.pixels().any(|p| p.0[3] == 255));
+    assert!(image::open(layers.join("shadow.png")).is_ok());
+    let cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(layers.join("camera.json")).unwrap())
+            .unwrap();
+    assert_eq!(cam["schema"], "svm-insert/estimate@1");
+    assert!(image::open(&overlay).is_ok());
+
+    // A second run refuses to overwrite without --force, and leaves the file alone.
+    let before = std::fs::read(&out).unwrap();
+    let st = bin()
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&objects)
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("--force"));
+    assert_eq!(std::fs::read(&out).unwrap(), before);
+}
+
+#[test]
+fn glb_and_obj_chairs_composite_alike() {
+    let dir = scratch("glbobj");
+    let (photo, objects) = demo();
+    let mut outs = Vec::new();
+    for prop in ["chair.glb", "chair.obj"] {
+        let out = dir.join(format!("{prop}.png"));
+        let st = bin()
+            .arg(&photo)
+            .arg("--objects")
+            .arg(&objects)
+            .arg("--prop")
+            .arg(root().join("assets/props").join(prop))
+            .args(["--height", "1.0", "--place", "largest", "-o"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        outs.push(image::open(&out).unwrap().to_rgb8());
+    }
+    let (a, b) = (&outs[0], &outs[1]);
+    let mut sum = 0.0;
+    let mut max = 0u8;
+    for (p, q) in a.pixels().zip(b.pixels()) {
+        for k in 0..3 {
+            let d = p.0[k].abs_diff(q.0[k]);
+            sum += f64::from(d);
+            max = max.max(d);
+        }
+    }
+    let mean = sum / (3.0 * f64::from(a.width() * a.height()));
+    assert!(mean < 0.05, "mean abs difference {mean}");
+    assert!(max < 40, "max abs difference {max}");
+}
+
+#[test]
+fn bad_inputs_fail_cleanly() {
+    let dir = scratch("bad");
+    let (photo, objects) = demo();
+    let chair = root().join("assets/props/chair.glb");
+    let broken_prop = dir.join("broken.glb");
+    std::fs::write(&broken_prop, b"glTF but not really").unwrap();
+    let nobody = dir.join("nobody.json");
+    std::fs::write(&nobody, "[]").unwrap();
+    let out = dir.join("out.png");
+    let p = |x: &Path| x.to_str().unwrap().to_owned();
+    let base = |prop: &Path, objs: &Path| {
+        vec![
+            p(&photo),
+            "--objects".into(),
+            p(objs),
+            "--prop".into(),
+            p(prop),
+            "-o".into(),
+            p(&out),
+        ]
+    };
+    let mut cases: Vec<(Vec<String>, &str)> = vec![
+        (base(&broken_prop, &objects), "broken.glb"),
+        (base(&dir.join("missing.obj"), &objects), "missing.obj"),
+        (base(&chair, &nobody), "--camera-height"),
+    ];
+    let mut c = base(&chair, &objects);
+    c.extend(["--height".into(), "-1".into()]);
+    cases.push((c, "height"));
+    let mut c = base(&chair, &objects);
+    c.extend(["--height".into(), "NaN".into()]);
+    cases.push((c, "height"));
+    let mut c = base(&chair, &objects);
+    c.extend(["--at".into(), "100,10".into()]);
+    cases.push((c, "horizon"));
+    let mut c = base(&chair, &objects);
+    c.extend(["--sun-elevation".into(), "120".into()]);
+    cases.push((c, "sun-elevation"));
+    // No usable person, but a camera height: the message says to pass --at.
+    let mut c = base(&chair, &nobody);
+    c.extend([
+        "--camera-height".into(),
+        "4".into(),
+        "--pitch".into(),
+        "20".into(),
+    ]);
+    cases.push((c, "--at"));
+    for (args, needle) in cases {
+        let st = bin().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert_eq!(st.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!out.exists(), "{args:?} left an output");
+    }
+    // Never overwrite the input photo, even with --force.
+    let copy = dir.join("photo.jpg");
+    std::fs::copy(&photo, &copy).unwrap();
+    let before = std::fs::read(&copy).unwrap();
+    let st = bin()
+        .arg(&copy)
+        .arg("--objects")
+        .arg(&objects)
+        .arg("--prop")
+        .arg(&chair)
+        .arg("-o")
+        .arg(&copy)
+        .arg("--force")
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert_eq!(std::fs::read(&copy).unwrap(), before);
+}
