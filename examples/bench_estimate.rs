@@ -263,6 +263,7 @@ fn run(scenes: &[Scene], case: Case, method: Method) -> Stats {
             },
             height_m: Knowledge::Unknown,
             principal_point: None,
+            horizon_row: None,
         };
         let t0 = Instant::now();
         let r = estimate::estimate(W, H, &s.objects, &known, &opts);

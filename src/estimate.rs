@@ -738,7 +738,12 @@ pub fn estimate(
         },
     };
 
-    let (pitch, focal, h_cam, cov) = match opts.method {
+    let Solution {
+        pitch,
+        focal,
+        height: h_cam,
+        sigmas: cov,
+    } = match opts.method {
         Method::FixedHeight => solve_fixed_height(&problem, width, height)?,
         _ => solve_map(&problem, height),
     };
@@ -872,9 +877,17 @@ fn object_result(
     }
 }
 
+/// A solved camera: angles, focal, height and their sigmas (pitch rad, focal px, height m).
+struct Solution {
+    pitch: f64,
+    focal: f64,
+    height: f64,
+    sigmas: (f64, f64, f64),
+}
+
 /// MAP (or the Hoiem baseline, via `problem.approximate`/`robust`): returns
 /// (pitch, focal, h_cam, (σ_pitch, σ_focal, σ_h)).
-fn solve_map(problem: &Problem, image_height: f64) -> (f64, f64, f64, (f64, f64, f64)) {
+fn solve_map(problem: &Problem, image_height: f64) -> Solution {
     let mut buf = Vec::new();
     let focal_of_vfov = |v: f64| 0.5 * image_height / (0.5 * v).tan();
     let pitch_free =
@@ -953,7 +966,12 @@ fn solve_map(problem: &Problem, image_height: f64) -> (f64, f64, f64, (f64, f64,
     let f = |x: [f64; 3]| problem.full(x[0], x[1].exp(), x[2].exp(), &mut Vec::new());
     let steps = [2e-3, 4e-3, 4e-3];
     let sig = laplace_sigmas(f, x0, steps, free);
-    (pitch, focal, h, (sig[0], sig[1] * focal, sig[2] * h))
+    Solution {
+        pitch,
+        focal,
+        height: h,
+        sigmas: (sig[0], sig[1] * focal, sig[2] * h),
+    }
 }
 
 /// Sigmas (sqrt of the diagonal of the inverse Hessian) over the free coordinates; 0 for fixed ones.
@@ -1115,11 +1133,7 @@ fn nelder_mead_2d(
 /// The PGM-fixedH baseline: canonical heights, Hoiem's model `b_i = k·μ_i·(v_b,i − v0)` with
 /// `k = 1/h_cam`, least squares on the box heights `b_i = v_b − v_t`; with an unknown horizon the
 /// model is linear in `(k, k·v0)`.
-fn solve_fixed_height(
-    problem: &Problem,
-    _width: f64,
-    image_height: f64,
-) -> Result<(f64, f64, f64, (f64, f64, f64))> {
+fn solve_fixed_height(problem: &Problem, _width: f64, image_height: f64) -> Result<Solution> {
     let focal = knowledge_value(problem.focal)
         .unwrap_or_else(|| 0.5 * image_height / (0.5 * VFOV_PRIOR_MEAN_RAD).tan());
     let cy = problem.cy;
@@ -1197,7 +1211,12 @@ fn solve_fixed_height(
     } else {
         h * PERSON_HEIGHT_PRIOR.sigma / PERSON_HEIGHT_PRIOR.mean
     };
-    Ok((pitch, focal, h, (0.0, 0.0, sd)))
+    Ok(Solution {
+        pitch,
+        focal,
+        height: h,
+        sigmas: (0.0, 0.0, sd),
+    })
 }
 
 /// The paper's L_vt: mean over objects of `|v_t,det − v_t| / box height`.
