@@ -48,13 +48,6 @@ fn add_box(p: &mut Primitive, lo: Vec3, hi: Vec3) {
     }
 }
 
-/// A single-box prop.
-fn box_prop(lo: Vec3, hi: Vec3, color: [f32; 4]) -> Prop {
-    Prop {
-        primitives: vec![box_primitive(lo, hi, color)],
-    }
-}
-
 /// A 1 m chair built from boxes (seat 0.45 m high, backrest to 1.0 m), centred on the origin,
 /// facing +z, standing on y = 0. The seat carries a small checker texture.
 fn chair() -> Prop {

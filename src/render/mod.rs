@@ -104,6 +104,8 @@ pub enum RenderError {
     InvalidInstance(String),
     #[error("GPU read-back failed: {0}")]
     Readback(String),
+    #[error("GPU error: {0}")]
+    Gpu(String),
 }
 
 /// Options of [`Renderer::new`].
@@ -352,6 +354,8 @@ impl Renderer {
             1
         };
         let device = &ctx.device;
+        let oom_scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation_scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let globals_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("globals"),
             size: std::mem::size_of::<GlobalsRaw>() as u64,
@@ -464,6 +468,7 @@ impl Renderer {
         );
         let white_view = white.create_view(&wgpu::TextureViewDescriptor::default());
         let half_lut = (0..=u16::MAX).map(half_to_f32).collect();
+        pop_scopes(validation_scope, oom_scope)?;
         Ok(Self {
             ctx,
             samples,
@@ -493,7 +498,15 @@ impl Renderer {
 
     /// Upload a prop once; draw it in any number of frames and instances.
     pub fn upload(&self, prop: &Prop) -> Result<GpuProp, RenderError> {
-        mesh::upload(
+        // Same lock as `render`, so that error scopes never interleave between threads.
+        let _guard = self
+            .targets
+            .lock()
+            .map_err(|_| RenderError::Readback("render targets lock poisoned".into()))?;
+        let device = &self.ctx.device;
+        let oom_scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation_scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let gpu = mesh::upload(
             &mesh::UploadContext {
                 device: &self.ctx.device,
                 queue: &self.ctx.queue,
@@ -503,7 +516,9 @@ impl Renderer {
                 max_texture_dimension: self.ctx.max_texture_dimension,
             },
             prop,
-        )
+        );
+        pop_scopes(validation_scope, oom_scope)?;
+        gpu
     }
 
     /// Render the props and the ground shadow for `camera` and read them back.
@@ -606,6 +621,14 @@ impl Renderer {
         };
         let device = &self.ctx.device;
         let queue = &self.ctx.queue;
+        // One frame at a time: the lock also keeps the error scopes below from interleaving
+        // between threads (with wgpu's `std` feature off they are global, not thread-local).
+        let mut guard = self
+            .targets
+            .lock()
+            .map_err(|_| RenderError::Readback("render targets lock poisoned".into()))?;
+        let oom_scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation_scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         queue.write_buffer(&self.globals_buf, 0, bytemuck::bytes_of(&globals));
         let instance_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("instances"),
@@ -621,10 +644,6 @@ impl Renderer {
             })
             .collect();
 
-        let mut guard = self
-            .targets
-            .lock()
-            .map_err(|_| RenderError::Readback("render targets lock poisoned".into()))?;
         let reuse = matches!(&*guard, Some(t) if t.width == rect.width && t.height == rect.height);
         if !reuse {
             *guard = Some(self.create_targets(rect.width, rect.height));
@@ -679,6 +698,11 @@ impl Renderer {
             );
         }
         queue.submit([encoder.finish()]);
+        if let Err(e) = pop_scopes(validation_scope, oom_scope) {
+            // The targets may be the failed allocation: rebuild them next time.
+            *guard = None;
+            return Err(e);
+        }
 
         let color = self.read_buffer(&t.color_buf)?;
         let matte = self.read_buffer(&t.matte_buf)?;
@@ -792,6 +816,20 @@ impl Renderer {
             color_pitch,
             matte_pitch,
         }
+    }
+}
+
+/// Pop a validation scope then its enclosing out-of-memory scope, turning errors into
+/// [`RenderError::Gpu`].
+fn pop_scopes(
+    validation: wgpu::ErrorScopeGuard,
+    oom: wgpu::ErrorScopeGuard,
+) -> Result<(), RenderError> {
+    let v = pollster::block_on(validation.pop());
+    let o = pollster::block_on(oom.pop());
+    match v.or(o) {
+        Some(e) => Err(RenderError::Gpu(e.to_string())),
+        None => Ok(()),
     }
 }
 
