@@ -51,7 +51,7 @@ fn large_photo_4000x3000_renders_a_cropped_rect() {
 }
 
 #[test]
-fn prop_reaching_behind_the_camera_falls_back_to_the_full_frame() {
+fn prop_reaching_behind_the_camera_is_clipped_at_the_near_plane() {
     let cam = camera(320, 240);
     let r = renderer();
     // A long low wall from in front of the camera to behind it.
@@ -72,10 +72,19 @@ fn prop_reaching_behind_the_camera_falls_back_to_the_full_frame() {
             &Lighting::default(),
         )
         .unwrap();
-    assert_eq!(frame.rect.area(), 320 * 240);
-    assert!(frame.prop.iter().any(|p| p[3] > 0.5));
-    // Its near end is clipped, not wrapped: nothing is drawn in the top-left corner (sky).
-    assert_eq!(frame.prop_at(2, 2)[3], 0.0);
+    // The wall is on the right: the rectangle reaches the right and bottom borders only.
+    let r = frame.rect;
+    assert!(r.x > 0 && r.x + r.width == 320, "{r:?}");
+    assert!(r.y + r.height == 240, "{r:?}");
+    // Its far and near parts are drawn where the camera model puts them (clipped, not wrapped).
+    for p in [
+        glam::DVec3::new(0.5, 0.2, -6.0),
+        glam::DVec3::new(0.5, 0.35, -2.0),
+    ] {
+        let q = cam.project(p).unwrap();
+        assert!(frame.prop_at(q.x as u32 + 1, q.y as u32)[3] > 0.5, "{p}");
+    }
+    assert_eq!(frame.prop_at(r.x + 1, r.y + 1)[3], 0.0);
 }
 
 #[test]

@@ -74,7 +74,7 @@ const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
 const MAX_PCF_RADIUS_M: f64 = 0.08;
 /// Receiver depth bias (metres along the sun direction) against shadow acne.
 const RECEIVER_BIAS_M: f64 = 0.01;
-/// Contact-shadow radius as a fraction of the prop footprint's larger half-size.
+/// Contact-shadow radius as a fraction of the prop footprint's smaller half-size (its width).
 const CONTACT_RADIUS_FRACTION: f64 = 0.6;
 /// Bounds of the contact-shadow radius (metres).
 const CONTACT_RADIUS_MIN_M: f64 = 0.05;
@@ -922,7 +922,7 @@ fn footprint(model: &Mat4, prop: &GpuProp) -> Footprint {
     let u = flat(ax).try_normalize().unwrap_or(glam::DVec2::X);
     let v = flat(az).try_normalize().unwrap_or(glam::DVec2::Y);
     let radius =
-        (CONTACT_RADIUS_FRACTION * hu.max(hv)).clamp(CONTACT_RADIUS_MIN_M, CONTACT_RADIUS_MAX_M);
+        (CONTACT_RADIUS_FRACTION * hu.min(hv)).clamp(CONTACT_RADIUS_MIN_M, CONTACT_RADIUS_MAX_M);
     let c2 = flat(centre);
     let eu = u * (hu + radius);
     let ev = v * (hv + radius);

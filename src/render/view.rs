@@ -174,32 +174,35 @@ pub fn transformed_corners(model: &Mat4, lo: Vec3, hi: Vec3) -> [DVec3; 8] {
 /// Pixels added around the projected region (anti-aliasing and rounding).
 const RECT_MARGIN_PX: f64 = 2.0;
 
-/// The smallest pixel rectangle of the image that contains the projections of `points`, grown by
-/// a small margin and clipped to the image; the whole image when a point is behind the camera.
+/// The smallest pixel rectangle of the image that contains the projection of the convex hull of
+/// `points` clipped at the near plane, grown by a small margin and clipped to the image.
+///
+/// The hull clipped by the plane `d = NEAR_M` is the hull of the points in front of it plus the
+/// intersections of every segment from a point in front to a point behind, so parts of a prop
+/// behind the camera neither break the bound nor force a full-frame render.
 pub fn covering_rect(cam: &Camera, points: &[DVec3], width: u32, height: u32) -> PixelRect {
-    let full = PixelRect {
-        x: 0,
-        y: 0,
-        width,
-        height,
-    };
+    let cam_pts: Vec<DVec3> = points.iter().map(|p| cam.world_to_camera(*p)).collect();
+    let depth = |c: &DVec3| -c.z;
+    let (front, back): (Vec<DVec3>, Vec<DVec3>) = cam_pts.iter().partition(|c| depth(c) >= NEAR_M);
     let mut lo = DVec2::splat(f64::INFINITY);
     let mut hi = DVec2::splat(f64::NEG_INFINITY);
-    for p in points {
-        // Points too close to the camera plane project unstably: fall back to the full image.
-        let c = cam.world_to_camera(*p);
-        if -c.z < NEAR_M {
-            return full;
-        }
-        match cam.project(*p) {
-            Ok(q) if q.is_finite() => {
-                lo = lo.min(q);
-                hi = hi.max(q);
-            }
-            _ => return full,
+    let mut add = |c: DVec3| {
+        let d = depth(&c).max(NEAR_M);
+        let q = DVec2::new(
+            cam.principal_point.x + cam.focal_px * c.x / d,
+            cam.principal_point.y - cam.focal_px * c.y / d,
+        );
+        lo = lo.min(q);
+        hi = hi.max(q);
+    };
+    for a in &front {
+        add(*a);
+        for b in &back {
+            let t = (NEAR_M - depth(a)) / (depth(b) - depth(a));
+            add(*a + (*b - *a) * t);
         }
     }
-    if points.is_empty() {
+    if front.is_empty() || !lo.is_finite() || !hi.is_finite() {
         return PixelRect::default();
     }
     let x0 = (lo.x - RECT_MARGIN_PX).floor().clamp(0.0, f64::from(width));
@@ -302,7 +305,15 @@ mod tests {
             assert!(r.contains(q.x as u32, q.y as u32));
         }
         assert!(r.width < 640);
-        let behind = [DVec3::new(0.0, 0.0, 5.0)];
-        assert_eq!(covering_rect(&c, &behind, 640, 480).area(), 640 * 480);
+        // Entirely behind the camera: nothing to draw.
+        let behind = [DVec3::new(0.0, 0.0, 5.0), DVec3::new(1.0, 1.0, 6.0)];
+        assert!(covering_rect(&c, &behind, 640, 480).is_empty());
+        // A segment from in front to behind: clipped at the near plane, the rectangle reaches
+        // the image border on its side only.
+        let through = [DVec3::new(1.0, 0.0, -5.0), DVec3::new(1.0, 0.0, 5.0)];
+        let r = covering_rect(&c, &through, 640, 480);
+        let q = c.project(through[0]).unwrap();
+        assert!(r.contains(q.x as u32, q.y as u32));
+        assert!(r.x > 0 && r.x + r.width == 640, "{r:?}");
     }
 }
