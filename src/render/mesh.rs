@@ -11,7 +11,7 @@ use glam::Vec3;
 use wgpu::util::DeviceExt;
 
 use super::RenderError;
-use crate::prop::{Primitive, Prop};
+use crate::prop::{Primitive, Prop, Texture};
 
 /// One interleaved vertex.
 #[repr(C)]
@@ -154,6 +154,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
                 usage: wgpu::BufferUsages::UNIFORM,
             });
         let own_view = prim.texture.as_ref().map(|t| {
+            let (data, levels) = mip_chain(t);
             let tex = ctx.device.create_texture_with_data(
                 ctx.queue,
                 &wgpu::TextureDescriptor {
@@ -163,7 +164,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
                         height: t.height,
                         depth_or_array_layers: 1,
                     },
-                    mip_level_count: 1,
+                    mip_level_count: levels,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D2,
                     format: wgpu::TextureFormat::Rgba8UnormSrgb,
@@ -171,7 +172,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
                     view_formats: &[],
                 },
                 wgpu::util::TextureDataOrder::LayerMajor,
-                &t.rgba8,
+                &data,
             );
             tex.create_view(&wgpu::TextureViewDescriptor::default())
         });
@@ -209,6 +210,48 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
         bounds_min,
         bounds_max,
     })
+}
+
+/// The full mip chain of an sRGB texture, level 0 first, and its level count. Each level is a
+/// 2×2 box filter of the one above in linear light, weighted by alpha (no dark fringes).
+pub fn mip_chain(t: &Texture) -> (Vec<u8>, u32) {
+    let mut data = t.rgba8.clone();
+    let (mut w, mut h) = (t.width as usize, t.height as usize);
+    let mut levels = 1;
+    let mut level = t.rgba8.clone();
+    let decode: Vec<f32> = (0..256)
+        .map(|i| crate::composite::srgb_to_linear(i as f32 / 255.0))
+        .collect();
+    while w > 1 || h > 1 {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let mut next = vec![0u8; nw * nh * 4];
+        for y in 0..nh {
+            for x in 0..nw {
+                let mut acc = [0.0f32; 4];
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let sx = (2 * x + dx).min(w - 1);
+                    let sy = (2 * y + dy).min(h - 1);
+                    let p = &level[(sy * w + sx) * 4..][..4];
+                    let a = f32::from(p[3]) / 255.0;
+                    for k in 0..3 {
+                        acc[k] += decode[p[k] as usize] * a;
+                    }
+                    acc[3] += a;
+                }
+                let o = &mut next[(y * nw + x) * 4..][..4];
+                for k in 0..3 {
+                    let c = if acc[3] > 0.0 { acc[k] / acc[3] } else { 0.0 };
+                    o[k] = (crate::composite::linear_to_srgb(c) * 255.0).round() as u8;
+                }
+                o[3] = (acc[3] / 4.0 * 255.0).round() as u8;
+            }
+        }
+        data.extend_from_slice(&next);
+        level = next;
+        (w, h) = (nw, nh);
+        levels += 1;
+    }
+    (data, levels)
 }
 
 fn check_primitive(k: usize, p: &Primitive, max_dim: u32) -> Result<(), RenderError> {
@@ -252,4 +295,34 @@ fn check_primitive(k: usize, p: &Primitive, max_dim: u32) -> Result<(), RenderEr
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mip_chain_sizes_and_values() {
+        // 5×3 texture: levels 5×3, 2×1, 1×1.
+        let t = Texture {
+            width: 5,
+            height: 3,
+            rgba8: [255u8, 255, 255, 255].repeat(15),
+        };
+        let (data, levels) = mip_chain(&t);
+        assert_eq!(levels, 3);
+        assert_eq!(data.len(), (15 + 2 + 1) * 4);
+        assert!(data.iter().all(|&b| b == 255));
+        // Black/white checker averages to linear mid grey (sRGB 188), not sRGB 128.
+        let t = Texture {
+            width: 2,
+            height: 2,
+            rgba8: vec![
+                0, 0, 0, 255, 255, 255, 255, 255, 255, 255, 255, 255, 0, 0, 0, 255,
+            ],
+        };
+        let (data, levels) = mip_chain(&t);
+        assert_eq!(levels, 2);
+        assert_eq!(&data[16..], &[188, 188, 188, 255]);
+    }
 }
