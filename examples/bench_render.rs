@@ -1,7 +1,8 @@
 //! Renderer benchmark: device start-up, first frame, and steady-state render + shadow +
 //! read-back + composite at 1920×1080 and 4000×3000 with a procedural 1 m chair.
 //!
-//! Run: `cargo run --release --example bench_render [-- --frames N --msaa 1|4 --shadow-map SIZE]`.
+//! Run: `cargo run --release --example bench_render [-- --frames N --msaa 1|4 --shadow-map SIZE
+//! --no-warm-up]`.
 //! Prints a Markdown table.
 
 use std::time::{Duration, Instant};
@@ -198,7 +199,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "msaa: {}x, steady state = median of {frames} frames",
         r.msaa_samples()
     );
-    println!("device start-up (instance, adapter, device, pipelines): {startup:.1} ms\n");
+    println!("device start-up (instance, adapter, device, pipelines): {startup:.1} ms");
+    if !args.iter().any(|a| a == "--no-warm-up") {
+        let t0 = Instant::now();
+        r.warm_up()?;
+        println!(
+            "warm-up (first draw: driver shader compilation): {:.1} ms",
+            ms(t0.elapsed())
+        );
+    }
+    println!();
     let rows = [
         bench(&r, 1920, 1080, 4.0, "chair at 4 m", frames)?,
         bench(&r, 1920, 1080, 2.2, "chair at 2.2 m (large)", frames)?,

@@ -156,3 +156,8 @@ fn layers_are_written_at_full_size() {
     assert_eq!(prop.get_pixel(0, 0).0[3], 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn warm_up_renders_without_error() {
+    renderer().warm_up().unwrap();
+}

@@ -119,6 +119,9 @@ pub struct RendererOptions {
     pub shadow_map_size: u32,
 }
 
+/// Image side (pixels) of the [`Renderer::warm_up`] frame.
+const WARM_UP_SIZE_PX: f64 = 64.0;
+
 /// Default shadow-map side (texels): ~1 mm texels over a 1 m chair plus margins.
 pub const DEFAULT_SHADOW_MAP_SIZE: u32 = 2048;
 
@@ -485,6 +488,45 @@ impl Renderer {
             targets: Mutex::new(None),
             half_lut,
         })
+    }
+
+    /// Render one tiny throw-away frame so that drivers which compile shader variants lazily
+    /// (llvmpipe/lavapipe JIT-compiles them at the first draw, ~0.5 s) do it now. Call it on a
+    /// background thread while the photo and props load to hide that latency.
+    pub fn warm_up(&self) -> Result<(), RenderError> {
+        let n = [0.0, 1.0, 0.0];
+        let tri = Prop {
+            primitives: vec![crate::prop::Primitive {
+                positions: vec![[-0.5, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                normals: vec![n; 3],
+                uvs: vec![[0.0; 2]; 3],
+                indices: vec![0, 1, 2],
+                base_color: [1.0; 4],
+                // Textured, with mips, like real props: the sampling code is compiled too.
+                texture: Some(crate::prop::Texture {
+                    width: 4,
+                    height: 4,
+                    rgba8: vec![200; 64],
+                }),
+            }],
+        };
+        let gpu = self.upload(&tri)?;
+        let cam = Camera::new(
+            WARM_UP_SIZE_PX,
+            WARM_UP_SIZE_PX,
+            WARM_UP_SIZE_PX,
+            0.0,
+            0.0,
+            1.0,
+        )
+        .map_err(RenderError::Camera)?;
+        let model = Mat4::from_translation(glam::Vec3::new(0.0, 0.0, -3.0));
+        self.render(
+            &cam,
+            &[Instance { prop: &gpu, model }],
+            &Lighting::default(),
+        )?;
+        Ok(())
     }
 
     /// `name (backend, device type, driver)` of the adapter in use.
