@@ -21,7 +21,7 @@ struct Globals {
     light_view_proj: mat4x4<f32>,
     // Camera-to-world rotation in the upper 3x3, camera centre in the last column.
     cam_to_world: mat4x4<f32>,
-    // x: focal (px), y: cx, z: cy (full-image pixels), w: unused
+    // x: focal (px), y: cx, z: cy (full-image pixels), w: ground-matte down-scale (1 or 2)
     intrinsics: vec4<f32>,
     // x0, y0 of the rendered rectangle in full-image pixels, its width, height
     rect: vec4<f32>,

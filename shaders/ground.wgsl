@@ -11,8 +11,9 @@ fn vs_ground(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
 
 @fragment
 fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
-    // Full-image pixel coordinates (pixel centres at half-integers, y down).
-    let px = frag.xy + globals.rect.xy;
+    // Full-image pixel coordinates (pixel centres at half-integers, y down); the matte may be
+    // rendered at 1/scale resolution (scale in intrinsics.w).
+    let px = frag.xy * globals.intrinsics.w + globals.rect.xy;
     let f = globals.intrinsics.x;
     let ray_cam = vec3<f32>((px.x - globals.intrinsics.y) / f, -(px.y - globals.intrinsics.z) / f, -1.0);
     let rot = mat3x3<f32>(globals.cam_to_world[0].xyz, globals.cam_to_world[1].xyz, globals.cam_to_world[2].xyz);

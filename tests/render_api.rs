@@ -48,6 +48,15 @@ fn large_photo_4000x3000_renders_a_cropped_rect() {
         .unwrap();
     assert!(frame.prop_at(foot.x as u32, foot.y as u32 - 2)[3] > 0.5);
     assert!(frame.prop_at(foot.x as u32, foot.y as u32 + 3)[3] < 0.5);
+    // The (half-resolution) ground matte: the seat's shadow behind-right of the chair (default
+    // sun from the upper left, behind the camera), nothing to its left, nothing far away.
+    let shadow_at = |x: f64, z: f64| {
+        let q = cam.project(glam::DVec3::new(x, 0.0, z)).unwrap();
+        frame.shadow_at(q.x as u32, q.y as u32)
+    };
+    assert!(shadow_at(0.3 + 0.32, -4.0 - 0.32) > 0.4);
+    assert_eq!(shadow_at(0.3 - 0.6, -4.0), 0.0);
+    assert_eq!(shadow_at(3.0, -4.0), 0.0);
 }
 
 #[test]

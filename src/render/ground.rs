@@ -4,7 +4,8 @@
 //!
 //! # Conventions
 //! Matte [`super::MATTE_FORMAT`], 0 = photo unchanged, 1 = fully dark; one sample per pixel (the
-//! shadow is soft, it needs no anti-aliasing). Pixels whose ray misses the ground get 0.
+//! shadow is soft, it needs no anti-aliasing), at half resolution for photos larger than
+//! 2560 px (bilinearly up-sampled on read-back). Pixels whose ray misses the ground get 0.
 
 use super::{shaders, MATTE_FORMAT};
 

@@ -302,6 +302,10 @@ struct Targets {
     matte_view: wgpu::TextureView,
     color_buf: wgpu::Buffer,
     matte_buf: wgpu::Buffer,
+    /// Matte texels per side are `ceil(width / matte_scale)` × `ceil(height / matte_scale)`.
+    matte_scale: u32,
+    matte_width: u32,
+    matte_height: u32,
     color_pitch: u32,
     matte_pitch: u32,
 }
@@ -628,7 +632,7 @@ impl Renderer {
                 camera.focal_px as f32,
                 camera.principal_point.x as f32,
                 camera.principal_point.y as f32,
-                0.0,
+                matte_scale(width, height) as f32,
             ],
             rect: [
                 rect.x as f32,
@@ -687,9 +691,10 @@ impl Renderer {
             })
             .collect();
 
-        let reuse = matches!(&*guard, Some(t) if t.width == rect.width && t.height == rect.height);
+        let scale = matte_scale(width, height);
+        let reuse = matches!(&*guard, Some(t) if t.width == rect.width && t.height == rect.height && t.matte_scale == scale);
         if !reuse {
-            *guard = Some(self.create_targets(rect.width, rect.height));
+            *guard = Some(self.create_targets(rect.width, rect.height, scale));
         }
         let t = guard
             .as_ref()
@@ -713,15 +718,27 @@ impl Renderer {
         );
         self.ground
             .encode(&mut encoder, &t.matte_view, &self.globals_bg);
-        let extent = wgpu::Extent3d {
-            width: rect.width,
-            height: rect.height,
-            depth_or_array_layers: 1,
-        };
-        for (tex, buf, pitch) in [
-            (&t.resolve, &t.color_buf, t.color_pitch),
-            (&t.matte, &t.matte_buf, t.matte_pitch),
+        for (tex, buf, pitch, w, h) in [
+            (
+                &t.resolve,
+                &t.color_buf,
+                t.color_pitch,
+                rect.width,
+                rect.height,
+            ),
+            (
+                &t.matte,
+                &t.matte_buf,
+                t.matte_pitch,
+                t.matte_width,
+                t.matte_height,
+            ),
         ] {
+            let extent = wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            };
             encoder.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo {
                     texture: tex,
@@ -734,7 +751,7 @@ impl Renderer {
                     layout: wgpu::TexelCopyBufferLayout {
                         offset: 0,
                         bytes_per_row: Some(pitch),
-                        rows_per_image: Some(rect.height),
+                        rows_per_image: Some(h),
                     },
                 },
                 extent,
@@ -751,7 +768,6 @@ impl Renderer {
         let matte = self.read_buffer(&t.matte_buf)?;
         let (w, h) = (rect.width as usize, rect.height as usize);
         let mut prop = Vec::with_capacity(w * h);
-        let mut shadow = Vec::with_capacity(w * h);
         for y in 0..h {
             let row = &color[y * t.color_pitch as usize..][..w * 8];
             prop.extend(row.chunks_exact(8).map(|px| {
@@ -760,9 +776,18 @@ impl Renderer {
                 };
                 [c(0), c(1), c(2), c(3)]
             }));
-            let mrow = &matte[y * t.matte_pitch as usize..][..w];
-            shadow.extend(mrow.iter().map(|&b| f32::from(b) / 255.0));
         }
+        let shadow = upsample_matte(
+            &MatteReadback {
+                bytes: &matte,
+                pitch: t.matte_pitch as usize,
+                scale: t.matte_scale,
+                width: t.matte_width as usize,
+                height: t.matte_height as usize,
+            },
+            w,
+            h,
+        );
         t.color_buf.unmap();
         t.matte_buf.unmap();
         Ok(Frame {
@@ -798,7 +823,7 @@ impl Renderer {
         Ok(view.to_vec())
     }
 
-    fn create_targets(&self, width: u32, height: u32) -> Targets {
+    fn create_targets(&self, width: u32, height: u32, matte_scale: u32) -> Targets {
         let device = &self.ctx.device;
         let size = wgpu::Extent3d {
             width,
@@ -829,18 +854,28 @@ impl Renderer {
             attach | wgpu::TextureUsages::COPY_SRC,
         );
         let depth = tex("depth", DEPTH_FORMAT, self.samples, attach);
-        let matte = tex(
-            "shadow matte",
-            MATTE_FORMAT,
-            1,
-            attach | wgpu::TextureUsages::COPY_SRC,
-        );
+        let matte_width = width.div_ceil(matte_scale);
+        let matte_height = height.div_ceil(matte_scale);
+        let matte = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow matte"),
+            size: wgpu::Extent3d {
+                width: matte_width,
+                height: matte_height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: MATTE_FORMAT,
+            usage: attach | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
         let color_pitch = align_up(width * 8, ROW_ALIGN);
-        let matte_pitch = align_up(width, ROW_ALIGN);
-        let buf = |label, pitch: u32| {
+        let matte_pitch = align_up(matte_width, ROW_ALIGN);
+        let buf = |label, pitch: u32, rows: u32| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
-                size: u64::from(pitch) * u64::from(height),
+                size: u64::from(pitch) * u64::from(rows),
                 usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
                 mapped_at_creation: false,
             })
@@ -854,12 +889,70 @@ impl Renderer {
             depth_view: depth.create_view(&wgpu::TextureViewDescriptor::default()),
             matte_view: matte.create_view(&wgpu::TextureViewDescriptor::default()),
             matte,
-            color_buf: buf("colour read-back", color_pitch),
-            matte_buf: buf("matte read-back", matte_pitch),
+            color_buf: buf("colour read-back", color_pitch, height),
+            matte_buf: buf("matte read-back", matte_pitch, matte_height),
+            matte_scale,
+            matte_width,
+            matte_height,
             color_pitch,
             matte_pitch,
         }
     }
+}
+
+/// Images whose larger side exceeds this (pixels) get a half-resolution ground matte: the shadow
+/// is soft, and the ground pass (PCF per pixel) dominates the frame time at 4000 × 3000.
+const HALF_RES_MATTE_ABOVE_PX: u32 = 2560;
+
+/// Down-scale factor of the ground matte for an image size (1 or 2).
+fn matte_scale(width: u32, height: u32) -> u32 {
+    if width.max(height) > HALF_RES_MATTE_ABOVE_PX {
+        2
+    } else {
+        1
+    }
+}
+
+/// A read-back matte: rows of `pitch` bytes, `width × height` texels, `scale` down-sampling.
+struct MatteReadback<'a> {
+    bytes: &'a [u8],
+    pitch: usize,
+    scale: u32,
+    width: usize,
+    height: usize,
+}
+
+/// The read-back matte at the full `w × h` rectangle resolution (bilinear when it was rendered
+/// smaller).
+fn upsample_matte(m: &MatteReadback<'_>, w: usize, h: usize) -> Vec<f32> {
+    let texel = |x: usize, y: usize| f32::from(m.bytes[y * m.pitch + x]) / 255.0;
+    if m.scale == 1 {
+        let mut out = Vec::with_capacity(w * h);
+        for y in 0..h {
+            out.extend((0..w).map(|x| texel(x, y)));
+        }
+        return out;
+    }
+    let s = m.scale as f32;
+    let (mw, mh) = (m.width, m.height);
+    // Texel (i, j) of the matte is centred on full-resolution pixel coordinate s·(i + ½).
+    let coord = |p: usize, n: usize| {
+        let c = ((p as f32 + 0.5) / s - 0.5).max(0.0);
+        let i0 = (c as usize).min(n - 1);
+        let i1 = (i0 + 1).min(n - 1);
+        (i0, i1, c - i0 as f32)
+    };
+    let xs: Vec<(usize, usize, f32)> = (0..w).map(|x| coord(x, mw)).collect();
+    let mut out = Vec::with_capacity(w * h);
+    for y in 0..h {
+        let (y0, y1, fy) = coord(y, mh);
+        out.extend(xs.iter().map(|&(x0, x1, fx)| {
+            let top = texel(x0, y0) * (1.0 - fx) + texel(x1, y0) * fx;
+            let bottom = texel(x0, y1) * (1.0 - fx) + texel(x1, y1) * fx;
+            top * (1.0 - fy) + bottom * fy
+        }));
+    }
+    out
 }
 
 /// Pop a validation scope then its enclosing out-of-memory scope, turning errors into
@@ -1016,6 +1109,31 @@ mod tests {
         assert_eq!(half_to_f32(0x0001), 2f32.powi(-24));
         assert!(half_to_f32(0x7c00).is_infinite());
         assert!(half_to_f32(0x7e00).is_nan());
+    }
+
+    #[test]
+    fn matte_upsampling() {
+        // 2×2 matte of a 4×3 rectangle at scale 2, pitch 4 bytes.
+        let bytes = [0u8, 255, 9, 9, 0, 255, 9, 9];
+        let m = MatteReadback {
+            bytes: &bytes,
+            pitch: 4,
+            scale: 2,
+            width: 2,
+            height: 2,
+        };
+        let up = upsample_matte(&m, 4, 3);
+        assert_eq!(up.len(), 12);
+        for row in up.chunks(4) {
+            // Left border clamps to texel 0, right border to texel 1, halfway in between.
+            assert_eq!(row[0], 0.0);
+            assert!((row[1] - 0.25).abs() < 1e-6 && (row[2] - 0.75).abs() < 1e-6);
+            assert_eq!(row[3], 1.0);
+        }
+        let same = MatteReadback { scale: 1, ..m };
+        assert_eq!(upsample_matte(&same, 2, 2), vec![0.0, 1.0, 0.0, 1.0]);
+        assert_eq!(matte_scale(1920, 1080), 1);
+        assert_eq!(matte_scale(4000, 3000), 2);
     }
 
     #[test]
