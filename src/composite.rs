@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use image::{GrayImage, Rgb, RgbImage, RgbaImage};
+use image::{GrayImage, RgbImage, RgbaImage};
 use thiserror::Error;
 
 use crate::render::{Frame, DEFAULT_AMBIENT};
@@ -61,6 +61,26 @@ fn encode_u8(l: f32) -> u8 {
     (linear_to_srgb(l) * 255.0).round() as u8
 }
 
+/// Entries of the linear → sRGB-byte table: steps of 1/65535 in linear light are below 0.03 of an
+/// 8-bit level even at the steepest part of the curve (slope 12.92 near black).
+const ENCODE_LUT_SIZE: usize = 65536;
+
+/// Table of [`encode_u8`] at `i / (ENCODE_LUT_SIZE − 1)`.
+fn encode_lut() -> &'static [u8] {
+    static LUT: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| {
+        (0..ENCODE_LUT_SIZE)
+            .map(|i| encode_u8(i as f32 / (ENCODE_LUT_SIZE - 1) as f32))
+            .collect()
+    })
+}
+
+/// Fast [`encode_u8`] through the table (input clamped to [0, 1]).
+fn encode_fast(lut: &[u8], l: f32) -> u8 {
+    let i = (l.clamp(0.0, 1.0) * (ENCODE_LUT_SIZE - 1) as f32).round() as usize;
+    lut[i]
+}
+
 fn decode_lut() -> [f32; 256] {
     let mut lut = [0.0; 256];
     for (i, v) in lut.iter_mut().enumerate() {
@@ -93,21 +113,25 @@ fn check(photo_w: u32, photo_h: u32, frame: &Frame) -> Result<(), CompositeError
 pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeError> {
     check(photo.width(), photo.height(), frame)?;
     let lut = decode_lut();
+    let enc = encode_lut();
     let mut out = photo.clone();
     let r = frame.rect;
-    for y in 0..r.height {
-        for x in 0..r.width {
-            let i = (y * r.width + x) as usize;
-            let p = frame.prop[i];
-            let m = frame.shadow[i].clamp(0.0, 1.0);
+    let (rw, stride) = (r.width as usize, photo.width() as usize * 3);
+    let buf: &mut [u8] = &mut out;
+    for y in 0..r.height as usize {
+        let row = &mut buf[(r.y as usize + y) * stride + r.x as usize * 3..][..rw * 3];
+        let props = &frame.prop[y * rw..][..rw];
+        let shadows = &frame.shadow[y * rw..][..rw];
+        for ((px, p), m) in row.chunks_exact_mut(3).zip(props).zip(shadows) {
+            let m = m.clamp(0.0, 1.0);
             let a = p[3].clamp(0.0, 1.0);
             if a <= 0.0 && m <= 0.0 {
                 continue;
             }
-            let px = out.get_pixel_mut(r.x + x, r.y + y);
             let keep = (1.0 - a) * (1.0 - m);
-            let c = |k: usize| encode_u8(p[k] + keep * lut[px.0[k] as usize]);
-            *px = Rgb([c(0), c(1), c(2)]);
+            for k in 0..3 {
+                px[k] = encode_fast(enc, p[k] + keep * lut[px[k] as usize]);
+            }
         }
     }
     Ok(out)
@@ -226,6 +250,7 @@ pub fn write_layers(dir: &Path, frame: &Frame) -> Result<LayerPaths, CompositeEr
 mod tests {
     use super::*;
     use crate::render::PixelRect;
+    use image::Rgb;
 
     fn frame(w: u32, h: u32, rect: PixelRect, a: f32, m: f32) -> Frame {
         Frame {
@@ -242,7 +267,19 @@ mod tests {
         let lut = decode_lut();
         for i in 0..=255u8 {
             assert_eq!(encode_u8(lut[i as usize]), i);
+            assert_eq!(encode_fast(encode_lut(), lut[i as usize]), i);
         }
+    }
+
+    #[test]
+    fn fast_encode_matches_exact_within_one_level() {
+        for i in 0..=10_000 {
+            let l = i as f32 / 10_000.0;
+            let (a, b) = (encode_u8(l), encode_fast(encode_lut(), l));
+            assert!(a.abs_diff(b) <= 1, "{l}: {a} vs {b}");
+        }
+        assert_eq!(encode_fast(encode_lut(), -1.0), 0);
+        assert_eq!(encode_fast(encode_lut(), 2.0), 255);
     }
 
     #[test]
@@ -260,7 +297,7 @@ mod tests {
             let q = photo.get_pixel(x, y);
             if rect.contains(x, y) {
                 let l = srgb_to_linear(f32::from(q.0[2]) / 255.0) * 0.5;
-                assert_eq!(p.0[2], encode_u8(l));
+                assert!(p.0[2].abs_diff(encode_u8(l)) <= 1);
                 assert_ne!(p.0[2], q.0[2] / 2);
             } else {
                 assert_eq!(p, q);
