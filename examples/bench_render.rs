@@ -195,6 +195,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let r = Renderer::new(&options)?;
     let startup = ms(t0.elapsed());
     println!("adapter: {}", r.adapter_description());
+    if let Ok(load) = std::fs::read_to_string("/proc/loadavg") {
+        // Other processes on a small machine inflate every number below.
+        println!("load average: {}", load.trim());
+    }
     println!(
         "msaa: {}x, steady state = median of {frames} frames",
         r.msaa_samples()
