@@ -33,7 +33,11 @@
 //! * **Frame**: only a rectangle of the image ([`Frame::rect`]) that contains every prop and its
 //!   shadow is rendered; outside it the prop alpha and the shadow are exactly 0. Prop colour is
 //!   linear RGB premultiplied by alpha (4x MSAA resolved); the shadow matte is the ground's
-//!   opacity in 0..1 (multiply the photo by `1 − shadow`).
+//!   opacity in 0..1 (multiply the photo by `1 − shadow`); for photos larger than 2560 px it is
+//!   rendered at half resolution and bilinearly up-sampled (the shadow is soft).
+//! * **Threads**: `Renderer` is `Send + Sync`; `upload` and `render` take an internal lock, so
+//!   frames are rendered one at a time. [`Renderer::warm_up`] hides the driver's first-draw
+//!   shader compilation (≈0.2–0.5 s on lavapipe) when run while inputs load.
 //! * Output size = camera image size (`Camera::width × height`, integers), up to the device's
 //!   maximum texture size.
 
