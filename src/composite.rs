@@ -221,7 +221,26 @@ pub fn shadow_layer(frame: &Frame) -> Result<GrayImage, CompositeError> {
     Ok(img)
 }
 
-/// Write `prop.png` and `shadow.png` into `dir` (created if missing).
+/// Encode a PNG and write it atomically (temporary file + rename).
+fn write_png<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<(), CompositeError>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .map_err(|source| CompositeError::Image {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    crate::io::write_atomic(path, &bytes).map_err(|e| CompositeError::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e.to_string()),
+    })
+}
+
+/// Write `prop.png` and `shadow.png` into `dir` (created if missing), each atomically.
 pub fn write_layers(dir: &Path, frame: &Frame) -> Result<LayerPaths, CompositeError> {
     std::fs::create_dir_all(dir).map_err(|source| CompositeError::Io {
         path: dir.to_path_buf(),
@@ -231,18 +250,8 @@ pub fn write_layers(dir: &Path, frame: &Frame) -> Result<LayerPaths, CompositeEr
         prop: dir.join("prop.png"),
         shadow: dir.join("shadow.png"),
     };
-    prop_layer(frame)?
-        .save(&paths.prop)
-        .map_err(|source| CompositeError::Image {
-            path: paths.prop.clone(),
-            source,
-        })?;
-    shadow_layer(frame)?
-        .save(&paths.shadow)
-        .map_err(|source| CompositeError::Image {
-            path: paths.shadow.clone(),
-            source,
-        })?;
+    write_png(&paths.prop, &prop_layer(frame)?)?;
+    write_png(&paths.shadow, &shadow_layer(frame)?)?;
     Ok(paths)
 }
 
