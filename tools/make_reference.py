@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """Save onnxruntime reference raw outputs for the committed photo, for tests/detect_reference.rs.
 
-Usage: make_reference.py ONNX_DIR PHOTO OUT_DIR
+Usage: make_reference.py ONNX_DIR NANODET_PHOTO MOVENET_PHOTO OUT_DIR
 
 Writes to OUT_DIR:
-  nanodet-416-input.png     the 416x416 RGB network input (PIL bilinear resize of PHOTO)
+  nanodet-416-input.png     the 416x416 RGB network input (PIL bilinear resize of NANODET_PHOTO)
   nanodet-416-output.bin    f32 little-endian [3549, 46]: per anchor (strides 8,16,32 row-major) the
                             person (0) and car (2) sigmoid scores, then the 44 GFL box logits
-  movenet-256-input.png     the 256x256 RGB network input
+  movenet-256-input.png     the 256x256 RGB network input (MOVENET_PHOTO squashed)
   movenet-256-output.bin    f32 little-endian [6, 56]: the raw MoveNet MultiPose output
   reference.json            shapes, source photo and tool versions
 The Rust test feeds the same PNGs through the committed .pt files and compares.
@@ -22,7 +22,7 @@ from PIL import Image
 
 
 def main():
-    onnx_dir, photo, out = sys.argv[1:4]
+    onnx_dir, photo, mphoto, out = sys.argv[1:5]
     os.makedirs(out, exist_ok=True)
     src = Image.open(photo).convert("RGB")
 
@@ -39,7 +39,7 @@ def main():
     ref = np.concatenate([scores[:, [0, 2]], boxes], 1).astype("<f4")
     ref.tofile(os.path.join(out, "nanodet-416-output.bin"))
 
-    im = src.resize((256, 256), Image.BILINEAR)
+    im = Image.open(mphoto).convert("RGB").resize((256, 256), Image.BILINEAR)
     im.save(os.path.join(out, "movenet-256-input.png"))
     a = np.asarray(Image.open(os.path.join(out, "movenet-256-input.png")).convert("RGB"))
     x = np.ascontiguousarray(a.astype(np.int32)[None])
@@ -48,10 +48,9 @@ def main():
     mv.tofile(os.path.join(out, "movenet-256-output.bin"))
 
     meta = {
-        "photo": os.path.basename(photo),
-        "nanodet": {"input": "nanodet-416-input.png", "output": "nanodet-416-output.bin", "shape": list(ref.shape),
+        "nanodet": {"photo": os.path.basename(photo), "input": "nanodet-416-input.png", "output": "nanodet-416-output.bin", "shape": list(ref.shape),
                     "columns": "score person, score car, 44 box logits (4 sides x 11 bins)"},
-        "movenet": {"input": "movenet-256-input.png", "output": "movenet-256-output.bin", "shape": list(mv.shape)},
+        "movenet": {"photo": os.path.basename(mphoto), "input": "movenet-256-input.png", "output": "movenet-256-output.bin", "shape": list(mv.shape)},
         "onnxruntime": ort.__version__,
     }
     json.dump(meta, open(os.path.join(out, "reference.json"), "w"), indent=2)

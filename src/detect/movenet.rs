@@ -1,0 +1,222 @@
+//! MoveNet MultiPose Lightning: up to 6 skeletons (17 COCO keypoints) per pass, matched to person boxes.
+//!
+//! The TorchScript module (`assets/models/movenet-multipose-256.pt`) takes `[1, 256, 256, 3]` int32
+//! RGB 0..255 and returns `[1, 6, 56]`: per person 17 × (y, x, score) normalised to the input, then
+//! ymin, xmin, ymax, xmax, score.
+//!
+//! # Conventions
+//! A region (the whole image or a crop) is letterboxed into the 256×256 input: scaled by
+//! `256 / max(w, h)` (antialiased bilinear), placed at the top-left, zero padding right/bottom.
+//! Keypoints and boxes are returned in image pixels ([`super`] conventions).
+
+use tch::{CModule, Kind, Tensor};
+
+use super::nanodet::{image_tensor, resize};
+use super::{iou, to_vec_f32, torch_err, DetectError, ObjectClass, PoseMode, RawBox, Result};
+
+/// Network input side of the converted module (one `.pt` per size; see tools/README.md).
+pub const INPUT_SIZE: i64 = 256;
+/// People per pass (the model's fixed output).
+pub const MAX_POSES: usize = 6;
+/// Values per person in the output: 17 × 3 keypoint values + 4 box + 1 score.
+pub const VALUES_PER_POSE: usize = 56;
+/// COCO keypoints per person.
+pub const NUM_KEYPOINTS: usize = 17;
+/// Poses below this score are dropped (TF Hub's MoveNet MultiPose example uses 0.2 for display).
+pub const MIN_POSE_SCORE: f64 = 0.2;
+/// A skeleton is matched to a person box when their IoU exceeds this (boxes of the same person
+/// from two networks agree well above it; neighbours in a crowd mostly stay below).
+pub const MATCH_IOU: f64 = 0.3;
+/// Crop margin around a person box for the crop pass, as a fraction of the box's larger side
+/// (context MoveNet needs at the extremities; its own crop heuristic pads similarly).
+pub const CROP_MARGIN: f64 = 0.2;
+
+/// One skeleton in image pixels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pose {
+    /// 17 × `[x, y, score]`, COCO order.
+    pub keypoints: Vec<[f64; 3]>,
+    /// `[x1, y1, x2, y2]` box predicted by MoveNet.
+    pub bbox: [f64; 4],
+    /// Person score.
+    pub score: f64,
+}
+
+/// MoveNet wrapper.
+#[derive(Debug)]
+pub struct MoveNet {
+    module: CModule,
+}
+
+impl MoveNet {
+    /// Wraps a loaded module.
+    pub fn new(module: CModule) -> Self {
+        Self { module }
+    }
+
+    /// Raw forward pass on a `[1, 256, 256, 3]` int32 tensor: the flattened `[6 × 56]` output.
+    pub fn forward_raw(&self, input: &Tensor) -> Result<Vec<f32>> {
+        let out = self.module.forward_ts(&[input]).map_err(torch_err("MoveNet forward"))?;
+        if out.size() != [1, MAX_POSES as i64, VALUES_PER_POSE as i64] {
+            return Err(DetectError::BadOutput { what: "MoveNet", detail: format!("shape {:?}", out.size()) });
+        }
+        to_vec_f32(&out, "MoveNet output")
+    }
+
+    /// Skeletons on the whole image (`crop = None`) or inside `crop` (`[x1, y1, x2, y2]` pixels).
+    pub fn run(&self, img: &image::RgbImage, crop: Option<[f64; 4]>) -> Result<Vec<Pose>> {
+        let full = image_tensor(img)?;
+        self.run_tensor(&full, img.width(), img.height(), crop)
+    }
+
+    /// As [`MoveNet::run`] on a `[1, 3, H, W]` f32 0..255 image tensor.
+    pub fn run_tensor(&self, full: &Tensor, w: u32, h: u32, crop: Option<[f64; 4]>) -> Result<Vec<Pose>> {
+        let (x0, y0, x1, y1) = match crop {
+            None => (0i64, 0i64, i64::from(w), i64::from(h)),
+            Some(c) => (
+                c[0].floor().max(0.0) as i64,
+                c[1].floor().max(0.0) as i64,
+                (c[2].ceil() as i64).min(i64::from(w)),
+                (c[3].ceil() as i64).min(i64::from(h)),
+            ),
+        };
+        let (rw, rh) = (x1 - x0, y1 - y0);
+        if rw < 2 || rh < 2 {
+            return Ok(Vec::new());
+        }
+        let region = full
+            .f_narrow(2, y0, rh)
+            .and_then(|t| t.f_narrow(3, x0, rw))
+            .map_err(torch_err("MoveNet crop"))?;
+        let scale = INPUT_SIZE as f64 / rw.max(rh) as f64;
+        let nw = ((rw as f64 * scale).round() as i64).clamp(1, INPUT_SIZE);
+        let nh = ((rh as f64 * scale).round() as i64).clamp(1, INPUT_SIZE);
+        let resized = resize(&region, nh, nw)?;
+        let input = resized
+            .f_round()
+            .and_then(|t| t.f_clamp(0.0, 255.0))
+            .and_then(|t| t.f_constant_pad_nd([0, INPUT_SIZE - nw, 0, INPUT_SIZE - nh]))
+            .and_then(|t| t.f_permute([0, 2, 3, 1]))
+            .and_then(|t| t.f_contiguous())
+            .and_then(|t| t.f_to_kind(Kind::Int))
+            .map_err(torch_err("MoveNet preprocessing"))?;
+        let raw = self.forward_raw(&input)?;
+        // normalised input coordinate → image pixel: v · 256 input pixels, ÷ (nw / rw) per axis
+        let (kx, ky) = (INPUT_SIZE as f64 * rw as f64 / nw as f64, INPUT_SIZE as f64 * rh as f64 / nh as f64);
+        let to_x = |v: f32| x0 as f64 + f64::from(v) * kx;
+        let to_y = |v: f32| y0 as f64 + f64::from(v) * ky;
+        Ok(decode(&raw, to_x, to_y))
+    }
+}
+
+/// Parses the raw `[6 × 56]` output into poses above [`MIN_POSE_SCORE`], mapping normalised
+/// coordinates with `to_x`, `to_y`.
+pub fn decode(raw: &[f32], to_x: impl Fn(f32) -> f64, to_y: impl Fn(f32) -> f64) -> Vec<Pose> {
+    raw.chunks_exact(VALUES_PER_POSE)
+        .filter_map(|p| {
+            let score = f64::from(p[55]);
+            if score < MIN_POSE_SCORE {
+                return None;
+            }
+            let keypoints = (0..NUM_KEYPOINTS)
+                .map(|k| [to_x(p[3 * k + 1]), to_y(p[3 * k]), f64::from(p[3 * k + 2])])
+                .collect();
+            let bbox = [to_x(p[52]), to_y(p[51]), to_x(p[54]), to_y(p[53])];
+            Some(Pose { keypoints, bbox, score })
+        })
+        .collect()
+}
+
+/// Greedy matching of poses to person boxes by IoU (> [`MATCH_IOU`]), best pairs first.
+/// Returns, per box index, the matched pose index.
+pub fn match_poses(boxes: &[RawBox], poses: &[Pose]) -> Vec<Option<usize>> {
+    let mut pairs = Vec::new();
+    for (bi, b) in boxes.iter().enumerate() {
+        if b.class != ObjectClass::Person {
+            continue;
+        }
+        for (pi, p) in poses.iter().enumerate() {
+            let v = iou(&b.bbox, &p.bbox);
+            if v > MATCH_IOU {
+                pairs.push((v, bi, pi));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut out = vec![None; boxes.len()];
+    let mut used = vec![false; poses.len()];
+    for (_, bi, pi) in pairs {
+        if out[bi].is_none() && !used[pi] {
+            out[bi] = Some(pi);
+            used[pi] = true;
+        }
+    }
+    out
+}
+
+/// Square-ish crop around a box, expanded by [`CROP_MARGIN`] of its larger side.
+pub fn crop_around(b: &[f64; 4]) -> [f64; 4] {
+    let m = CROP_MARGIN * (b[2] - b[0]).max(b[3] - b[1]);
+    [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
+}
+
+/// Attaches keypoints to the person boxes that have none, following `mode`.
+pub fn attach_keypoints(
+    m: &MoveNet,
+    full: &Tensor,
+    w: u32,
+    h: u32,
+    boxes: &mut [RawBox],
+    mode: PoseMode,
+    max_crops: usize,
+) -> Result<()> {
+    if matches!(mode, PoseMode::WholeImage | PoseMode::WholeThenCrops) {
+        let poses = m.run_tensor(full, w, h, None)?;
+        for (bi, pi) in match_poses(boxes, &poses).into_iter().enumerate() {
+            if let (Some(pi), None) = (pi, &boxes[bi].keypoints) {
+                boxes[bi].keypoints = Some(poses[pi].keypoints.clone());
+            }
+        }
+    }
+    if matches!(mode, PoseMode::WholeThenCrops | PoseMode::Crops) {
+        let mut todo: Vec<usize> = (0..boxes.len())
+            .filter(|&i| boxes[i].class == ObjectClass::Person && boxes[i].keypoints.is_none())
+            .collect();
+        todo.sort_by(|&a, &b| super::area(&boxes[b].bbox).total_cmp(&super::area(&boxes[a].bbox)));
+        for &bi in todo.iter().take(max_crops) {
+            let poses = m.run_tensor(full, w, h, Some(crop_around(&boxes[bi].bbox)))?;
+            let one = std::slice::from_ref(&boxes[bi]);
+            if let Some(Some(pi)) = match_poses(one, &poses).first() {
+                boxes[bi].keypoints = Some(poses[*pi].keypoints.clone());
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decode_maps_and_filters() {
+        let mut raw = vec![0.0f32; MAX_POSES * VALUES_PER_POSE];
+        let p = &mut raw[..VALUES_PER_POSE];
+        p[0] = 0.25; // nose y
+        p[1] = 0.5; // nose x
+        p[2] = 0.9;
+        p[51..56].copy_from_slice(&[0.1, 0.2, 0.9, 0.8, 0.7]);
+        let poses = decode(&raw, |x| f64::from(x) * 100.0, |y| f64::from(y) * 200.0);
+        assert_eq!(poses.len(), 1);
+        assert_eq!(poses[0].keypoints[0], [50.0, 50.0, 0.8999999761581421]);
+        assert!((poses[0].bbox[0] - 20.0).abs() < 1e-5 && (poses[0].bbox[3] - 180.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn matching_is_one_to_one() {
+        let b = |x: f64| RawBox { class: ObjectClass::Person, bbox: [x, 0.0, x + 10.0, 30.0], score: 0.9, keypoints: None };
+        let p = |x: f64| Pose { keypoints: vec![[0.0; 3]; 17], bbox: [x, 0.0, x + 10.0, 30.0], score: 0.5 };
+        let m = match_poses(&[b(0.0), b(100.0), b(200.0)], &[p(101.0), p(1.0)]);
+        assert_eq!(m, vec![Some(1), Some(0), None]);
+    }
+}

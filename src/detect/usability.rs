@@ -1,0 +1,309 @@
+//! Usability of detected objects as metric ground references, amodal person boxes and upright ratio.
+//!
+//! The paper (Zhu et al. 2020) counts a person only when head and ankles are visible, and uses
+//! keypoints to keep sitting or bending people from spoiling the scale (SN-L3-kps-can). Here each
+//! object gets `usable` and a `reason` listing every failed check:
+//! - `truncated by the frame (top|bottom|left|right)`: the box touches the image border;
+//! - `too small`: box height below [`UsabilityOptions::min_height_px`];
+//! - `no keypoints` (people without a matched skeleton, when keypoints are required);
+//! - `head not visible` / `feet not visible`: no confident nose/eye/ear, or no confident ankle;
+//! - `overlapping`: a large part of the box is covered by an object in front of it (whose box
+//!   reaches lower in the image, i.e. nearer the camera on a common ground plane).
+//!
+//! # Conventions
+//! Boxes and keypoints in image pixels, as in [`super`]. A keypoint counts as visible when its score
+//! is at least [`UsabilityOptions::min_keypoint_score`].
+
+use super::{area, intersection, Detection, ObjectClass, RawBox};
+
+/// COCO keypoint indices.
+pub mod kp {
+    /// Nose.
+    pub const NOSE: usize = 0;
+    /// Right ear (last head keypoint: 0..=4 are nose, eyes, ears).
+    pub const RIGHT_EAR: usize = 4;
+    /// Left shoulder.
+    pub const L_SHOULDER: usize = 5;
+    /// Right shoulder.
+    pub const R_SHOULDER: usize = 6;
+    /// Left hip.
+    pub const L_HIP: usize = 11;
+    /// Right hip.
+    pub const R_HIP: usize = 12;
+    /// Left knee.
+    pub const L_KNEE: usize = 13;
+    /// Right knee.
+    pub const R_KNEE: usize = 14;
+    /// Left ankle.
+    pub const L_ANKLE: usize = 15;
+    /// Right ankle.
+    pub const R_ANKLE: usize = 16;
+}
+
+/// Anthropometric heights as fractions of stature (Drillis & Contini 1966, as tabulated in Winter,
+/// "Biomechanics and Motor Control of Human Movement"): eye 0.936, shoulder 0.818, knee 0.285,
+/// ankle 0.039. Head top above the eyes, in units of the eye-to-shoulder distance:
+/// (1 − 0.936) / (0.936 − 0.818).
+pub const HEAD_TOP_OVER_EYE_SHOULDER: f64 = (1.0 - 0.936) / (0.936 - 0.818);
+/// Soles below the ankles, in units of the knee-to-ankle distance: 0.039 / (0.285 − 0.039).
+pub const SOLE_OVER_KNEE_ANKLE: f64 = 0.039 / (0.285 - 0.039);
+
+/// Thresholds of the usability checks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UsabilityOptions {
+    /// Boxes within this many pixels of a border are truncated.
+    pub border_margin_px: f64,
+    /// Minimum box height in pixels.
+    pub min_height_px: f64,
+    /// Minimum keypoint score of a visible keypoint.
+    pub min_keypoint_score: f64,
+    /// Fraction of a box's area covered by an object in front above which it is "overlapping".
+    pub max_covered_fraction: f64,
+    /// People without keypoints are not usable (the paper requires visible head and ankles).
+    pub require_keypoints: bool,
+}
+
+/// A box edge within 2 px of the border: JPEG/resize blur makes an edge-touching box end 1–2 px
+/// short of the border.
+pub const DEFAULT_BORDER_MARGIN_PX: f64 = 2.0;
+/// 20 px: below that a 1 px error at head or feet is over 5 % of the height, and MoveNet (whose
+/// input shrinks 1080p by 7.5×) no longer finds keypoints reliably.
+pub const DEFAULT_MIN_HEIGHT_PX: f64 = 20.0;
+/// 0.3: the keypoint threshold of the MoveNet demos (TF Hub `movenet` tutorial `keypoint_threshold`).
+pub const DEFAULT_MIN_KEYPOINT_SCORE: f64 = 0.3;
+/// 0.3: a third of the box hidden moves its top or bottom edge off the true extent in most layouts.
+pub const DEFAULT_MAX_COVERED_FRACTION: f64 = 0.3;
+
+impl Default for UsabilityOptions {
+    fn default() -> Self {
+        Self {
+            border_margin_px: DEFAULT_BORDER_MARGIN_PX,
+            min_height_px: DEFAULT_MIN_HEIGHT_PX,
+            min_keypoint_score: DEFAULT_MIN_KEYPOINT_SCORE,
+            max_covered_fraction: DEFAULT_MAX_COVERED_FRACTION,
+            require_keypoints: true,
+        }
+    }
+}
+
+/// Turns raw boxes into [`Detection`]s with usability, amodal box and upright ratio.
+pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) -> Vec<Detection> {
+    let (w, h) = (f64::from(width), f64::from(height));
+    boxes
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let mut reasons: Vec<String> = Vec::new();
+            let [x1, y1, x2, y2] = b.bbox;
+            let m = o.border_margin_px;
+            let sides: Vec<&str> = [(y1 <= m, "top"), (y2 >= h - m, "bottom"), (x1 <= m, "left"), (x2 >= w - m, "right")]
+                .iter()
+                .filter(|(hit, _)| *hit)
+                .map(|(_, s)| *s)
+                .collect();
+            if !sides.is_empty() {
+                reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
+            }
+            if y2 - y1 < o.min_height_px {
+                reasons.push("too small".into());
+            }
+            if b.class == ObjectClass::Person {
+                match &b.keypoints {
+                    None if o.require_keypoints => reasons.push("no keypoints".into()),
+                    None => {}
+                    Some(k) => {
+                        if !(kp::NOSE..=kp::RIGHT_EAR).any(|j| visible(k, j, o)) {
+                            reasons.push("head not visible".into());
+                        }
+                        if !visible(k, kp::L_ANKLE, o) && !visible(k, kp::R_ANKLE, o) {
+                            reasons.push("feet not visible".into());
+                        }
+                    }
+                }
+            }
+            if covered_fraction(i, boxes) > o.max_covered_fraction {
+                reasons.push("overlapping".into());
+            }
+            let (amodal, upright) = match (&b.keypoints, b.class) {
+                (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),
+                _ => (None, None),
+            };
+            Detection {
+                class: b.class,
+                bbox_px: b.bbox,
+                score: b.score,
+                keypoints: b.keypoints.clone(),
+                usable: reasons.is_empty(),
+                reason: if reasons.is_empty() { "ok".into() } else { reasons.join("; ") },
+                amodal_bbox_px: amodal,
+                upright_ratio: upright,
+            }
+        })
+        .collect()
+}
+
+/// Largest fraction of box `i` covered by a single other box that reaches at least as low
+/// (is in front on the ground plane).
+pub fn covered_fraction(i: usize, boxes: &[RawBox]) -> f64 {
+    let a = &boxes[i].bbox;
+    let own = area(a);
+    if own <= 0.0 {
+        return 0.0;
+    }
+    boxes
+        .iter()
+        .enumerate()
+        .filter(|(j, b)| *j != i && b.bbox[3] >= a[3])
+        .map(|(_, b)| intersection(a, &b.bbox) / own)
+        .fold(0.0, f64::max)
+}
+
+fn visible(k: &[[f64; 3]], j: usize, o: &UsabilityOptions) -> bool {
+    k.get(j).is_some_and(|p| p[2] >= o.min_keypoint_score)
+}
+
+/// Mean position of the visible keypoints among `idx`.
+fn mean_visible(k: &[[f64; 3]], idx: &[usize], o: &UsabilityOptions) -> Option<[f64; 2]> {
+    let v: Vec<&[f64; 3]> = idx.iter().filter(|&&j| visible(k, j, o)).map(|&j| &k[j]).collect();
+    if v.is_empty() {
+        return None;
+    }
+    let n = v.len() as f64;
+    Some([v.iter().map(|p| p[0]).sum::<f64>() / n, v.iter().map(|p| p[1]).sum::<f64>() / n])
+}
+
+const HEAD: [usize; 5] = [0, 1, 2, 3, 4];
+const SHOULDERS: [usize; 2] = [kp::L_SHOULDER, kp::R_SHOULDER];
+const HIPS: [usize; 2] = [kp::L_HIP, kp::R_HIP];
+const KNEES: [usize; 2] = [kp::L_KNEE, kp::R_KNEE];
+const ANKLES: [usize; 2] = [kp::L_ANKLE, kp::R_ANKLE];
+
+/// Head top point: the highest visible head keypoint raised by [`HEAD_TOP_OVER_EYE_SHOULDER`] times
+/// the head-to-shoulder vector (the highest head keypoint itself without shoulders).
+pub fn head_top(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
+    let top = HEAD.iter().filter(|&&j| visible(k, j, o)).map(|&j| k[j]).min_by(|a, b| a[1].total_cmp(&b[1]))?;
+    let head = mean_visible(k, &HEAD, o)?;
+    Some(match mean_visible(k, &SHOULDERS, o) {
+        Some(s) => [
+            head[0] - HEAD_TOP_OVER_EYE_SHOULDER * (s[0] - head[0]),
+            top[1] - HEAD_TOP_OVER_EYE_SHOULDER * (s[1] - head[1]),
+        ],
+        None => [top[0], top[1]],
+    })
+}
+
+/// Sole point: the lowest visible ankle lowered by [`SOLE_OVER_KNEE_ANKLE`] times the knee-to-ankle
+/// vector (the ankle itself without knees).
+pub fn sole(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
+    let low = ANKLES.iter().filter(|&&j| visible(k, j, o)).map(|&j| k[j]).max_by(|a, b| a[1].total_cmp(&b[1]))?;
+    let ank = mean_visible(k, &ANKLES, o)?;
+    Some(match mean_visible(k, &KNEES, o) {
+        Some(kn) => [ank[0] + SOLE_OVER_KNEE_ANKLE * (ank[0] - kn[0]), low[1] + SOLE_OVER_KNEE_ANKLE * (ank[1] - kn[1])],
+        None => [low[0], low[1]],
+    })
+}
+
+/// Person box from the head top to the soles (x range of the detection box); where the head or the
+/// ankles are not visible the detection box's edge is kept on that side.
+pub fn amodal_box(bbox: &[f64; 4], k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 4]> {
+    if k.len() != super::movenet::NUM_KEYPOINTS {
+        return None;
+    }
+    let top = head_top(k, o).map_or(bbox[1], |p| p[1]);
+    let bottom = sole(k, o).map_or(bbox[3], |p| p[1]);
+    (bottom > top).then_some([bbox[0], top, bbox[2], bottom])
+}
+
+/// Upright ratio: vertical extent (soles − head top) over the length of the chain head top →
+/// shoulders → hips → knees → ankles → soles (mid-points of visible left/right pairs). 1 for a
+/// person standing upright in the image; a sitting person's horizontal thighs or a bending person's
+/// tilted trunk add length but no height, lowering it. `None` unless every link is visible.
+pub fn upright_ratio(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<f64> {
+    if k.len() != super::movenet::NUM_KEYPOINTS {
+        return None;
+    }
+    let chain = [
+        head_top(k, o)?,
+        mean_visible(k, &SHOULDERS, o)?,
+        mean_visible(k, &HIPS, o)?,
+        mean_visible(k, &KNEES, o)?,
+        mean_visible(k, &ANKLES, o)?,
+        sole(k, o)?,
+    ];
+    let len: f64 = chain.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let vertical = chain[5][1] - chain[0][1];
+    (len > 0.0).then(|| (vertical / len).clamp(0.0, 1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic standing skeleton 170 px tall with its soles at y = 200, x = 100; `sit` bends the
+    /// thighs horizontal (knees forward) and lowers the upper body by the thigh length.
+    fn skeleton(sit: bool) -> Vec<[f64; 3]> {
+        let h = 170.0;
+        let y = |f: f64| 200.0 - f * h;
+        let thigh = (0.53 - 0.285) * h;
+        let drop = if sit { thigh } else { 0.0 };
+        let mut k = vec![[0.0, 0.0, 0.9]; 17];
+        for j in 0..5 {
+            k[j] = [100.0, y(0.936) + drop, 0.9];
+        }
+        k[5] = [90.0, y(0.818) + drop, 0.9];
+        k[6] = [110.0, y(0.818) + drop, 0.9];
+        for j in 7..11 {
+            k[j] = [100.0, y(0.6) + drop, 0.9];
+        }
+        k[11] = [95.0, y(0.53) + drop, 0.9];
+        k[12] = [105.0, y(0.53) + drop, 0.9];
+        let kx = if sit { 100.0 + thigh } else { 100.0 };
+        k[13] = [kx - 5.0, y(0.285), 0.9];
+        k[14] = [kx + 5.0, y(0.285), 0.9];
+        k[15] = [kx - 5.0, y(0.039), 0.9];
+        k[16] = [kx + 5.0, y(0.039), 0.9];
+        k
+    }
+
+    #[test]
+    fn standing_person_amodal_box_and_ratio() {
+        let o = UsabilityOptions::default();
+        let k = skeleton(false);
+        let b = amodal_box(&[80.0, 40.0, 120.0, 195.0], &k, &o).unwrap();
+        assert!((b[1] - 30.0).abs() < 0.5, "head top {}", b[1]);
+        assert!((b[3] - 200.0).abs() < 0.5, "soles {}", b[3]);
+        let r = upright_ratio(&k, &o).unwrap();
+        assert!(r > 0.97, "standing ratio {r}");
+    }
+
+    #[test]
+    fn sitting_person_has_low_upright_ratio() {
+        let o = UsabilityOptions::default();
+        let r = upright_ratio(&skeleton(true), &o).unwrap();
+        assert!(r < 0.8, "sitting ratio {r}");
+    }
+
+    #[test]
+    fn reasons() {
+        let o = UsabilityOptions::default();
+        let mut feetless = skeleton(false);
+        feetless[15][2] = 0.1;
+        feetless[16][2] = 0.1;
+        let p = |bbox, keypoints| RawBox { class: ObjectClass::Person, bbox, score: 0.8, keypoints };
+        let boxes = vec![
+            p([80.0, 30.0, 120.0, 200.0], Some(skeleton(false))),
+            p([300.0, 30.0, 340.0, 200.0], Some(feetless)),
+            p([500.0, 390.0, 540.0, 400.0], Some(skeleton(false))),
+            p([600.0, 30.0, 640.0, 200.0], None),
+            // a car in front of the first person, covering its lower half
+            RawBox { class: ObjectClass::Car, bbox: [70.0, 110.0, 200.0, 230.0], score: 0.7, keypoints: None },
+        ];
+        let d = judge(&boxes, 640, 400, &o);
+        assert_eq!(d[0].reason, "overlapping");
+        assert_eq!(d[1].reason, "feet not visible");
+        assert!(d[2].reason.contains("truncated by the frame (bottom)") && d[2].reason.contains("too small"));
+        assert!(d[3].reason.contains("no keypoints") && d[3].reason.contains("right"));
+        assert!(d[4].usable, "{}", d[4].reason);
+        assert!(d[0].amodal_bbox_px.is_some() && d[4].amodal_bbox_px.is_none());
+    }
+}
