@@ -39,7 +39,7 @@ fn nanodet_matches_onnxruntime_reference() {
     let _g = tch::no_grad_guard();
     let (x, w, h) = png_nhwc("test/reference/nanodet-416-input.png");
     assert_eq!((w, h), (416, 416));
-    let input = x.permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0;
+    let input = nanodet::normalize(&x.permute([0, 3, 1, 2]).to_kind(Kind::Float)).unwrap();
     let det = nanodet::NanoDet::new(load("models/nanodet-416.pt"));
     let (scores, boxes) = det.forward_raw(&input).unwrap();
     let reference = read_f32("test/reference/nanodet-416-output.bin");

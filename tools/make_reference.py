@@ -4,7 +4,8 @@
 Usage: make_reference.py ONNX_DIR NANODET_PHOTO MOVENET_PHOTO OUT_DIR
 
 Writes to OUT_DIR:
-  nanodet-416-input.png     the 416x416 RGB network input (PIL bilinear resize of NANODET_PHOTO)
+  nanodet-416-input.png     the 416x416 RGB image (PIL bilinear resize of NANODET_PHOTO), fed BGR
+                            mean/std normalised as in src/detect/nanodet.rs
   nanodet-416-output.bin    f32 little-endian [3549, 46]: per anchor (strides 8,16,32 row-major) the
                             person (0) and car (2) sigmoid scores, then the 44 GFL box logits
   movenet-256-input.png     the 256x256 RGB network input (MOVENET_PHOTO squashed)
@@ -20,6 +21,15 @@ import numpy as np
 import onnxruntime as ort
 from PIL import Image
 
+# NanoDet's input normalisation (nanodet-m.yml), BGR order, 0..255 scale
+MEAN_BGR = np.array([103.53, 116.28, 123.675], np.float32)
+STD_BGR = np.array([57.375, 57.12, 58.395], np.float32)
+
+
+def nanodet_input(rgb_u8):
+    bgr = rgb_u8[..., ::-1].astype(np.float32)
+    return np.ascontiguousarray(((bgr - MEAN_BGR) / STD_BGR).transpose(2, 0, 1)[None].astype(np.float32))
+
 
 def main():
     onnx_dir, photo, mphoto, out = sys.argv[1:5]
@@ -29,7 +39,7 @@ def main():
     im = src.resize((416, 416), Image.BILINEAR)
     im.save(os.path.join(out, "nanodet-416-input.png"))
     a = np.asarray(Image.open(os.path.join(out, "nanodet-416-input.png")).convert("RGB"))
-    x = np.ascontiguousarray((a.astype(np.float32) / 255.0).transpose(2, 0, 1)[None])
+    x = nanodet_input(a)
     sess = ort.InferenceSession(os.path.join(onnx_dir, "nanodet.onnx"), providers=["CPUExecutionProvider"])
     names = [o.name for o in sess.get_outputs()]
     outs = dict(zip(names, sess.run(None, {sess.get_inputs()[0].name: x})))

@@ -27,6 +27,15 @@ import torch
 from onnx import helper
 from PIL import Image
 
+# NanoDet's input normalisation (nanodet-m.yml), BGR order, 0..255 scale
+MEAN_BGR = np.array([103.53, 116.28, 123.675], np.float32)
+STD_BGR = np.array([57.375, 57.12, 58.395], np.float32)
+
+
+def nanodet_input(rgb_u8):
+    bgr = rgb_u8[..., ::-1].astype(np.float32)
+    return np.ascontiguousarray(((bgr - MEAN_BGR) / STD_BGR).transpose(2, 0, 1)[None].astype(np.float32))
+
 from onnx2torch import convert
 
 
@@ -54,7 +63,7 @@ def patch_onnx(model):
 
 
 class NanoDetWrap(torch.nn.Module):
-    """[1,3,S,S] float RGB/255 -> (scores [1,N,80] sigmoid, box distributions [1,N,44]), strides 8,16,32."""
+    """[1,3,S,S] float BGR mean/std-normalised -> (scores [1,N,80] sigmoid, box distributions [1,N,44]), strides 8,16,32."""
 
     def __init__(self, inner):
         super().__init__()
@@ -80,7 +89,7 @@ def prep(kind, path, size):
     im = Image.open(path).convert("RGB").resize((size, size), Image.BILINEAR)
     a = np.asarray(im)
     if kind == "nanodet":
-        return np.ascontiguousarray((a.astype(np.float32) / 255.0).transpose(2, 0, 1)[None])
+        return nanodet_input(a)
     return np.ascontiguousarray(a.astype(np.int32)[None])
 
 

@@ -33,6 +33,7 @@
 
 pub mod movenet;
 pub mod nanodet;
+pub mod overlay;
 pub mod torchvision;
 pub mod usability;
 
@@ -149,9 +150,9 @@ pub struct DetectorOptions {
 }
 
 /// Default minimum score: NanoDet's scores are GFL quality scores (IoU-calibrated, lower than
-/// classification probabilities); 0.35 keeps the clearly visible people of the test photos and no
-/// false boxes there (tests/detect_photos.rs).
-pub const DEFAULT_SCORE_THRESHOLD: f64 = 0.35;
+/// classification probabilities); 0.4 keeps the clearly visible people of the test photos and no
+/// false boxes there (the best false box scores 0.37; tests/detect_photos.rs).
+pub const DEFAULT_SCORE_THRESHOLD: f64 = 0.4;
 /// NanoDet's own NMS IoU threshold (nanodet-m.yml, `nms: iou_threshold: 0.6`).
 pub const DEFAULT_NMS_IOU: f64 = 0.6;
 /// Default crop budget: keeps the detect step within the 150 ms target at 1080p on busy photos.

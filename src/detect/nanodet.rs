@@ -1,6 +1,7 @@
 //! NanoDet-m (COCO-80) person/car detection: preprocessing, GFL box decoding and NMS.
 //!
-//! The TorchScript module (`assets/models/nanodet-416.pt`) takes `[1, 3, 416, 416]` f32 RGB / 255 and
+//! The TorchScript module (`assets/models/nanodet-416.pt`) takes `[1, 3, 416, 416]` f32 BGR normalised
+//! with NanoDet's ImageNet mean and std ([`normalize`]) and
 //! returns `(scores [1, N, 80], boxes [1, N, 44])` with N = 52² + 26² + 13² = 3549 anchors: strides
 //! 8, 16, 32, each level row-major over its grid. Scores are already sigmoid'ed (GFL quality scores).
 //! Each box has 4 sides (left, top, right, bottom distance from the anchor centre), each a
@@ -29,6 +30,12 @@ pub const BINS: usize = 11;
 pub const COCO_PERSON: usize = 0;
 /// COCO-80 index of "car".
 pub const COCO_CAR: usize = 2;
+/// NanoDet's input normalisation, BGR order, 0..255 scale (nanodet-m.yml `normalize:
+/// [[103.53, 116.28, 123.675], [57.375, 57.12, 58.395]]`). On the test photos it gives the true
+/// people clearly higher scores than RGB / 255 does (e.g. 0.54 vs 0.39) while false boxes stay put.
+pub const MEAN_BGR: [f64; 3] = [103.53, 116.28, 123.675];
+/// See [`MEAN_BGR`].
+pub const STD_BGR: [f64; 3] = [57.375, 57.12, 58.395];
 
 /// NanoDet-m wrapper.
 #[derive(Debug)]
@@ -42,7 +49,7 @@ impl NanoDet {
         Self { module }
     }
 
-    /// Raw forward pass on a `[1, 3, 416, 416]` f32 tensor (RGB / 255): `(scores, boxes)` flattened,
+    /// Raw forward pass on a `[1, 3, 416, 416]` f32 tensor ([`normalize`]d): `(scores, boxes)` flattened,
     /// `[3549 × 80]` and `[3549 × 44]`.
     pub fn forward_raw(&self, input: &Tensor) -> Result<(Vec<f32>, Vec<f32>)> {
         let out = self
@@ -74,9 +81,7 @@ impl NanoDet {
 
     /// As [`NanoDet::detect`] on a `[1, 3, H, W]` f32 0..255 image tensor.
     pub fn detect_tensor(&self, full: &Tensor, w: u32, h: u32, score_threshold: f64, nms_iou: f64) -> Result<Vec<RawBox>> {
-        let input = resize(full, INPUT_SIZE, INPUT_SIZE)?
-            .f_div_scalar(255.0)
-            .map_err(torch_err("NanoDet preprocessing"))?;
+        let input = normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?;
         let (scores, boxes) = self.forward_raw(&input)?;
         let dets = decode(&scores, NUM_CLASSES, &boxes, f64::from(w), f64::from(h), score_threshold)?;
         Ok(nms(dets, nms_iou))
@@ -101,6 +106,19 @@ pub fn image_tensor(img: &image::RgbImage) -> Result<Tensor> {
         .and_then(|t| t.f_unsqueeze(0))
         .and_then(|t| t.f_to_kind(Kind::Float))
         .map_err(torch_err("image to tensor"))
+}
+
+/// NanoDet input from a `[1, 3, H, W]` f32 RGB 0..255 tensor: BGR order, minus [`MEAN_BGR`], over
+/// [`STD_BGR`].
+pub fn normalize(rgb: &Tensor) -> Result<Tensor> {
+    let mean = Tensor::f_from_slice(&MEAN_BGR).and_then(|t| t.f_view([1, 3, 1, 1]));
+    let std = Tensor::f_from_slice(&STD_BGR).and_then(|t| t.f_view([1, 3, 1, 1]));
+    let bgr = Tensor::f_from_slice(&[2i64, 1, 0]);
+    (|| {
+        let x = rgb.f_index_select(1, &bgr?)?;
+        x.f_sub(&mean?.f_to_kind(Kind::Float)?)?.f_div(&std?.f_to_kind(Kind::Float)?)
+    })()
+    .map_err(torch_err("NanoDet normalisation"))
 }
 
 /// Antialiased bilinear resize of a `[1, C, H, W]` f32 tensor (torch's `antialias=True`).
