@@ -8,7 +8,7 @@
 //! Output, any of:
 //! - `(losses, [ {boxes, labels, scores, keypoints?, keypoints_scores?} ])` (scripted torchvision),
 //! - `[ {…} ]` or `{…}`: the dict of the first image,
-//! - a tuple `(boxes, labels, scores[, keypoints])` of tensors (what a traced function returns).
+//! - a tuple `(boxes, labels, scores[, keypoints])` of tensors (what a module traced in Python returns).
 //!
 //! # Conventions
 //! `boxes` `[N, 4]` x1, y1, x2, y2 in input pixels; `labels` `[N]` COCO category ids as in torchvision
