@@ -54,6 +54,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let steady = median((0..iters).map(|_| time(|| mv.forward_raw(&x)).1).collect());
         println!("| {threads} | MoveNet@256 forward | | {first:.0} | {steady:.1} |");
         for (name, img) in [("1920×1080", &hd), ("4000×3000", &mp12)] {
+            let pre = median(
+                (0..iters)
+                    .map(|_| {
+                        time(|| -> Result<(), svm_insert::detect::DetectError> {
+                            let t = nanodet::image_tensor(img)?;
+                            let _a = nanodet::normalize(&nanodet::resize(&t, 416, 416)?)?;
+                            let _b = nanodet::resize(&t, 144, 256)?;
+                            Ok(())
+                        })
+                        .1
+                    })
+                    .collect(),
+            );
+            println!("| {threads} | preprocessing {name} (tensor, 416² + 256-wide resizes) | | | {pre:.1} |");
             let (_, first) = time(|| det.detect(img));
             let steady = median((0..iters).map(|_| time(|| det.detect(img)).1).collect());
             println!("| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady:.1} |", opts.pose);

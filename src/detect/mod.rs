@@ -123,10 +123,13 @@ pub enum PoseMode {
     Off,
     /// One MoveNet pass on the whole (letterboxed) image.
     WholeImage,
-    /// One MoveNet pass on the whole image, then a pass on a crop around each person box that got no
-    /// skeleton, up to `max_pose_crops` crops (largest boxes first).
+    /// One MoveNet pass on the whole image, then crops around the person boxes that got no skeleton,
+    /// up to `max_pose_crops` (largest boxes first), three crops side by side per pass
+    /// ([`movenet::MOSAIC_COLUMNS`]).
     WholeThenCrops,
-    /// One MoveNet pass on a crop around each person box (up to `max_pose_crops`), no whole-image pass.
+    /// Crops around the person boxes only (up to `max_pose_crops`, largest first, three per pass),
+    /// no whole-image pass. The default: on the test photos it finds skeletons for 14 of 15 people
+    /// where the whole-image pass finds 5 (examples/bench_detect.rs).
     Crops,
 }
 
@@ -155,8 +158,9 @@ pub struct DetectorOptions {
 pub const DEFAULT_SCORE_THRESHOLD: f64 = 0.4;
 /// NanoDet's own NMS IoU threshold (nanodet-m.yml, `nms: iou_threshold: 0.6`).
 pub const DEFAULT_NMS_IOU: f64 = 0.6;
-/// Default crop budget: keeps the detect step within the 150 ms target at 1080p on busy photos.
-pub const DEFAULT_MAX_POSE_CROPS: usize = 4;
+/// Default crop budget: two MoveNet passes (2 × 3 crops), bounding the detect step's cost on
+/// crowded photos; the largest people (the best scale references) go first.
+pub const DEFAULT_MAX_POSE_CROPS: usize = 6;
 
 impl Default for DetectorOptions {
     fn default() -> Self {
@@ -165,7 +169,7 @@ impl Default for DetectorOptions {
             custom_model: None,
             score_threshold: DEFAULT_SCORE_THRESHOLD,
             nms_iou: DEFAULT_NMS_IOU,
-            pose: PoseMode::WholeThenCrops,
+            pose: PoseMode::Crops,
             max_pose_crops: DEFAULT_MAX_POSE_CROPS,
             usability: usability::UsabilityOptions::default(),
         }

@@ -28,8 +28,13 @@ pub const MIN_POSE_SCORE: f64 = 0.2;
 /// from two networks agree well above it; neighbours in a crowd mostly stay below).
 pub const MATCH_IOU: f64 = 0.3;
 /// Crop margin around a person box for the crop pass, as a fraction of the box's larger side
-/// (context MoveNet needs at the extremities; its own crop heuristic pads similarly).
-pub const CROP_MARGIN: f64 = 0.2;
+/// (context MoveNet needs at the extremities, e.g. a raised arm or a foot cut by a tight box).
+pub const CROP_MARGIN: f64 = 0.1;
+/// Person crops per MoveNet pass in the crop modes: the 256×256 input is split into this many
+/// 85×256 columns, one letterboxed crop each (a standing person's box, about 0.4 as wide as tall,
+/// fills a column at ~140 px tall; MoveNet returns up to 6 people per pass, each assigned to the
+/// column holding its box centre).
+pub const MOSAIC_COLUMNS: usize = 3;
 
 /// One skeleton in image pixels.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,7 +74,7 @@ impl MoveNet {
         self.run_tensor(&full, img.width(), img.height(), crop)
     }
 
-    /// As [`MoveNet::run`] on a `[1, 3, H, W]` f32 0..255 image tensor.
+    /// As [`MoveNet::run`] on an [`image_tensor`](super::nanodet::image_tensor).
     pub fn run_tensor(&self, full: &Tensor, w: u32, h: u32, crop: Option<[f64; 4]>) -> Result<Vec<Pose>> {
         let (x0, y0, x1, y1) = match crop {
             None => (0i64, 0i64, i64::from(w), i64::from(h)),
@@ -92,14 +97,10 @@ impl MoveNet {
         let nw = ((rw as f64 * scale).round() as i64).clamp(1, INPUT_SIZE);
         let nh = ((rh as f64 * scale).round() as i64).clamp(1, INPUT_SIZE);
         let resized = resize(&region, nh, nw)?;
-        let input = resized
-            .f_round()
-            .and_then(|t| t.f_clamp(0.0, 255.0))
-            .and_then(|t| t.f_constant_pad_nd([0, INPUT_SIZE - nw, 0, INPUT_SIZE - nh]))
-            .and_then(|t| t.f_permute([0, 2, 3, 1]))
-            .and_then(|t| t.f_contiguous())
-            .and_then(|t| t.f_to_kind(Kind::Int))
+        let padded = resized
+            .f_constant_pad_nd([0, INPUT_SIZE - nw, 0, INPUT_SIZE - nh])
             .map_err(torch_err("MoveNet preprocessing"))?;
+        let input = to_network_input(&padded)?;
         let raw = self.forward_raw(&input)?;
         // normalised input coordinate → image pixel: v · 256 input pixels, ÷ (nw / rw) per axis
         let (kx, ky) = (INPUT_SIZE as f64 * rw as f64 / nw as f64, INPUT_SIZE as f64 * rh as f64 / nh as f64);
@@ -107,6 +108,85 @@ impl MoveNet {
         let to_y = |v: f32| y0 as f64 + f64::from(v) * ky;
         Ok(decode(&raw, to_x, to_y))
     }
+}
+
+impl MoveNet {
+    /// Skeletons inside each of `crops` (`[x1, y1, x2, y2]` image pixels), [`MOSAIC_COLUMNS`] crops
+    /// per pass; returns the poses found in each crop, in image pixels.
+    pub fn run_mosaic(&self, full: &Tensor, w: u32, h: u32, crops: &[[f64; 4]]) -> Result<Vec<Vec<Pose>>> {
+        let mut out = Vec::with_capacity(crops.len());
+        for group in crops.chunks(MOSAIC_COLUMNS) {
+            out.extend(self.mosaic_pass(full, w, h, group)?);
+        }
+        Ok(out)
+    }
+
+    fn mosaic_pass(&self, full: &Tensor, w: u32, h: u32, crops: &[[f64; 4]]) -> Result<Vec<Vec<Pose>>> {
+        let e = torch_err("MoveNet mosaic");
+        let cell_w = INPUT_SIZE / MOSAIC_COLUMNS as i64;
+        let canvas = Tensor::f_zeros([1, 3, INPUT_SIZE, INPUT_SIZE], (Kind::Float, tch::Device::Cpu)).map_err(e)?;
+        // per cell: (x0, y0, scale, cell x offset), or None for a degenerate crop
+        let mut cells = Vec::with_capacity(crops.len());
+        for (c, crop) in crops.iter().enumerate() {
+            let x0 = crop[0].floor().max(0.0) as i64;
+            let y0 = crop[1].floor().max(0.0) as i64;
+            let x1 = (crop[2].ceil() as i64).min(i64::from(w));
+            let y1 = (crop[3].ceil() as i64).min(i64::from(h));
+            let (rw, rh) = (x1 - x0, y1 - y0);
+            if rw < 2 || rh < 2 {
+                cells.push(None);
+                continue;
+            }
+            let scale = (cell_w as f64 / rw as f64).min(INPUT_SIZE as f64 / rh as f64);
+            let nw = ((rw as f64 * scale).round() as i64).clamp(1, cell_w);
+            let nh = ((rh as f64 * scale).round() as i64).clamp(1, INPUT_SIZE);
+            let region = full
+                .f_narrow(2, y0, rh)
+                .and_then(|t| t.f_narrow(3, x0, rw))
+                .map_err(torch_err("MoveNet crop"))?;
+            let resized = resize(&region, nh, nw)?;
+            let off = c as i64 * cell_w;
+            let mut dst = canvas
+                .f_narrow(3, off, nw)
+                .and_then(|t| t.f_narrow(2, 0, nh))
+                .map_err(torch_err("MoveNet mosaic"))?;
+            dst.f_copy_(&resized).map_err(torch_err("MoveNet mosaic"))?;
+            cells.push(Some((x0 as f64, y0 as f64, (nw as f64 / rw as f64, nh as f64 / rh as f64), off as f64)));
+        }
+        let input = to_network_input(&canvas)?;
+        let raw = self.forward_raw(&input)?;
+        let n = INPUT_SIZE as f64;
+        let poses = decode(&raw, |v| f64::from(v) * n, |v| f64::from(v) * n);
+        let mut per_cell: Vec<Vec<Pose>> = vec![Vec::new(); crops.len()];
+        for p in poses {
+            let cx = 0.5 * (p.bbox[0] + p.bbox[2]);
+            let c = (cx / cell_w as f64).floor().max(0.0) as usize;
+            let Some(Some((x0, y0, (sx, sy), off))) = cells.get(c).copied() else { continue };
+            let map = |q: [f64; 2]| [x0 + (q[0] - off) / sx, y0 + q[1] / sy];
+            let keypoints = p
+                .keypoints
+                .iter()
+                .map(|k| {
+                    let m = map([k[0], k[1]]);
+                    [m[0], m[1], k[2]]
+                })
+                .collect();
+            let a = map([p.bbox[0], p.bbox[1]]);
+            let b = map([p.bbox[2], p.bbox[3]]);
+            per_cell[c].push(Pose { keypoints, bbox: [a[0], a[1], b[0], b[1]], score: p.score });
+        }
+        Ok(per_cell)
+    }
+}
+
+/// `[1, 3, 256, 256]` f32 0..255 → MoveNet's `[1, 256, 256, 3]` int32.
+fn to_network_input(t: &Tensor) -> Result<Tensor> {
+    t.f_round()
+        .and_then(|t| t.f_clamp(0.0, 255.0))
+        .and_then(|t| t.f_permute([0, 2, 3, 1]))
+        .and_then(|t| t.f_contiguous())
+        .and_then(|t| t.f_to_kind(Kind::Int))
+        .map_err(torch_err("MoveNet preprocessing"))
 }
 
 /// Parses the raw `[6 × 56]` output into poses above [`MIN_POSE_SCORE`], mapping normalised
@@ -154,7 +234,7 @@ pub fn match_poses(boxes: &[RawBox], poses: &[Pose]) -> Vec<Option<usize>> {
     out
 }
 
-/// Square-ish crop around a box, expanded by [`CROP_MARGIN`] of its larger side.
+/// Crop around a box, expanded on every side by [`CROP_MARGIN`] of its larger side.
 pub fn crop_around(b: &[f64; 4]) -> [f64; 4] {
     let m = CROP_MARGIN * (b[2] - b[0]).max(b[3] - b[1]);
     [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
@@ -183,10 +263,12 @@ pub fn attach_keypoints(
             .filter(|&i| boxes[i].class == ObjectClass::Person && boxes[i].keypoints.is_none())
             .collect();
         todo.sort_by(|&a, &b| super::area(&boxes[b].bbox).total_cmp(&super::area(&boxes[a].bbox)));
-        for &bi in todo.iter().take(max_crops) {
-            let poses = m.run_tensor(full, w, h, Some(crop_around(&boxes[bi].bbox)))?;
+        todo.truncate(max_crops);
+        let crops: Vec<[f64; 4]> = todo.iter().map(|&bi| crop_around(&boxes[bi].bbox)).collect();
+        let found = m.run_mosaic(full, w, h, &crops)?;
+        for (&bi, poses) in todo.iter().zip(&found) {
             let one = std::slice::from_ref(&boxes[bi]);
-            if let Some(Some(pi)) = match_poses(one, &poses).first() {
+            if let Some(Some(pi)) = match_poses(one, poses).first() {
                 boxes[bi].keypoints = Some(poses[*pi].keypoints.clone());
             }
         }

@@ -79,7 +79,7 @@ impl NanoDet {
         self.detect_tensor(&full, img.width(), img.height(), score_threshold, nms_iou)
     }
 
-    /// As [`NanoDet::detect`] on a `[1, 3, H, W]` f32 0..255 image tensor.
+    /// As [`NanoDet::detect`] on an [`image_tensor`].
     pub fn detect_tensor(&self, full: &Tensor, w: u32, h: u32, score_threshold: f64, nms_iou: f64) -> Result<Vec<RawBox>> {
         let input = normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?;
         let (scores, boxes) = self.forward_raw(&input)?;
@@ -97,14 +97,14 @@ pub fn num_anchors() -> usize {
     STRIDES.iter().map(|s| (INPUT_SIZE as usize / s).pow(2)).sum()
 }
 
-/// `[1, 3, H, W]` f32 tensor (values 0..255) of an RGB image.
+/// `[1, 3, H, W]` uint8 tensor of an RGB image: a view of the pixels in channels-last layout (no
+/// copy of the image data beyond one into libtorch), which libtorch's antialiased uint8 resize reads
+/// directly.
 pub fn image_tensor(img: &image::RgbImage) -> Result<Tensor> {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     Tensor::f_from_slice(img.as_raw())
-        .and_then(|t| t.f_view([h, w, 3]))
-        .and_then(|t| t.f_permute([2, 0, 1]))
-        .and_then(|t| t.f_unsqueeze(0))
-        .and_then(|t| t.f_to_kind(Kind::Float))
+        .and_then(|t| t.f_view([1, h, w, 3]))
+        .and_then(|t| t.f_permute([0, 3, 1, 2]))
         .map_err(torch_err("image to tensor"))
 }
 
@@ -121,9 +121,11 @@ pub fn normalize(rgb: &Tensor) -> Result<Tensor> {
     .map_err(torch_err("NanoDet normalisation"))
 }
 
-/// Antialiased bilinear resize of a `[1, C, H, W]` f32 tensor (torch's `antialias=True`).
+/// Antialiased bilinear resize (torch's `antialias=True`) of a `[1, C, H, W]` tensor (uint8 or f32),
+/// returned as f32 (values 0..255 for uint8 input).
 pub fn resize(t: &Tensor, out_h: i64, out_w: i64) -> Result<Tensor> {
     t.f_internal_upsample_bilinear2d_aa([out_h, out_w], false, None, None)
+        .and_then(|r| r.f_to_kind(Kind::Float))
         .map_err(torch_err("resize"))
 }
 

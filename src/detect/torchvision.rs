@@ -65,10 +65,12 @@ impl TorchvisionDetector {
         self.detect_tensor(&full, img.width(), img.height(), score_threshold)
     }
 
-    /// As [`TorchvisionDetector::detect`] on a `[1, 3, H, W]` f32 0..255 image tensor.
+    /// As [`TorchvisionDetector::detect`] on an [`image_tensor`](super::nanodet::image_tensor).
     pub fn detect_tensor(&self, full: &Tensor, _w: u32, _h: u32, score_threshold: f64) -> Result<Vec<RawBox>> {
         let img = full
-            .f_div_scalar(255.0)
+            .f_to_kind(Kind::Float)
+            .and_then(|t| t.f_div_scalar(255.0))
+            .and_then(|t| t.f_contiguous())
             .and_then(|t| t.f_squeeze_dim(0))
             .map_err(torch_err("custom detector input"))?;
         let out = self.call(&img)?;
