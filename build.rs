@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 /// The libtorch version `tch` 0.26.0 is built against (tch-rs README, "libtorch 2.13.0").
 const LIBTORCH_VERSION: &str = "2.13.0";
 
-const HOW_TO_INSTALL: &str = "install it with `export LIBTORCH=\"$(tools/install-libtorch.sh | tail -n1)\"` \
+const HOW_TO_INSTALL: &str =
+    "install it with `export LIBTORCH=\"$(tools/install-libtorch.sh | tail -n1)\"` \
      (a small venv under $HOME/.cache/svm-insert/libtorch-venv; see tools/README.md)";
 
 fn main() {
@@ -18,7 +19,9 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     let Some(libtorch) = std::env::var_os("LIBTORCH").map(PathBuf::from) else {
         // torch-sys has already failed with its own message in this case; keep ours for clarity.
-        panic!("LIBTORCH is not set: svm-insert needs libtorch {LIBTORCH_VERSION}; {HOW_TO_INSTALL}");
+        panic!(
+            "LIBTORCH is not set: svm-insert needs libtorch {LIBTORCH_VERSION}; {HOW_TO_INSTALL}"
+        );
     };
     check_version(&libtorch);
     let lib = libtorch.join("lib");
@@ -36,10 +39,16 @@ fn check_version(libtorch: &Path) {
     let found = std::fs::read_to_string(libtorch.join("version.py"))
         .ok()
         .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("__version__ = ").map(|v| v.trim_matches(['\'', '"', ' ']).to_string()))
+            s.lines().find_map(|l| {
+                l.strip_prefix("__version__ = ")
+                    .map(|v| v.trim_matches(['\'', '"', ' ']).to_string())
+            })
         })
-        .or_else(|| std::fs::read_to_string(libtorch.join("build-version")).ok().map(|s| s.trim().to_string()));
+        .or_else(|| {
+            std::fs::read_to_string(libtorch.join("build-version"))
+                .ok()
+                .map(|s| s.trim().to_string())
+        });
     match found {
         Some(v) if v.starts_with(LIBTORCH_VERSION) => {}
         Some(v) => panic!(

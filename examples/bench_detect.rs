@@ -34,11 +34,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let hd = image::imageops::resize(&kite, 1920, 1080, image::imageops::FilterType::Triangle);
     let mp12 = image::imageops::resize(&kite, 4000, 3000, image::imageops::FilterType::Triangle);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    println!("# bench_detect ({iters} iterations per steady-state median; loadavg {})", load.trim());
+    println!(
+        "# bench_detect ({iters} iterations per steady-state median; loadavg {})",
+        load.trim()
+    );
     println!("| threads | what | load ms | first call ms | steady ms |");
     println!("| --- | --- | --- | --- | --- |");
     for threads in [1usize, 2] {
-        let opts = DetectorOptions { threads, ..DetectorOptions::default() };
+        let opts = DetectorOptions {
+            threads,
+            ..DetectorOptions::default()
+        };
         let (det, load_ms) = time(|| Detector::new(&opts));
         let det = det?;
         let _g = tch::no_grad_guard();
@@ -49,7 +55,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let steady = median((0..iters).map(|_| time(|| nd.forward_raw(&x)).1).collect());
         println!("| {threads} | NanoDet@416 forward | | {first:.0} | {steady:.1} |");
         let mv = movenet::MoveNet::new(load_move()?);
-        let x = (Tensor::rand([1, 256, 256, 3], (Kind::Float, tch::Device::Cpu)) * 255.0).to_kind(Kind::Int);
+        let x = (Tensor::rand([1, 256, 256, 3], (Kind::Float, tch::Device::Cpu)) * 255.0)
+            .to_kind(Kind::Int);
         let (_, first) = time(|| mv.forward_raw(&x));
         let steady = median((0..iters).map(|_| time(|| mv.forward_raw(&x)).1).collect());
         println!("| {threads} | MoveNet@256 forward | | {first:.0} | {steady:.1} |");
@@ -72,7 +79,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let steady = median((0..iters).map(|_| time(|| det.detect(img)).1).collect());
             println!("| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady:.1} |", opts.pose);
         }
-        let whole = Detector::new(&DetectorOptions { threads, pose: PoseMode::WholeImage, ..DetectorOptions::default() })?;
+        let whole = Detector::new(&DetectorOptions {
+            threads,
+            pose: PoseMode::WholeImage,
+            ..DetectorOptions::default()
+        })?;
         let steady = median((0..iters).map(|_| time(|| whole.detect(&hd)).1).collect());
         println!("| {threads} | detect step 1920×1080 (WholeImage) | | | {steady:.1} |");
     }
@@ -82,13 +93,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("| mode | people | with skeleton | visible keypoints (score ≥ 0.3) | usable |");
     println!("| --- | --- | --- | --- | --- |");
     let photos = ["person.jpg", "kite.jpg", "vtest-0060.jpg", "vtest-0400.jpg"];
-    let imgs: Vec<image::RgbImage> =
-        photos.iter().map(|p| image::open(dir.join(p)).map(|i| i.to_rgb8())).collect::<Result<_, _>>()?;
-    for mode in [PoseMode::WholeImage, PoseMode::Crops, PoseMode::WholeThenCrops] {
-        let det = Detector::new(&DetectorOptions { threads: 1, pose: mode, max_pose_crops: 16, ..DetectorOptions::default() })?;
+    let imgs: Vec<image::RgbImage> = photos
+        .iter()
+        .map(|p| image::open(dir.join(p)).map(|i| i.to_rgb8()))
+        .collect::<Result<_, _>>()?;
+    for mode in [
+        PoseMode::WholeImage,
+        PoseMode::Crops,
+        PoseMode::WholeThenCrops,
+    ] {
+        let det = Detector::new(&DetectorOptions {
+            threads: 1,
+            pose: mode,
+            max_pose_crops: 16,
+            ..DetectorOptions::default()
+        })?;
         let (mut people, mut with, mut kps, mut usable) = (0, 0, 0, 0);
         for img in &imgs {
-            for d in det.detect(img)?.iter().filter(|d| d.class == svm_insert::detect::ObjectClass::Person) {
+            for d in det
+                .detect(img)?
+                .iter()
+                .filter(|d| d.class == svm_insert::detect::ObjectClass::Person)
+            {
                 people += 1;
                 usable += usize::from(d.usable);
                 if let Some(k) = &d.keypoints {
@@ -111,7 +137,9 @@ fn load_move() -> Result<tch::CModule, Box<dyn std::error::Error>> {
 }
 
 fn load(name: &str) -> Result<tch::CModule, Box<dyn std::error::Error>> {
-    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models").join(name);
+    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/models")
+        .join(name);
     let mut m = tch::CModule::load(p)?;
     m.to(tch::Device::Cpu, Kind::Float, false);
     m.set_eval();

@@ -25,7 +25,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => break,
         }
     }
-    let opts = DetectorOptions { pose, ..DetectorOptions::default() };
+    let opts = DetectorOptions {
+        pose,
+        ..DetectorOptions::default()
+    };
     let det = Detector::new(&opts)?;
     for p in &args {
         let img = image::open(p)?.to_rgb8();
@@ -38,8 +41,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{}", serde_json::to_string(&json)?);
         if let Some(dir) = &overlay_dir {
             std::fs::create_dir_all(dir)?;
-            let name = PathBuf::from(p).file_stem().ok_or("name")?.to_string_lossy().to_string();
-            overlay::draw(&img, &dets, opts.usability.min_keypoint_score).save(dir.join(format!("{name}.png")))?;
+            let name = PathBuf::from(p)
+                .file_stem()
+                .ok_or("name")?
+                .to_string_lossy()
+                .to_string();
+            overlay::draw(&img, &dets, opts.usability.min_keypoint_score)
+                .save(dir.join(format!("{name}.png")))?;
         }
     }
     Ok(())

@@ -19,7 +19,12 @@ const MATCH_IOU: f64 = 0.4;
 const ON_IOU: f64 = 0.15;
 
 fn bbox(v: &serde_json::Value) -> [f64; 4] {
-    let a: Vec<f64> = v["bbox"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let a: Vec<f64> = v["bbox"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
     [a[0], a[1], a[2], a[3]]
 }
 
@@ -30,7 +35,11 @@ fn lies_on(d: &[f64; 4], objects: &[[f64; 4]]) -> bool {
     })
 }
 
-fn best<'a>(dets: &'a [Detection], class: ObjectClass, b: &[f64; 4]) -> Option<(&'a Detection, f64)> {
+fn best<'a>(
+    dets: &'a [Detection],
+    class: ObjectClass,
+    b: &[f64; 4],
+) -> Option<(&'a Detection, f64)> {
     dets.iter()
         .filter(|d| d.class == class)
         .map(|d| (d, iou(&d.bbox_px, b)))
@@ -41,10 +50,19 @@ fn best<'a>(dets: &'a [Detection], class: ObjectClass, b: &[f64; 4]) -> Option<(
 fn detections_agree_with_hand_annotations() {
     let text = std::fs::read_to_string(photos_dir().join("annotations.json")).unwrap();
     let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let det = Detector::new(&DetectorOptions { threads: 2, ..DetectorOptions::default() }).unwrap();
+    let det = Detector::new(&DetectorOptions {
+        threads: 2,
+        ..DetectorOptions::default()
+    })
+    .unwrap();
     let mut failures = Vec::new();
     let (mut adults, mut found) = (0, 0);
-    for (name, a) in ann.as_object().unwrap().iter().filter(|(k, _)| k.ends_with(".jpg")) {
+    for (name, a) in ann
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| k.ends_with(".jpg"))
+    {
         let img = image::open(photos_dir().join(name)).unwrap().to_rgb8();
         let dets = det.detect(&img).unwrap();
         let people: Vec<[f64; 4]> = a["people"].as_array().unwrap().iter().map(bbox).collect();
@@ -59,10 +77,16 @@ fn detections_agree_with_hand_annotations() {
                 Some((d, v)) if v >= MATCH_IOU => {
                     found += 1;
                     if p["usable"].as_bool().unwrap_or(false) && !d.usable {
-                        failures.push(format!("{name}: adult {b:?} found but judged unusable: {}", d.reason));
+                        failures.push(format!(
+                            "{name}: adult {b:?} found but judged unusable: {}",
+                            d.reason
+                        ));
                     }
                 }
-                other => failures.push(format!("{name}: adult {b:?} not found (best IoU {:?})", other.map(|o| o.1))),
+                other => failures.push(format!(
+                    "{name}: adult {b:?} not found (best IoU {:?})",
+                    other.map(|o| o.1)
+                )),
             }
         }
         for v in a["vehicles"].as_array().unwrap() {
@@ -79,7 +103,10 @@ fn detections_agree_with_hand_annotations() {
                 ObjectClass::Car => lies_on(&d.bbox_px, &vehicles),
             };
             if !on {
-                failures.push(format!("{name}: {:?} box {:?} (score {:.2}) on no annotated object", d.class, d.bbox_px, d.score));
+                failures.push(format!(
+                    "{name}: {:?} box {:?} (score {:.2}) on no annotated object",
+                    d.class, d.bbox_px, d.score
+                ));
             }
         }
     }
@@ -91,7 +118,9 @@ fn detections_agree_with_hand_annotations() {
 #[test]
 fn json_has_the_detect_schema_fields() {
     let det = Detector::new(&DetectorOptions::default()).unwrap();
-    let img = image::open(photos_dir().join("person.jpg")).unwrap().to_rgb8();
+    let img = image::open(photos_dir().join("person.jpg"))
+        .unwrap()
+        .to_rgb8();
     let dets = det.detect(&img).unwrap();
     let v = serde_json::to_value(&dets).unwrap();
     let o = &v[0];

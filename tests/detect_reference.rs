@@ -7,12 +7,16 @@ use svm_insert::detect::{movenet, nanodet};
 use tch::{Kind, Tensor};
 
 fn asset(p: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets").join(p)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("assets")
+        .join(p)
 }
 
 fn read_f32(p: &str) -> Vec<f32> {
     let b = std::fs::read(asset(p)).unwrap();
-    b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+    b.chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
 }
 
 fn load(p: &str) -> tch::CModule {
@@ -72,7 +76,11 @@ fn movenet_matches_onnxruntime_reference() {
     let out = m.forward_raw(&x.to_kind(Kind::Int)).unwrap();
     let reference = read_f32("test/reference/movenet-256-output.bin");
     assert_eq!(reference.len(), out.len());
-    let max_diff = out.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    let max_diff = out
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
     println!("movenet max |tch - onnxruntime| = {max_diff:e}");
     assert!(max_diff < TOL, "max diff {max_diff}");
     assert!(reference.chunks_exact(56).any(|p| p[55] > 0.3));

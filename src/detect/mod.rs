@@ -184,7 +184,10 @@ static MOVENET_PT: &[u8] = include_bytes!("../../assets/models/movenet-multipose
 /// Loads a fp16-stored TorchScript module from memory and upcasts it to f32 on the CPU.
 pub(crate) fn load_module(what: &str, bytes: &[u8]) -> Result<CModule> {
     let mut m = CModule::load_data_on_device(&mut std::io::Cursor::new(bytes), Device::Cpu)
-        .map_err(|source| DetectError::Load { what: what.to_string(), source })?;
+        .map_err(|source| DetectError::Load {
+            what: what.to_string(),
+            source,
+        })?;
     m.to(Device::Cpu, Kind::Float, false);
     m.set_eval();
     Ok(m)
@@ -231,7 +234,11 @@ impl Detector {
             PoseMode::Off => None,
             _ => Some(movenet::MoveNet::new(load_module("MoveNet", MOVENET_PT)?)),
         };
-        Ok(Self { boxes, movenet, opts: opts.clone() })
+        Ok(Self {
+            boxes,
+            movenet,
+            opts: opts.clone(),
+        })
     }
 
     /// The options this detector was made with.
@@ -250,7 +257,9 @@ impl Detector {
     fn boxes_of_tensor(&self, full: &Tensor, img: &image::RgbImage) -> Result<Vec<RawBox>> {
         let (w, h) = (img.width(), img.height());
         match &self.boxes {
-            BoxModel::NanoDet(n) => n.detect_tensor(full, w, h, self.opts.score_threshold, self.opts.nms_iou),
+            BoxModel::NanoDet(n) => {
+                n.detect_tensor(full, w, h, self.opts.score_threshold, self.opts.nms_iou)
+            }
             BoxModel::Custom(c) => c.detect_tensor(full, w, h, self.opts.score_threshold),
         }
     }
@@ -273,9 +282,22 @@ impl Detector {
         let mut boxes = self.boxes_of_tensor(&full, img)?;
         if let Some(m) = &self.movenet {
             let (w, h) = (img.width(), img.height());
-            movenet::attach_keypoints(m, &full, w, h, &mut boxes, self.opts.pose, self.opts.max_pose_crops)?;
+            movenet::attach_keypoints(
+                m,
+                &full,
+                w,
+                h,
+                &mut boxes,
+                self.opts.pose,
+                self.opts.max_pose_crops,
+            )?;
         }
-        Ok(usability::judge(&boxes, img.width(), img.height(), &self.opts.usability))
+        Ok(usability::judge(
+            &boxes,
+            img.width(),
+            img.height(),
+            &self.opts.usability,
+        ))
     }
 }
 

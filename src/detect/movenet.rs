@@ -61,9 +61,15 @@ impl MoveNet {
 
     /// Raw forward pass on a `[1, 256, 256, 3]` int32 tensor: the flattened `[6 × 56]` output.
     pub fn forward_raw(&self, input: &Tensor) -> Result<Vec<f32>> {
-        let out = self.module.forward_ts(&[input]).map_err(torch_err("MoveNet forward"))?;
+        let out = self
+            .module
+            .forward_ts(&[input])
+            .map_err(torch_err("MoveNet forward"))?;
         if out.size() != [1, MAX_POSES as i64, VALUES_PER_POSE as i64] {
-            return Err(DetectError::BadOutput { what: "MoveNet", detail: format!("shape {:?}", out.size()) });
+            return Err(DetectError::BadOutput {
+                what: "MoveNet",
+                detail: format!("shape {:?}", out.size()),
+            });
         }
         to_vec_f32(&out, "MoveNet output")
     }
@@ -75,7 +81,13 @@ impl MoveNet {
     }
 
     /// As [`MoveNet::run`] on an [`image_tensor`](super::nanodet::image_tensor).
-    pub fn run_tensor(&self, full: &Tensor, w: u32, h: u32, crop: Option<[f64; 4]>) -> Result<Vec<Pose>> {
+    pub fn run_tensor(
+        &self,
+        full: &Tensor,
+        w: u32,
+        h: u32,
+        crop: Option<[f64; 4]>,
+    ) -> Result<Vec<Pose>> {
         let (x0, y0, x1, y1) = match crop {
             None => (0i64, 0i64, i64::from(w), i64::from(h)),
             Some(c) => (
@@ -103,7 +115,10 @@ impl MoveNet {
         let input = to_network_input(&padded)?;
         let raw = self.forward_raw(&input)?;
         // normalised input coordinate → image pixel: v · 256 input pixels, ÷ (nw / rw) per axis
-        let (kx, ky) = (INPUT_SIZE as f64 * rw as f64 / nw as f64, INPUT_SIZE as f64 * rh as f64 / nh as f64);
+        let (kx, ky) = (
+            INPUT_SIZE as f64 * rw as f64 / nw as f64,
+            INPUT_SIZE as f64 * rh as f64 / nh as f64,
+        );
         let to_x = |v: f32| x0 as f64 + f64::from(v) * kx;
         let to_y = |v: f32| y0 as f64 + f64::from(v) * ky;
         Ok(decode(&raw, to_x, to_y))
@@ -113,7 +128,13 @@ impl MoveNet {
 impl MoveNet {
     /// Skeletons inside each of `crops` (`[x1, y1, x2, y2]` image pixels), [`MOSAIC_COLUMNS`] crops
     /// per pass; returns the poses found in each crop, in image pixels.
-    pub fn run_mosaic(&self, full: &Tensor, w: u32, h: u32, crops: &[[f64; 4]]) -> Result<Vec<Vec<Pose>>> {
+    pub fn run_mosaic(
+        &self,
+        full: &Tensor,
+        w: u32,
+        h: u32,
+        crops: &[[f64; 4]],
+    ) -> Result<Vec<Vec<Pose>>> {
         let mut out = Vec::with_capacity(crops.len());
         for group in crops.chunks(MOSAIC_COLUMNS) {
             out.extend(self.mosaic_pass(full, w, h, group)?);
@@ -121,10 +142,20 @@ impl MoveNet {
         Ok(out)
     }
 
-    fn mosaic_pass(&self, full: &Tensor, w: u32, h: u32, crops: &[[f64; 4]]) -> Result<Vec<Vec<Pose>>> {
+    fn mosaic_pass(
+        &self,
+        full: &Tensor,
+        w: u32,
+        h: u32,
+        crops: &[[f64; 4]],
+    ) -> Result<Vec<Vec<Pose>>> {
         let e = torch_err("MoveNet mosaic");
         let cell_w = INPUT_SIZE / MOSAIC_COLUMNS as i64;
-        let canvas = Tensor::f_zeros([1, 3, INPUT_SIZE, INPUT_SIZE], (Kind::Float, tch::Device::Cpu)).map_err(e)?;
+        let canvas = Tensor::f_zeros(
+            [1, 3, INPUT_SIZE, INPUT_SIZE],
+            (Kind::Float, tch::Device::Cpu),
+        )
+        .map_err(e)?;
         // per cell: (x0, y0, scale, cell x offset), or None for a degenerate crop
         let mut cells = Vec::with_capacity(crops.len());
         for (c, crop) in crops.iter().enumerate() {
@@ -151,7 +182,12 @@ impl MoveNet {
                 .and_then(|t| t.f_narrow(2, 0, nh))
                 .map_err(torch_err("MoveNet mosaic"))?;
             dst.f_copy_(&resized).map_err(torch_err("MoveNet mosaic"))?;
-            cells.push(Some((x0 as f64, y0 as f64, (nw as f64 / rw as f64, nh as f64 / rh as f64), off as f64)));
+            cells.push(Some((
+                x0 as f64,
+                y0 as f64,
+                (nw as f64 / rw as f64, nh as f64 / rh as f64),
+                off as f64,
+            )));
         }
         let input = to_network_input(&canvas)?;
         let raw = self.forward_raw(&input)?;
@@ -161,7 +197,9 @@ impl MoveNet {
         for p in poses {
             let cx = 0.5 * (p.bbox[0] + p.bbox[2]);
             let c = (cx / cell_w as f64).floor().max(0.0) as usize;
-            let Some(Some((x0, y0, (sx, sy), off))) = cells.get(c).copied() else { continue };
+            let Some(Some((x0, y0, (sx, sy), off))) = cells.get(c).copied() else {
+                continue;
+            };
             let map = |q: [f64; 2]| [x0 + (q[0] - off) / sx, y0 + q[1] / sy];
             let keypoints = p
                 .keypoints
@@ -173,7 +211,11 @@ impl MoveNet {
                 .collect();
             let a = map([p.bbox[0], p.bbox[1]]);
             let b = map([p.bbox[2], p.bbox[3]]);
-            per_cell[c].push(Pose { keypoints, bbox: [a[0], a[1], b[0], b[1]], score: p.score });
+            per_cell[c].push(Pose {
+                keypoints,
+                bbox: [a[0], a[1], b[0], b[1]],
+                score: p.score,
+            });
         }
         Ok(per_cell)
     }
@@ -202,7 +244,11 @@ pub fn decode(raw: &[f32], to_x: impl Fn(f32) -> f64, to_y: impl Fn(f32) -> f64)
                 .map(|k| [to_x(p[3 * k + 1]), to_y(p[3 * k]), f64::from(p[3 * k + 2])])
                 .collect();
             let bbox = [to_x(p[52]), to_y(p[51]), to_x(p[54]), to_y(p[53])];
-            Some(Pose { keypoints, bbox, score })
+            Some(Pose {
+                keypoints,
+                bbox,
+                score,
+            })
         })
         .collect()
 }
@@ -264,7 +310,10 @@ pub fn attach_keypoints(
             .collect();
         todo.sort_by(|&a, &b| super::area(&boxes[b].bbox).total_cmp(&super::area(&boxes[a].bbox)));
         todo.truncate(max_crops);
-        let crops: Vec<[f64; 4]> = todo.iter().map(|&bi| crop_around(&boxes[bi].bbox)).collect();
+        let crops: Vec<[f64; 4]> = todo
+            .iter()
+            .map(|&bi| crop_around(&boxes[bi].bbox))
+            .collect();
         let found = m.run_mosaic(full, w, h, &crops)?;
         for (&bi, poses) in todo.iter().zip(&found) {
             let one = std::slice::from_ref(&boxes[bi]);
@@ -296,8 +345,17 @@ mod tests {
 
     #[test]
     fn matching_is_one_to_one() {
-        let b = |x: f64| RawBox { class: ObjectClass::Person, bbox: [x, 0.0, x + 10.0, 30.0], score: 0.9, keypoints: None };
-        let p = |x: f64| Pose { keypoints: vec![[0.0; 3]; 17], bbox: [x, 0.0, x + 10.0, 30.0], score: 0.5 };
+        let b = |x: f64| RawBox {
+            class: ObjectClass::Person,
+            bbox: [x, 0.0, x + 10.0, 30.0],
+            score: 0.9,
+            keypoints: None,
+        };
+        let p = |x: f64| Pose {
+            keypoints: vec![[0.0; 3]; 17],
+            bbox: [x, 0.0, x + 10.0, 30.0],
+            score: 0.5,
+        };
         let m = match_poses(&[b(0.0), b(100.0), b(200.0)], &[p(101.0), p(1.0)]);
         assert_eq!(m, vec![Some(1), Some(0), None]);
     }

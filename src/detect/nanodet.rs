@@ -70,31 +70,59 @@ impl NanoDet {
         if s.size() != [1, n, NUM_CLASSES as i64] || b.size() != [1, n, 4 * BINS as i64] {
             return Err(bad(format!("shapes {:?} {:?}", s.size(), b.size())));
         }
-        Ok((to_vec_f32(&s, "NanoDet scores")?, to_vec_f32(&b, "NanoDet boxes")?))
+        Ok((
+            to_vec_f32(&s, "NanoDet scores")?,
+            to_vec_f32(&b, "NanoDet boxes")?,
+        ))
     }
 
     /// Person and car boxes in image pixels.
-    pub fn detect(&self, img: &image::RgbImage, score_threshold: f64, nms_iou: f64) -> Result<Vec<RawBox>> {
+    pub fn detect(
+        &self,
+        img: &image::RgbImage,
+        score_threshold: f64,
+        nms_iou: f64,
+    ) -> Result<Vec<RawBox>> {
         let full = image_tensor(img)?;
         self.detect_tensor(&full, img.width(), img.height(), score_threshold, nms_iou)
     }
 
     /// As [`NanoDet::detect`] on an [`image_tensor`].
-    pub fn detect_tensor(&self, full: &Tensor, w: u32, h: u32, score_threshold: f64, nms_iou: f64) -> Result<Vec<RawBox>> {
+    pub fn detect_tensor(
+        &self,
+        full: &Tensor,
+        w: u32,
+        h: u32,
+        score_threshold: f64,
+        nms_iou: f64,
+    ) -> Result<Vec<RawBox>> {
         let input = normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?;
         let (scores, boxes) = self.forward_raw(&input)?;
-        let dets = decode(&scores, NUM_CLASSES, &boxes, f64::from(w), f64::from(h), score_threshold)?;
+        let dets = decode(
+            &scores,
+            NUM_CLASSES,
+            &boxes,
+            f64::from(w),
+            f64::from(h),
+            score_threshold,
+        )?;
         Ok(nms(dets, nms_iou))
     }
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {
-    DetectError::BadOutput { what: "NanoDet", detail: detail.into() }
+    DetectError::BadOutput {
+        what: "NanoDet",
+        detail: detail.into(),
+    }
 }
 
 /// Total anchors over the three levels at 416: 3549.
 pub fn num_anchors() -> usize {
-    STRIDES.iter().map(|s| (INPUT_SIZE as usize / s).pow(2)).sum()
+    STRIDES
+        .iter()
+        .map(|s| (INPUT_SIZE as usize / s).pow(2))
+        .sum()
 }
 
 /// `[1, 3, H, W]` uint8 tensor of an RGB image: a view of the pixels in channels-last layout (no
@@ -116,7 +144,8 @@ pub fn normalize(rgb: &Tensor) -> Result<Tensor> {
     let bgr = Tensor::f_from_slice(&[2i64, 1, 0]);
     (|| {
         let x = rgb.f_index_select(1, &bgr?)?;
-        x.f_sub(&mean?.f_to_kind(Kind::Float)?)?.f_div(&std?.f_to_kind(Kind::Float)?)
+        x.f_sub(&mean?.f_to_kind(Kind::Float)?)?
+            .f_div(&std?.f_to_kind(Kind::Float)?)
     })()
     .map_err(torch_err("NanoDet normalisation"))
 }
@@ -141,7 +170,11 @@ pub fn decode(
 ) -> Result<Vec<RawBox>> {
     let n = num_anchors();
     if scores.len() != n * classes || boxes.len() != n * 4 * BINS || classes <= COCO_CAR {
-        return Err(bad(format!("decode: {} scores, {} box values for {n} anchors", scores.len(), boxes.len())));
+        return Err(bad(format!(
+            "decode: {} scores, {} box values for {n} anchors",
+            scores.len(),
+            boxes.len()
+        )));
     }
     let sx = img_w / INPUT_SIZE as f64;
     let sy = img_h / INPUT_SIZE as f64;
@@ -151,7 +184,10 @@ pub fn decode(
         let grid = INPUT_SIZE as usize / stride;
         for cell in 0..grid * grid {
             let i = anchor + cell;
-            for (cls, class) in [(COCO_PERSON, ObjectClass::Person), (COCO_CAR, ObjectClass::Car)] {
+            for (cls, class) in [
+                (COCO_PERSON, ObjectClass::Person),
+                (COCO_CAR, ObjectClass::Car),
+            ] {
                 let score = f64::from(scores[i * classes + cls]);
                 if score < score_threshold {
                     continue;
@@ -168,7 +204,12 @@ pub fn decode(
                     ((cy + b) * sy).clamp(0.0, img_h),
                 ];
                 if bbox[2] > bbox[0] && bbox[3] > bbox[1] {
-                    out.push(RawBox { class, bbox, score, keypoints: None });
+                    out.push(RawBox {
+                        class,
+                        bbox,
+                        score,
+                        keypoints: None,
+                    });
                 }
             }
         }
@@ -199,7 +240,10 @@ pub fn nms(mut dets: Vec<RawBox>, iou_threshold: f64) -> Vec<RawBox> {
     dets.sort_by(|a, b| b.score.total_cmp(&a.score));
     let mut kept: Vec<RawBox> = Vec::new();
     for d in dets {
-        if kept.iter().all(|k| k.class != d.class || iou(&k.bbox, &d.bbox) <= iou_threshold) {
+        if kept
+            .iter()
+            .all(|k| k.class != d.class || iou(&k.bbox, &d.bbox) <= iou_threshold)
+        {
             kept.push(d);
         }
     }
@@ -235,13 +279,22 @@ mod tests {
         let (cx, cy) = (7.5 * 16.0, 5.5 * 16.0);
         let want = [(cx - 32.0) * 2.0, cy - 16.0, (cx + 64.0) * 2.0, cy + 48.0];
         for k in 0..4 {
-            assert!((d[0].bbox[k] - want[k]).abs() < 1e-6, "{:?} vs {want:?}", d[0].bbox);
+            assert!(
+                (d[0].bbox[k] - want[k]).abs() < 1e-6,
+                "{:?} vs {want:?}",
+                d[0].bbox
+            );
         }
     }
 
     #[test]
     fn nms_keeps_best_per_class() {
-        let b = |class, x: f64, score| RawBox { class, bbox: [x, 0.0, x + 10.0, 10.0], score, keypoints: None };
+        let b = |class, x: f64, score| RawBox {
+            class,
+            bbox: [x, 0.0, x + 10.0, 10.0],
+            score,
+            keypoints: None,
+        };
         let kept = nms(
             vec![
                 b(ObjectClass::Person, 0.0, 0.5),

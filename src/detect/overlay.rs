@@ -54,7 +54,12 @@ pub fn draw(img: &image::RgbImage, dets: &[Detection], min_keypoint_score: f64) 
                 }
             }
             for p in k.iter().filter(|p| p[2] >= min_keypoint_score) {
-                rect(&mut out, &[p[0] - 1.5, p[1] - 1.5, p[0] + 1.5, p[1] + 1.5], YELLOW, 2);
+                rect(
+                    &mut out,
+                    &[p[0] - 1.5, p[1] - 1.5, p[0] + 1.5, p[1] + 1.5],
+                    YELLOW,
+                    2,
+                );
             }
         }
     }
@@ -68,7 +73,12 @@ fn put(img: &mut image::RgbImage, x: i64, y: i64, c: [u8; 3]) {
 }
 
 fn rect(img: &mut image::RgbImage, b: &[f64; 4], c: [u8; 3], thick: i64) {
-    let (x1, y1, x2, y2) = (b[0].round() as i64, b[1].round() as i64, b[2].round() as i64, b[3].round() as i64);
+    let (x1, y1, x2, y2) = (
+        b[0].round() as i64,
+        b[1].round() as i64,
+        b[2].round() as i64,
+        b[3].round() as i64,
+    );
     for t in 0..thick {
         for x in x1..=x2 {
             put(img, x, y1 + t, c);
@@ -85,6 +95,11 @@ fn line(img: &mut image::RgbImage, a: [f64; 2], b: [f64; 2], c: [u8; 3]) {
     let n = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil().max(1.0) as i64;
     for i in 0..=n {
         let t = i as f64 / n as f64;
-        put(img, (a[0] + t * (b[0] - a[0])).round() as i64, (a[1] + t * (b[1] - a[1])).round() as i64, c);
+        put(
+            img,
+            (a[0] + t * (b[0] - a[0])).round() as i64,
+            (a[1] + t * (b[1] - a[1])).round() as i64,
+            c,
+        );
     }
 }

@@ -41,22 +41,34 @@ pub struct TorchvisionDetector {
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {
-    DetectError::BadOutput { what: "custom detector", detail: detail.into() }
+    DetectError::BadOutput {
+        what: "custom detector",
+        detail: detail.into(),
+    }
 }
 
 impl TorchvisionDetector {
     /// Loads a TorchScript file (upcast to f32, CPU).
     pub fn load(path: &Path) -> Result<Self> {
-        let mut module = CModule::load_on_device(path, Device::Cpu)
-            .map_err(|source| DetectError::Load { what: format!("custom detector {}", path.display()), source })?;
+        let mut module =
+            CModule::load_on_device(path, Device::Cpu).map_err(|source| DetectError::Load {
+                what: format!("custom detector {}", path.display()),
+                source,
+            })?;
         module.to(Device::Cpu, Kind::Float, false);
         module.set_eval();
-        Ok(Self { module, call: AtomicU8::new(CALL_UNKNOWN) })
+        Ok(Self {
+            module,
+            call: AtomicU8::new(CALL_UNKNOWN),
+        })
     }
 
     /// Wraps an already loaded module.
     pub fn from_module(module: CModule) -> Self {
-        Self { module, call: AtomicU8::new(CALL_UNKNOWN) }
+        Self {
+            module,
+            call: AtomicU8::new(CALL_UNKNOWN),
+        }
     }
 
     /// Person and car boxes above `score_threshold` on an RGB image.
@@ -66,7 +78,13 @@ impl TorchvisionDetector {
     }
 
     /// As [`TorchvisionDetector::detect`] on an [`image_tensor`](super::nanodet::image_tensor).
-    pub fn detect_tensor(&self, full: &Tensor, _w: u32, _h: u32, score_threshold: f64) -> Result<Vec<RawBox>> {
+    pub fn detect_tensor(
+        &self,
+        full: &Tensor,
+        _w: u32,
+        _h: u32,
+        score_threshold: f64,
+    ) -> Result<Vec<RawBox>> {
         let img = full
             .f_to_kind(Kind::Float)
             .and_then(|t| t.f_div_scalar(255.0))
@@ -81,15 +99,24 @@ impl TorchvisionDetector {
         let list = || IValue::TensorList(vec![img.shallow_clone()]);
         let tensor = || IValue::Tensor(img.shallow_clone());
         match self.call.load(Ordering::Relaxed) {
-            CALL_LIST => self.module.forward_is(&[list()]).map_err(torch_err("custom detector forward")),
-            CALL_TENSOR => self.module.forward_is(&[tensor()]).map_err(torch_err("custom detector forward")),
+            CALL_LIST => self
+                .module
+                .forward_is(&[list()])
+                .map_err(torch_err("custom detector forward")),
+            CALL_TENSOR => self
+                .module
+                .forward_is(&[tensor()])
+                .map_err(torch_err("custom detector forward")),
             _ => match self.module.forward_is(&[list()]) {
                 Ok(v) => {
                     self.call.store(CALL_LIST, Ordering::Relaxed);
                     Ok(v)
                 }
                 Err(_) => {
-                    let v = self.module.forward_is(&[tensor()]).map_err(torch_err("custom detector forward"))?;
+                    let v = self
+                        .module
+                        .forward_is(&[tensor()])
+                        .map_err(torch_err("custom detector forward"))?;
                     self.call.store(CALL_TENSOR, Ordering::Relaxed);
                     Ok(v)
                 }
@@ -116,7 +143,8 @@ fn tensor_of(v: IValue, name: &str) -> Result<Tensor> {
 fn fields_of(v: IValue) -> Result<Fields> {
     match v {
         IValue::GenericDict(entries) => {
-            let (mut boxes, mut labels, mut scores, mut keypoints, mut keypoints_scores) = (None, None, None, None, None);
+            let (mut boxes, mut labels, mut scores, mut keypoints, mut keypoints_scores) =
+                (None, None, None, None, None);
             for (k, val) in entries {
                 let IValue::String(k) = k else { continue };
                 match k.as_str() {
@@ -124,7 +152,9 @@ fn fields_of(v: IValue) -> Result<Fields> {
                     "labels" => labels = Some(tensor_of(val, "labels")?),
                     "scores" => scores = Some(tensor_of(val, "scores")?),
                     "keypoints" => keypoints = Some(tensor_of(val, "keypoints")?),
-                    "keypoints_scores" => keypoints_scores = Some(tensor_of(val, "keypoints_scores")?),
+                    "keypoints_scores" => {
+                        keypoints_scores = Some(tensor_of(val, "keypoints_scores")?)
+                    }
                     _ => {}
                 }
             }
@@ -137,15 +167,27 @@ fn fields_of(v: IValue) -> Result<Fields> {
             })
         }
         IValue::GenericList(mut l) if !l.is_empty() => fields_of(l.swap_remove(0)),
-        IValue::Tuple(mut t) if t.len() == 2 && !matches!(t[1], IValue::Tensor(_)) => fields_of(t.swap_remove(1)),
+        IValue::Tuple(mut t) if t.len() == 2 && !matches!(t[1], IValue::Tensor(_)) => {
+            fields_of(t.swap_remove(1))
+        }
         IValue::Tuple(t) if (3..=4).contains(&t.len()) => {
             let mut it = t.into_iter();
-            let mut next = |n: &str| it.next().ok_or_else(|| bad(n.to_string())).and_then(|v| tensor_of(v, n));
+            let mut next = |n: &str| {
+                it.next()
+                    .ok_or_else(|| bad(n.to_string()))
+                    .and_then(|v| tensor_of(v, n))
+            };
             let boxes = next("boxes")?;
             let labels = next("labels")?;
             let scores = next("scores")?;
             let keypoints = next("keypoints").ok();
-            Ok(Fields { boxes, labels, scores, keypoints, keypoints_scores: None })
+            Ok(Fields {
+                boxes,
+                labels,
+                scores,
+                keypoints,
+                keypoints_scores: None,
+            })
         }
         other => Err(bad(format!("unsupported output {other:?}"))),
     }
@@ -159,7 +201,11 @@ pub fn parse_output(out: IValue, score_threshold: f64) -> Result<Vec<RawBox>> {
     let labels = to_vec_f32(&f.labels, "custom labels")?;
     let n = scores.len();
     if boxes.len() != 4 * n || labels.len() != n {
-        return Err(bad(format!("{} box values, {} labels, {n} scores", boxes.len(), labels.len())));
+        return Err(bad(format!(
+            "{} box values, {} labels, {n} scores",
+            boxes.len(),
+            labels.len()
+        )));
     }
     let kps = match &f.keypoints {
         Some(k) => {
@@ -204,7 +250,12 @@ pub fn parse_output(out: IValue, score_threshold: f64) -> Result<Vec<RawBox>> {
         };
         out.push(RawBox {
             class,
-            bbox: [f64::from(b[0]), f64::from(b[1]), f64::from(b[2]), f64::from(b[3])],
+            bbox: [
+                f64::from(b[0]),
+                f64::from(b[1]),
+                f64::from(b[2]),
+                f64::from(b[3]),
+            ],
             score,
             keypoints,
         });

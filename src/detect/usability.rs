@@ -96,11 +96,16 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
             let mut reasons: Vec<String> = Vec::new();
             let [x1, y1, x2, y2] = b.bbox;
             let m = o.border_margin_px;
-            let sides: Vec<&str> = [(y1 <= m, "top"), (y2 >= h - m, "bottom"), (x1 <= m, "left"), (x2 >= w - m, "right")]
-                .iter()
-                .filter(|(hit, _)| *hit)
-                .map(|(_, s)| *s)
-                .collect();
+            let sides: Vec<&str> = [
+                (y1 <= m, "top"),
+                (y2 >= h - m, "bottom"),
+                (x1 <= m, "left"),
+                (x2 >= w - m, "right"),
+            ]
+            .iter()
+            .filter(|(hit, _)| *hit)
+            .map(|(_, s)| *s)
+            .collect();
             if !sides.is_empty() {
                 reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
             }
@@ -134,7 +139,11 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                 score: b.score,
                 keypoints: b.keypoints.clone(),
                 usable: reasons.is_empty(),
-                reason: if reasons.is_empty() { "ok".into() } else { reasons.join("; ") },
+                reason: if reasons.is_empty() {
+                    "ok".into()
+                } else {
+                    reasons.join("; ")
+                },
                 amodal_bbox_px: amodal,
                 upright_ratio: upright,
             }
@@ -164,12 +173,19 @@ fn visible(k: &[[f64; 3]], j: usize, o: &UsabilityOptions) -> bool {
 
 /// Mean position of the visible keypoints among `idx`.
 fn mean_visible(k: &[[f64; 3]], idx: &[usize], o: &UsabilityOptions) -> Option<[f64; 2]> {
-    let v: Vec<&[f64; 3]> = idx.iter().filter(|&&j| visible(k, j, o)).map(|&j| &k[j]).collect();
+    let v: Vec<&[f64; 3]> = idx
+        .iter()
+        .filter(|&&j| visible(k, j, o))
+        .map(|&j| &k[j])
+        .collect();
     if v.is_empty() {
         return None;
     }
     let n = v.len() as f64;
-    Some([v.iter().map(|p| p[0]).sum::<f64>() / n, v.iter().map(|p| p[1]).sum::<f64>() / n])
+    Some([
+        v.iter().map(|p| p[0]).sum::<f64>() / n,
+        v.iter().map(|p| p[1]).sum::<f64>() / n,
+    ])
 }
 
 const HEAD: [usize; 5] = [0, 1, 2, 3, 4];
@@ -181,7 +197,11 @@ const ANKLES: [usize; 2] = [kp::L_ANKLE, kp::R_ANKLE];
 /// Head top point: the highest visible head keypoint raised by [`HEAD_TOP_OVER_EYE_SHOULDER`] times
 /// the head-to-shoulder vector (the highest head keypoint itself without shoulders).
 pub fn head_top(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
-    let top = HEAD.iter().filter(|&&j| visible(k, j, o)).map(|&j| k[j]).min_by(|a, b| a[1].total_cmp(&b[1]))?;
+    let top = HEAD
+        .iter()
+        .filter(|&&j| visible(k, j, o))
+        .map(|&j| k[j])
+        .min_by(|a, b| a[1].total_cmp(&b[1]))?;
     let head = mean_visible(k, &HEAD, o)?;
     Some(match mean_visible(k, &SHOULDERS, o) {
         Some(s) => [
@@ -195,10 +215,17 @@ pub fn head_top(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
 /// Sole point: the lowest visible ankle lowered by [`SOLE_OVER_KNEE_ANKLE`] times the knee-to-ankle
 /// vector (the ankle itself without knees).
 pub fn sole(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
-    let low = ANKLES.iter().filter(|&&j| visible(k, j, o)).map(|&j| k[j]).max_by(|a, b| a[1].total_cmp(&b[1]))?;
+    let low = ANKLES
+        .iter()
+        .filter(|&&j| visible(k, j, o))
+        .map(|&j| k[j])
+        .max_by(|a, b| a[1].total_cmp(&b[1]))?;
     let ank = mean_visible(k, &ANKLES, o)?;
     Some(match mean_visible(k, &KNEES, o) {
-        Some(kn) => [ank[0] + SOLE_OVER_KNEE_ANKLE * (ank[0] - kn[0]), low[1] + SOLE_OVER_KNEE_ANKLE * (ank[1] - kn[1])],
+        Some(kn) => [
+            ank[0] + SOLE_OVER_KNEE_ANKLE * (ank[0] - kn[0]),
+            low[1] + SOLE_OVER_KNEE_ANKLE * (ank[1] - kn[1]),
+        ],
         None => [low[0], low[1]],
     })
 }
@@ -230,7 +257,10 @@ pub fn upright_ratio(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<f64> {
         mean_visible(k, &ANKLES, o)?,
         sole(k, o)?,
     ];
-    let len: f64 = chain.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let len: f64 = chain
+        .windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum();
     let vertical = chain[5][1] - chain[0][1];
     (len > 0.0).then(|| (vertical / len).clamp(0.0, 1.0))
 }
@@ -247,13 +277,13 @@ mod tests {
         let thigh = (0.53 - 0.285) * h;
         let drop = if sit { thigh } else { 0.0 };
         let mut k = vec![[0.0, 0.0, 0.9]; 17];
-        for j in 0..5 {
-            k[j] = [100.0, y(0.936) + drop, 0.9];
+        for p in k.iter_mut().take(5) {
+            *p = [100.0, y(0.936) + drop, 0.9];
         }
         k[5] = [90.0, y(0.818) + drop, 0.9];
         k[6] = [110.0, y(0.818) + drop, 0.9];
-        for j in 7..11 {
-            k[j] = [100.0, y(0.6) + drop, 0.9];
+        for p in &mut k[7..11] {
+            *p = [100.0, y(0.6) + drop, 0.9];
         }
         k[11] = [95.0, y(0.53) + drop, 0.9];
         k[12] = [105.0, y(0.53) + drop, 0.9];
@@ -289,19 +319,32 @@ mod tests {
         let mut feetless = skeleton(false);
         feetless[15][2] = 0.1;
         feetless[16][2] = 0.1;
-        let p = |bbox, keypoints| RawBox { class: ObjectClass::Person, bbox, score: 0.8, keypoints };
+        let p = |bbox, keypoints| RawBox {
+            class: ObjectClass::Person,
+            bbox,
+            score: 0.8,
+            keypoints,
+        };
         let boxes = vec![
             p([80.0, 30.0, 120.0, 200.0], Some(skeleton(false))),
             p([300.0, 30.0, 340.0, 200.0], Some(feetless)),
             p([500.0, 390.0, 540.0, 400.0], Some(skeleton(false))),
             p([600.0, 30.0, 640.0, 200.0], None),
             // a car in front of the first person, covering its lower half
-            RawBox { class: ObjectClass::Car, bbox: [70.0, 110.0, 200.0, 230.0], score: 0.7, keypoints: None },
+            RawBox {
+                class: ObjectClass::Car,
+                bbox: [70.0, 110.0, 200.0, 230.0],
+                score: 0.7,
+                keypoints: None,
+            },
         ];
         let d = judge(&boxes, 640, 400, &o);
         assert_eq!(d[0].reason, "overlapping");
         assert_eq!(d[1].reason, "feet not visible");
-        assert!(d[2].reason.contains("truncated by the frame (bottom)") && d[2].reason.contains("too small"));
+        assert!(
+            d[2].reason.contains("truncated by the frame (bottom)")
+                && d[2].reason.contains("too small")
+        );
         assert!(d[3].reason.contains("no keypoints") && d[3].reason.contains("right"));
         assert!(d[4].usable, "{}", d[4].reason);
         assert!(d[0].amodal_bbox_px.is_some() && d[4].amodal_bbox_px.is_none());
