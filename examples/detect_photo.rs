@@ -33,11 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for p in &args {
         let img = image::open(p)?.to_rgb8();
         let dets = det.detect(&img)?;
-        let json = serde_json::json!({
-            "schema": "svm-insert/detect@1",
-            "image": {"path": p, "width": img.width(), "height": img.height()},
-            "objects": dets,
-        });
+        let json = svm_insert::detect::detect_document(p, img.width(), img.height(), &dets);
         println!("{}", serde_json::to_string(&json)?);
         if let Some(dir) = &overlay_dir {
             std::fs::create_dir_all(dir)?;

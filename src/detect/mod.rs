@@ -301,6 +301,23 @@ impl Detector {
     }
 }
 
+/// Schema name of the `svm-insert detect` JSON document.
+pub const DETECT_SCHEMA: &str = "svm-insert/detect@1";
+
+/// The `svm-insert/detect@1` document: `{"schema", "image": {"path", "width", "height"}, "objects"}`.
+pub fn detect_document(
+    path: &str,
+    width: u32,
+    height: u32,
+    objects: &[Detection],
+) -> serde_json::Value {
+    serde_json::json!({
+        "schema": DETECT_SCHEMA,
+        "image": {"path": path, "width": width, "height": height},
+        "objects": objects,
+    })
+}
+
 fn check_image(img: &image::RgbImage) -> Result<()> {
     if img.width() == 0 || img.height() == 0 {
         return Err(DetectError::EmptyImage(img.width(), img.height()));
@@ -339,4 +356,32 @@ pub fn intersection(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
     w * h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn detector_is_send_and_sync() {
+        fn check<T: Send + Sync>() {}
+        check::<Detector>();
+    }
+
+    #[test]
+    fn box_geometry() {
+        let a = [0.0, 0.0, 10.0, 10.0];
+        let b = [5.0, 0.0, 15.0, 10.0];
+        assert_eq!(intersection(&a, &b), 50.0);
+        assert!((iou(&a, &b) - 50.0 / 150.0).abs() < 1e-12);
+        assert_eq!(iou(&a, &[20.0, 20.0, 20.0, 30.0]), 0.0);
+    }
+
+    #[test]
+    fn document_schema() {
+        let d = detect_document("x.jpg", 4, 3, &[]);
+        assert_eq!(d["schema"], DETECT_SCHEMA);
+        assert_eq!(d["image"]["width"], 4);
+        assert!(d["objects"].as_array().is_some_and(|o| o.is_empty()));
+    }
 }
