@@ -10,9 +10,11 @@ use std::time::Instant;
 use svm_insert::detect::{movenet, nanodet, Detector, DetectorOptions, PoseMode};
 use tch::{Kind, Tensor};
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// "median (min)" of timings in ms: the median is the steady state, the min shows what the machine
+/// gives without contention from other processes (the 2-core dev machine is shared).
+fn median(mut v: Vec<f64>) -> String {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    format!("{:.1} ({:.1})", v[v.len() / 2], v[0])
 }
 
 fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
@@ -38,7 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "# bench_detect ({iters} iterations per steady-state median; loadavg {})",
         load.trim()
     );
-    println!("| threads | what | load ms | first call ms | steady ms |");
+    println!("| threads | what | load ms | first call ms | steady ms: median (min) |");
     println!("| --- | --- | --- | --- | --- |");
     for threads in [1usize, 2] {
         let opts = DetectorOptions {
@@ -53,13 +55,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let x = Tensor::rand([1, 3, 416, 416], (Kind::Float, tch::Device::Cpu));
         let (_, first) = time(|| nd.forward_raw(&x));
         let steady = median((0..iters).map(|_| time(|| nd.forward_raw(&x)).1).collect());
-        println!("| {threads} | NanoDet@416 forward | | {first:.0} | {steady:.1} |");
+        println!("| {threads} | NanoDet@416 forward | | {first:.0} | {steady} |");
         let mv = movenet::MoveNet::new(load_move()?);
         let x = (Tensor::rand([1, 256, 256, 3], (Kind::Float, tch::Device::Cpu)) * 255.0)
             .to_kind(Kind::Int);
         let (_, first) = time(|| mv.forward_raw(&x));
         let steady = median((0..iters).map(|_| time(|| mv.forward_raw(&x)).1).collect());
-        println!("| {threads} | MoveNet@256 forward | | {first:.0} | {steady:.1} |");
+        println!("| {threads} | MoveNet@256 forward | | {first:.0} | {steady} |");
         for (name, img) in [("1920×1080", &hd), ("4000×3000", &mp12)] {
             let pre = median(
                 (0..iters)
@@ -74,10 +76,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     })
                     .collect(),
             );
-            println!("| {threads} | preprocessing {name} (tensor, 416² + 256-wide resizes) | | | {pre:.1} |");
+            println!("| {threads} | preprocessing {name} (tensor, 416² + 256-wide resizes) | | | {pre} |");
             let (_, first) = time(|| det.detect(img));
             let steady = median((0..iters).map(|_| time(|| det.detect(img)).1).collect());
-            println!("| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady:.1} |", opts.pose);
+            println!("| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady} |", opts.pose);
         }
         let whole = Detector::new(&DetectorOptions {
             threads,
@@ -85,7 +87,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..DetectorOptions::default()
         })?;
         let steady = median((0..iters).map(|_| time(|| whole.detect(&hd)).1).collect());
-        println!("| {threads} | detect step 1920×1080 (WholeImage) | | | {steady:.1} |");
+        println!("| {threads} | detect step 1920×1080 (WholeImage) | | | {steady} |");
     }
 
     println!();
