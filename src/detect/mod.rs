@@ -109,7 +109,8 @@ pub struct Detection {
     pub usable: bool,
     /// `"ok"` or why not usable (e.g. `"truncated by the frame (bottom)"`, `"feet not visible"`).
     pub reason: String,
-    /// Person box from the head top to the soles estimated from keypoints (x from the detection box).
+    /// Person box from the head top to the soles: the detection box corrected by keypoints where its
+    /// top or bottom edge is not the head or the feet ([`usability::amodal_box`]).
     pub amodal_bbox_px: Option<[f64; 4]>,
     /// Vertical extent of the body / length of the head-to-foot keypoint chain: ≈ 1 standing
     /// upright, smaller when sitting or bending ([`usability::upright_ratio`]).

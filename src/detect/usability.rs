@@ -230,15 +230,37 @@ pub fn sole(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
     })
 }
 
-/// Person box from the head top to the soles (x range of the detection box); where the head or the
-/// ankles are not visible the detection box's edge is kept on that side.
+/// Where the detection box's top/bottom edge is within this fraction of the keypoint height
+/// (head top to soles) of the keypoint estimate, the box edge is kept: the detector sees the true
+/// extent to a few pixels, while the anthropometric head-top/sole estimates from MoveNet keypoints
+/// of a 100 px person are off by ~5 % (measured on the test photos: 3–11 px). Farther apart, the
+/// box edge is not the head or the feet (a raised arm or a held object above, a cut by the frame or
+/// an occluder below) and the estimate is used.
+pub const AMODAL_EDGE_TOLERANCE: f64 = 0.1;
+
+/// Person box from the head top to the soles (x range of the detection box): each of the top and
+/// bottom edges is the detection box's where it agrees with the keypoint estimate
+/// ([`head_top`], [`sole`]) within [`AMODAL_EDGE_TOLERANCE`], else the estimate; where the head or
+/// the ankles are not visible the detection box's edge is kept on that side.
 pub fn amodal_box(bbox: &[f64; 4], k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 4]> {
     if k.len() != super::movenet::NUM_KEYPOINTS {
         return None;
     }
-    let top = head_top(k, o).map_or(bbox[1], |p| p[1]);
-    let bottom = sole(k, o).map_or(bbox[3], |p| p[1]);
-    (bottom > top).then_some([bbox[0], top, bbox[2], bottom])
+    let top = head_top(k, o).map(|p| p[1]);
+    let bottom = sole(k, o).map(|p| p[1]);
+    let height = match (top, bottom) {
+        (Some(t), Some(b)) => b - t,
+        (Some(t), None) => bbox[3] - t,
+        (None, Some(b)) => b - bbox[1],
+        (None, None) => bbox[3] - bbox[1],
+    };
+    let tol = AMODAL_EDGE_TOLERANCE * height.abs();
+    let pick = |est: Option<f64>, edge: f64| match est {
+        Some(e) if (e - edge).abs() > tol => e,
+        _ => edge,
+    };
+    let (y1, y2) = (pick(top, bbox[1]), pick(bottom, bbox[3]));
+    (y2 > y1).then_some([bbox[0], y1, bbox[2], y2])
 }
 
 /// Upright ratio: vertical extent (soles − head top) over the length of the chain head top →
@@ -299,11 +321,27 @@ mod tests {
     fn standing_person_amodal_box_and_ratio() {
         let o = UsabilityOptions::default();
         let k = skeleton(false);
-        let b = amodal_box(&[80.0, 40.0, 120.0, 195.0], &k, &o).unwrap();
-        assert!((b[1] - 30.0).abs() < 0.5, "head top {}", b[1]);
-        assert!((b[3] - 200.0).abs() < 0.5, "soles {}", b[3]);
+        let top = head_top(&k, &o).unwrap();
+        let soles = sole(&k, &o).unwrap();
+        assert!((top[1] - 30.0).abs() < 0.5, "head top {top:?}");
+        assert!((soles[1] - 200.0).abs() < 0.5, "soles {soles:?}");
         let r = upright_ratio(&k, &o).unwrap();
         assert!(r > 0.97, "standing ratio {r}");
+    }
+
+    #[test]
+    fn amodal_box_corrects_raised_arm_and_cut_feet() {
+        let o = UsabilityOptions::default();
+        let k = skeleton(false);
+        // box top raised by an arm 40 px above the head, bottom cut by the frame 30 px above the soles
+        let b = amodal_box(&[80.0, -10.0, 120.0, 170.0], &k, &o).unwrap();
+        assert!(
+            (b[1] - 30.0).abs() < 0.5 && (b[3] - 200.0).abs() < 0.5,
+            "{b:?}"
+        );
+        // box edges close to the estimates are kept
+        let b = amodal_box(&[80.0, 27.0, 120.0, 205.0], &k, &o).unwrap();
+        assert_eq!((b[1], b[3]), (27.0, 205.0));
     }
 
     #[test]
