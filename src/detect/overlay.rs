@@ -103,3 +103,32 @@ fn line(img: &mut image::RgbImage, a: [f64; 2], b: [f64; 2], c: [u8; 3]) {
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::ObjectClass;
+
+    #[test]
+    fn draws_box_and_keypoints_in_their_colours() {
+        let img = image::RgbImage::new(100, 80);
+        let mut k = vec![[0.0, 0.0, 0.0]; 17];
+        k[0] = [50.0, 30.0, 0.9];
+        let d = Detection {
+            class: ObjectClass::Person,
+            bbox_px: [10.0, 10.0, 60.0, 70.0],
+            score: 0.9,
+            keypoints: Some(k),
+            usable: false,
+            reason: "feet not visible".into(),
+            amodal_bbox_px: None,
+            upright_ratio: None,
+        };
+        let out = draw(&img, &[d], 0.3);
+        assert_eq!(out.get_pixel(10, 40).0, RED);
+        assert_eq!(out.get_pixel(35, 10).0, RED);
+        assert_eq!(out.get_pixel(50, 30).0, YELLOW);
+        assert_eq!(out.get_pixel(35, 40).0, [0, 0, 0]);
+        assert_eq!(out.get_pixel(90, 75).0, [0, 0, 0]);
+    }
+}
