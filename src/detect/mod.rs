@@ -13,6 +13,12 @@
 //! A user's own TorchScript detector following torchvision's detection output convention can replace
 //! NanoDet (and MoveNet when it returns keypoints): [`torchvision`], `DetectorOptions::custom_model`.
 //!
+//! Threads: `DetectorOptions::threads` calls `tch::set_num_threads`, which is process-wide.
+//! [`Detector`] is `Send + Sync`; on a busy machine two libtorch threads per image can collapse
+//! (measured > 1 s per call under CPU contention), so batch work should run one thread per image in
+//! parallel. Cost (examples/bench_detect.rs): one NanoDet pass, then one MoveNet pass per three
+//! person crops ([`PoseMode::Crops`], at most two passes by default).
+//!
 //! ```no_run
 //! use svm_insert::detect::{Detector, DetectorOptions};
 //! let det = Detector::new(&DetectorOptions::default())?;

@@ -80,7 +80,7 @@ impl MoveNet {
         self.run_tensor(&full, img.width(), img.height(), crop)
     }
 
-    /// As [`MoveNet::run`] on an [`image_tensor`](super::nanodet::image_tensor).
+    /// As [`MoveNet::run`] on an [`image_tensor`].
     pub fn run_tensor(
         &self,
         full: &Tensor,
