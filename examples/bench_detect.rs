@@ -79,7 +79,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("| {threads} | preprocessing {name} (tensor, 416² + 256-wide resizes) | | | {pre} |");
             let (_, first) = time(|| det.detect(img));
             let steady = median((0..iters).map(|_| time(|| det.detect(img)).1).collect());
-            println!("| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady} |", opts.pose);
+            println!(
+                "| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady} |",
+                opts.pose
+            );
         }
         let whole = Detector::new(&DetectorOptions {
             threads,
@@ -88,6 +91,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })?;
         let steady = median((0..iters).map(|_| time(|| whole.detect(&hd)).1).collect());
         println!("| {threads} | detect step 1920×1080 (WholeImage) | | | {steady} |");
+        let three = Detector::new(&DetectorOptions {
+            threads,
+            max_pose_crops: 3,
+            ..DetectorOptions::default()
+        })?;
+        let steady = median((0..iters).map(|_| time(|| three.detect(&hd)).1).collect());
+        println!("| {threads} | detect step 1920×1080 (Crops, max_pose_crops 3: one MoveNet pass) | | | {steady} |");
     }
 
     println!();
