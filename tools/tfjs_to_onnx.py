@@ -22,8 +22,6 @@ import numpy as np
 
 if not hasattr(np, "product"):
     np.product = np.prod  # tf2onnx 1.17 uses np.product (removed in numpy 2.0)
-if not hasattr(np, "cast"):
-    pass
 
 import tensorflow as tf  # noqa: E402
 from google.protobuf import json_format  # noqa: E402
@@ -95,7 +93,6 @@ def unfuse(graph_def):
         ops = list(fused)
         if not ops or ops[0] != "BiasAdd":
             raise SystemExit(f"{n.name}: unsupported fused ops {fused}")
-        chain = []
         b = out.node.add()
         b.name = n.name + "/_bias" if len(ops) > 1 else n.name
         b.op = "BiasAdd"
@@ -112,15 +109,11 @@ def unfuse(graph_def):
             if op == "LeakyRelu":
                 a.attr["alpha"].f = n.attr["leakyrelu_alpha"].f if "leakyrelu_alpha" in n.attr else 0.2
                 a.input.append(prev)
-            elif op == "Prelu":
-                a.op = "Prelu_unsupported"
-                raise SystemExit(f"{n.name}: Prelu fused op not supported")
             else:
                 if op not in ("Relu", "Relu6", "Elu", "Sigmoid", "Tanh"):
                     raise SystemExit(f"{n.name}: unsupported fused activation {op}")
                 a.input.append(prev)
             prev = a.name
-            chain.append(a)
     return out
 
 
@@ -141,7 +134,8 @@ def build_graph_def(path):
     model = json.load(open(path))
     weights = load_weights(model, os.path.dirname(os.path.abspath(path)))
     topo = dict(model["modelTopology"])
-    topo.pop("versions", None) if not topo.get("versions") else None
+    if not topo.get("versions"):
+        topo.pop("versions", None)
     gd = json_format.ParseDict(topo, graph_pb2.GraphDef(), ignore_unknown_fields=True)
     for n in gd.node:
         int64_to_int32(n.attr)
