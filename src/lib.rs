@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod cli;
 pub mod composite;
+pub mod detect;
 pub mod estimate;
 pub mod insert;
 pub mod io;
