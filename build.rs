@@ -17,12 +17,21 @@ const HOW_TO_INSTALL: &str =
 fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=.libtorch");
     let Some(libtorch) = std::env::var_os("LIBTORCH").map(PathBuf::from) else {
         // torch-sys has already failed with its own message in this case; keep ours for clarity.
         panic!(
             "LIBTORCH is not set: svm-insert needs libtorch {LIBTORCH_VERSION}; {HOW_TO_INSTALL}"
         );
     };
+    // `.cargo/config.toml` points LIBTORCH at the `.libtorch` link made by tools/setup.sh: resolve
+    // it so the rpath names the real install, not the checkout.
+    let libtorch = libtorch.canonicalize().unwrap_or_else(|_| {
+        panic!(
+            "LIBTORCH={} does not exist: svm-insert needs libtorch {LIBTORCH_VERSION}; run ./tools/setup.sh or {HOW_TO_INSTALL}",
+            libtorch.display()
+        )
+    });
     check_version(&libtorch);
     let lib = libtorch.join("lib");
     if !lib.join("libtorch_cpu.so").exists() && !lib.join("libtorch_cpu.dylib").exists() {

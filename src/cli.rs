@@ -11,6 +11,7 @@ use glam::DVec2;
 use thiserror::Error;
 
 use crate::camera;
+use crate::detect::{Detection, Detector, DetectorOptions};
 use crate::estimate::{
     self, CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Source,
 };
@@ -24,6 +25,8 @@ use crate::scene::{self, PlaceMode};
 const MAX_CAMERA_HEIGHT_M: f64 = 1000.0;
 /// Tallest prop accepted (metres): a house.
 const MAX_PROP_HEIGHT_M: f32 = 100.0;
+/// Most libtorch threads accepted.
+const MAX_THREADS: usize = 256;
 /// Largest |roll| accepted (degrees).
 const MAX_ROLL_DEG: f64 = 90.0;
 /// Largest |pitch| accepted (degrees).
@@ -81,6 +84,32 @@ pub struct Cli {
 pub enum Command {
     /// Estimate the camera (horizon, FOV, metric height) from the people and cars in a photo.
     Estimate(EstimateArgs),
+    /// Detect the people (with keypoints) and cars in a photo.
+    Detect(DetectArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct DetectArgs {
+    /// The photo (JPEG or PNG).
+    pub photo: PathBuf,
+    /// Write the `svm-insert/detect@1` JSON to FILE (`-` for standard output).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Write an image with the boxes (green usable, red not) and skeletons.
+    #[arg(long, value_name = "FILE")]
+    pub overlay: Option<PathBuf>,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
+    /// A TorchScript detector following torchvision's output convention.
+    #[arg(long, value_name = "MODEL.pt")]
+    pub detector: Option<PathBuf>,
+    /// libtorch threads.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub threads: usize,
+    /// Refuse images with more pixels than this (decompression-bomb guard).
+    #[arg(long, default_value_t = DEFAULT_MAX_PIXELS, value_name = "N")]
+    pub max_pixels: u64,
 }
 
 /// What is known of the camera, and how to estimate the rest.
@@ -129,6 +158,13 @@ pub struct CameraArgs {
     /// Height prior of a class, `CLASS=MEAN,SIGMA` in metres (repeatable), e.g. person=1.70,0.09.
     #[arg(long = "prior", value_name = "CLASS=MEAN,SIGMA", value_parser = parse_prior)]
     pub priors: Vec<(ObjectClass, HeightPrior)>,
+    /// A TorchScript detector following torchvision's output convention (boxes, labels, scores,
+    /// optional keypoints; COCO labels) instead of the built-in NanoDet + MoveNet.
+    #[arg(long, value_name = "MODEL.pt")]
+    pub detector: Option<PathBuf>,
+    /// libtorch threads for detection.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub threads: usize,
     /// Refuse images with more pixels than this (decompression-bomb guard).
     #[arg(long, default_value_t = DEFAULT_MAX_PIXELS, value_name = "N")]
     pub max_pixels: u64,
@@ -364,21 +400,49 @@ impl CameraArgs {
         opts
     }
 
-    /// Read the objects for a `width × height` photo.
-    pub fn read_objects(&self, width: f64, height: f64) -> Result<Vec<Object>, CliError> {
+    /// Read the objects file, if one was given, for a `width × height` photo.
+    pub fn read_objects(&self, width: f64, height: f64) -> Result<Option<Vec<Object>>, CliError> {
         match &self.objects {
             Some(path) => {
                 let text = io::read_text(path)?;
                 objects::parse_objects(&text, width, height)
+                    .map(Some)
                     .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))
             }
-            None if self.camera_height.is_some() => Ok(Vec::new()),
-            None => Err(CliError::Input(
-                "no objects given: pass --objects FILE with the people/cars in the photo, or --camera-height M"
-                    .into(),
-            )),
+            None => Ok(None),
         }
     }
+
+    /// The detector these options ask for.
+    pub fn detector(&self) -> Result<Detector, CliError> {
+        make_detector(self.detector.as_deref(), self.threads)
+    }
+}
+
+/// Load the built-in detector, or a user's TorchScript model.
+pub fn make_detector(model: Option<&Path>, threads: usize) -> Result<Detector, CliError> {
+    if let Some(p) = model {
+        if !p.is_file() {
+            return Err(CliError::Input(format!(
+                "{}: no such detector model",
+                p.display()
+            )));
+        }
+    }
+    if threads == 0 || threads > MAX_THREADS {
+        return Err(CliError::Input(format!(
+            "--threads {threads}: must be in 1..={MAX_THREADS}"
+        )));
+    }
+    Detector::new(&DetectorOptions {
+        threads,
+        custom_model: model.map(Path::to_path_buf),
+        ..DetectorOptions::default()
+    })
+    .map_err(|e| match model {
+        Some(p) => CliError::Input(format!("{}: {e}", p.display())),
+        None => CliError::Internal(e.to_string()),
+    })
 }
 
 /// The result of estimating one photo.
@@ -390,22 +454,78 @@ pub struct PhotoEstimate {
     pub json: EstimateJson,
 }
 
-/// Estimate the camera of a photo from the command-line knowledge.
-pub fn estimate_photo(photo: &Path, args: &CameraArgs) -> Result<PhotoEstimate, CliError> {
-    let (w, h) = io::image_dimensions(photo, args.max_pixels)?;
+/// Estimator objects from detections: boxes that leave the frame are clipped to it (such objects
+/// are already marked unusable by the detector).
+pub fn objects_from_detections(dets: &[Detection], width: f64, height: f64) -> Vec<Object> {
+    dets.iter()
+        .map(|d| {
+            let mut o = d.to_object();
+            if o.validate(width, height).is_err() {
+                let b = d.bbox_px;
+                o.bbox = [
+                    b[0].clamp(0.0, width),
+                    b[1].clamp(0.0, height),
+                    b[2].clamp(0.0, width),
+                    b[3].clamp(0.0, height),
+                ];
+                o.upright_ratio = None;
+            }
+            o
+        })
+        .filter(|o| o.validate(width, height).is_ok())
+        .collect()
+}
+
+/// Estimate the camera of a photo from the command-line knowledge. Without `--objects`, people
+/// and cars are detected in `photo` (the decoded image, when the caller has it already).
+pub fn estimate_photo(path: &Path, args: &CameraArgs) -> Result<PhotoEstimate, CliError> {
+    estimate_photo_with(path, None, args, None)
+}
+
+/// [`estimate_photo`] with an already decoded photo and/or an already loaded detector.
+pub fn estimate_photo_with(
+    path: &Path,
+    photo: Option<&image::RgbImage>,
+    args: &CameraArgs,
+    detector: Option<&Detector>,
+) -> Result<PhotoEstimate, CliError> {
+    let (w, h) = match photo {
+        Some(p) => p.dimensions(),
+        None => io::image_dimensions(path, args.max_pixels)?,
+    };
     let (wf, hf) = (f64::from(w), f64::from(h));
     let known = args.knowledge(wf, hf)?;
-    let objects = args.read_objects(wf, hf)?;
-    let opts = args.options();
-    let est = estimate::estimate(wf, hf, &objects, &known, &opts).map_err(|e| match e {
-        estimate::EstimateError::NoReference(_) | estimate::EstimateError::Invalid(_) => {
-            CliError::Input(format!("{}: {e}", photo.display()))
+    let objects = match args.read_objects(wf, hf)? {
+        Some(o) => o,
+        None => {
+            let loaded;
+            let img = match photo {
+                Some(p) => p,
+                None => {
+                    loaded = io::load_rgb(path, args.max_pixels)?;
+                    &loaded
+                }
+            };
+            let owned;
+            let det = match detector {
+                Some(d) => d,
+                None => {
+                    owned = args.detector()?;
+                    &owned
+                }
+            };
+            let dets = det.detect(img).map_err(|e| {
+                CliError::Internal(format!("{}: detection failed: {e}", path.display()))
+            })?;
+            objects_from_detections(&dets, wf, hf)
         }
-        estimate::EstimateError::Camera(_) => CliError::Input(format!("{}: {e}", photo.display())),
-    })?;
+    };
+    let opts = args.options();
+    let est = estimate::estimate(wf, hf, &objects, &known, &opts)
+        .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
     let json = EstimateJson::new(
         ImageInfo {
-            path: photo.display().to_string(),
+            path: path.display().to_string(),
             width: w,
             height: h,
         },
@@ -425,8 +545,69 @@ pub fn estimate_photo(photo: &Path, args: &CameraArgs) -> Result<PhotoEstimate, 
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Some(Command::Estimate(a)) => run_estimate(&a),
+        Some(Command::Detect(a)) => run_detect(&a),
         None => crate::insert::run(&cli.insert),
     }
+}
+
+/// Minimum keypoint score drawn in the detect overlay.
+const OVERLAY_KEYPOINT_SCORE: f64 = 0.3;
+
+fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
+    for out in [&a.json, &a.overlay].into_iter().flatten() {
+        if out != Path::new("-") {
+            io::check_output(out, &a.photo, a.force)?;
+        }
+    }
+    let img = io::load_rgb(&a.photo, a.max_pixels)?;
+    let det = make_detector(a.detector.as_deref(), a.threads)?;
+    let dets = det
+        .detect(&img)
+        .map_err(|e| CliError::Internal(format!("{}: detection failed: {e}", a.photo.display())))?;
+    let doc = crate::detect::detect_document(
+        &a.photo.display().to_string(),
+        img.width(),
+        img.height(),
+        &dets,
+    );
+    let text = serde_json::to_string_pretty(&doc).map_err(|e| CliError::Internal(e.to_string()))?;
+    if let Some(path) = &a.overlay {
+        save_image(
+            path,
+            &crate::detect::overlay::draw(&img, &dets, OVERLAY_KEYPOINT_SCORE),
+        )?;
+    }
+    match a.json.as_deref() {
+        Some(p) if p == Path::new("-") => println!("{text}"),
+        Some(p) => io::write_atomic(p, format!("{text}\n").as_bytes())?,
+        None => {}
+    }
+    if a.json.as_deref() != Some(Path::new("-")) {
+        println!(
+            "{} ({}×{}): {} objects",
+            a.photo.display(),
+            img.width(),
+            img.height(),
+            dets.len()
+        );
+        for (i, d) in dets.iter().enumerate() {
+            println!(
+                "  #{i:<2} {:<6} [{:.0}, {:.0}, {:.0}, {:.0}] score {:.2}  {}",
+                format!("{:?}", d.class).to_lowercase(),
+                d.bbox_px[0],
+                d.bbox_px[1],
+                d.bbox_px[2],
+                d.bbox_px[3],
+                d.score,
+                if d.usable {
+                    "usable".to_string()
+                } else {
+                    format!("not usable: {}", d.reason)
+                }
+            );
+        }
+    }
+    Ok(())
 }
 
 fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {

@@ -229,11 +229,14 @@ where
     C: std::ops::Deref<Target = [P::Subpixel]>,
 {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|source| CompositeError::Image {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|source| CompositeError::Image {
+        path: path.to_path_buf(),
+        source,
+    })?;
     crate::io::write_atomic(path, &bytes).map_err(|e| CompositeError::Io {
         path: path.to_path_buf(),
         source: std::io::Error::other(e.to_string()),

@@ -61,6 +61,9 @@ pub const PITCH_PRIOR_SIGMA_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
 pub const VFOV_PRIOR_MEAN_RAD: f64 = 50.0 * std::f64::consts::PI / 180.0;
 /// …and its std (radians).
 pub const VFOV_PRIOR_SIGMA_RAD: f64 = 15.0 * std::f64::consts::PI / 180.0;
+/// Upright ratios (visible height over standing height, from keypoints) at or above this count as
+/// standing: the keypoint estimate scatters by ~5–10 % on upright people.
+pub const UPRIGHT_STANDING_RATIO: f64 = 0.85;
 /// Search range of the pitch when unknown (radians, ±).
 const PITCH_SEARCH_RAD: f64 = 50.0 * std::f64::consts::PI / 180.0;
 /// Search range of the vertical FOV when unknown (radians).
@@ -689,7 +692,12 @@ pub fn estimate(
             continue;
         }
         let base = opts.priors.of(o.class);
-        let ratio = o.upright_ratio.unwrap_or(1.0);
+        // A visibly bent or sitting pose scales the prior; ratios near 1 are keypoint noise on a
+        // standing person and must not bias every height.
+        let ratio = o
+            .upright_ratio
+            .filter(|&r| r < UPRIGHT_STANDING_RATIO)
+            .unwrap_or(1.0);
         let top = rect.rectify(DVec2::new(o.centre_x(), o.top()));
         let bot = rect.rectify(DVec2::new(o.centre_x(), o.bottom()));
         if bot.y <= top.y {

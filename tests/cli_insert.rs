@@ -205,3 +205,58 @@ fn bad_inputs_fail_cleanly() {
     assert_eq!(st.status.code(), Some(2));
     assert_eq!(std::fs::read(&copy).unwrap(), before);
 }
+
+#[test]
+fn detect_command_and_automatic_detection() {
+    let dir = scratch("detect");
+    let (photo, _) = demo();
+    let st = bin()
+        .arg("detect")
+        .arg(&photo)
+        .args(["--json", "-"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(v["schema"], "svm-insert/detect@1");
+    assert_eq!(v["image"]["width"], 768);
+    let objs = v["objects"].as_array().unwrap();
+    let usable_people = objs
+        .iter()
+        .filter(|o| o["class"] == "person" && o["usable"] == true)
+        .count();
+    assert!(usable_people >= 4, "{usable_people} usable people");
+    for o in objs {
+        assert_eq!(o["bbox_px"].as_array().unwrap().len(), 4);
+        assert!(o["reason"].is_string());
+        assert!(o["keypoints"].is_null() || o["keypoints"].as_array().unwrap().len() == 17);
+    }
+    // The main command with no --objects detects the people itself.
+    let out = dir.join("auto.png");
+    let st = bin()
+        .arg(&photo)
+        .arg("--prop")
+        .arg(root().join("assets/props/cone.glb"))
+        .args(["--height", "0.7", "--json"])
+        .arg(dir.join("cam.json"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("cam.json")).unwrap()).unwrap();
+    assert_eq!(cam["camera"]["sources"]["height"], "objects");
+    let h = cam["camera"]["height_m"].as_f64().unwrap();
+    // The plaza camera is mounted on a first floor: a few metres up.
+    assert!((2.5..7.0).contains(&h), "camera height {h}");
+    assert!(image::open(&out).is_ok());
+}

@@ -21,3 +21,9 @@ fi
 if command -v rustup >/dev/null; then
   rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy rustfmt >&2 || true
 fi
+
+# libtorch 2.13.0 for tch (a small venv under $HOME/.cache/svm-insert, ~30 s once), linked as .libtorch
+# where .cargo/config.toml points LIBTORCH.
+libtorch="$(tools/install-libtorch.sh | tail -n1)"
+ln -sfn "$libtorch" .libtorch
+echo "setup: libtorch at $libtorch (linked as .libtorch)" >&2

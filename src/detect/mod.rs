@@ -123,6 +123,30 @@ pub struct Detection {
     pub upright_ratio: Option<f64>,
 }
 
+impl Detection {
+    /// The estimator's view of this detection: the amodal (head-to-feet) box where keypoints gave
+    /// one, the upright ratio, and the usability verdict.
+    pub fn to_object(&self) -> crate::objects::Object {
+        let class = match self.class {
+            ObjectClass::Person => crate::objects::ObjectClass::Person,
+            ObjectClass::Car => crate::objects::ObjectClass::Car,
+        };
+        crate::objects::Object {
+            class,
+            bbox: self.amodal_bbox_px.unwrap_or(self.bbox_px),
+            score: Some(self.score),
+            keypoints: self.keypoints.clone(),
+            upright_ratio: self.upright_ratio,
+            usable: self.usable,
+            reason: if self.usable {
+                String::new()
+            } else {
+                self.reason.clone()
+            },
+        }
+    }
+}
+
 /// How person skeletons are found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoseMode {
