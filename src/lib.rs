@@ -5,3 +5,4 @@
 //! in [`camera`].
 pub mod camera;
 pub mod prop;
+pub mod calibrate;

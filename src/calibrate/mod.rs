@@ -1,0 +1,546 @@
+//! Automatic camera calibration from the pixels: pitch (horizon), roll and focal length, each as
+//! a Gaussian with the source that decided it, from line segments and vanishing points (VPs),
+//! EXIF and priors.
+//!
+//! Pipeline of [`calibrate`]:
+//! 1. grey image, box-downscaled by an integer factor to at most [`MAX_WORK_SIDE`] pixels, then
+//!    LSD's own Gaussian sub-sampling by 0.8 ([`lsd`]);
+//! 2. LSD segments → zenith and other VPs by RANSAC in homogeneous coordinates ([`vp::detect`]);
+//! 3. the horizon/focal hypothesis best supported by the VPs ([`vp::initialise`]);
+//! 4. a joint robust Gauss–Newton refinement of pitch, roll, ln f and the horizontal directions'
+//!    azimuths on the Gaussian sphere, **with the EXIF focal and the priors as Gaussian terms of
+//!    the same objective** ([`vp::refine`]). Its inverse Hessian gives each quantity's sigma, and
+//!    a quantity's source is whichever contributed more information to it: the segments
+//!    (`vanishing-points`) or its prior term (`exif` / `prior`). User values are fixed
+//!    (sigma 0, `user`) and the rest is refined given them.
+//!
+//! Images without usable lines get the priors, with their (large) sigmas: never an error.
+//!
+//! # Conventions
+//!
+//! Those of [`crate::camera`]: pixels `x` right, `y` down, principal point at the image centre;
+//! radians; pitch positive looking down; roll positive when the horizon's right end is higher;
+//! focal in pixels of the image as given (after EXIF orientation, see [`load_oriented`]). VPs are
+//! homogeneous pixel coordinates `[x, y, w]` (`w = 0` at infinity).
+
+pub mod exif;
+pub mod lsd;
+pub mod vp;
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::DVec2;
+use image::DynamicImage;
+use serde::Serialize;
+
+pub use exif::{read_exif, ExifError, ExifInfo, FocalFrom};
+pub use lsd::Segment;
+
+/// Largest side of the working copy before LSD's 0.8 sub-sampling: 1024 px. Larger images are
+/// box-averaged by an integer factor (a 4000 × 3000 photo becomes 1000 × 750, then 800 × 600).
+/// VP directions are not improved by more pixels once segments are ~100 px long, and the bench
+/// runs on 640 × 480 photos at full resolution.
+pub const MAX_WORK_SIDE: u32 = 1024;
+/// LSD's sub-sampling factor and Gaussian sigma factor (LSD paper §4: scale 0.8, σ = 0.6/scale).
+const LSD_SCALE: f64 = 0.8;
+/// LSD paper §4: "sigma_scale" = 0.6.
+const LSD_SIGMA_SCALE: f64 = 0.6;
+/// Shortest segment used for VPs, as a fraction of the larger image side (tuned on the even half
+/// of the development set: 2.5 % is 16 px on a 640 × 480 photo).
+const MIN_SEGMENT_FRACTION: f64 = 0.025;
+/// Generic focal prior: 26 mm 35 mm-equivalent, the main ("wide") camera of most smartphones
+/// (Apple's iPhone 11–15 specifications list 26 mm; Samsung Galaxy S2x main cameras 23–26 mm).
+pub const PRIOR_FOCAL_35MM: f64 = 26.0;
+/// Sigma of ln f for the generic prior: 0.35 (covers ~13–52 mm equivalent at 2σ: ultra-wide to
+/// 2× telephoto phone cameras and compact zooms).
+pub const PRIOR_LN_FOCAL_SIGMA: f64 = 0.35;
+/// Sigma of ln f for an EXIF focal: 0.05 (35 mm equivalents are rounded to whole mm, ~4 % at
+/// 26 mm, and some phones report the uncropped sensor's value).
+pub const EXIF_LN_FOCAL_SIGMA: f64 = 0.05;
+/// Pitch prior: 0 ± 15° (handheld photos are taken near level; in the Horizon Lines in the Wild
+/// set (Workman et al. 2016) most horizons lie within ±0.3 image heights of the centre, i.e.
+/// ~±15° for a typical field of view).
+pub const PRIOR_PITCH_SIGMA: f64 = 15.0 * std::f64::consts::PI / 180.0;
+/// Roll prior: 0 ± 10° (handheld photos are mostly level within a few degrees; wide so that
+/// strong roll seen by VPs is not pulled back).
+pub const PRIOR_ROLL_SIGMA: f64 = 10.0 * std::f64::consts::PI / 180.0;
+/// Fixed RANSAC seed: calibration is deterministic.
+const SEED: u64 = 0x5eed_ca1b;
+
+/// Where a value came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Source {
+    /// Line segments through vanishing points.
+    VanishingPoints,
+    /// The EXIF focal length.
+    Exif,
+    /// A generic prior.
+    Prior,
+    /// Given by the user.
+    User,
+}
+
+/// A measured quantity: Gaussian mean and sigma, with the source that decided it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Measured {
+    /// Mean.
+    pub value: f64,
+    /// Standard deviation (0 for user values).
+    pub sigma: f64,
+    /// What decided the value.
+    pub source: Source,
+}
+
+/// Vanishing points found, homogeneous pixel coordinates `[x, y, w]`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct VanishingPoints {
+    /// Zenith (vertical direction), if it was seen.
+    pub zenith: Option<[f64; 3]>,
+    /// Horizontal directions' VPs (on the horizon), after refinement.
+    pub horizontal: Vec<[f64; 3]>,
+    /// Other VPs found that are not horizontal (slopes, clutter), as detected.
+    pub other: Vec<[f64; 3]>,
+}
+
+/// Timings in milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Timings {
+    /// Grey conversion and downscaling.
+    pub prepare_ms: f64,
+    /// Segment detection.
+    pub lsd_ms: f64,
+    /// VP detection and refinement.
+    pub vp_ms: f64,
+}
+
+/// The calibration of one photo.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Calibration {
+    /// Pitch, radians, positive looking down.
+    pub pitch: Measured,
+    /// Roll, radians, positive when the horizon's right end is higher.
+    pub roll: Measured,
+    /// Focal length, pixels. Its sigma is in pixels (from the sigma of ln f, first order).
+    pub focal_px: Measured,
+    /// Sigma of ln f (the refinement's native parameter; the focal's uncertainty is
+    /// multiplicative).
+    pub ln_focal_sigma: f64,
+    /// What was found.
+    pub vanishing_points: VanishingPoints,
+    /// Number of LSD segments used.
+    pub segments: usize,
+    /// Segments assigned to a vanishing direction by the refinement.
+    pub segments_assigned: usize,
+    /// Whether a vertical or horizontal VP was found.
+    pub vps_found: bool,
+    /// Image size the calibration refers to.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Timings.
+    pub timings: Timings,
+}
+
+impl Calibration {
+    /// A [`crate::camera::Camera`] with these values and the given camera height.
+    pub fn camera(&self, height_m: f64) -> Result<crate::camera::Camera, CalibrateError> {
+        crate::camera::Camera::new(
+            self.width as f64,
+            self.height as f64,
+            self.focal_px.value,
+            self.pitch.value,
+            self.roll.value,
+            height_m,
+        )
+        .map_err(CalibrateError::Camera)
+    }
+}
+
+/// User-given values; they win (sigma 0, [`Source::User`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UserCamera {
+    /// Pitch, radians.
+    pub pitch: Option<f64>,
+    /// Roll, radians.
+    pub roll: Option<f64>,
+    /// Focal length, pixels.
+    pub focal_px: Option<f64>,
+}
+
+/// Errors of the calibration module.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// The image is empty.
+    #[error("the image is empty ({0} × {1})")]
+    EmptyImage(u32, u32),
+    /// A user value is out of range.
+    #[error("invalid user value {name} = {value}")]
+    InvalidUser {
+        /// Which value.
+        name: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// Reading the file failed.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The path.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Decoding the image failed.
+    #[error("cannot decode the image: {0}")]
+    Decode(#[from] image::ImageError),
+    /// The EXIF block is malformed.
+    #[error(transparent)]
+    Exif(#[from] ExifError),
+    /// The camera model rejected the values.
+    #[error(transparent)]
+    Camera(crate::camera::CameraError),
+}
+
+/// Read an image file, apply its EXIF orientation (all 8 codes) and return it with its EXIF.
+pub fn load_oriented(path: impl AsRef<Path>) -> Result<(DynamicImage, Option<ExifInfo>), CalibrateError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| CalibrateError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    decode_oriented(&bytes)
+}
+
+/// [`load_oriented`] on bytes in memory.
+pub fn decode_oriented(bytes: &[u8]) -> Result<(DynamicImage, Option<ExifInfo>), CalibrateError> {
+    // A malformed EXIF block must not make the photo unreadable: treat it as absent.
+    let info = read_exif(bytes).unwrap_or(None);
+    let mut img = image::load_from_memory(bytes)?;
+    if let Some(o) = info
+        .as_ref()
+        .and_then(|i| image::metadata::Orientation::from_exif(i.orientation as u8))
+    {
+        img.apply_orientation(o);
+    }
+    Ok((img, info))
+}
+
+/// Grey working copy: box-averaged by an integer factor `k`; returns it and `k`.
+fn grey_downscaled(img: &DynamicImage) -> (lsd::GrayImage, u32) {
+    let (w, h) = (img.width(), img.height());
+    let k = w.max(h).div_ceil(MAX_WORK_SIDE).max(1);
+    let (ow, oh) = ((w / k) as usize, (h / k) as usize);
+    let mut acc = vec![0.0f32; ow * oh];
+    let ku = k as usize;
+    let luma = |r: u8, g: u8, b: u8| -> f32 {
+        // ITU-R BT.601 luma weights (as the image crate and LSD's reference use).
+        0.299 * r as f32 + 0.587 * g as f32 + 0.114 * b as f32
+    };
+    let mut add_rows = |get: &dyn Fn(usize, usize) -> f32| {
+        for y in 0..oh * ku {
+            let row = &mut acc[(y / ku) * ow..(y / ku + 1) * ow];
+            for (ox, cell) in row.iter_mut().enumerate() {
+                let mut s = 0.0;
+                for x in ox * ku..(ox + 1) * ku {
+                    s += get(x, y);
+                }
+                *cell += s;
+            }
+        }
+    };
+    match img {
+        DynamicImage::ImageLuma8(b) => {
+            let raw = b.as_raw();
+            add_rows(&|x, y| raw[y * w as usize + x] as f32);
+        }
+        DynamicImage::ImageRgb8(b) => {
+            let raw = b.as_raw();
+            add_rows(&|x, y| {
+                let i = 3 * (y * w as usize + x);
+                luma(raw[i], raw[i + 1], raw[i + 2])
+            });
+        }
+        DynamicImage::ImageRgba8(b) => {
+            let raw = b.as_raw();
+            add_rows(&|x, y| {
+                let i = 4 * (y * w as usize + x);
+                luma(raw[i], raw[i + 1], raw[i + 2])
+            });
+        }
+        other => {
+            let g = other.to_luma8();
+            let raw = g.as_raw();
+            add_rows(&|x, y| raw[y * w as usize + x] as f32);
+        }
+    }
+    let inv = 1.0 / (k * k) as f32;
+    for v in acc.iter_mut() {
+        *v *= inv;
+    }
+    (
+        lsd::GrayImage {
+            width: ow,
+            height: oh,
+            data: acc,
+        },
+        k,
+    )
+}
+
+/// LSD's Gaussian sub-sampling (reference implementation's `gaussian_sampling`): separable
+/// Gaussian of sigma `LSD_SIGMA_SCALE / scale`, sampled every `1/scale` pixels.
+fn gaussian_sampling(img: &lsd::GrayImage, scale: f64) -> lsd::GrayImage {
+    let sigma = LSD_SIGMA_SCALE / scale;
+    // Kernel half-size for a 10⁻³ tail (reference: prec = 3, h = ceil(σ·sqrt(2·prec·ln 10))).
+    let half = (sigma * (2.0 * 3.0 * 10f64.ln()).sqrt()).ceil() as isize;
+    let n = (2 * half + 1) as usize;
+    let (w, h) = (img.width, img.height);
+    let (nw, nh) = ((w as f64 * scale) as usize, (h as f64 * scale) as usize);
+    let kernel = |offset: f64| -> Vec<f64> {
+        let mut k: Vec<f64> = (0..n)
+            .map(|i| {
+                let d = i as f64 - half as f64 - offset;
+                (-0.5 * d * d / (sigma * sigma)).exp()
+            })
+            .collect();
+        let s: f64 = k.iter().sum();
+        k.iter_mut().for_each(|v| *v /= s);
+        k
+    };
+    let reflect = |j: isize, len: usize| -> usize {
+        let l = len as isize;
+        let mut j = j;
+        while j < 0 || j >= l {
+            if j < 0 {
+                j = -j - 1;
+            }
+            if j >= l {
+                j = 2 * l - j - 1;
+            }
+        }
+        j as usize
+    };
+    let mut aux = vec![0.0f32; nw * h];
+    for x in 0..nw {
+        let xx = x as f64 / scale;
+        let xc = (xx + 0.5).floor();
+        let k = kernel(xx - xc);
+        for y in 0..h {
+            let mut s = 0.0;
+            for (i, kv) in k.iter().enumerate() {
+                let j = reflect(xc as isize + i as isize - half, w);
+                s += kv * img.data[y * w + j] as f64;
+            }
+            aux[y * nw + x] = s as f32;
+        }
+    }
+    let mut out = vec![0.0f32; nw * nh];
+    for y in 0..nh {
+        let yy = y as f64 / scale;
+        let yc = (yy + 0.5).floor();
+        let k = kernel(yy - yc);
+        for x in 0..nw {
+            let mut s = 0.0;
+            for (i, kv) in k.iter().enumerate() {
+                let j = reflect(yc as isize + i as isize - half, h);
+                s += kv * aux[j * nw + x] as f64;
+            }
+            out[y * nw + x] = s as f32;
+        }
+    }
+    lsd::GrayImage {
+        width: nw,
+        height: nh,
+        data: out,
+    }
+}
+
+/// Detect line segments in an image, in the image's pixel coordinates.
+pub fn detect_segments(img: &DynamicImage) -> Vec<Segment> {
+    let (grey, k) = grey_downscaled(img);
+    segments_of_grey(&grey, k)
+}
+
+fn segments_of_grey(grey: &lsd::GrayImage, k: u32) -> Vec<Segment> {
+    let small = gaussian_sampling(grey, LSD_SCALE);
+    let segs = lsd::detect(&small, 0.0);
+    let k = k as f64;
+    // Sample x of the sub-sampled image was taken at source pixel index x/scale, so the
+    // continuous coordinate X maps to (X − ½)/scale + ½ in the box-downscaled copy, then ·k.
+    let map = |p: [f64; 2]| {
+        [
+            k * ((p[0] - 0.5) / LSD_SCALE + 0.5),
+            k * ((p[1] - 0.5) / LSD_SCALE + 0.5),
+        ]
+    };
+    segs.into_iter()
+        .map(|s| Segment {
+            p1: map(s.p1),
+            p2: map(s.p2),
+            width: s.width * k / LSD_SCALE,
+            log_nfa: s.log_nfa,
+        })
+        .collect()
+}
+
+fn check_user(name: &'static str, v: Option<f64>, lo: f64, hi: f64) -> Result<(), CalibrateError> {
+    match v {
+        Some(x) if !(x.is_finite() && x > lo && x < hi) => {
+            Err(CalibrateError::InvalidUser { name, value: x })
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Calibrate one photo (already EXIF-oriented, see [`load_oriented`]).
+pub fn calibrate(
+    image: &DynamicImage,
+    exif: Option<&ExifInfo>,
+    user: &UserCamera,
+) -> Result<Calibration, CalibrateError> {
+    let (w, h) = (image.width(), image.height());
+    if w < 8 || h < 8 {
+        return Err(CalibrateError::EmptyImage(w, h));
+    }
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    check_user("pitch", user.pitch, -half_pi, half_pi)?;
+    check_user("roll", user.roll, -half_pi, half_pi)?;
+    check_user("focal_px", user.focal_px, 0.0, f64::INFINITY)?;
+    let t0 = Instant::now();
+    let (grey, k) = grey_downscaled(image);
+    let t1 = Instant::now();
+    let all = segments_of_grey(&grey, k);
+    let t2 = Instant::now();
+    let scale = w.max(h) as f64;
+    let min_len = MIN_SEGMENT_FRACTION * scale;
+    let segs: Vec<Segment> = all.into_iter().filter(|s| s.length() >= min_len).collect();
+    let pp = DVec2::new(0.5 * w as f64, 0.5 * h as f64);
+
+    // Priors (user values are priors with sigma 0).
+    let (f_mean, f_sigma, f_source) = if let Some(f) = user.focal_px {
+        (f, 0.0, Source::User)
+    } else if let Some((f, _)) = exif.and_then(|e| e.focal_px(w, h)) {
+        (f, EXIF_LN_FOCAL_SIGMA, Source::Exif)
+    } else {
+        (
+            PRIOR_FOCAL_35MM * (w as f64).hypot(h as f64) / crate::camera::FULL_FRAME_DIAGONAL_MM,
+            PRIOR_LN_FOCAL_SIGMA,
+            Source::Prior,
+        )
+    };
+    let pitch_prior = match user.pitch {
+        Some(p) => (p, 0.0, Source::User),
+        None => (0.0, PRIOR_PITCH_SIGMA, Source::Prior),
+    };
+    let roll_prior = match user.roll {
+        Some(r) => (r, 0.0, Source::User),
+        None => (0.0, PRIOR_ROLL_SIGMA, Source::Prior),
+    };
+    let priors = [
+        vp::Prior {
+            mean: pitch_prior.0,
+            sigma: pitch_prior.1,
+        },
+        vp::Prior {
+            mean: roll_prior.0,
+            sigma: roll_prior.1,
+        },
+        vp::Prior {
+            mean: f_mean.ln(),
+            sigma: f_sigma,
+        },
+    ];
+
+    let fr = vp::Frame { pp, scale };
+    let det = vp::detect(&segs, &fr, SEED);
+    let init = vp::initialise(&det, pp, scale, f_mean, pitch_prior.0, roll_prior.0);
+    let init = vp::Init {
+        pitch: user.pitch.unwrap_or(init.pitch),
+        roll: user.roll.unwrap_or(init.roll),
+        focal: user.focal_px.unwrap_or(init.focal),
+        ..init
+    };
+    let vps_found = det.zenith.is_some() || !init.horizontal.is_empty();
+    let (pitch, roll, focal, ln_f_sigma, vanishing_points, assigned) = if vps_found {
+        let r = vp::refine(&segs, pp, &det, &init, priors, det.zenith.is_some(), scale);
+        let pick = |i: usize, value: f64, prior_src: Source| -> Measured {
+            let sp = priors[i].sigma;
+            let s = r.sigma[i];
+            let source = if sp == 0.0 {
+                Source::User
+            } else if s * s < 0.5 * sp * sp {
+                // The data carried more information than the prior.
+                Source::VanishingPoints
+            } else {
+                prior_src
+            };
+            Measured {
+                value,
+                sigma: s,
+                source,
+            }
+        };
+        let pm = pick(0, r.pitch, pitch_prior.2);
+        let rm = pick(1, r.roll, roll_prior.2);
+        let fm = pick(2, r.focal, f_source);
+        let horizontal_set: Vec<usize> = init.horizontal.clone();
+        let vps = VanishingPoints {
+            zenith: det.zenith.as_ref().map(|_| r.zenith_vp),
+            horizontal: r.horizontal_vps.clone(),
+            other: det
+                .others
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !horizontal_set.contains(i))
+                .map(|(_, v)| v.point)
+                .collect(),
+        };
+        (pm, rm, fm, r.sigma[2], vps, r.assigned)
+    } else {
+        let m = |(v, s, src): (f64, f64, Source)| Measured {
+            value: v,
+            sigma: s,
+            source: src,
+        };
+        (
+            m(pitch_prior),
+            m(roll_prior),
+            Measured {
+                value: f_mean,
+                sigma: 0.0,
+                source: f_source,
+            },
+            f_sigma,
+            VanishingPoints {
+                zenith: None,
+                horizontal: Vec::new(),
+                other: det.others.iter().map(|v| v.point).collect(),
+            },
+            0,
+        )
+    };
+    let focal_px = Measured {
+        sigma: focal.value * ln_f_sigma,
+        ..focal
+    };
+    let t3 = Instant::now();
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    Ok(Calibration {
+        pitch,
+        roll,
+        focal_px,
+        ln_focal_sigma: ln_f_sigma,
+        vanishing_points,
+        segments: segs.len(),
+        segments_assigned: assigned,
+        vps_found,
+        width: w,
+        height: h,
+        timings: Timings {
+            prepare_ms: ms(t0, t1),
+            lsd_ms: ms(t1, t2),
+            vp_ms: ms(t2, t3),
+        },
+    })
+}

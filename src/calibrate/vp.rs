@@ -1,0 +1,774 @@
+//! Vanishing-point detection and the joint camera refinement.
+//!
+//! Two stages:
+//!
+//! 1. **Detection in the image** (multi-model RANSAC in homogeneous coordinates, so vanishing
+//!    points at infinity are ordinary points with `w = 0`): the zenith VP from near-vertical
+//!    segments, then up to [`MAX_HORIZONTAL`] further VPs by sequential RANSAC on the rest.
+//!    Hypotheses for the focal length and horizon are then scored by how many of those VPs lie
+//!    on the horizon they imply (horizontal VPs must lie on it, the zenith is its pole).
+//! 2. **Joint refinement on the Gaussian sphere**: pitch θ, roll φ, ln f and one azimuth ψₖ per
+//!    horizontal direction (two Manhattan directions share one azimuth, ψ and ψ + 90°) minimise
+//!    the robust (Cauchy) sum of the segments' interpretation-plane residuals `n·d`, each
+//!    weighted by the segment's length, plus the Gaussian priors on θ, φ and f (EXIF or the
+//!    generic prior). The covariance is the inverse Gauss–Newton Hessian.
+//!
+//! # Conventions
+//!
+//! Pixels and angles as in [`crate::camera`]. The camera-frame ray of pixel `(x, y)` is
+//! `(x − cx, −(y − cy), −f)`; world up `(0, 1, 0)` seen from the camera is
+//! `u = Rᵀ·ŷ = (−sin φ cos θ, cos φ cos θ, sin θ)`; the horizontal world direction of azimuth ψ is
+//! `(sin ψ, 0, −cos ψ)`. VPs are reported as homogeneous pixel coordinates `[x, y, w]`
+//! (`w = 0`: at infinity in direction `(x, y)`).
+
+use glam::{DMat3, DVec2, DVec3};
+use rand::{Rng, SeedableRng};
+
+use super::lsd::Segment;
+
+/// Most horizontal VPs searched for after the zenith.
+pub const MAX_HORIZONTAL: usize = 4;
+/// RANSAC inlier threshold on the sine of the angle between a segment and the line joining its
+/// midpoint to the VP: sin 1.5° (typical of VP detectors on 640×480 images, e.g. Tardif 2009 uses
+/// ~2 px endpoint distance; tuned on the even half of the development set).
+const INLIER_SIN: f64 = 0.026;
+/// Segments whose direction is within this angle of the image vertical may vote for the zenith:
+/// 35° (covers roll up to ~25° plus perspective convergence at pitches up to ~±40°).
+const VERTICAL_CANDIDATE_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
+/// RANSAC iterations per VP (pairs of segments; with 30 % inliers a pair is clean with p = 0.09,
+/// so 300 draws miss with probability < 1e-12).
+const RANSAC_ITERS: usize = 300;
+/// Smallest support (sum of inlier lengths, in units of the image's larger side) for a VP.
+const MIN_SUPPORT: f64 = 0.6;
+/// Smallest number of inlier segments for a VP.
+const MIN_INLIERS: usize = 4;
+/// A horizontal VP candidate is accepted on a horizon hypothesis if its ray's elevation above
+/// the horizontal plane is below this: 2° (tuned on the even half of the development set).
+const HORIZON_ELEVATION_TOL: f64 = 2.0 * std::f64::consts::PI / 180.0;
+/// Assignment gate of the refinement on the sphere: |n·d| < sin 2°.
+const ASSIGN_SIN: f64 = 0.035;
+/// Cauchy scale of the robust refinement, in units of the robust residual spread.
+const CAUCHY_SCALE: f64 = 2.5;
+/// Plausible focal range as a multiple of the image's larger side: 0.3 (a ~13 mm-equivalent
+/// ultra-wide is 0.42) to 5 (a ~150 mm-equivalent telephoto is 4.5).
+pub const FOCAL_RANGE: (f64, f64) = (0.3, 5.0);
+
+/// A VP found in the image.
+#[derive(Debug, Clone)]
+pub struct FoundVp {
+    /// Homogeneous pixel coordinates `[x, y, w]`.
+    pub point: [f64; 3],
+    /// Indices of the inlier segments.
+    pub inliers: Vec<usize>,
+    /// Sum of inlier lengths, pixels.
+    pub support: f64,
+}
+
+/// What the image-space detection found.
+#[derive(Debug, Clone, Default)]
+pub struct Detection {
+    /// The zenith (vertical) VP, if found.
+    pub zenith: Option<FoundVp>,
+    /// Other VPs (candidates for horizontal directions), strongest first.
+    pub others: Vec<FoundVp>,
+}
+
+struct Line {
+    m: DVec2,
+    dir: DVec2,
+    len: f64,
+    /// Homogeneous line through the endpoints in normalised coordinates.
+    l: DVec3,
+}
+
+/// Image geometry helpers shared by the stages.
+pub struct Frame {
+    /// Principal point, pixels.
+    pub pp: DVec2,
+    /// Normalisation scale (the larger image side), pixels.
+    pub scale: f64,
+}
+
+impl Frame {
+    fn norm(&self, p: [f64; 2]) -> DVec2 {
+        (DVec2::new(p[0], p[1]) - self.pp) / self.scale
+    }
+    /// Normalised homogeneous VP → pixel homogeneous.
+    fn to_pixel(&self, v: DVec3) -> [f64; 3] {
+        let v = v.normalize();
+        [v.x * self.scale + v.z * self.pp.x, v.y * self.scale + v.z * self.pp.y, v.z]
+    }
+}
+
+fn lines_of(segs: &[Segment], fr: &Frame) -> Vec<Line> {
+    segs.iter()
+        .map(|s| {
+            let a = fr.norm(s.p1);
+            let b = fr.norm(s.p2);
+            let d = b - a;
+            let len = d.length();
+            Line {
+                m: 0.5 * (a + b),
+                dir: if len > 0.0 { d / len } else { DVec2::X },
+                len,
+                l: a.extend(1.0).cross(b.extend(1.0)),
+            }
+        })
+        .collect()
+}
+
+/// Sine of the angle between a segment and the line from its midpoint to the VP `v`.
+fn residual(line: &Line, v: DVec3) -> f64 {
+    let d = DVec2::new(v.x - v.z * line.m.x, v.y - v.z * line.m.y);
+    let n = d.length();
+    if n < 1e-12 {
+        return 1.0;
+    }
+    (line.dir.perp_dot(d) / n).abs()
+}
+
+/// Symmetric 3×3 eigenvector of the smallest eigenvalue (cyclic Jacobi).
+fn smallest_eigvec(m: DMat3) -> DVec3 {
+    let mut a = [
+        [m.x_axis.x, m.y_axis.x, m.z_axis.x],
+        [m.x_axis.y, m.y_axis.y, m.z_axis.y],
+        [m.x_axis.z, m.y_axis.z, m.z_axis.z],
+    ];
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..50 {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        if off < 1e-300 {
+            break;
+        }
+        for (p, q) in [(0usize, 1usize), (0, 2), (1, 2)] {
+            if a[p][q].abs() < 1e-300 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for k in 0..3 {
+                let akp = a[k][p];
+                let akq = a[k][q];
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let apk = a[p][k];
+                let aqk = a[q][k];
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in v.iter_mut() {
+                let vp = row[p];
+                let vq = row[q];
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let mut best = 0;
+    for i in 1..3 {
+        if a[i][i] < a[best][best] {
+            best = i;
+        }
+    }
+    DVec3::new(v[0][best], v[1][best], v[2][best])
+}
+
+/// Least-squares VP of the given lines (length-weighted algebraic error), homogeneous.
+fn fit_vp(lines: &[Line], idx: &[usize]) -> DVec3 {
+    let mut m = DMat3::ZERO;
+    for &i in idx {
+        let l = lines[i].l;
+        let n = l.truncate().length().max(1e-12);
+        let l = l / n;
+        let w = lines[i].len;
+        m += DMat3::from_cols(l * l.x, l * l.y, l * l.z) * w;
+    }
+    smallest_eigvec(m)
+}
+
+fn ransac(
+    lines: &[Line],
+    cand: &[usize],
+    voters: &[usize],
+    rng: &mut rand::rngs::StdRng,
+    accept: &dyn Fn(DVec3) -> bool,
+) -> Option<(DVec3, Vec<usize>, f64)> {
+    if cand.len() < 2 {
+        return None;
+    }
+    // Length-weighted sampling through a cumulative table.
+    let mut cum = Vec::with_capacity(cand.len());
+    let mut acc = 0.0;
+    for &i in cand {
+        acc += lines[i].len;
+        cum.push(acc);
+    }
+    let draw = |rng: &mut rand::rngs::StdRng| {
+        let r = rng.random_range(0.0..acc);
+        cand[cum.partition_point(|&c| c < r).min(cand.len() - 1)]
+    };
+    let score = |v: DVec3| -> f64 {
+        voters
+            .iter()
+            .filter(|&&i| residual(&lines[i], v) < INLIER_SIN)
+            .map(|&i| lines[i].len)
+            .sum()
+    };
+    let mut best: Option<(DVec3, f64)> = None;
+    for _ in 0..RANSAC_ITERS {
+        let (a, b) = (draw(rng), draw(rng));
+        if a == b {
+            continue;
+        }
+        let v = lines[a].l.cross(lines[b].l);
+        if v.length_squared() < 1e-24 {
+            continue;
+        }
+        let v = v.normalize();
+        if !accept(v) {
+            continue;
+        }
+        let s = score(v);
+        if best.is_none_or(|(_, bs)| s > bs) {
+            best = Some((v, s));
+        }
+    }
+    let (mut v, _) = best?;
+    // Refit on the inliers twice.
+    for _ in 0..2 {
+        let inl: Vec<usize> = voters
+            .iter()
+            .copied()
+            .filter(|&i| residual(&lines[i], v) < INLIER_SIN)
+            .collect();
+        if inl.len() < 2 {
+            break;
+        }
+        let nv = fit_vp(lines, &inl);
+        if accept(nv) {
+            v = nv;
+        }
+    }
+    let inl: Vec<usize> = voters
+        .iter()
+        .copied()
+        .filter(|&i| residual(&lines[i], v) < INLIER_SIN)
+        .collect();
+    let s = inl.iter().map(|&i| lines[i].len).sum();
+    Some((v, inl, s))
+}
+
+/// Detect the zenith and other VPs among the segments.
+pub fn detect(segs: &[Segment], fr: &Frame, seed: u64) -> Detection {
+    let lines = lines_of(segs, fr);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let all: Vec<usize> = (0..lines.len()).collect();
+    let cos_tol = VERTICAL_CANDIDATE_RAD.cos();
+    let vertical: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|&i| lines[i].dir.y.abs() > cos_tol)
+        .collect();
+    // The zenith is far from the image: at least 0.5·(larger side) from the centre (|pitch| below
+    // ~60° for the widest plausible lens).
+    let zen_ok = |v: DVec3| {
+        v.z.abs() < 1e-9 || {
+            let p = v.truncate() / v.z;
+            p.length() > 0.5 && (p.y.abs() > p.x.abs())
+        }
+    };
+    let ok = |(_, inl, s): &(DVec3, Vec<usize>, f64)| inl.len() >= MIN_INLIERS && *s >= MIN_SUPPORT;
+    let mut det = Detection::default();
+    let mut used = vec![false; lines.len()];
+    if let Some(z) = ransac(&lines, &vertical, &vertical, &mut rng, &zen_ok).filter(ok) {
+        for &i in &z.1 {
+            used[i] = true;
+        }
+        det.zenith = Some(FoundVp {
+            point: fr.to_pixel(z.0),
+            inliers: z.1,
+            support: z.2 * fr.scale,
+        });
+    }
+    let any = |_: DVec3| true;
+    for _ in 0..MAX_HORIZONTAL {
+        let rest: Vec<usize> = all.iter().copied().filter(|&i| !used[i]).collect();
+        let Some(h) = ransac(&lines, &rest, &rest, &mut rng, &any).filter(ok) else {
+            break;
+        };
+        for &i in &h.1 {
+            used[i] = true;
+        }
+        det.others.push(FoundVp {
+            point: fr.to_pixel(h.0),
+            inliers: h.1,
+            support: h.2 * fr.scale,
+        });
+    }
+    det
+}
+
+/// Camera-frame ray of a homogeneous pixel VP for focal `f`.
+pub fn ray(p: [f64; 3], pp: DVec2, f: f64) -> DVec3 {
+    DVec3::new(p[0] - p[2] * pp.x, -(p[1] - p[2] * pp.y), -p[2] * f).normalize()
+}
+
+/// World up seen from the camera, `u = Rz(φ)·Rx(θ)·ŷ`.
+pub fn up_of(pitch: f64, roll: f64) -> DVec3 {
+    let (sp, cp) = pitch.sin_cos();
+    let (sr, cr) = roll.sin_cos();
+    DVec3::new(-sr * cp, cr * cp, sp)
+}
+
+/// Pitch and roll from the camera-frame up vector (sign chosen so that up is "up" in the image).
+pub fn pitch_roll_of_up(u: DVec3) -> (f64, f64) {
+    let u = if u.y < 0.0 { -u } else { u }.normalize();
+    (u.z.clamp(-1.0, 1.0).asin(), (-u.x).atan2(u.y))
+}
+
+fn rot_t(pitch: f64, roll: f64) -> DMat3 {
+    // Rᵀ = (Rx(−θ)·Rz(−φ))ᵀ = Rz(φ)·Rx(θ).
+    DMat3::from_rotation_z(roll) * DMat3::from_rotation_x(pitch)
+}
+
+fn horiz_dir(pitch: f64, roll: f64, psi: f64) -> DVec3 {
+    rot_t(pitch, roll) * DVec3::new(psi.sin(), 0.0, -psi.cos())
+}
+
+/// Azimuth of a camera-frame direction after removing its vertical component.
+fn azimuth_of(d: DVec3, pitch: f64, roll: f64) -> f64 {
+    let w = rot_t(pitch, roll).transpose() * d;
+    w.x.atan2(-w.z)
+}
+
+/// Elevation (radians) of a camera-frame direction above the horizontal plane.
+fn elevation(d: DVec3, up: DVec3) -> f64 {
+    d.dot(up).clamp(-1.0, 1.0).asin().abs()
+}
+
+/// Gaussian prior on one parameter (mean, sigma); `None` sigma = fixed at the mean.
+#[derive(Debug, Clone, Copy)]
+pub struct Prior {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation; 0 fixes the parameter.
+    pub sigma: f64,
+}
+
+/// Starting point of the refinement.
+#[derive(Debug, Clone)]
+pub struct Init {
+    /// Pitch, radians.
+    pub pitch: f64,
+    /// Roll, radians.
+    pub roll: f64,
+    /// Focal, pixels.
+    pub focal: f64,
+    /// Horizontal VP indices into `Detection::others` that lie on the horizon.
+    pub horizontal: Vec<usize>,
+    /// Pairs of (indices into `horizontal`) judged orthogonal (Manhattan).
+    pub manhattan: Option<(usize, usize)>,
+    /// Score of the hypothesis (support on the horizon).
+    pub score: f64,
+}
+
+/// Choose the horizon/focal hypothesis best supported by the detected VPs.
+pub fn initialise(det: &Detection, pp: DVec2, scale: f64, focal_prior: f64, pitch0: f64, roll0: f64) -> Init {
+    let (fmin, fmax) = (FOCAL_RANGE.0 * scale, FOCAL_RANGE.1 * scale);
+    let mut focals = vec![focal_prior];
+    let rel = |p: [f64; 3]| -> Option<DVec2> {
+        (p[2].abs() > 1e-12).then(|| DVec2::new(p[0] / p[2], p[1] / p[2]) - pp)
+    };
+    if let Some(z) = det.zenith.as_ref().and_then(|z| rel(z.point)) {
+        for h in det.others.iter().filter_map(|h| rel(h.point)) {
+            let f2 = -z.dot(h);
+            if f2 > 0.0 {
+                focals.push(f2.sqrt());
+            }
+        }
+    }
+    let hs: Vec<Option<DVec2>> = det.others.iter().map(|h| rel(h.point)).collect();
+    for i in 0..hs.len() {
+        for j in (i + 1)..hs.len() {
+            if let (Some(a), Some(b)) = (hs[i], hs[j]) {
+                let f2 = -a.dot(b);
+                if f2 > 0.0 {
+                    focals.push(f2.sqrt());
+                }
+            }
+        }
+    }
+    focals.retain(|f| (fmin..=fmax).contains(f));
+    let mut best: Option<Init> = None;
+    for &f in &focals {
+        // Orientation hypotheses: from the zenith, else from pairs / single horizontal VPs.
+        let mut orients: Vec<(f64, f64)> = Vec::new();
+        if let Some(z) = &det.zenith {
+            orients.push(pitch_roll_of_up(ray(z.point, pp, f)));
+        } else {
+            let rays: Vec<DVec3> = det.others.iter().map(|h| ray(h.point, pp, f)).collect();
+            for i in 0..rays.len() {
+                for j in (i + 1)..rays.len() {
+                    let u = rays[i].cross(rays[j]);
+                    if u.length() > 1e-6 {
+                        let (p, r) = pitch_roll_of_up(u);
+                        if r.abs() < 0.8 {
+                            orients.push((p, r));
+                        }
+                    }
+                }
+                // Single VP on the horizon with the prior roll.
+                let d = rays[i];
+                let u0 = up_of(pitch0, roll0);
+                // Pitch that makes d horizontal at roll0: rotate about the camera x axis.
+                let mut p = pitch0;
+                for _ in 0..20 {
+                    let e = d.dot(up_of(p, roll0));
+                    let de = (d.dot(up_of(p + 1e-6, roll0)) - e) / 1e-6;
+                    if de.abs() < 1e-12 {
+                        break;
+                    }
+                    p -= e / de;
+                }
+                if p.is_finite() && p.abs() < 1.2 {
+                    orients.push((p, roll0));
+                }
+                let _ = u0;
+            }
+            orients.push((pitch0, roll0));
+        }
+        for (pitch, roll) in orients {
+            let up = up_of(pitch, roll);
+            let horizontal: Vec<usize> = det
+                .others
+                .iter()
+                .enumerate()
+                .filter(|(_, h)| elevation(ray(h.point, pp, f), up) < HORIZON_ELEVATION_TOL)
+                .map(|(i, _)| i)
+                .collect();
+            let mut score: f64 = horizontal.iter().map(|&i| det.others[i].support).sum();
+            score += det.zenith.as_ref().map_or(0.0, |z| z.support);
+            // Manhattan pair among the horizontal ones.
+            let mut manhattan = None;
+            let mut best_m = f64::MAX;
+            for a in 0..horizontal.len() {
+                for b in (a + 1)..horizontal.len() {
+                    let da = ray(det.others[horizontal[a]].point, pp, f);
+                    let db = ray(det.others[horizontal[b]].point, pp, f);
+                    let c = da.dot(db).abs();
+                    if c < (5.0f64).to_radians().sin() && c < best_m {
+                        best_m = c;
+                        manhattan = Some((a, b));
+                    }
+                }
+            }
+            if manhattan.is_some() {
+                // Orthogonality is a constraint the hypothesis explains: small bonus.
+                score *= 1.05;
+            }
+            let cand = Init {
+                pitch,
+                roll,
+                focal: f,
+                horizontal,
+                manhattan,
+                score,
+            };
+            if best.as_ref().is_none_or(|b| cand.score > b.score + 1e-9) {
+                best = Some(cand);
+            }
+        }
+    }
+    best.unwrap_or(Init {
+        pitch: pitch0,
+        roll: roll0,
+        focal: focal_prior,
+        horizontal: Vec::new(),
+        manhattan: None,
+        score: 0.0,
+    })
+}
+
+/// Result of the refinement.
+#[derive(Debug, Clone)]
+pub struct Refined {
+    /// Pitch, roll, focal.
+    pub pitch: f64,
+    /// Roll, radians.
+    pub roll: f64,
+    /// Focal, pixels.
+    pub focal: f64,
+    /// Standard deviations of pitch, roll (radians) and ln f.
+    pub sigma: [f64; 3],
+    /// Data-only information (inverse variance) of pitch, roll, ln f (before the priors).
+    pub data_info: [f64; 3],
+    /// Horizontal directions' VPs (homogeneous pixel) after refinement.
+    pub horizontal_vps: Vec<[f64; 3]>,
+    /// Zenith VP (homogeneous pixel) after refinement.
+    pub zenith_vp: [f64; 3],
+    /// Segments assigned to a direction.
+    pub assigned: usize,
+}
+
+struct SphereSeg {
+    a: DVec2,
+    b: DVec2,
+    len: f64,
+}
+
+fn plane_normal(s: &SphereSeg, f: f64) -> DVec3 {
+    let pa = DVec3::new(s.a.x, -s.a.y, -f);
+    let pb = DVec3::new(s.b.x, -s.b.y, -f);
+    pa.cross(pb).normalize_or_zero()
+}
+
+/// Solve a small dense symmetric positive system (Cholesky); returns the inverse too.
+fn invert_spd(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut l = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if s <= 0.0 {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    let mut inv = vec![vec![0.0; n]; n];
+    for c in 0..n {
+        let mut y = vec![0.0; n];
+        for i in 0..n {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                s -= l[i][k] * y[k];
+            }
+            y[i] = s / l[i][i];
+        }
+        for i in (0..n).rev() {
+            let mut s = y[i];
+            for k in (i + 1)..n {
+                s -= l[k][i] * inv[k][c];
+            }
+            inv[i][c] = s / l[i][i];
+        }
+    }
+    Some(inv)
+}
+
+/// Joint robust refinement of (θ, φ, ln f, ψₖ) with Gaussian priors; see the module doc.
+/// `priors` are for pitch, roll, ln f. `segs` in pixels.
+pub fn refine(
+    segs: &[Segment],
+    pp: DVec2,
+    det: &Detection,
+    init: &Init,
+    priors: [Prior; 3],
+    use_zenith: bool,
+    scale: f64,
+) -> Refined {
+    let ss: Vec<SphereSeg> = segs
+        .iter()
+        .map(|s| SphereSeg {
+            a: DVec2::new(s.p1[0], s.p1[1]) - pp,
+            b: DVec2::new(s.p2[0], s.p2[1]) - pp,
+            len: s.length(),
+        })
+        .collect();
+    // Directions: 0 = vertical; then one azimuth per horizontal group (Manhattan pair shares).
+    let mut psi: Vec<f64> = Vec::new();
+    let mut dir_of_group: Vec<(usize, f64)> = Vec::new(); // (psi index, offset)
+    let mut done = vec![false; init.horizontal.len()];
+    if let Some((a, b)) = init.manhattan {
+        let d = ray(det.others[init.horizontal[a]].point, pp, init.focal);
+        psi.push(azimuth_of(d, init.pitch, init.roll));
+        dir_of_group.push((0, 0.0));
+        dir_of_group.push((0, std::f64::consts::FRAC_PI_2));
+        done[a] = true;
+        done[b] = true;
+    }
+    for (k, &h) in init.horizontal.iter().enumerate() {
+        if done[k] {
+            continue;
+        }
+        let d = ray(det.others[h].point, pp, init.focal);
+        psi.push(azimuth_of(d, init.pitch, init.roll));
+        dir_of_group.push((psi.len() - 1, 0.0));
+    }
+    let free = [priors[0].sigma > 0.0, priors[1].sigma > 0.0, priors[2].sigma > 0.0];
+    let mut x = vec![init.pitch, init.roll, init.focal.ln()];
+    for (i, p) in priors.iter().enumerate() {
+        if !free[i] {
+            x[i] = p.mean;
+        }
+    }
+    x.extend_from_slice(&psi);
+    let np = x.len();
+    let dirs = |x: &[f64]| -> Vec<DVec3> {
+        let mut v = vec![up_of(x[0], x[1])];
+        for &(g, off) in &dir_of_group {
+            v.push(horiz_dir(x[0], x[1], x[3 + g] + off));
+        }
+        v
+    };
+    // Assignment and robust scale.
+    let assign = |x: &[f64]| -> Vec<Option<usize>> {
+        let f = x[2].exp();
+        let ds = dirs(x);
+        ss.iter()
+            .map(|s| {
+                let n = plane_normal(s, f);
+                let mut best = None;
+                let mut br = ASSIGN_SIN;
+                for (k, d) in ds.iter().enumerate() {
+                    if k == 0 && !use_zenith {
+                        continue;
+                    }
+                    let r = n.dot(*d).abs();
+                    if r < br {
+                        br = r;
+                        best = Some(k);
+                    }
+                }
+                best
+            })
+            .collect()
+    };
+    let mut hinv: Option<Vec<Vec<f64>>> = None;
+    let mut data_info = [0.0; 3];
+    let mut asg = assign(&x);
+    for outer in 0..4 {
+        if outer > 0 {
+            asg = assign(&x);
+        }
+        // Robust scale of length-weighted residuals r·len.
+        let f = x[2].exp();
+        let ds = dirs(&x);
+        let mut rs: Vec<f64> = ss
+            .iter()
+            .zip(&asg)
+            .filter_map(|(s, a)| a.map(|k| (plane_normal(s, f).dot(ds[k]) * s.len).abs()))
+            .collect();
+        if rs.len() < 3 {
+            break;
+        }
+        rs.sort_by(f64::total_cmp);
+        let sigma_px = (1.4826 * rs[rs.len() / 2]).max(0.05);
+        let resid = |x: &[f64], out: &mut Vec<f64>| {
+            out.clear();
+            let f = x[2].exp();
+            let ds = dirs(x);
+            for (s, a) in ss.iter().zip(&asg) {
+                if let Some(k) = a {
+                    out.push(plane_normal(s, f).dot(ds[*k]) * s.len / sigma_px);
+                }
+            }
+        };
+        for _ in 0..6 {
+            let mut r0 = Vec::new();
+            resid(&x, &mut r0);
+            let w: Vec<f64> = r0
+                .iter()
+                .map(|r| 1.0 / (1.0 + (r / CAUCHY_SCALE).powi(2)))
+                .collect();
+            // Numeric Jacobian.
+            let mut jac = vec![Vec::new(); np];
+            let mut tmp = Vec::new();
+            for j in 0..np {
+                if j < 3 && !free[j] {
+                    jac[j] = vec![0.0; r0.len()];
+                    continue;
+                }
+                let h = 1e-6;
+                let mut xp = x.clone();
+                xp[j] += h;
+                resid(&xp, &mut tmp);
+                // Sign flips of n·d for different k are impossible (same assignment, smooth).
+                jac[j] = tmp.iter().zip(&r0).map(|(a, b)| (a - b) / h).collect();
+            }
+            let mut hm = vec![vec![0.0; np]; np];
+            let mut g = vec![0.0; np];
+            for i in 0..np {
+                for j in 0..=i {
+                    let s: f64 = (0..r0.len()).map(|k| w[k] * jac[i][k] * jac[j][k]).sum();
+                    hm[i][j] = s;
+                    hm[j][i] = s;
+                }
+                g[i] = (0..r0.len()).map(|k| w[k] * jac[i][k] * r0[k]).sum();
+            }
+            for i in 0..3 {
+                data_info[i] = hm[i][i];
+            }
+            for i in 0..3 {
+                if free[i] {
+                    let iv = 1.0 / (priors[i].sigma * priors[i].sigma);
+                    hm[i][i] += iv;
+                    g[i] += iv * (x[i] - priors[i].mean);
+                } else {
+                    for j in 0..np {
+                        hm[i][j] = 0.0;
+                        hm[j][i] = 0.0;
+                    }
+                    hm[i][i] = 1.0;
+                    g[i] = 0.0;
+                }
+            }
+            for (j, row) in hm.iter_mut().enumerate().skip(3) {
+                // Weak regulariser so azimuths without support stay defined.
+                row[j] += 1e-6;
+            }
+            let Some(inv) = invert_spd(&hm) else {
+                break;
+            };
+            let step: Vec<f64> = (0..np)
+                .map(|i| -(0..np).map(|j| inv[i][j] * g[j]).sum::<f64>())
+                .collect();
+            hinv = Some(inv);
+            for i in 0..np {
+                x[i] += step[i];
+            }
+            // Keep the focal in range.
+            x[2] = x[2].clamp((FOCAL_RANGE.0 * scale).ln(), (FOCAL_RANGE.1 * scale).ln());
+            if step.iter().map(|s| s.abs()).fold(0.0, f64::max) < 1e-7 {
+                break;
+            }
+        }
+    }
+    let mut sigma = [0.0; 3];
+    for i in 0..3 {
+        sigma[i] = match &hinv {
+            Some(inv) if free[i] => inv[i][i].max(0.0).sqrt(),
+            _ if free[i] => priors[i].sigma,
+            _ => 0.0,
+        };
+    }
+    let f = x[2].exp();
+    let ds = dirs(&x);
+    let to_px = |d: DVec3| -> [f64; 3] {
+        // Pixel homogeneous of camera direction d: x = cx + f dx/(-dz), y = cy - f dy/(-dz).
+        let w = -d.z;
+        [pp.x * w + f * d.x, pp.y * w - f * d.y, w]
+    };
+    Refined {
+        pitch: x[0],
+        roll: x[1],
+        focal: f,
+        sigma,
+        data_info,
+        horizontal_vps: ds[1..].iter().map(|&d| to_px(d)).collect(),
+        zenith_vp: to_px(ds[0]),
+        assigned: asg.iter().filter(|a| a.is_some()).count(),
+    }
+}
