@@ -42,6 +42,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map_or("all", |s| s.as_str())
         .to_string();
     let per_image = args.iter().any(|a| a == "--per-image");
+    // Use the data set's calibrated principal point (known intrinsics) instead of the centre.
+    let use_gt_pp = args.iter().any(|a| a == "--gt-principal-point");
     let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;
     let (mut herr, mut vfov_err, mut roll_err, mut times) = (vec![], vec![], vec![], vec![]);
@@ -57,7 +59,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let file = e["file"].as_str().ok_or("entry without file")?;
         let (img, exif) = load_oriented(dir.join(file))?;
         let t = Instant::now();
-        let cal = calibrate(&img, exif.as_ref(), &UserCamera::default())?;
+        let user = UserCamera {
+            principal_point: e["principal_point_px"]
+                .as_array()
+                .filter(|_| use_gt_pp)
+                .and_then(|a| Some(glam::DVec2::new(a.first()?.as_f64()?, a.get(1)?.as_f64()?))),
+            ..UserCamera::default()
+        };
+        let cal = calibrate(&img, exif.as_ref(), &user)?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
         if first_image.is_none() {
             first_image = Some(img.clone());
@@ -69,6 +78,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let gr = e["horizon"]["y_at_right_px"].as_f64().ok_or("no horizon")?;
         let err = (hl.y_at_left - gl).abs().max((hl.y_at_right - gr).abs()) / h;
         herr.push(err);
+        if std::env::var_os("BENCH_POLAR").is_some() {
+            if let Some(z) = cal.vanishing_points.zenith {
+                let f = cal.focal_px.value;
+                for (name, pp) in [("centre", (0.5 * w, 0.5 * h)), ("gtpp", (307.55, 251.45))] {
+                    // Polar of z w.r.t. K: (p - pp)·(z_xy - z_w pp) = -f² z_w
+                    let (a, b) = (z[0] - z[2] * pp.0, z[1] - z[2] * pp.1);
+                    let c = -f * f * z[2];
+                    let y_at = |x: f64| pp.1 + (c - a * (x - pp.0)) / b;
+                    let e2 = (y_at(0.0) - gl).abs().max((y_at(w) - gr).abs()) / h;
+                    println!("POLAR {name} {file} {e2:.4} vs {err:.4}");
+                }
+            }
+        }
         let gt_vfov = e["vfov_deg"].as_f64().or_else(|| {
             e["focal_px"]
                 .as_f64()
@@ -108,6 +130,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cal.vanishing_points.horizontal.len(),
                 times.last().copied().unwrap_or(0.0)
             );
+            if std::env::var_os("BENCH_VPS").is_some() {
+                let fmt = |v: &[f64; 3]| {
+                    if v[2].abs() > 1e-9 {
+                        format!("({:.0}, {:.0})", v[0] / v[2], v[1] / v[2])
+                    } else {
+                        format!("inf({:.3}, {:.3})", v[0], v[1])
+                    }
+                };
+                let z = cal.vanishing_points.zenith.as_ref().map(fmt);
+                let hs: Vec<String> = cal.vanishing_points.horizontal.iter().map(fmt).collect();
+                let os: Vec<String> = cal.vanishing_points.other.iter().map(fmt).collect();
+                println!("      zenith {z:?} horizontal {hs:?} other {os:?} gt horizon {gl:.1} {gr:.1} est {:.1} {:.1}", hl.y_at_left, hl.y_at_right);
+            }
         }
     }
     if n == 0 {
@@ -128,7 +163,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t12.push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
-    println!("bench_calibrate: {} ({} images, split {split})", dir.display(), n);
+    println!(
+        "bench_calibrate: {} ({} images, split {split}, principal point {})",
+        dir.display(),
+        n,
+        if use_gt_pp { "from gt.json" } else { "image centre" }
+    );
     println!("| metric                              | value   |");
     println!("|-------------------------------------|---------|");
     println!("| horizon AUC (%)                     | {:7.2} |", 100.0 * auc);

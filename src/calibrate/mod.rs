@@ -135,6 +135,8 @@ pub struct Calibration {
     pub segments_assigned: usize,
     /// Whether a vertical or horizontal VP was found.
     pub vps_found: bool,
+    /// Principal point the pitch refers to (the image centre unless the user gave one).
+    pub principal_point: [f64; 2],
     /// Image size the calibration refers to.
     pub width: u32,
     /// Image height.
@@ -146,10 +148,11 @@ pub struct Calibration {
 impl Calibration {
     /// A [`crate::camera::Camera`] with these values and the given camera height.
     pub fn camera(&self, height_m: f64) -> Result<crate::camera::Camera, CalibrateError> {
-        crate::camera::Camera::new(
+        crate::camera::Camera::with_principal_point(
             self.width as f64,
             self.height as f64,
             self.focal_px.value,
+            DVec2::new(self.principal_point[0], self.principal_point[1]),
             self.pitch.value,
             self.roll.value,
             height_m,
@@ -167,6 +170,10 @@ pub struct UserCamera {
     pub roll: Option<f64>,
     /// Focal length, pixels.
     pub focal_px: Option<f64>,
+    /// Principal point, pixels (default: the image centre). When given it is held fixed and the
+    /// pitch refers to it; otherwise it is refined as a nuisance parameter and the reported pitch
+    /// is that of the image-centre camera with the same horizon line.
+    pub principal_point: Option<DVec2>,
 }
 
 /// Errors of the calibration module.
@@ -415,7 +422,9 @@ pub fn calibrate(
     let scale = w.max(h) as f64;
     let min_len = MIN_SEGMENT_FRACTION * scale;
     let segs: Vec<Segment> = all.into_iter().filter(|s| s.length() >= min_len).collect();
-    let pp = DVec2::new(0.5 * w as f64, 0.5 * h as f64);
+    let pp = user
+        .principal_point
+        .unwrap_or(DVec2::new(0.5 * w as f64, 0.5 * h as f64));
 
     // Priors (user values are priors with sigma 0).
     let (f_mean, f_sigma, f_source) = if let Some(f) = user.focal_px {
@@ -463,7 +472,7 @@ pub fn calibrate(
     };
     let vps_found = det.zenith.is_some() || !init.horizontal.is_empty();
     let (pitch, roll, focal, ln_f_sigma, vanishing_points, assigned) = if vps_found {
-        let r = vp::refine(&segs, pp, &det, &init, priors, det.zenith.is_some(), scale);
+        let r = vp::refine(&segs, pp, &det, &init, priors, det.zenith.is_some(), scale, user.principal_point.is_some());
         let pick = |i: usize, value: f64, prior_src: Source| -> Measured {
             let sp = priors[i].sigma;
             let s = r.sigma[i];
@@ -535,6 +544,7 @@ pub fn calibrate(
         segments: segs.len(),
         segments_assigned: assigned,
         vps_found,
+        principal_point: [pp.x, pp.y],
         width: w,
         height: h,
         timings: Timings {
@@ -543,4 +553,29 @@ pub fn calibrate(
             vp_ms: ms(t2, t3),
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn segments_are_in_full_image_pixel_coordinates() {
+        // Step edges at x = 400 and y = 300 of a 2100 × 1500 image (box factor 3, then 0.8).
+        let (w, h) = (2100u32, 1500u32);
+        let img = image::GrayImage::from_fn(w, h, |x, y| {
+            image::Luma([if x >= 400 && y >= 300 { 200 } else { 40 }])
+        });
+        let segs = detect_segments(&DynamicImage::ImageLuma8(img));
+        let vert = segs
+            .iter()
+            .find(|s| (s.p1[0] - s.p2[0]).abs() < 1.0)
+            .expect("vertical edge");
+        let horiz = segs
+            .iter()
+            .find(|s| (s.p1[1] - s.p2[1]).abs() < 1.0)
+            .expect("horizontal edge");
+        assert!((vert.p1[0] - 400.0).abs() < 1.0, "{vert:?}");
+        assert!((horiz.p1[1] - 300.0).abs() < 1.0, "{horiz:?}");
+    }
 }

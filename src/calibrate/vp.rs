@@ -49,6 +49,17 @@ const HORIZON_ELEVATION_TOL: f64 = 2.0 * std::f64::consts::PI / 180.0;
 const ASSIGN_SIN: f64 = 0.035;
 /// Cauchy scale of the robust refinement, in units of the robust residual spread.
 const CAUCHY_SCALE: f64 = 2.5;
+/// Number of non-azimuth parameters of the refinement: pitch, roll, ln f, principal point x, y.
+const NP_FIXED: usize = 5;
+/// Prior sigma of the principal point offset from the image centre, as a fraction of the larger
+/// side: 2 % (lens–sensor decentring of consumer cameras; the York Urban calibration has 2.4 %
+/// of the height in y).
+const PP_SIGMA: f64 = 0.02;
+/// Inflation of the robust residual spread for the covariance: segment errors are correlated
+/// (lens distortion, imperfect world lines, shared edges), so the independent-noise covariance is
+/// too optimistic. Set so that median |error|/sigma ≈ 0.67 on the even half of the development
+/// set.
+const NOISE_INFLATION: f64 = 1.0;
 /// Plausible focal range as a multiple of the image's larger side: 0.3 (a ~13 mm-equivalent
 /// ultra-wide is 0.42) to 5 (a ~150 mm-equivalent telephoto is 4.5).
 pub const FOCAL_RANGE: (f64, f64) = (0.3, 5.0);
@@ -497,8 +508,11 @@ pub fn initialise(det: &Detection, pp: DVec2, scale: f64, focal_prior: f64, pitc
 /// Result of the refinement.
 #[derive(Debug, Clone)]
 pub struct Refined {
-    /// Pitch, roll, focal.
+    /// Pitch (radians) of the camera with the principal point at the image centre that has the
+    /// refined horizon line.
     pub pitch: f64,
+    /// Principal point estimated as a nuisance parameter (prior: the image centre).
+    pub principal_point: DVec2,
     /// Roll, radians.
     pub roll: f64,
     /// Focal, pixels.
@@ -578,6 +592,7 @@ pub fn refine(
     priors: [Prior; 3],
     use_zenith: bool,
     scale: f64,
+    pp_fixed: bool,
 ) -> Refined {
     let ss: Vec<SphereSeg> = segs
         .iter()
@@ -587,6 +602,7 @@ pub fn refine(
             len: s.length(),
         })
         .collect();
+    let pp_sigma = PP_SIGMA * scale;
     // Directions: 0 = vertical; then one azimuth per horizontal group (Manhattan pair shares).
     let mut psi: Vec<f64> = Vec::new();
     let mut dir_of_group: Vec<(usize, f64)> = Vec::new(); // (psi index, offset)
@@ -614,22 +630,26 @@ pub fn refine(
             x[i] = p.mean;
         }
     }
+    x.extend_from_slice(&[0.0, 0.0]);
     x.extend_from_slice(&psi);
     let np = x.len();
     let dirs = |x: &[f64]| -> Vec<DVec3> {
         let mut v = vec![up_of(x[0], x[1])];
         for &(g, off) in &dir_of_group {
-            v.push(horiz_dir(x[0], x[1], x[3 + g] + off));
+            v.push(horiz_dir(x[0], x[1], x[NP_FIXED + g] + off));
         }
         v
     };
+    let normal = |s: &SphereSeg, x: &[f64]| -> DVec3 {
+        let o = DVec2::new(x[3], x[4]);
+        plane_normal(&SphereSeg { a: s.a - o, b: s.b - o, len: s.len }, x[2].exp())
+    };
     // Assignment and robust scale.
     let assign = |x: &[f64]| -> Vec<Option<usize>> {
-        let f = x[2].exp();
         let ds = dirs(x);
         ss.iter()
             .map(|s| {
-                let n = plane_normal(s, f);
+                let n = normal(s, x);
                 let mut best = None;
                 let mut br = ASSIGN_SIN;
                 for (k, d) in ds.iter().enumerate() {
@@ -654,25 +674,23 @@ pub fn refine(
             asg = assign(&x);
         }
         // Robust scale of length-weighted residuals r·len.
-        let f = x[2].exp();
         let ds = dirs(&x);
         let mut rs: Vec<f64> = ss
             .iter()
             .zip(&asg)
-            .filter_map(|(s, a)| a.map(|k| (plane_normal(s, f).dot(ds[k]) * s.len).abs()))
+            .filter_map(|(s, a)| a.map(|k| (normal(s, &x).dot(ds[k]) * s.len).abs()))
             .collect();
         if rs.len() < 3 {
             break;
         }
         rs.sort_by(f64::total_cmp);
-        let sigma_px = (1.4826 * rs[rs.len() / 2]).max(0.05);
+        let sigma_px = NOISE_INFLATION * (1.4826 * rs[rs.len() / 2]).max(0.05);
         let resid = |x: &[f64], out: &mut Vec<f64>| {
             out.clear();
-            let f = x[2].exp();
             let ds = dirs(x);
             for (s, a) in ss.iter().zip(&asg) {
                 if let Some(k) = a {
-                    out.push(plane_normal(s, f).dot(ds[*k]) * s.len / sigma_px);
+                    out.push(normal(s, x).dot(ds[*k]) * s.len / sigma_px);
                 }
             }
         };
@@ -687,7 +705,7 @@ pub fn refine(
             let mut jac = vec![Vec::new(); np];
             let mut tmp = Vec::new();
             for j in 0..np {
-                if j < 3 && !free[j] {
+                if (j < 3 && !free[j]) || (pp_fixed && (3..NP_FIXED).contains(&j)) {
                     jac[j] = vec![0.0; r0.len()];
                     continue;
                 }
@@ -725,7 +743,21 @@ pub fn refine(
                     g[i] = 0.0;
                 }
             }
-            for (j, row) in hm.iter_mut().enumerate().skip(3) {
+            for i in 3..NP_FIXED {
+                if pp_fixed {
+                    for j in 0..np {
+                        hm[i][j] = 0.0;
+                        hm[j][i] = 0.0;
+                    }
+                    hm[i][i] = 1.0;
+                    g[i] = 0.0;
+                } else {
+                    let iv = 1.0 / (pp_sigma * pp_sigma);
+                    hm[i][i] += iv;
+                    g[i] += iv * x[i];
+                }
+            }
+            for (j, row) in hm.iter_mut().enumerate().skip(NP_FIXED) {
                 // Weak regulariser so azimuths without support stay defined.
                 row[j] += 1e-6;
             }
@@ -756,13 +788,22 @@ pub fn refine(
     }
     let f = x[2].exp();
     let ds = dirs(&x);
+    let ppe = pp + DVec2::new(x[3], x[4]);
     let to_px = |d: DVec3| -> [f64; 3] {
         // Pixel homogeneous of camera direction d: x = cx + f dx/(-dz), y = cy - f dy/(-dz).
         let w = -d.z;
-        [pp.x * w + f * d.x, pp.y * w - f * d.y, w]
+        [ppe.x * w + f * d.x, ppe.y * w - f * d.y, w]
     };
+    // The camera with the principal point at `pp` (the crate's convention) whose horizon line
+    // matches the refined one: shift the rectified horizon offset by the principal-point offset
+    // along the up direction (image y down): d_c = d' + (pp' − pp)·(sin φ, cos φ).
+    let (sr, cr) = x[1].sin_cos();
+    let d_est = -f * x[0].tan();
+    let d_c = d_est + x[3] * sr + x[4] * cr;
+    let pitch_c = (-d_c / f).atan();
     Refined {
-        pitch: x[0],
+        pitch: pitch_c,
+        principal_point: ppe,
         roll: x[1],
         focal: f,
         sigma,
