@@ -59,7 +59,7 @@ const PP_SIGMA: f64 = 0.02;
 /// (lens distortion, imperfect world lines, shared edges), so the independent-noise covariance is
 /// too optimistic. Set so that median |error|/sigma ≈ 0.67 on the even half of the development
 /// set.
-const NOISE_INFLATION: f64 = 1.0;
+const NOISE_INFLATION: f64 = 8.0;
 /// Plausible focal range as a multiple of the image's larger side: 0.3 (a ~13 mm-equivalent
 /// ultra-wide is 0.42) to 5 (a ~150 mm-equivalent telephoto is 4.5).
 pub const FOCAL_RANGE: (f64, f64) = (0.3, 5.0);
