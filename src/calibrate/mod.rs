@@ -530,8 +530,18 @@ pub fn calibrate(
         )
     };
     let focal_px = Measured {
+        // User values exactly as given (the refinement works in ln f).
+        value: user.focal_px.unwrap_or(focal.value),
         sigma: focal.value * ln_f_sigma,
         ..focal
+    };
+    let pitch = Measured {
+        value: user.pitch.unwrap_or(pitch.value),
+        ..pitch
+    };
+    let roll = Measured {
+        value: user.roll.unwrap_or(roll.value),
+        ..roll
     };
     let t3 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;

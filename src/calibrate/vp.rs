@@ -55,6 +55,10 @@ const NP_FIXED: usize = 5;
 /// side: 2 % (lens–sensor decentring of consumer cameras; the York Urban calibration has 2.4 %
 /// of the height in y).
 const PP_SIGMA: f64 = 0.02;
+/// Whether the principal point is refined as a nuisance parameter (with the [`PP_SIGMA`] prior)
+/// when the user gave none. Off: on the even half of the development set it changed the horizon
+/// AUC by < 0.1 % and on synthetic Manhattan scenes its correlation with f pulled f off by 4 %.
+const ESTIMATE_PRINCIPAL_POINT: bool = false;
 /// Inflation of the robust residual spread for the covariance: segment errors are correlated
 /// (lens distortion, imperfect world lines, shared edges), so the independent-noise covariance is
 /// too optimistic. Set so that median |error|/sigma ≈ 0.67 on the even half of the development
@@ -603,6 +607,7 @@ pub fn refine(
         })
         .collect();
     let pp_sigma = PP_SIGMA * scale;
+    let pp_fixed = pp_fixed || !ESTIMATE_PRINCIPAL_POINT;
     // Directions: 0 = vertical; then one azimuth per horizontal group (Manhattan pair shares).
     let mut psi: Vec<f64> = Vec::new();
     let mut dir_of_group: Vec<(usize, f64)> = Vec::new(); // (psi index, offset)
@@ -699,7 +704,7 @@ pub fn refine(
             resid(&x, &mut r0);
             let w: Vec<f64> = r0
                 .iter()
-                .map(|r| 1.0 / (1.0 + (r / CAUCHY_SCALE).powi(2)))
+                .map(|r| 1.0 / (1.0 + (r * NOISE_INFLATION / CAUCHY_SCALE).powi(2)))
                 .collect();
             // Numeric Jacobian.
             let mut jac = vec![Vec::new(); np];
@@ -777,6 +782,9 @@ pub fn refine(
                 break;
             }
         }
+    }
+    if std::env::var_os("SVM_CALIB_DEBUG").is_some() {
+        eprintln!("DEBUG init p {:.3} r {:.3} f {:.1} hor {:?} man {:?} -> x {:?}", init.pitch.to_degrees(), init.roll.to_degrees(), init.focal, init.horizontal, init.manhattan, x);
     }
     let mut sigma = [0.0; 3];
     for i in 0..3 {

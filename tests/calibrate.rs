@@ -1,0 +1,383 @@
+//! Tests of the automatic calibration: synthetic line drawings of known scenes seen by a known
+//! camera (projected with `camera::Camera::project`), no-line images, user values, EXIF focal and
+//! orientation on the committed JPEGs of `assets/test/calibrate/` (regenerate them with
+//! `cargo test --test calibrate -- --ignored generate_assets`).
+
+use std::path::PathBuf;
+
+use glam::{DVec2, DVec3};
+use image::{DynamicImage, GrayImage, Luma, Rgb, RgbImage};
+use svm_insert::calibrate::{
+    calibrate, decode_oriented, load_oriented, read_exif, FocalFrom, Source, UserCamera,
+};
+use svm_insert::camera::Camera;
+
+fn assets() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/test/calibrate")
+}
+
+/// Draw 3-D segments seen by `cam` as dark anti-aliased lines (2 px wide) on a light background.
+fn render(cam: &Camera, segs: &[(DVec3, DVec3)]) -> DynamicImage {
+    let (w, h) = (cam.width as u32, cam.height as u32);
+    let mut img = GrayImage::from_pixel(w, h, Luma([220]));
+    let near = 0.05;
+    for &(a, b) in segs {
+        // Clip to the half-space in front of the camera (camera z < −near).
+        let (ca, cb) = (cam.world_to_camera(a), cam.world_to_camera(b));
+        let (mut a, mut b) = (a, b);
+        if ca.z > -near && cb.z > -near {
+            continue;
+        }
+        if ca.z > -near {
+            a = a + (b - a) * ((ca.z + near) / (ca.z - cb.z));
+        } else if cb.z > -near {
+            b = b + (a - b) * ((cb.z + near) / (cb.z - ca.z));
+        }
+        let (Ok(p), Ok(q)) = (cam.project(a), cam.project(b)) else {
+            continue;
+        };
+        let d = q - p;
+        let len2 = d.length_squared().max(1e-9);
+        let (x0, x1) = (p.x.min(q.x).floor() - 2.0, p.x.max(q.x).ceil() + 2.0);
+        let (y0, y1) = (p.y.min(q.y).floor() - 2.0, p.y.max(q.y).ceil() + 2.0);
+        let (x0, x1) = (x0.max(0.0) as u32, x1.min(w as f64 - 1.0).max(0.0) as u32);
+        let (y0, y1) = (y0.max(0.0) as u32, y1.min(h as f64 - 1.0).max(0.0) as u32);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let c = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+                let t = ((c - p).dot(d) / len2).clamp(0.0, 1.0);
+                let dist = (c - (p + d * t)).length();
+                let cover = (1.5 - dist).clamp(0.0, 1.0);
+                if cover > 0.0 {
+                    let px = img.get_pixel_mut(x, y);
+                    let v = px.0[0] as f64 * (1.0 - cover) + 30.0 * cover;
+                    px.0[0] = px.0[0].min(v as u8);
+                }
+            }
+        }
+    }
+    let img = DynamicImage::ImageLuma8(img);
+    // Debug aid: CALIBRATE_SAVE_RENDER=dir writes the drawings there.
+    if let Some(dir) = std::env::var_os("CALIBRATE_SAVE_RENDER") {
+        let name = format!("render_{}x{}_{:.0}.png", w, h, cam.pitch.to_degrees() * 10.0);
+        let _ = img.save(PathBuf::from(dir).join(name));
+    }
+    img
+}
+
+/// Axis-aligned box edges (x, z footprint, height) with a grid of window lines on its faces.
+fn building(x0: f64, x1: f64, z0: f64, z1: f64, top: f64, manhattan: bool) -> Vec<(DVec3, DVec3)> {
+    let mut s = Vec::new();
+    let corners = [(x0, z0), (x1, z0), (x1, z1), (x0, z1)];
+    for &(x, z) in &corners {
+        s.push((DVec3::new(x, 0.0, z), DVec3::new(x, top, z)));
+    }
+    // Faces facing the camera at the origin: the front (z1) face always, side faces if Manhattan.
+    let mut faces = vec![((x0, z1), (x1, z1))];
+    if manhattan {
+        faces.push(((x0, z0), (x0, z1)));
+        faces.push(((x1, z0), (x1, z1)));
+    }
+    for &((ax, az), (bx, bz)) in &faces {
+        for k in 0..=6 {
+            let y = top * k as f64 / 6.0;
+            s.push((DVec3::new(ax, y, az), DVec3::new(bx, y, bz)));
+        }
+        for k in 1..6 {
+            let t = k as f64 / 6.0;
+            let (x, z) = (ax + (bx - ax) * t, az + (bz - az) * t);
+            s.push((DVec3::new(x, 0.0, z), DVec3::new(x, top, z)));
+        }
+    }
+    s
+}
+
+/// A street of buildings on both sides (Manhattan) or a row of facades facing the camera only.
+fn scene(manhattan: bool) -> Vec<(DVec3, DVec3)> {
+    let mut s = Vec::new();
+    if manhattan {
+        for k in 0..4 {
+            let z = -8.0 - 12.0 * k as f64;
+            s.extend(building(-14.0, -5.0, z - 10.0, z, 8.0 + 3.0 * k as f64, true));
+            s.extend(building(5.0, 13.0, z - 9.0, z, 12.0 - 2.0 * k as f64, true));
+        }
+    } else {
+        // Facades along one horizontal direction, 40° from the image plane: a single finite
+        // horizontal VP plus the zenith.
+        let (c, sn) = (40f64.to_radians().cos(), 40f64.to_radians().sin());
+        let along = DVec3::new(c, 0.0, -sn);
+        for k in 0..6 {
+            let base = DVec3::new(-12.0, 0.0, -14.0) + along * (7.0 * k as f64);
+            let (a, b) = (base, base + along * 5.5);
+            let top = 5.0 + 2.0 * (k % 3) as f64;
+            for j in 0..=5 {
+                let y = DVec3::Y * (top * j as f64 / 5.0);
+                s.push((a + y, b + y));
+            }
+            for j in 0..=5 {
+                let p = a + (b - a) * (j as f64 / 5.0);
+                s.push((p, p + DVec3::Y * top));
+            }
+        }
+    }
+    s
+}
+
+fn check(cam: &Camera, manhattan: bool, tol_horizon_frac: f64, tol_f: f64) {
+    let img = render(cam, &scene(manhattan));
+    let cal = calibrate(&img, None, &UserCamera::default()).expect("calibrate");
+    let est = cal.camera(cam.height_m).expect("camera");
+    let (a, b) = (cam.horizon_line(), est.horizon_line());
+    let err = (a.y_at_left - b.y_at_left)
+        .abs()
+        .max((a.y_at_right - b.y_at_right).abs())
+        / cam.height;
+    assert!(err < tol_horizon_frac, "horizon error {err}: {cal:#?}");
+    assert!((cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(), "{cal:#?}");
+    let rel_f = (cal.focal_px.value / cam.focal_px - 1.0).abs();
+    assert!(rel_f < tol_f, "focal error {rel_f}: {cal:#?}");
+    assert_eq!(cal.focal_px.source, Source::VanishingPoints);
+    assert_eq!(cal.pitch.source, Source::VanishingPoints);
+    // The sigmas are honest: the errors are within 4 sigma.
+    assert!((cal.pitch.value - cam.pitch).abs() < 4.0 * cal.pitch.sigma + 1e-3, "{cal:#?}");
+    assert!(cal.vps_found && cal.vanishing_points.zenith.is_some());
+}
+
+#[test]
+fn manhattan_street_looking_down_with_roll() {
+    let cam = Camera::new(640.0, 480.0, 600.0, 6f64.to_radians(), 3f64.to_radians(), 1.6).unwrap();
+    check(&cam, true, 0.005, 0.03);
+}
+
+#[test]
+fn manhattan_street_looking_up_portrait_strong_roll() {
+    let cam =
+        Camera::new(480.0, 640.0, 520.0, (-10f64).to_radians(), (-15f64).to_radians(), 1.6).unwrap();
+    check(&cam, true, 0.005, 0.03);
+}
+
+#[test]
+fn single_horizontal_direction_non_manhattan() {
+    // Facades facing the camera only: one horizontal VP (near infinity) plus the zenith.
+    let cam = Camera::new(800.0, 600.0, 700.0, (-8f64).to_radians(), 1f64.to_radians(), 1.6).unwrap();
+    let img = render(&cam, &scene(false));
+    let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
+    let est = cal.camera(1.6).unwrap();
+    let err = (est.horizon_line().y_at_left - cam.horizon_line().y_at_left).abs() / cam.height;
+    assert!(err < 0.01, "horizon error {err}: {cal:#?}");
+    assert!((cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(), "{cal:#?}");
+}
+
+#[test]
+fn user_values_win() {
+    let cam = Camera::new(640.0, 480.0, 600.0, 4f64.to_radians(), 0.0, 1.6).unwrap();
+    let img = render(&cam, &scene(true));
+    let user = UserCamera {
+        focal_px: Some(650.0),
+        roll: Some(0.01),
+        ..UserCamera::default()
+    };
+    let cal = calibrate(&img, None, &user).unwrap();
+    assert_eq!(cal.focal_px.value, 650.0);
+    assert_eq!(cal.focal_px.sigma, 0.0);
+    assert_eq!(cal.focal_px.source, Source::User);
+    assert_eq!(cal.roll.value, 0.01);
+    assert_eq!(cal.roll.source, Source::User);
+    // Pitch is still measured from the lines given the user's focal.
+    assert_eq!(cal.pitch.source, Source::VanishingPoints);
+    assert!((cal.pitch.value - cam.pitch).abs() < 0.5f64.to_radians(), "{cal:#?}");
+}
+
+#[test]
+fn no_lines_fall_back_to_priors() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    // A smooth sky-to-sand gradient with noise: no straight edges.
+    let img = RgbImage::from_fn(900, 600, |_, y| {
+        let t = y as f64 / 600.0;
+        let n: f64 = rng.random_range(-6.0..6.0);
+        let v = |a: f64, b: f64| (a + (b - a) * t + n).clamp(0.0, 255.0) as u8;
+        Rgb([v(120.0, 210.0), v(170.0, 190.0), v(230.0, 140.0)])
+    });
+    let cal = calibrate(&DynamicImage::ImageRgb8(img), None, &UserCamera::default()).unwrap();
+    assert!(!cal.vps_found, "{cal:#?}");
+    assert_eq!(cal.pitch.source, Source::Prior);
+    assert_eq!(cal.focal_px.source, Source::Prior);
+    assert_eq!(cal.pitch.value, 0.0);
+    assert!(cal.pitch.sigma > 10f64.to_radians());
+    assert!(cal.ln_focal_sigma > 0.3);
+    let f26 = 26.0 * 900f64.hypot(600.0) / svm_insert::camera::FULL_FRAME_DIAGONAL_MM;
+    assert!((cal.focal_px.value - f26).abs() < 1e-9);
+}
+
+#[test]
+fn exif_focal_is_used_as_prior() {
+    let bytes = std::fs::read(assets().join("focal35_28mm.jpg")).unwrap();
+    let (img, exif) = decode_oriented(&bytes).unwrap();
+    let exif = exif.expect("exif");
+    assert_eq!(exif.focal_35mm, Some(28.0));
+    let cal = calibrate(&img, Some(&exif), &UserCamera::default()).unwrap();
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    let want = 28.0 * w.hypot(h) / svm_insert::camera::FULL_FRAME_DIAGONAL_MM;
+    assert_eq!(cal.focal_px.source, Source::Exif);
+    assert!((cal.focal_px.value - want).abs() < 1e-9);
+}
+
+#[test]
+fn exif_focal_plane_route() {
+    let bytes = std::fs::read(assets().join("focalplane.jpg")).unwrap();
+    let exif = read_exif(&bytes).unwrap().expect("exif");
+    // 5 mm lens, 4000 px over 6.4 mm of sensor (625 px/mm, written as 15875 px/inch);
+    // the file is a 40 × 30 downscaled copy of the 4000 × 3000 readout.
+    assert_eq!(exif.focal_35mm, None);
+    let (f, route) = exif.focal_px(40, 30).expect("focal");
+    assert_eq!(route, FocalFrom::FocalPlane);
+    assert!((f - 5.0 * 625.0 * 40.0 / 4000.0).abs() < 1e-6, "{f}");
+    // Inconsistent aspect ratio → not trusted.
+    assert!(exif.focal_px(40, 40).is_none());
+}
+
+#[test]
+fn no_exif_is_none() {
+    let bytes = std::fs::read(assets().join("noexif.jpg")).unwrap();
+    assert!(read_exif(&bytes).unwrap().is_none());
+}
+
+/// Stored test pattern: 32 × 16, quadrants red, green (top), blue, white (bottom).
+fn quadrant_colour(x: u32, y: u32, w: u32, h: u32) -> [u8; 3] {
+    match (x >= w / 2, y >= h / 2) {
+        (false, false) => [255, 0, 0],
+        (true, false) => [0, 255, 0],
+        (false, true) => [0, 0, 255],
+        (true, true) => [255, 255, 255],
+    }
+}
+
+/// Where displayed pixel (x, y) comes from in the stored image, per EXIF orientation (CIPA
+/// DC-008 tag 0x0112: which visual side the stored 0th row and 0th column are).
+fn stored_of_displayed(o: u16, x: u32, y: u32, ws: u32, hs: u32) -> (u32, u32) {
+    match o {
+        1 => (x, y),
+        2 => (ws - 1 - x, y),
+        3 => (ws - 1 - x, hs - 1 - y),
+        4 => (x, hs - 1 - y),
+        5 => (y, x),
+        6 => (y, hs - 1 - x),
+        7 => (ws - 1 - y, hs - 1 - x),
+        8 => (ws - 1 - y, x),
+        _ => unreachable!(),
+    }
+}
+
+#[test]
+fn all_eight_orientations_are_applied() {
+    let (ws, hs) = (32u32, 16u32);
+    for o in 1..=8u16 {
+        let (img, exif) = load_oriented(assets().join(format!("orient{o}.jpg"))).unwrap();
+        assert_eq!(exif.unwrap().orientation, o);
+        let img = img.to_rgb8();
+        let (wd, hd) = if o >= 5 { (hs, ws) } else { (ws, hs) };
+        assert_eq!((img.width(), img.height()), (wd, hd), "orientation {o}");
+        // Sample the centre of each displayed quadrant (away from JPEG ringing at the seams).
+        for (x, y) in [(wd / 4, hd / 4), (3 * wd / 4, hd / 4), (wd / 4, 3 * hd / 4), (3 * wd / 4, 3 * hd / 4)] {
+            let (sx, sy) = stored_of_displayed(o, x, y, ws, hs);
+            let want = quadrant_colour(sx, sy, ws, hs);
+            let got = img.get_pixel(x, y).0;
+            for c in 0..3 {
+                assert!((got[c] as i32 - want[c] as i32).abs() < 40, "o {o} at ({x},{y}): {got:?} vs {want:?}");
+            }
+        }
+    }
+}
+
+// ---- asset generator -------------------------------------------------------------------------
+
+/// A little-endian TIFF/EXIF block with IFD0 (Orientation, ExifIFD pointer) and an Exif IFD.
+fn exif_app1(orientation: u16, exif_tags: &[(u16, u16, Vec<u32>)]) -> Vec<u8> {
+    // Entry: tag, type (3 SHORT, 4 LONG, 5 RATIONAL), values (RATIONAL as num, den pairs).
+    let mut ifd0 = vec![(0x0112u16, 3u16, vec![orientation as u32])];
+    let ifd0_len = 2 + 12 * 2 + 4;
+    let exif_off = 8 + ifd0_len;
+    ifd0.push((0x8769, 4, vec![exif_off as u32]));
+    let mut out = b"II*\0".to_vec();
+    out.extend_from_slice(&8u32.to_le_bytes());
+    let write_ifd = |out: &mut Vec<u8>, entries: &[(u16, u16, Vec<u32>)], start: usize| {
+        let n = entries.len();
+        let mut data_off = start + 2 + 12 * n + 4;
+        let mut data = Vec::new();
+        out.extend_from_slice(&(n as u16).to_le_bytes());
+        for (tag, ty, vals) in entries {
+            out.extend_from_slice(&tag.to_le_bytes());
+            out.extend_from_slice(&ty.to_le_bytes());
+            let count = if *ty == 5 { vals.len() / 2 } else { vals.len() };
+            out.extend_from_slice(&(count as u32).to_le_bytes());
+            match ty {
+                3 => {
+                    out.extend_from_slice(&(vals[0] as u16).to_le_bytes());
+                    out.extend_from_slice(&[0, 0]);
+                }
+                4 => out.extend_from_slice(&vals[0].to_le_bytes()),
+                _ => {
+                    out.extend_from_slice(&(data_off as u32).to_le_bytes());
+                    for v in vals {
+                        data.extend_from_slice(&v.to_le_bytes());
+                    }
+                    data_off += 4 * vals.len();
+                }
+            }
+        }
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(&data);
+    };
+    write_ifd(&mut out, &ifd0, 8);
+    assert_eq!(out.len(), exif_off);
+    write_ifd(&mut out, exif_tags, exif_off);
+    let mut app1 = vec![0xFF, 0xE1];
+    let len = (2 + 6 + out.len()) as u16;
+    app1.extend_from_slice(&len.to_be_bytes());
+    app1.extend_from_slice(b"Exif\0\0");
+    app1.extend_from_slice(&out);
+    app1
+}
+
+fn jpeg_with_exif(img: &DynamicImage, app1: Option<Vec<u8>>) -> Vec<u8> {
+    let mut jpg = Vec::new();
+    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 95);
+    img.write_with_encoder(enc).unwrap();
+    match app1 {
+        // Insert right after SOI (FF D8).
+        Some(a) => [&jpg[..2], &a[..], &jpg[2..]].concat(),
+        None => jpg,
+    }
+}
+
+#[test]
+#[ignore = "writes assets/test/calibrate/; run by hand to regenerate"]
+fn generate_assets() {
+    let dir = assets();
+    std::fs::create_dir_all(&dir).unwrap();
+    let (ws, hs) = (32, 16);
+    let pattern = DynamicImage::ImageRgb8(RgbImage::from_fn(ws, hs, |x, y| Rgb(quadrant_colour(x, y, ws, hs))));
+    for o in 1..=8u16 {
+        let bytes = jpeg_with_exif(&pattern, Some(exif_app1(o, &[])));
+        std::fs::write(dir.join(format!("orient{o}.jpg")), bytes).unwrap();
+    }
+    let grey = DynamicImage::ImageLuma8(GrayImage::from_fn(40, 30, |x, y| Luma([(x * 3 + y * 2) as u8])));
+    // FocalLength 4.25 mm (RATIONAL 425/100), FocalLengthIn35mmFilm 28.
+    let app = exif_app1(1, &[(0x920A, 5, vec![425, 100]), (0xA405, 3, vec![28])]);
+    std::fs::write(dir.join("focal35_28mm.jpg"), jpeg_with_exif(&grey, Some(app))).unwrap();
+    // FocalLength 5 mm, FocalPlaneXResolution 15875 px/inch (= 625 px/mm), unit inch,
+    // PixelXDimension 4000, PixelYDimension 3000.
+    let app = exif_app1(
+        1,
+        &[
+            (0x920A, 5, vec![5, 1]),
+            (0xA20E, 5, vec![15875, 1]),
+            (0xA210, 3, vec![2]),
+            (0xA002, 4, vec![4000]),
+            (0xA003, 4, vec![3000]),
+        ],
+    );
+    std::fs::write(dir.join("focalplane.jpg"), jpeg_with_exif(&grey, Some(app))).unwrap();
+    std::fs::write(dir.join("noexif.jpg"), jpeg_with_exif(&grey, None)).unwrap();
+}
