@@ -34,7 +34,10 @@ fn percentile(v: &[f64], q: f64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let dir = PathBuf::from(args.first().ok_or("usage: bench_calibrate DIR [--split all|even|odd] [--per-image]")?);
+    let dir = PathBuf::from(
+        args.first()
+            .ok_or("usage: bench_calibrate DIR [--split all|even|odd] [--per-image]")?,
+    );
     let split = args
         .iter()
         .position(|a| a == "--split")
@@ -44,7 +47,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let per_image = args.iter().any(|a| a == "--per-image");
     // Use the data set's calibrated principal point (known intrinsics) instead of the centre.
     let use_gt_pp = args.iter().any(|a| a == "--gt-principal-point");
-    let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
+    let gt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;
     let (mut herr, mut vfov_err, mut roll_err, mut times) = (vec![], vec![], vec![], vec![]);
     let (mut z_pitch, mut z_roll, mut z_f) = (vec![], vec![], vec![]);
@@ -167,24 +171,73 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "bench_calibrate: {} ({} images, split {split}, principal point {})",
         dir.display(),
         n,
-        if use_gt_pp { "from gt.json" } else { "image centre" }
+        if use_gt_pp {
+            "from gt.json"
+        } else {
+            "image centre"
+        }
     );
     println!("| metric                              | value   |");
     println!("|-------------------------------------|---------|");
-    println!("| horizon AUC (%)                     | {:7.2} |", 100.0 * auc);
-    println!("| horizon error median (% of height)  | {:7.2} |", 100.0 * percentile(&herr, 0.5));
-    println!("| horizon error p90 (% of height)     | {:7.2} |", 100.0 * percentile(&herr, 0.9));
-    println!("| vfov abs error median (deg)         | {:7.2} |", percentile(&vfov_err, 0.5));
-    println!("| vfov abs error p90 (deg)            | {:7.2} |", percentile(&vfov_err, 0.9));
-    println!("| roll abs error median (deg)         | {:7.2} |", percentile(&roll_err, 0.5));
-    println!("| roll abs error p90 (deg)            | {:7.2} |", percentile(&roll_err, 0.9));
-    println!("| images with VPs found (%)           | {:7.1} |", 100.0 * found as f64 / n as f64);
-    println!("| focal decided by VPs (%)            | {:7.1} |", 100.0 * from_vp_f as f64 / n as f64);
-    println!("| median |err|/sigma pitch (0.67 ideal)| {:7.2} |", percentile(&z_pitch, 0.5));
-    println!("| median |err|/sigma roll             | {:7.2} |", percentile(&z_roll, 0.5));
-    println!("| median |err|/sigma ln f             | {:7.2} |", percentile(&z_f, 0.5));
-    println!("| time per image median (ms)          | {:7.1} |", percentile(&times, 0.5));
-    println!("| time per image max (ms)             | {:7.1} |", percentile(&times, 1.0));
-    println!("| time 12 MP 4000x3000 median (ms)    | {:7.1} |", percentile(&t12, 0.5));
+    println!(
+        "| horizon AUC (%)                     | {:7.2} |",
+        100.0 * auc
+    );
+    println!(
+        "| horizon error median (% of height)  | {:7.2} |",
+        100.0 * percentile(&herr, 0.5)
+    );
+    println!(
+        "| horizon error p90 (% of height)     | {:7.2} |",
+        100.0 * percentile(&herr, 0.9)
+    );
+    println!(
+        "| vfov abs error median (deg)         | {:7.2} |",
+        percentile(&vfov_err, 0.5)
+    );
+    println!(
+        "| vfov abs error p90 (deg)            | {:7.2} |",
+        percentile(&vfov_err, 0.9)
+    );
+    println!(
+        "| roll abs error median (deg)         | {:7.2} |",
+        percentile(&roll_err, 0.5)
+    );
+    println!(
+        "| roll abs error p90 (deg)            | {:7.2} |",
+        percentile(&roll_err, 0.9)
+    );
+    println!(
+        "| images with VPs found (%)           | {:7.1} |",
+        100.0 * found as f64 / n as f64
+    );
+    println!(
+        "| focal decided by VPs (%)            | {:7.1} |",
+        100.0 * from_vp_f as f64 / n as f64
+    );
+    println!(
+        "| median |err|/sigma pitch (0.67 ideal)| {:7.2} |",
+        percentile(&z_pitch, 0.5)
+    );
+    println!(
+        "| median |err|/sigma roll             | {:7.2} |",
+        percentile(&z_roll, 0.5)
+    );
+    println!(
+        "| median |err|/sigma ln f             | {:7.2} |",
+        percentile(&z_f, 0.5)
+    );
+    println!(
+        "| time per image median (ms)          | {:7.1} |",
+        percentile(&times, 0.5)
+    );
+    println!(
+        "| time per image max (ms)             | {:7.1} |",
+        percentile(&times, 1.0)
+    );
+    println!(
+        "| time 12 MP 4000x3000 median (ms)    | {:7.1} |",
+        percentile(&t12, 0.5)
+    );
     Ok(())
 }

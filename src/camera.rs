@@ -63,7 +63,9 @@ pub enum CameraError {
     },
     /// The bottom of a ground-standing object is on or above the horizon, so it cannot touch the
     /// ground in front of the camera.
-    #[error("the object's bottom (row {v_bottom:.1}) is not below the horizon (row {v_horizon:.1})")]
+    #[error(
+        "the object's bottom (row {v_bottom:.1}) is not below the horizon (row {v_horizon:.1})"
+    )]
     BottomAboveHorizon { v_bottom: f64, v_horizon: f64 },
     /// The point (or the ray to it) is behind the camera.
     #[error("the point is behind the camera")]
@@ -75,7 +77,13 @@ pub type Result<T> = std::result::Result<T, CameraError>;
 
 /// Vertical field of view (radians) → focal length in pixels: `f = ½·H / tan(½·vfov)`.
 pub fn focal_from_vfov(vfov: f64, image_height: f64) -> Result<f64> {
-    check_range("vfov", vfov, 1e-4, std::f64::consts::PI - 1e-4, "must be in (0°, 180°)")?;
+    check_range(
+        "vfov",
+        vfov,
+        1e-4,
+        std::f64::consts::PI - 1e-4,
+        "must be in (0°, 180°)",
+    )?;
     check_positive("image_height", image_height)?;
     Ok(0.5 * image_height / (0.5 * vfov).tan())
 }
@@ -217,8 +225,20 @@ impl Camera {
         check_positive("width", width)?;
         check_positive("height", height)?;
         check_positive("focal_px", focal_px)?;
-        check_range("pitch", pitch, -FRAC_PI_2 + 1e-6, FRAC_PI_2 - 1e-6, "must be in (−90°, 90°)")?;
-        check_range("roll", roll, -FRAC_PI_2, FRAC_PI_2, "must be in [−90°, 90°]")?;
+        check_range(
+            "pitch",
+            pitch,
+            -FRAC_PI_2 + 1e-6,
+            FRAC_PI_2 - 1e-6,
+            "must be in (−90°, 90°)",
+        )?;
+        check_range(
+            "roll",
+            roll,
+            -FRAC_PI_2,
+            FRAC_PI_2,
+            "must be in [−90°, 90°]",
+        )?;
         check_positive("camera height", height_m)?;
         if !principal_point.is_finite() {
             return Err(CameraError::InvalidParameter {
@@ -259,7 +279,7 @@ impl Camera {
         // point; map x = 0 and x = W back. Solve for the image y at a given image x.
         let (s, c) = self.roll.sin_cos();
         let d = self.horizon_row() - self.principal_point.y; // rectified offset (y down)
-        // Image point q (relative to pp) is on the horizon when q.x·sin φ + q.y·cos φ = d.
+                                                             // Image point q (relative to pp) is on the horizon when q.x·sin φ + q.y·cos φ = d.
         let y_at = |x: f64| {
             let qx = x - self.principal_point.x;
             self.principal_point.y + (d - qx * s) / c
@@ -490,9 +510,11 @@ mod tests {
             // Far ground points straight ahead and to the sides approach the horizon.
             for x in [-1e6, 0.0, 1e6] {
                 let q = c.project(DVec3::new(x, 0.0, -1e9)).unwrap();
-                let y_line =
-                    line.y_at_left + (line.y_at_right - line.y_at_left) * q.x / c.width;
-                assert!((q.y - y_line).abs() < 1e-3, "pitch {p} roll {r}: {q} vs {y_line}");
+                let y_line = line.y_at_left + (line.y_at_right - line.y_at_left) * q.x / c.width;
+                assert!(
+                    (q.y - y_line).abs() < 1e-3,
+                    "pitch {p} roll {r}: {q} vs {y_line}"
+                );
             }
             // Positive roll raises the right end.
             if r > 0.0 {
@@ -520,7 +542,9 @@ mod tests {
             assert!((foot.y - vb).abs() < 1e-9, "{} {}", foot.y, vb);
             assert!((head.y - vt).abs() < 1e-9);
             // Ground back-projection.
-            let g = c.ground_point(c.project(DVec3::new(1.5, 0.0, -z)).unwrap()).unwrap();
+            let g = c
+                .ground_point(c.project(DVec3::new(1.5, 0.0, -z)).unwrap())
+                .unwrap();
             assert!((g - DVec3::new(1.5, 0.0, -z)).length() < 1e-9);
         }
     }
@@ -588,14 +612,20 @@ mod tests {
             c.invert_object(v0 - 100.0, v0),
             Err(CameraError::BottomAboveHorizon { .. })
         ));
-        assert!(matches!(c.project_object(-1.0, 1.7), Err(CameraError::BehindCamera)));
+        assert!(matches!(
+            c.project_object(-1.0, 1.7),
+            Err(CameraError::BehindCamera)
+        ));
         assert!(matches!(
             c.project(DVec3::new(0.0, 1.0, 5.0)),
             Err(CameraError::BehindCamera)
         ));
         // Camera looking steeply down: a very tall object's top is behind the image plane.
         let steep = cam(80.0, 0.0, 60.0, 1.0);
-        assert!(matches!(steep.project_object(0.5, 50.0), Err(CameraError::BehindCamera)));
+        assert!(matches!(
+            steep.project_object(0.5, 50.0),
+            Err(CameraError::BehindCamera)
+        ));
         assert!(hoiem_object_height(1.6, 10.0, v0 - 1.0, v0).is_err());
         assert!(Camera::new(640.0, 480.0, 500.0, 0.0, 0.0, -1.0).is_err());
         assert!(Camera::new(640.0, 480.0, f64::NAN, 0.0, 0.0, 1.0).is_err());

@@ -59,7 +59,12 @@ fn render(cam: &Camera, segs: &[(DVec3, DVec3)]) -> DynamicImage {
     let img = DynamicImage::ImageLuma8(img);
     // Debug aid: CALIBRATE_SAVE_RENDER=dir writes the drawings there.
     if let Some(dir) = std::env::var_os("CALIBRATE_SAVE_RENDER") {
-        let name = format!("render_{}x{}_{:.0}.png", w, h, cam.pitch.to_degrees() * 10.0);
+        let name = format!(
+            "render_{}x{}_{:.0}.png",
+            w,
+            h,
+            cam.pitch.to_degrees() * 10.0
+        );
         let _ = img.save(PathBuf::from(dir).join(name));
     }
     img
@@ -98,7 +103,14 @@ fn scene(manhattan: bool) -> Vec<(DVec3, DVec3)> {
     if manhattan {
         for k in 0..4 {
             let z = -8.0 - 12.0 * k as f64;
-            s.extend(building(-14.0, -5.0, z - 10.0, z, 8.0 + 3.0 * k as f64, true));
+            s.extend(building(
+                -14.0,
+                -5.0,
+                z - 10.0,
+                z,
+                8.0 + 3.0 * k as f64,
+                true,
+            ));
             s.extend(building(5.0, 13.0, z - 9.0, z, 12.0 - 2.0 * k as f64, true));
         }
     } else {
@@ -133,39 +145,71 @@ fn check(cam: &Camera, manhattan: bool, tol_horizon_frac: f64, tol_f: f64) {
         .max((a.y_at_right - b.y_at_right).abs())
         / cam.height;
     assert!(err < tol_horizon_frac, "horizon error {err}: {cal:#?}");
-    assert!((cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(), "{cal:#?}");
+    assert!(
+        (cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(),
+        "{cal:#?}"
+    );
     let rel_f = (cal.focal_px.value / cam.focal_px - 1.0).abs();
     assert!(rel_f < tol_f, "focal error {rel_f}: {cal:#?}");
     assert_eq!(cal.focal_px.source, Source::VanishingPoints);
     assert_eq!(cal.pitch.source, Source::VanishingPoints);
     // The sigmas are honest: the errors are within 4 sigma.
-    assert!((cal.pitch.value - cam.pitch).abs() < 4.0 * cal.pitch.sigma + 1e-3, "{cal:#?}");
+    assert!(
+        (cal.pitch.value - cam.pitch).abs() < 4.0 * cal.pitch.sigma + 1e-3,
+        "{cal:#?}"
+    );
     assert!(cal.vps_found && cal.vanishing_points.zenith.is_some());
 }
 
 #[test]
 fn manhattan_street_looking_down_with_roll() {
-    let cam = Camera::new(640.0, 480.0, 600.0, 6f64.to_radians(), 3f64.to_radians(), 1.6).unwrap();
+    let cam = Camera::new(
+        640.0,
+        480.0,
+        600.0,
+        6f64.to_radians(),
+        3f64.to_radians(),
+        1.6,
+    )
+    .unwrap();
     check(&cam, true, 0.005, 0.03);
 }
 
 #[test]
 fn manhattan_street_looking_up_portrait_strong_roll() {
-    let cam =
-        Camera::new(480.0, 640.0, 520.0, (-10f64).to_radians(), (-15f64).to_radians(), 1.6).unwrap();
+    let cam = Camera::new(
+        480.0,
+        640.0,
+        520.0,
+        (-10f64).to_radians(),
+        (-15f64).to_radians(),
+        1.6,
+    )
+    .unwrap();
     check(&cam, true, 0.005, 0.03);
 }
 
 #[test]
 fn single_horizontal_direction_non_manhattan() {
     // Facades facing the camera only: one horizontal VP (near infinity) plus the zenith.
-    let cam = Camera::new(800.0, 600.0, 700.0, (-8f64).to_radians(), 1f64.to_radians(), 1.6).unwrap();
+    let cam = Camera::new(
+        800.0,
+        600.0,
+        700.0,
+        (-8f64).to_radians(),
+        1f64.to_radians(),
+        1.6,
+    )
+    .unwrap();
     let img = render(&cam, &scene(false));
     let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
     let est = cal.camera(1.6).unwrap();
     let err = (est.horizon_line().y_at_left - cam.horizon_line().y_at_left).abs() / cam.height;
     assert!(err < 0.01, "horizon error {err}: {cal:#?}");
-    assert!((cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(), "{cal:#?}");
+    assert!(
+        (cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(),
+        "{cal:#?}"
+    );
 }
 
 #[test]
@@ -185,7 +229,10 @@ fn user_values_win() {
     assert_eq!(cal.roll.source, Source::User);
     // Pitch is still measured from the lines given the user's focal.
     assert_eq!(cal.pitch.source, Source::VanishingPoints);
-    assert!((cal.pitch.value - cam.pitch).abs() < 0.5f64.to_radians(), "{cal:#?}");
+    assert!(
+        (cal.pitch.value - cam.pitch).abs() < 0.5f64.to_radians(),
+        "{cal:#?}"
+    );
 }
 
 #[test]
@@ -279,12 +326,20 @@ fn all_eight_orientations_are_applied() {
         let (wd, hd) = if o >= 5 { (hs, ws) } else { (ws, hs) };
         assert_eq!((img.width(), img.height()), (wd, hd), "orientation {o}");
         // Sample the centre of each displayed quadrant (away from JPEG ringing at the seams).
-        for (x, y) in [(wd / 4, hd / 4), (3 * wd / 4, hd / 4), (wd / 4, 3 * hd / 4), (3 * wd / 4, 3 * hd / 4)] {
+        for (x, y) in [
+            (wd / 4, hd / 4),
+            (3 * wd / 4, hd / 4),
+            (wd / 4, 3 * hd / 4),
+            (3 * wd / 4, 3 * hd / 4),
+        ] {
             let (sx, sy) = stored_of_displayed(o, x, y, ws, hs);
             let want = quadrant_colour(sx, sy, ws, hs);
             let got = img.get_pixel(x, y).0;
             for c in 0..3 {
-                assert!((got[c] as i32 - want[c] as i32).abs() < 40, "o {o} at ({x},{y}): {got:?} vs {want:?}");
+                assert!(
+                    (got[c] as i32 - want[c] as i32).abs() < 40,
+                    "o {o} at ({x},{y}): {got:?} vs {want:?}"
+                );
             }
         }
     }
@@ -357,15 +412,23 @@ fn generate_assets() {
     let dir = assets();
     std::fs::create_dir_all(&dir).unwrap();
     let (ws, hs) = (32, 16);
-    let pattern = DynamicImage::ImageRgb8(RgbImage::from_fn(ws, hs, |x, y| Rgb(quadrant_colour(x, y, ws, hs))));
+    let pattern = DynamicImage::ImageRgb8(RgbImage::from_fn(ws, hs, |x, y| {
+        Rgb(quadrant_colour(x, y, ws, hs))
+    }));
     for o in 1..=8u16 {
         let bytes = jpeg_with_exif(&pattern, Some(exif_app1(o, &[])));
         std::fs::write(dir.join(format!("orient{o}.jpg")), bytes).unwrap();
     }
-    let grey = DynamicImage::ImageLuma8(GrayImage::from_fn(40, 30, |x, y| Luma([(x * 3 + y * 2) as u8])));
+    let grey = DynamicImage::ImageLuma8(GrayImage::from_fn(40, 30, |x, y| {
+        Luma([(x * 3 + y * 2) as u8])
+    }));
     // FocalLength 4.25 mm (RATIONAL 425/100), FocalLengthIn35mmFilm 28.
     let app = exif_app1(1, &[(0x920A, 5, vec![425, 100]), (0xA405, 3, vec![28])]);
-    std::fs::write(dir.join("focal35_28mm.jpg"), jpeg_with_exif(&grey, Some(app))).unwrap();
+    std::fs::write(
+        dir.join("focal35_28mm.jpg"),
+        jpeg_with_exif(&grey, Some(app)),
+    )
+    .unwrap();
     // FocalLength 5 mm, FocalPlaneXResolution 15875 px/inch (= 625 px/mm), unit inch,
     // PixelXDimension 4000, PixelYDimension 3000.
     let app = exif_app1(

@@ -55,7 +55,10 @@ impl ExifInfo {
     pub fn focal_px(&self, width: u32, height: u32) -> Option<(f64, FocalFrom)> {
         let (w, h) = (width as f64, height as f64);
         if let Some(f35) = self.focal_35mm.filter(|f| *f > 0.0) {
-            return Some((f35 * w.hypot(h) / FULL_FRAME_DIAGONAL_MM, FocalFrom::Equivalent35mm));
+            return Some((
+                f35 * w.hypot(h) / FULL_FRAME_DIAGONAL_MM,
+                FocalFrom::Equivalent35mm,
+            ));
         }
         let f_mm = self.focal_mm.filter(|f| *f > 0.0)?;
         let ppmm = self.focal_plane_px_per_mm.filter(|r| *r > 0.0)?;
@@ -126,7 +129,13 @@ pub fn read_exif(bytes: &[u8]) -> Result<Option<ExifInfo>, ExifError> {
         .filter(|r| *r > 0.0);
     let pixel_dims = uint(Tag::PixelXDimension).zip(uint(Tag::PixelYDimension));
     let text = |t: Tag| {
-        field(t).map(|f| f.display_value().to_string().trim_matches('"').trim().to_string())
+        field(t).map(|f| {
+            f.display_value()
+                .to_string()
+                .trim_matches('"')
+                .trim()
+                .to_string()
+        })
     };
     let camera = match (text(Tag::Make), text(Tag::Model)) {
         (Some(a), Some(b)) => Some(format!("{a} {b}")),

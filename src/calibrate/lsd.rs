@@ -271,9 +271,19 @@ impl Detector<'_> {
             (r.x2 - r.dy * half_w, r.y2 + r.dx * half_w),
             (r.x2 + r.dy * half_w, r.y2 - r.dx * half_w),
         ];
-        let xmin = corners.iter().map(|c| c.0).fold(f64::MAX, f64::min).floor().max(0.0) as usize;
+        let xmin = corners
+            .iter()
+            .map(|c| c.0)
+            .fold(f64::MAX, f64::min)
+            .floor()
+            .max(0.0) as usize;
         let xmax = corners.iter().map(|c| c.0).fold(f64::MIN, f64::max).ceil();
-        let ymin = corners.iter().map(|c| c.1).fold(f64::MAX, f64::min).floor().max(0.0) as usize;
+        let ymin = corners
+            .iter()
+            .map(|c| c.1)
+            .fold(f64::MAX, f64::min)
+            .floor()
+            .max(0.0) as usize;
         let ymax = corners.iter().map(|c| c.1).fold(f64::MIN, f64::max).ceil();
         let xmax = (xmax.max(0.0) as usize).min(self.w - 1);
         let ymax = (ymax.max(0.0) as usize).min(self.h - 1);
@@ -512,7 +522,10 @@ mod tests {
         let segs = detect(&img, 10.0);
         assert_eq!(segs.len(), 1, "{segs:?}");
         let s = segs[0];
-        assert!((s.p1[0] - 40.0).abs() < 0.6 && (s.p2[0] - 40.0).abs() < 0.6, "{s:?}");
+        assert!(
+            (s.p1[0] - 40.0).abs() < 0.6 && (s.p2[0] - 40.0).abs() < 0.6,
+            "{s:?}"
+        );
         assert!(s.length() > 70.0, "{s:?}");
     }
 

@@ -210,7 +210,9 @@ pub enum CalibrateError {
 }
 
 /// Read an image file, apply its EXIF orientation (all 8 codes) and return it with its EXIF.
-pub fn load_oriented(path: impl AsRef<Path>) -> Result<(DynamicImage, Option<ExifInfo>), CalibrateError> {
+pub fn load_oriented(
+    path: impl AsRef<Path>,
+) -> Result<(DynamicImage, Option<ExifInfo>), CalibrateError> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|source| CalibrateError::Io {
         path: path.display().to_string(),
@@ -472,7 +474,13 @@ pub fn calibrate(
     };
     let vps_found = det.zenith.is_some() || !init.horizontal.is_empty();
     let (pitch, roll, focal, ln_f_sigma, vanishing_points, assigned) = if vps_found {
-        let r = vp::refine(&segs, pp, &det, &init, priors, det.zenith.is_some(), scale, user.principal_point.is_some());
+        let opts = vp::RefineOptions {
+            priors,
+            use_zenith: det.zenith.is_some(),
+            scale,
+            pp_fixed: user.principal_point.is_some(),
+        };
+        let r = vp::refine(&segs, pp, &det, &init, &opts);
         let pick = |i: usize, value: f64, prior_src: Source| -> Measured {
             let sp = priors[i].sigma;
             let s = r.sigma[i];

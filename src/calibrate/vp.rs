@@ -21,6 +21,9 @@
 //! `(sin ψ, 0, −cos ψ)`. VPs are reported as homogeneous pixel coordinates `[x, y, w]`
 //! (`w = 0`: at infinity in direction `(x, y)`).
 
+// Small dense linear algebra (Jacobi, Cholesky, normal equations) reads best with index loops.
+#![allow(clippy::needless_range_loop)]
+
 use glam::{DMat3, DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 
@@ -111,7 +114,11 @@ impl Frame {
     /// Normalised homogeneous VP → pixel homogeneous.
     fn to_pixel(&self, v: DVec3) -> [f64; 3] {
         let v = v.normalize();
-        [v.x * self.scale + v.z * self.pp.x, v.y * self.scale + v.z * self.pp.y, v.z]
+        [
+            v.x * self.scale + v.z * self.pp.x,
+            v.y * self.scale + v.z * self.pp.y,
+            v.z,
+        ]
     }
 }
 
@@ -393,7 +400,14 @@ pub struct Init {
 }
 
 /// Choose the horizon/focal hypothesis best supported by the detected VPs.
-pub fn initialise(det: &Detection, pp: DVec2, scale: f64, focal_prior: f64, pitch0: f64, roll0: f64) -> Init {
+pub fn initialise(
+    det: &Detection,
+    pp: DVec2,
+    scale: f64,
+    focal_prior: f64,
+    pitch0: f64,
+    roll0: f64,
+) -> Init {
     let (fmin, fmax) = (FOCAL_RANGE.0 * scale, FOCAL_RANGE.1 * scale);
     let mut focals = vec![focal_prior];
     let rel = |p: [f64; 3]| -> Option<DVec2> {
@@ -509,6 +523,19 @@ pub fn initialise(det: &Detection, pp: DVec2, scale: f64, focal_prior: f64, pitc
     })
 }
 
+/// Options of [`refine`].
+#[derive(Debug, Clone, Copy)]
+pub struct RefineOptions {
+    /// Priors of pitch, roll, ln f (sigma 0 fixes the value).
+    pub priors: [Prior; 3],
+    /// Whether the vertical direction takes part (a zenith VP was found).
+    pub use_zenith: bool,
+    /// The image's larger side, pixels.
+    pub scale: f64,
+    /// Hold the principal point at `pp`.
+    pub pp_fixed: bool,
+}
+
 /// Result of the refinement.
 #[derive(Debug, Clone)]
 pub struct Refined {
@@ -593,11 +620,14 @@ pub fn refine(
     pp: DVec2,
     det: &Detection,
     init: &Init,
-    priors: [Prior; 3],
-    use_zenith: bool,
-    scale: f64,
-    pp_fixed: bool,
+    opts: &RefineOptions,
 ) -> Refined {
+    let RefineOptions {
+        priors,
+        use_zenith,
+        scale,
+        pp_fixed,
+    } = *opts;
     let ss: Vec<SphereSeg> = segs
         .iter()
         .map(|s| SphereSeg {
@@ -628,7 +658,11 @@ pub fn refine(
         psi.push(azimuth_of(d, init.pitch, init.roll));
         dir_of_group.push((psi.len() - 1, 0.0));
     }
-    let free = [priors[0].sigma > 0.0, priors[1].sigma > 0.0, priors[2].sigma > 0.0];
+    let free = [
+        priors[0].sigma > 0.0,
+        priors[1].sigma > 0.0,
+        priors[2].sigma > 0.0,
+    ];
     let mut x = vec![init.pitch, init.roll, init.focal.ln()];
     for (i, p) in priors.iter().enumerate() {
         if !free[i] {
@@ -647,7 +681,14 @@ pub fn refine(
     };
     let normal = |s: &SphereSeg, x: &[f64]| -> DVec3 {
         let o = DVec2::new(x[3], x[4]);
-        plane_normal(&SphereSeg { a: s.a - o, b: s.b - o, len: s.len }, x[2].exp())
+        plane_normal(
+            &SphereSeg {
+                a: s.a - o,
+                b: s.b - o,
+                len: s.len,
+            },
+            x[2].exp(),
+        )
     };
     // Assignment and robust scale.
     let assign = |x: &[f64]| -> Vec<Option<usize>> {
@@ -782,9 +823,6 @@ pub fn refine(
                 break;
             }
         }
-    }
-    if std::env::var_os("SVM_CALIB_DEBUG").is_some() {
-        eprintln!("DEBUG init p {:.3} r {:.3} f {:.1} hor {:?} man {:?} -> x {:?}", init.pitch.to_degrees(), init.roll.to_degrees(), init.focal, init.horizontal, init.manhattan, x);
     }
     let mut sigma = [0.0; 3];
     for i in 0..3 {
