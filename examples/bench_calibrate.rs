@@ -159,12 +159,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         / n as f64;
     // 12-megapixel timing on an upscaled copy of the first image (resize not timed).
     let mut t12 = vec![];
+    let mut parts12 = None;
     if let Some(img) = &first_image {
         let big = img.resize_exact(4000, 3000, image::imageops::FilterType::Triangle);
         for _ in 0..3 {
             let t = Instant::now();
-            calibrate(&big, None, &UserCamera::default())?;
+            let c = calibrate(&big, None, &UserCamera::default())?;
             t12.push(t.elapsed().as_secs_f64() * 1e3);
+            parts12 = Some(c.timings);
         }
     }
     println!(
@@ -239,5 +241,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "| time 12 MP 4000x3000 median (ms)    | {:7.1} |",
         percentile(&t12, 0.5)
     );
+    if let Some(p) = parts12 {
+        println!(
+            "12 MP breakdown (last run): grey+downscale {:.1} ms, LSD {:.1} ms, VPs {:.1} ms",
+            p.prepare_ms, p.lsd_ms, p.vp_ms
+        );
+    }
     Ok(())
 }

@@ -37,11 +37,11 @@ use serde::Serialize;
 pub use exif::{read_exif, ExifError, ExifInfo, FocalFrom};
 pub use lsd::Segment;
 
-/// Largest side of the working copy before LSD's 0.8 sub-sampling: 1024 px. Larger images are
-/// box-averaged by an integer factor (a 4000 × 3000 photo becomes 1000 × 750, then 800 × 600).
-/// VP directions are not improved by more pixels once segments are ~100 px long, and the bench
-/// runs on 640 × 480 photos at full resolution.
-pub const MAX_WORK_SIDE: u32 = 1024;
+/// Largest side of the working copy before LSD's 0.8 sub-sampling: 800 px. Larger images are
+/// box-averaged by an integer factor (a 4000 × 3000 photo becomes 800 × 600, then 640 × 480, the
+/// York Urban resolution the detector is tuned on). VP directions hardly improve with more
+/// pixels once the long segments are ~100 px, and this keeps a 12 MP photo under 200 ms.
+pub const MAX_WORK_SIDE: u32 = 800;
 /// LSD's sub-sampling factor and Gaussian sigma factor (LSD paper §4: scale 0.8, σ = 0.6/scale).
 const LSD_SCALE: f64 = 0.8;
 /// LSD paper §4: "sigma_scale" = 0.6.
@@ -242,46 +242,33 @@ fn grey_downscaled(img: &DynamicImage) -> (lsd::GrayImage, u32) {
     let (ow, oh) = ((w / k) as usize, (h / k) as usize);
     let mut acc = vec![0.0f32; ow * oh];
     let ku = k as usize;
-    let luma = |r: u8, g: u8, b: u8| -> f32 {
-        // ITU-R BT.601 luma weights (as the image crate and LSD's reference use).
-        0.299 * r as f32 + 0.587 * g as f32 + 0.114 * b as f32
-    };
-    let mut add_rows = |get: &dyn Fn(usize, usize) -> f32| {
-        for y in 0..oh * ku {
-            let row = &mut acc[(y / ku) * ow..(y / ku + 1) * ow];
-            for (ox, cell) in row.iter_mut().enumerate() {
-                let mut s = 0.0;
-                for x in ox * ku..(ox + 1) * ku {
-                    s += get(x, y);
+    // Sum each source row's k-pixel runs into the output cells (rows past oh·k are dropped).
+    fn accumulate(acc: &mut [f32], raw: &[u8], ch: usize, w: usize, ow: usize, oh: usize, k: usize) {
+        for y in 0..oh * k {
+            let src = &raw[y * w * ch..(y * w + ow * k) * ch];
+            let row = &mut acc[(y / k) * ow..(y / k + 1) * ow];
+            for (cell, run) in row.iter_mut().zip(src.chunks_exact(k * ch)) {
+                let mut s = 0.0f32;
+                if ch == 1 {
+                    for &v in run {
+                        s += v as f32;
+                    }
+                } else {
+                    for px in run.chunks_exact(ch) {
+                        // ITU-R BT.601 luma weights (as the image crate uses).
+                        s += 0.299 * px[0] as f32 + 0.587 * px[1] as f32 + 0.114 * px[2] as f32;
+                    }
                 }
                 *cell += s;
             }
         }
-    };
+    }
+    let wu = w as usize;
     match img {
-        DynamicImage::ImageLuma8(b) => {
-            let raw = b.as_raw();
-            add_rows(&|x, y| raw[y * w as usize + x] as f32);
-        }
-        DynamicImage::ImageRgb8(b) => {
-            let raw = b.as_raw();
-            add_rows(&|x, y| {
-                let i = 3 * (y * w as usize + x);
-                luma(raw[i], raw[i + 1], raw[i + 2])
-            });
-        }
-        DynamicImage::ImageRgba8(b) => {
-            let raw = b.as_raw();
-            add_rows(&|x, y| {
-                let i = 4 * (y * w as usize + x);
-                luma(raw[i], raw[i + 1], raw[i + 2])
-            });
-        }
-        other => {
-            let g = other.to_luma8();
-            let raw = g.as_raw();
-            add_rows(&|x, y| raw[y * w as usize + x] as f32);
-        }
+        DynamicImage::ImageLuma8(b) => accumulate(&mut acc, b.as_raw(), 1, wu, ow, oh, ku),
+        DynamicImage::ImageRgb8(b) => accumulate(&mut acc, b.as_raw(), 3, wu, ow, oh, ku),
+        DynamicImage::ImageRgba8(b) => accumulate(&mut acc, b.as_raw(), 4, wu, ow, oh, ku),
+        other => accumulate(&mut acc, other.to_luma8().as_raw(), 1, wu, ow, oh, ku),
     }
     let inv = 1.0 / (k * k) as f32;
     for v in acc.iter_mut() {
