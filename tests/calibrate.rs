@@ -212,6 +212,72 @@ fn single_horizontal_direction_non_manhattan() {
     );
 }
 
+/// A corridor seen from inside: floor, ceiling and wall edges plus door frames and floor tiles.
+fn corridor() -> Vec<(DVec3, DVec3)> {
+    let (hw, ceil, len) = (1.5, 2.8, 40.0);
+    let mut s = Vec::new();
+    for &(x, y) in &[(-hw, 0.0), (hw, 0.0), (-hw, ceil), (hw, ceil)] {
+        s.push((DVec3::new(x, y, 0.5), DVec3::new(x, y, -len)));
+    }
+    for k in 1..20 {
+        let z = -2.0 * k as f64;
+        // Cross lines on floor and ceiling, door frames on alternate walls.
+        s.push((DVec3::new(-hw, 0.0, z), DVec3::new(hw, 0.0, z)));
+        s.push((DVec3::new(-hw, ceil, z), DVec3::new(hw, ceil, z)));
+        let x = if k % 2 == 0 { -hw } else { hw };
+        s.push((DVec3::new(x, 0.0, z), DVec3::new(x, 2.1, z)));
+        s.push((DVec3::new(x, 0.0, z - 0.9), DVec3::new(x, 2.1, z - 0.9)));
+        s.push((DVec3::new(x, 2.1, z), DVec3::new(x, 2.1, z - 0.9)));
+    }
+    for k in 1..4 {
+        let x = -hw + 0.75 * k as f64;
+        s.push((DVec3::new(x, 0.0, 0.5), DVec3::new(x, 0.0, -len)));
+    }
+    s
+}
+
+#[test]
+fn indoor_corridor() {
+    // The corridor's own axis is slightly rotated from the optical axis (yaw 10°): rotate the
+    // scene instead of the camera, which has no yaw.
+    let cam = Camera::new(640.0, 480.0, 500.0, 3f64.to_radians(), (-2f64).to_radians(), 1.5).unwrap();
+    let yaw = glam::DMat3::from_rotation_y(10f64.to_radians());
+    let segs: Vec<_> = corridor().into_iter().map(|(a, b)| (yaw * a, yaw * b)).collect();
+    let img = render(&cam, &segs);
+    let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
+    let est = cal.camera(1.5).unwrap();
+    let err = (est.horizon_line().y_at_left - cam.horizon_line().y_at_left)
+        .abs()
+        .max((est.horizon_line().y_at_right - cam.horizon_line().y_at_right).abs())
+        / cam.height;
+    assert!(err < 0.01, "horizon error {err}: {cal:#?}");
+    assert!((cal.roll.value - cam.roll).abs() < 0.5f64.to_radians(), "{cal:#?}");
+}
+
+#[test]
+fn ground_lines_only_no_zenith() {
+    // A tiled plaza seen looking down 20°: two horizontal VPs, no vertical lines.
+    let cam = Camera::new(640.0, 480.0, 550.0, 20f64.to_radians(), 2f64.to_radians(), 1.6).unwrap();
+    let yaw = glam::DMat3::from_rotation_y(35f64.to_radians());
+    let mut segs = Vec::new();
+    for k in -15..=15 {
+        let t = k as f64;
+        segs.push((yaw * DVec3::new(t, 0.0, 2.0), yaw * DVec3::new(t, 0.0, -40.0)));
+        segs.push((yaw * DVec3::new(-40.0, 0.0, t), yaw * DVec3::new(40.0, 0.0, t)));
+    }
+    let img = render(&cam, &segs);
+    let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
+    let est = cal.camera(1.6).unwrap();
+    let err = (est.horizon_line().y_at_left - cam.horizon_line().y_at_left)
+        .abs()
+        .max((est.horizon_line().y_at_right - cam.horizon_line().y_at_right).abs())
+        / cam.height;
+    assert!(err < 0.01, "horizon error {err}: {cal:#?}");
+    assert!(cal.vanishing_points.zenith.is_none());
+    let rel_f = (cal.focal_px.value / cam.focal_px - 1.0).abs();
+    assert!(rel_f < 0.05, "focal error {rel_f}: {cal:#?}");
+}
+
 #[test]
 fn user_values_win() {
     let cam = Camera::new(640.0, 480.0, 600.0, 4f64.to_radians(), 0.0, 1.6).unwrap();
