@@ -240,9 +240,20 @@ fn corridor() -> Vec<(DVec3, DVec3)> {
 fn indoor_corridor() {
     // The corridor's own axis is slightly rotated from the optical axis (yaw 10°): rotate the
     // scene instead of the camera, which has no yaw.
-    let cam = Camera::new(640.0, 480.0, 500.0, 3f64.to_radians(), (-2f64).to_radians(), 1.5).unwrap();
+    let cam = Camera::new(
+        640.0,
+        480.0,
+        500.0,
+        3f64.to_radians(),
+        (-2f64).to_radians(),
+        1.5,
+    )
+    .unwrap();
     let yaw = glam::DMat3::from_rotation_y(10f64.to_radians());
-    let segs: Vec<_> = corridor().into_iter().map(|(a, b)| (yaw * a, yaw * b)).collect();
+    let segs: Vec<_> = corridor()
+        .into_iter()
+        .map(|(a, b)| (yaw * a, yaw * b))
+        .collect();
     let img = render(&cam, &segs);
     let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
     let est = cal.camera(1.5).unwrap();
@@ -251,19 +262,36 @@ fn indoor_corridor() {
         .max((est.horizon_line().y_at_right - cam.horizon_line().y_at_right).abs())
         / cam.height;
     assert!(err < 0.01, "horizon error {err}: {cal:#?}");
-    assert!((cal.roll.value - cam.roll).abs() < 0.5f64.to_radians(), "{cal:#?}");
+    assert!(
+        (cal.roll.value - cam.roll).abs() < 0.5f64.to_radians(),
+        "{cal:#?}"
+    );
 }
 
 #[test]
 fn ground_lines_only_no_zenith() {
     // A tiled plaza seen looking down 20°: two horizontal VPs, no vertical lines.
-    let cam = Camera::new(640.0, 480.0, 550.0, 20f64.to_radians(), 2f64.to_radians(), 1.6).unwrap();
+    let cam = Camera::new(
+        640.0,
+        480.0,
+        550.0,
+        20f64.to_radians(),
+        2f64.to_radians(),
+        1.6,
+    )
+    .unwrap();
     let yaw = glam::DMat3::from_rotation_y(35f64.to_radians());
     let mut segs = Vec::new();
     for k in -15..=15 {
         let t = k as f64;
-        segs.push((yaw * DVec3::new(t, 0.0, 2.0), yaw * DVec3::new(t, 0.0, -40.0)));
-        segs.push((yaw * DVec3::new(-40.0, 0.0, t), yaw * DVec3::new(40.0, 0.0, t)));
+        segs.push((
+            yaw * DVec3::new(t, 0.0, 2.0),
+            yaw * DVec3::new(t, 0.0, -40.0),
+        ));
+        segs.push((
+            yaw * DVec3::new(-40.0, 0.0, t),
+            yaw * DVec3::new(40.0, 0.0, t),
+        ));
     }
     let img = render(&cam, &segs);
     let cal = calibrate(&img, None, &UserCamera::default()).unwrap();

@@ -78,8 +78,6 @@ struct Rect {
     x2: f64,
     y2: f64,
     width: f64,
-    cx: f64,
-    cy: f64,
     theta: f64,
     dx: f64,
     dy: f64,
@@ -159,17 +157,16 @@ fn angle_diff(a: f64, b: f64) -> f64 {
     d.abs()
 }
 
-struct Detector<'a> {
+struct Detector {
     w: usize,
     h: usize,
     angles: Vec<f64>,
     mag: Vec<f64>,
     used: Vec<u8>,
     log_nt: f64,
-    _img: &'a GrayImage,
 }
 
-impl Detector<'_> {
+impl Detector {
     fn is_aligned(&self, idx: usize, theta: f64, prec: f64) -> bool {
         let a = self.angles[idx];
         a != NOTDEF && angle_diff(a, theta) <= prec
@@ -251,8 +248,6 @@ impl Detector<'_> {
             x2: cx + l_max * dx,
             y2: cy + l_max * dy,
             width: (w_max - w_min).max(1.0),
-            cx,
-            cy,
             theta,
             dx,
             dy,
@@ -448,7 +443,6 @@ pub fn detect(img: &GrayImage, min_length: f64) -> Vec<Segment> {
         mag,
         used: vec![0; w * h],
         log_nt,
-        _img: img,
     };
     let mut out = Vec::new();
     let mut region = Vec::new();
@@ -477,7 +471,6 @@ pub fn detect(img: &GrayImage, min_length: f64) -> Vec<Segment> {
                 width: rect.width,
                 log_nfa,
             };
-            let _ = (rect.cx, rect.cy);
             if s.length() >= min_length {
                 out.push(s);
             }

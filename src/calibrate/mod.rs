@@ -243,7 +243,15 @@ fn grey_downscaled(img: &DynamicImage) -> (lsd::GrayImage, u32) {
     let mut acc = vec![0.0f32; ow * oh];
     let ku = k as usize;
     // Sum each source row's k-pixel runs into the output cells (rows past oh·k are dropped).
-    fn accumulate(acc: &mut [f32], raw: &[u8], ch: usize, w: usize, ow: usize, oh: usize, k: usize) {
+    fn accumulate(
+        acc: &mut [f32],
+        raw: &[u8],
+        ch: usize,
+        w: usize,
+        ow: usize,
+        oh: usize,
+        k: usize,
+    ) {
         for y in 0..oh * k {
             let src = &raw[y * w * ch..(y * w + ow * k) * ch];
             let row = &mut acc[(y / k) * ow..(y / k + 1) * ow];

@@ -453,7 +453,6 @@ pub fn initialise(
                 }
                 // Single VP on the horizon with the prior roll.
                 let d = rays[i];
-                let u0 = up_of(pitch0, roll0);
                 // Pitch that makes d horizontal at roll0: rotate about the camera x axis.
                 let mut p = pitch0;
                 for _ in 0..20 {
@@ -467,7 +466,6 @@ pub fn initialise(
                 if p.is_finite() && p.abs() < 1.2 {
                     orients.push((p, roll0));
                 }
-                let _ = u0;
             }
             orients.push((pitch0, roll0));
         }
