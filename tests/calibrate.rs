@@ -538,3 +538,58 @@ fn generate_assets() {
     std::fs::write(dir.join("focalplane.jpg"), jpeg_with_exif(&grey, Some(app))).unwrap();
     std::fs::write(dir.join("noexif.jpg"), jpeg_with_exif(&grey, None)).unwrap();
 }
+
+#[test]
+fn noisy_jpeg_photo_like_input() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    // The Manhattan street with sensor noise (σ = 8 grey levels) and JPEG quality 75.
+    let cam = Camera::new(
+        1280.0,
+        960.0,
+        1100.0,
+        4f64.to_radians(),
+        (-2f64).to_radians(),
+        1.6,
+    )
+    .unwrap();
+    let clean = render(&cam, &scene(true)).to_luma8();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let noise = Normal::new(0.0, 8.0).unwrap();
+    let noisy = GrayImage::from_fn(clean.width(), clean.height(), |x, y| {
+        let v = clean.get_pixel(x, y).0[0] as f64 + noise.sample(&mut rng);
+        Luma([v.clamp(0.0, 255.0) as u8])
+    });
+    let mut jpg = Vec::new();
+    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 75);
+    DynamicImage::ImageLuma8(noisy)
+        .write_with_encoder(enc)
+        .unwrap();
+    let (img, _) = decode_oriented(&jpg).unwrap();
+    let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
+    let est = cal.camera(1.6).unwrap();
+    let err = (est.horizon_line().y_at_left - cam.horizon_line().y_at_left)
+        .abs()
+        .max((est.horizon_line().y_at_right - cam.horizon_line().y_at_right).abs())
+        / cam.height;
+    assert!(err < 0.01, "horizon error {err}: {cal:#?}");
+    let rel_f = (cal.focal_px.value / cam.focal_px - 1.0).abs();
+    assert!(rel_f < 0.05, "focal error {rel_f}: {cal:#?}");
+}
+
+#[test]
+fn sources_serialise_as_documented() {
+    let names: Vec<String> = [
+        Source::VanishingPoints,
+        Source::Exif,
+        Source::Prior,
+        Source::User,
+    ]
+    .iter()
+    .map(|s| serde_json::to_string(s).unwrap())
+    .collect();
+    assert_eq!(
+        names,
+        ["\"vanishing-points\"", "\"exif\"", "\"prior\"", "\"user\""]
+    );
+}
