@@ -34,6 +34,19 @@ fn percentile(v: &[f64], q: f64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    // Diagnostic mode: `--dump-segments IMAGE` prints the LSD segments as CSV (x1,y1,x2,y2,width,
+    // -log10 NFA) in the crate's pixel convention, for comparison with other LSD implementations.
+    if let Some(i) = args.iter().position(|a| a == "--dump-segments") {
+        let path = args.get(i + 1).ok_or("--dump-segments IMAGE")?;
+        let (img, _) = load_oriented(path)?;
+        for s in svm_insert::calibrate::detect_segments(&img) {
+            println!(
+                "{:.3},{:.3},{:.3},{:.3},{:.3},{:.2}",
+                s.p1[0], s.p1[1], s.p2[0], s.p2[1], s.width, s.log_nfa
+            );
+        }
+        return Ok(());
+    }
     let dir = PathBuf::from(
         args.first()
             .ok_or("usage: bench_calibrate DIR [--split all|even|odd] [--per-image]")?,

@@ -320,16 +320,43 @@ impl Detector {
         if best > LOG_EPSILON {
             return best;
         }
-        let mut r = *rect;
-        for _ in 0..5 {
-            if r.width - 0.5 < 1.0 {
-                break;
+        // Thinner rectangles, then each side moved in by half a pixel, then finer precisions
+        // again (the order of the reference implementation's `rect_improve`).
+        for stage in 0..4 {
+            let mut r = *rect;
+            for _ in 0..5 {
+                match stage {
+                    0 => {
+                        if r.width - 0.5 < 1.0 {
+                            break;
+                        }
+                        r.width -= 0.5;
+                    }
+                    1 | 2 => {
+                        if r.width - 0.5 < 1.0 {
+                            break;
+                        }
+                        // Move one long side in: the centre line shifts by ¼ px.
+                        let sgn = if stage == 1 { 1.0 } else { -1.0 };
+                        r.x1 += -r.dy * 0.25 * sgn;
+                        r.y1 += r.dx * 0.25 * sgn;
+                        r.x2 += -r.dy * 0.25 * sgn;
+                        r.y2 += r.dx * 0.25 * sgn;
+                        r.width -= 0.5;
+                    }
+                    _ => {
+                        r.p *= 0.5;
+                        r.prec = r.p * PI;
+                    }
+                }
+                let v = self.rect_nfa(&r);
+                if v > best {
+                    best = v;
+                    *rect = r;
+                }
             }
-            r.width -= 0.5;
-            let v = self.rect_nfa(&r);
-            if v > best {
-                best = v;
-                *rect = r;
+            if best > LOG_EPSILON {
+                return best;
             }
         }
         best
@@ -368,16 +395,25 @@ impl Detector {
         }
         *rect = self.region_to_rect(region, theta, rect.prec, rect.p);
         let mut dens = self.density(region, rect);
+        // Reduce the region radius around the seed (reference `reduce_region_radius`): start from
+        // the farther rectangle end, shrink by 0.75 each time, release the dropped pixels.
+        let mut rad = (rect.x1 - sx)
+            .hypot(rect.y1 - sy)
+            .max((rect.x2 - sx).hypot(rect.y2 - sy));
         while dens < DENSITY_THRESHOLD {
-            // Reduce the region radius around the seed.
-            let rad = 0.5 * (rect.x2 - rect.x1).hypot(rect.y2 - rect.y1) * 0.75;
-            let before = region.len();
+            rad *= 0.75;
+            let w = self.w;
+            let used = &mut self.used;
             region.retain(|&idx| {
-                let dx = (idx % self.w) as f64 - sx;
-                let dy = (idx / self.w) as f64 - sy;
-                dx.hypot(dy) <= rad
+                let dx = (idx % w) as f64 - sx;
+                let dy = (idx / w) as f64 - sy;
+                let keep = dx.hypot(dy) <= rad;
+                if !keep {
+                    used[idx] = 0;
+                }
+                keep
             });
-            if region.len() == before || region.len() < 2 {
+            if region.len() < 2 {
                 return false;
             }
             *rect = self.region_to_rect(region, theta, rect.prec, rect.p);
