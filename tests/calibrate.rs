@@ -593,3 +593,18 @@ fn sources_serialise_as_documented() {
         ["\"vanishing-points\"", "\"exif\"", "\"prior\"", "\"user\""]
     );
 }
+
+#[test]
+fn tiny_and_extreme_aspect_images_do_not_fail() {
+    for (w, h) in [(8u32, 8u32), (9000, 12), (12, 3000)] {
+        let img =
+            DynamicImage::ImageLuma8(GrayImage::from_fn(w, h, |x, _| Luma([(x % 200) as u8])));
+        let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
+        assert!(
+            cal.focal_px.value > 0.0 && cal.pitch.sigma > 0.0,
+            "{w}x{h}: {cal:#?}"
+        );
+    }
+    let img = DynamicImage::ImageLuma8(GrayImage::new(4, 4));
+    assert!(calibrate(&img, None, &UserCamera::default()).is_err());
+}
