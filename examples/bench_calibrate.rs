@@ -12,7 +12,10 @@
 //! the fraction of images with VPs, the calibrated sigmas (median |error|/sigma, 0.67 if the sigmas
 //! are right), the time per image, and the time on a 12-megapixel (4000 × 3000) upscaled copy.
 //! `--split even|odd` keeps the entries with even/odd index in `gt.json` (tune on one, check on
-//! the other).
+//! the other). `--gt-principal-point` gives the calibration its known principal point from
+//! `principal_point_px` (known-intrinsics setting; the default is the blind image centre).
+//! `--dump-segments IMAGE` prints the LSD segments as CSV instead (for comparisons).
+//! Environment `BENCH_VPS=1` (with `--per-image`) prints the VPs and horizons per image.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -95,19 +98,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let gr = e["horizon"]["y_at_right_px"].as_f64().ok_or("no horizon")?;
         let err = (hl.y_at_left - gl).abs().max((hl.y_at_right - gr).abs()) / h;
         herr.push(err);
-        if std::env::var_os("BENCH_POLAR").is_some() {
-            if let Some(z) = cal.vanishing_points.zenith {
-                let f = cal.focal_px.value;
-                for (name, pp) in [("centre", (0.5 * w, 0.5 * h)), ("gtpp", (307.55, 251.45))] {
-                    // Polar of z w.r.t. K: (p - pp)·(z_xy - z_w pp) = -f² z_w
-                    let (a, b) = (z[0] - z[2] * pp.0, z[1] - z[2] * pp.1);
-                    let c = -f * f * z[2];
-                    let y_at = |x: f64| pp.1 + (c - a * (x - pp.0)) / b;
-                    let e2 = (y_at(0.0) - gl).abs().max((y_at(w) - gr).abs()) / h;
-                    println!("POLAR {name} {file} {e2:.4} vs {err:.4}");
-                }
-            }
-        }
         let gt_vfov = e["vfov_deg"].as_f64().or_else(|| {
             e["focal_px"]
                 .as_f64()
