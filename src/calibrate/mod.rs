@@ -256,17 +256,19 @@ fn grey_downscaled(img: &DynamicImage) -> (lsd::GrayImage, u32) {
             let src = &raw[y * w * ch..(y * w + ow * k) * ch];
             let row = &mut acc[(y / k) * ow..(y / k + 1) * ow];
             for (cell, run) in row.iter_mut().zip(src.chunks_exact(k * ch)) {
-                let mut s = 0.0f32;
-                if ch == 1 {
-                    for &v in run {
-                        s += v as f32;
-                    }
+                // Integer channel sums over the run, weighted once per cell.
+                let s = if ch == 1 {
+                    run.iter().map(|&v| v as u32).sum::<u32>() as f32
                 } else {
+                    let (mut r, mut g, mut b) = (0u32, 0u32, 0u32);
                     for px in run.chunks_exact(ch) {
-                        // ITU-R BT.601 luma weights (as the image crate uses).
-                        s += 0.299 * px[0] as f32 + 0.587 * px[1] as f32 + 0.114 * px[2] as f32;
+                        r += px[0] as u32;
+                        g += px[1] as u32;
+                        b += px[2] as u32;
                     }
-                }
+                    // ITU-R BT.601 luma weights (as the image crate uses).
+                    0.299 * r as f32 + 0.587 * g as f32 + 0.114 * b as f32
+                };
                 *cell += s;
             }
         }
