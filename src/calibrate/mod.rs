@@ -14,6 +14,9 @@
 //!    (`vanishing-points`) or its prior term (`exif` / `prior`). User values are fixed
 //!    (sigma 0, `user`) and the rest is refined given them.
 //!
+//! The pitch's sigma also carries the unknown principal-point offset (the centre is assumed;
+//! see [`vp::PP_SIGMA`]), which moves the pitch, not the horizon line.
+//!
 //! Images without usable lines get the priors, with their (large) sigmas: never an error.
 //!
 //! # Conventions
@@ -495,7 +498,14 @@ pub fn calibrate(
                 source,
             }
         };
-        let pm = pick(0, r.pitch, pitch_prior.2);
+        let mut pm = pick(0, r.pitch, pitch_prior.2);
+        if user.principal_point.is_none() && pm.source != Source::User {
+            // The principal point is assumed at the centre; its unknown offset along the
+            // vertical (sigma vp::PP_SIGMA of the larger side) moves the pitch by offset / f
+            // for the same horizon line.
+            let s_pp = vp::PP_SIGMA * scale / r.focal;
+            pm.sigma = pm.sigma.hypot(s_pp);
+        }
         let rm = pick(1, r.roll, roll_prior.2);
         let fm = pick(2, r.focal, f_source);
         let horizontal_set: Vec<usize> = init.horizontal.clone();

@@ -57,7 +57,7 @@ const NP_FIXED: usize = 5;
 /// Prior sigma of the principal point offset from the image centre, as a fraction of the larger
 /// side: 2 % (lens–sensor decentring of consumer cameras; the York Urban calibration has 2.4 %
 /// of the height in y).
-const PP_SIGMA: f64 = 0.02;
+pub const PP_SIGMA: f64 = 0.02;
 /// Whether the principal point is refined as a nuisance parameter (with the [`PP_SIGMA`] prior)
 /// when the user gave none. Off: on the even half of the development set it changed the horizon
 /// AUC by < 0.1 % and on synthetic Manhattan scenes its correlation with f pulled f off by 4 %.
