@@ -165,7 +165,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut parts12 = None;
     if let Some(img) = &first_image {
         let big = img.resize_exact(4000, 3000, image::imageops::FilterType::Triangle);
-        for _ in 0..3 {
+        for _ in 0..5 {
             let t = Instant::now();
             let c = calibrate(&big, None, &UserCamera::default())?;
             t12.push(t.elapsed().as_secs_f64() * 1e3);
@@ -243,6 +243,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "| time 12 MP 4000x3000 median (ms)    | {:7.1} |",
         percentile(&t12, 0.5)
+    );
+    println!(
+        "| time 12 MP 4000x3000 min of 5 (ms)  | {:7.1} |",
+        percentile(&t12, 0.0)
     );
     if let Some(p) = parts12 {
         println!(
