@@ -10,6 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use glam::DVec2;
 use thiserror::Error;
 
+use crate::calibrate;
 use crate::camera;
 use crate::detect::{Detection, Detector, DetectorOptions};
 use crate::estimate::{
@@ -476,36 +477,69 @@ pub fn objects_from_detections(dets: &[Detection], width: f64, height: f64) -> V
         .collect()
 }
 
-/// Estimate the camera of a photo from the command-line knowledge. Without `--objects`, people
-/// and cars are detected in `photo` (the decoded image, when the caller has it already).
+/// Estimate the camera of a photo from the command-line knowledge: calibration from its lines and
+/// EXIF, people and cars from `--objects` or the detector, then the metric estimate.
 pub fn estimate_photo(path: &Path, args: &CameraArgs) -> Result<PhotoEstimate, CliError> {
-    estimate_photo_with(path, None, args, None)
+    let (photo, exif) = io::load_photo(path, args.max_pixels)?;
+    estimate_photo_with(path, &photo, exif.as_ref(), args, None)
 }
 
-/// [`estimate_photo`] with an already decoded photo and/or an already loaded detector.
+fn source_of(s: calibrate::Source) -> Source {
+    match s {
+        calibrate::Source::VanishingPoints => Source::VanishingPoints,
+        calibrate::Source::Exif => Source::Exif,
+        calibrate::Source::Prior => Source::Prior,
+        calibrate::Source::User => Source::User,
+    }
+}
+
+fn measured(m: &calibrate::Measured) -> Knowledge {
+    if m.source == calibrate::Source::User || m.sigma <= 0.0 {
+        Knowledge::Fixed {
+            value: m.value,
+            source: source_of(m.source),
+        }
+    } else {
+        Knowledge::Prior {
+            mean: m.value,
+            sigma: m.sigma,
+            source: source_of(m.source),
+        }
+    }
+}
+
+/// [`estimate_photo`] on a decoded (upright) photo, with an already loaded detector if any.
 pub fn estimate_photo_with(
     path: &Path,
-    photo: Option<&image::RgbImage>,
+    photo: &image::RgbImage,
+    exif: Option<&calibrate::ExifInfo>,
     args: &CameraArgs,
     detector: Option<&Detector>,
 ) -> Result<PhotoEstimate, CliError> {
-    let (w, h) = match photo {
-        Some(p) => p.dimensions(),
-        None => io::image_dimensions(path, args.max_pixels)?,
-    };
+    let (w, h) = photo.dimensions();
     let (wf, hf) = (f64::from(w), f64::from(h));
-    let known = args.knowledge(wf, hf)?;
+    let mut known = args.knowledge(wf, hf)?;
+    let fixed = |k: Knowledge| match k {
+        Knowledge::Fixed { value, .. } => Some(value),
+        _ => None,
+    };
+    // Calibrate from the pixels and EXIF; what the user gave wins.
+    let user = calibrate::UserCamera {
+        pitch: fixed(known.pitch),
+        roll: args.roll.map(f64::to_radians),
+        focal_px: fixed(known.focal_px),
+        principal_point: args.principal_point.map(|(x, y)| DVec2::new(x, y)),
+    };
+    let cal = calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
+        .map_err(|e| CliError::Input(format!("{}: calibration failed: {e}", path.display())))?;
+    if known.horizon_row.is_none() {
+        known.pitch = measured(&cal.pitch);
+    }
+    known.roll = measured(&cal.roll);
+    known.focal_px = measured(&cal.focal_px);
     let objects = match args.read_objects(wf, hf)? {
         Some(o) => o,
         None => {
-            let loaded;
-            let img = match photo {
-                Some(p) => p,
-                None => {
-                    loaded = io::load_rgb(path, args.max_pixels)?;
-                    &loaded
-                }
-            };
             let owned;
             let det = match detector {
                 Some(d) => d,
@@ -514,7 +548,7 @@ pub fn estimate_photo_with(
                     &owned
                 }
             };
-            let dets = det.detect(img).map_err(|e| {
+            let dets = det.detect(photo).map_err(|e| {
                 CliError::Internal(format!("{}: detection failed: {e}", path.display()))
             })?;
             objects_from_detections(&dets, wf, hf)
@@ -559,7 +593,7 @@ fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
             io::check_output(out, &a.photo, a.force)?;
         }
     }
-    let img = io::load_rgb(&a.photo, a.max_pixels)?;
+    let (img, _) = io::load_photo(&a.photo, a.max_pixels)?;
     let det = make_detector(a.detector.as_deref(), a.threads)?;
     let dets = det
         .detect(&img)
@@ -618,7 +652,7 @@ fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
     }
     let r = estimate_photo(&a.photo, &a.camera)?;
     if let Some(path) = &a.overlay {
-        let photo = io::load_rgb(&a.photo, a.camera.max_pixels)?;
+        let (photo, _) = io::load_photo(&a.photo, a.camera.max_pixels)?;
         let img = crate::overlay::draw(&photo, &r.estimate, &r.objects);
         save_image(path, &img)?;
     }

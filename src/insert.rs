@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use glam::{DVec2, Vec2};
 
-use crate::cli::{estimate_photo, save_image, CliError, InsertArgs};
+use crate::cli::{estimate_photo_with, save_image, CliError, InsertArgs};
 use crate::composite;
 use crate::io;
 use crate::prop::{Prop, PropScale};
@@ -105,9 +105,9 @@ pub fn run(args: &InsertArgs) -> Result<(), CliError> {
         return Err(CliError::Input("--yaw must be a finite angle".into()));
     }
 
-    let est = estimate_photo(photo_path, &args.camera)?;
+    let (photo, exif) = io::load_photo(photo_path, args.camera.max_pixels)?;
+    let est = estimate_photo_with(photo_path, &photo, exif.as_ref(), &args.camera, None)?;
     let t_est = t0.elapsed();
-    let photo = io::load_rgb(photo_path, args.camera.max_pixels)?;
     let prop = Prop::load(prop_path).map_err(|e| CliError::Input(e.to_string()))?;
     let size = prop_size(&prop, args.height)?;
     let cam = est.estimate.camera.camera;

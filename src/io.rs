@@ -157,6 +157,26 @@ pub fn load_rgb(path: &Path, max_pixels: u64) -> Result<image::RgbImage, IoError
     decode_rgb(path, &bytes, max_pixels)
 }
 
+/// Load a photo as 8-bit RGB with its EXIF orientation applied (all 8 codes), and its EXIF, with
+/// the pixel limit enforced before decoding. Boxes and points given by the user refer to this
+/// upright image.
+pub fn load_photo(
+    path: &Path,
+    max_pixels: u64,
+) -> Result<(image::RgbImage, Option<crate::calibrate::ExifInfo>), IoError> {
+    let bytes = read(path)?;
+    let mut img = image::DynamicImage::ImageRgb8(decode_rgb(path, &bytes, max_pixels)?);
+    // A malformed EXIF block must not make the photo unreadable: treat it as absent.
+    let exif = crate::calibrate::read_exif(&bytes).unwrap_or(None);
+    if let Some(o) = exif
+        .as_ref()
+        .and_then(|i| image::metadata::Orientation::from_exif(i.orientation as u8))
+    {
+        img.apply_orientation(o);
+    }
+    Ok((img.into_rgb8(), exif))
+}
+
 /// [`load_rgb`] on bytes already read.
 pub fn decode_rgb(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<image::RgbImage, IoError> {
     dimensions_of(path, bytes, max_pixels)?;

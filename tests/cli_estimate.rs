@@ -216,7 +216,10 @@ fn bad_inputs_exit_2_with_one_line() {
             "broken.json",
         ),
         (vec![p(&photo), "--objects".into(), p(&outside)], "outside"),
-        (vec![p(&photo), "--detector".into(), p(&dir.join("missing.pt"))], "missing.pt"),
+        (
+            vec![p(&photo), "--detector".into(), p(&dir.join("missing.pt"))],
+            "missing.pt",
+        ),
         (
             vec![
                 p(&photo),
