@@ -1,20 +1,32 @@
 //! The main job: estimate the camera, stand props beside the people, render, composite, write.
 //!
+//! [`Inserter`] holds the one renderer (created once: opening the device and building the
+//! pipelines is the expensive part) and caches of loaded and uploaded props, so the single
+//! command, `batch` and `ab-pairs` share one pipeline. A job runs in three stages:
+//! [`Inserter::prepare`] (CPU: estimate, decode, load the prop, place, light; thread-safe),
+//! [`Inserter::render`] (GPU; call it from one thread) and [`Inserter::finish`] (CPU: composite,
+//! encode, write atomically).
+//!
 //! # Conventions
 //! As in [`crate::camera`]; `--yaw` is the turn away from facing the camera, counter-clockwise seen
 //! from above; the sun's azimuth is the renderer's ([`crate::render`]): 0 behind the camera, 90° on
-//! its left.
+//! its left. Timings are wall-clock milliseconds.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use glam::{DVec2, Vec2};
 
-use crate::cli::{estimate_photo, save_image, CliError, InsertArgs};
+use crate::camera::Camera;
+use crate::cli::{estimate_photo, save_image, CliError, InsertArgs, PhotoEstimate};
 use crate::composite;
 use crate::io;
 use crate::prop::{Prop, PropScale};
-use crate::render::{Instance, Lighting, RenderError, Renderer, RendererOptions};
+use crate::render::{
+    Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions,
+};
 use crate::scene::{self, Layout, PropSize};
 
 /// Default output name: `PHOTO.svm.png` beside the photo.
@@ -80,113 +92,334 @@ pub fn prop_size(prop: &Prop, scale: PropScale) -> Result<PropSize, CliError> {
     })
 }
 
+
+/// Options of a job beyond the command line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JobOptions {
+    /// Multiply the estimated camera height by this (1 = as estimated); a perturbation for
+    /// studies (`camera-height=x0.8` in `ab-pairs`).
+    pub camera_height_scale: f64,
+    /// Check the outputs before working (refuse existing files without `--force`). Batch runs
+    /// decide about existing outputs themselves and turn this off.
+    pub check_outputs: bool,
+    /// Print notes and the summary on standard error (the single command does).
+    pub verbose: bool,
+}
+
+impl Default for JobOptions {
+    fn default() -> Self {
+        Self {
+            camera_height_scale: 1.0,
+            check_outputs: true,
+            verbose: true,
+        }
+    }
+}
+
+/// A job after its CPU preparation, ready to render.
+pub struct Prepared {
+    pub args: InsertArgs,
+    pub options: JobOptions,
+    pub output: PathBuf,
+    pub estimate: PhotoEstimate,
+    /// The camera used for placing and rendering (the estimate's, possibly perturbed).
+    pub camera: Camera,
+    pub photo: image::RgbImage,
+    pub prop_path: PathBuf,
+    pub prop: Arc<Prop>,
+    pub size: PropSize,
+    pub layout: Layout,
+    pub lighting: Lighting,
+    /// Wall-clock time of the estimate alone and of the whole preparation (ms).
+    pub estimate_ms: f64,
+    pub prepare_ms: f64,
+}
+
+/// What a finished job wrote and measured.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    pub output: PathBuf,
+    pub placed: usize,
+    pub prop_height_m: f64,
+    /// The camera JSON (`svm-insert/estimate@1`) of the camera used.
+    pub camera: crate::report::EstimateJson,
+    pub estimate_ms: f64,
+    pub prepare_ms: f64,
+    pub render_ms: f64,
+    pub finish_ms: f64,
+}
+
+type PropResult = Result<Arc<Prop>, String>;
+
+/// The CPU side of the pipeline: props loaded once each (failures too). Thread-safe.
+#[derive(Debug, Default)]
+pub struct PropCache {
+    props: Mutex<HashMap<PathBuf, PropResult>>,
+}
+
+/// The reusable pipeline: one renderer, props loaded and uploaded once each.
+pub struct Inserter {
+    renderer: Renderer,
+    cache: PropCache,
+    gpu_props: Mutex<HashMap<PathBuf, Arc<GpuProp>>>,
+}
+
+impl std::fmt::Debug for Inserter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Inserter")
+            .field("renderer", &self.renderer)
+            .finish_non_exhaustive()
+    }
+}
+
+fn poisoned<T>(_: T) -> CliError {
+    CliError::Internal("a worker thread panicked while holding the prop cache".into())
+}
+
+impl PropCache {
+    /// Load a prop once (later calls, and failures, come from the cache).
+    pub fn load_prop(&self, path: &Path) -> Result<Arc<Prop>, CliError> {
+        if let Some(r) = self.props.lock().map_err(poisoned)?.get(path) {
+            return r.clone().map_err(CliError::Input);
+        }
+        // Load outside the lock so that other workers are not held up; two workers loading the
+        // same new prop at once both load it, and one result is kept.
+        let r: PropResult = Prop::load(path)
+            .map(Arc::new)
+            .map_err(|e| e.to_string());
+        self.props
+            .lock()
+            .map_err(poisoned)?
+            .entry(path.to_owned())
+            .or_insert(r)
+            .clone()
+            .map_err(CliError::Input)
+    }
+
+    /// The CPU stage: check the options, estimate the camera, decode the photo, load the prop,
+    /// place the props and set the light. Thread-safe.
+    pub fn prepare(&self, args: &InsertArgs, options: JobOptions) -> Result<Prepared, CliError> {
+        let t0 = Instant::now();
+        let photo_path = args
+            .photo
+            .as_deref()
+            .ok_or_else(|| CliError::Input("no photo given".into()))?;
+        let prop_path = args
+            .prop
+            .as_deref()
+            .ok_or_else(|| CliError::Input("no prop given (--prop FILE)".into()))?;
+        let output = args
+            .output
+            .clone()
+            .unwrap_or_else(|| default_output(photo_path));
+        if options.check_outputs {
+            io::check_output(&output, photo_path, args.force)?;
+            for p in [&args.overlay, &args.json].into_iter().flatten() {
+                if p != Path::new("-") {
+                    io::check_output(p, photo_path, args.force)?;
+                }
+            }
+        } else {
+            // Never the input photo, whatever else was decided about existing files.
+            io::check_output(&output, photo_path, true)?;
+        }
+        if !args.yaw.is_finite() {
+            return Err(CliError::Input("--yaw must be a finite angle".into()));
+        }
+        let s = options.camera_height_scale;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(CliError::Input(format!(
+                "camera height scale {s}: must be a positive number"
+            )));
+        }
+
+        let mut est = estimate_photo(photo_path, &args.camera)?;
+        let estimate_ms = ms(t0);
+        let photo = io::load_rgb(photo_path, args.camera.max_pixels)?;
+        let prop = self.load_prop(prop_path)?;
+        let size = prop_size(&prop, args.height)?;
+        let mut cam = est.estimate.camera.camera;
+        if s != 1.0 {
+            cam.height_m *= s;
+            est.json.camera.height_m *= s;
+            est.json.camera.height_sigma_m *= s;
+        }
+        let extra_yaw = args.yaw.to_radians();
+        let layout: Layout = if args.at.is_empty() {
+            let usable: Vec<bool> = est.estimate.objects.iter().map(|o| o.inlier).collect();
+            scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
+                .map_err(|e| CliError::Input(e.to_string()))?
+        } else {
+            let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+            scene::place_at_points(&cam, &pts, size, extra_yaw)
+                .map_err(|e| CliError::Input(format!("{}: {e}", photo_path.display())))?
+        };
+        if options.verbose {
+            for n in &layout.notes {
+                eprintln!("note: {n}");
+            }
+        }
+        if layout.placements.is_empty() {
+            return Err(CliError::Input(format!(
+                "{}: no usable person to stand the prop beside; pass --at X,Y (an image point on the ground)",
+                photo_path.display()
+            )));
+        }
+        let light = lighting(args, &photo)?;
+        Ok(Prepared {
+            args: args.clone(),
+            options,
+            output,
+            estimate: est,
+            camera: cam,
+            photo,
+            prop_path: prop_path.to_owned(),
+            prop,
+            size,
+            layout,
+            lighting: light,
+            estimate_ms,
+            prepare_ms: ms(t0),
+        })
+    }
+}
+
+impl Inserter {
+    /// Open the GPU device and build the pipelines (expensive: do it once).
+    pub fn new() -> Result<Self, CliError> {
+        Self::with_cache(PropCache::default())
+    }
+
+    /// [`Inserter::new`] keeping the props already loaded into `cache`.
+    pub fn with_cache(cache: PropCache) -> Result<Self, CliError> {
+        let renderer = Renderer::new(&RendererOptions::default()).map_err(render_error)?;
+        Ok(Self {
+            renderer,
+            cache,
+            gpu_props: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// The renderer's adapter, for messages.
+    pub fn adapter_description(&self) -> String {
+        self.renderer.adapter_description()
+    }
+
+    /// The CPU stage ([`PropCache::prepare`]) with this pipeline's prop cache. Thread-safe.
+    pub fn prepare(&self, args: &InsertArgs, options: JobOptions) -> Result<Prepared, CliError> {
+        self.cache.prepare(args, options)
+    }
+
+    fn gpu_prop(&self, path: &Path, prop: &Prop) -> Result<Arc<GpuProp>, CliError> {
+        let mut cache = self.gpu_props.lock().map_err(poisoned)?;
+        if let Some(g) = cache.get(path) {
+            return Ok(Arc::clone(g));
+        }
+        let g = Arc::new(self.renderer.upload(prop).map_err(render_error)?);
+        cache.insert(path.to_owned(), Arc::clone(&g));
+        Ok(g)
+    }
+
+    /// The GPU stage: upload the prop if it is new, render the props and their shadows. Returns
+    /// the frame and the time it took (ms).
+    pub fn render(&self, p: &Prepared) -> Result<(Frame, f64), CliError> {
+        let t0 = Instant::now();
+        let gpu = self.gpu_prop(&p.prop_path, &p.prop)?;
+        let mut instances = Vec::with_capacity(p.layout.placements.len());
+        for pl in &p.layout.placements {
+            let model = p
+                .prop
+                .model_matrix(
+                    p.args.height,
+                    pl.yaw as f32,
+                    Vec2::new(pl.position.x as f32, pl.position.z as f32),
+                )
+                .map_err(|e| CliError::Input(e.to_string()))?;
+            instances.push(Instance { prop: &gpu, model });
+        }
+        let frame = self
+            .renderer
+            .render(&p.camera, &instances, &p.lighting)
+            .map_err(render_error)?;
+        Ok((frame, ms(t0)))
+    }
+
+    /// The last CPU stage: composite, encode and write the output (and layers, overlay, JSON).
+    pub fn finish(&self, p: Prepared, frame: &Frame, render_ms: f64) -> Result<Finished, CliError> {
+        let t0 = Instant::now();
+        let args = &p.args;
+        let est = &p.estimate;
+        let out = composite::composite(&p.photo, frame)
+            .map_err(|e| CliError::Internal(e.to_string()))?;
+        save_image(&p.output, &out)?;
+        if let Some(dir) = &args.layers {
+            std::fs::create_dir_all(dir).map_err(|e| {
+                CliError::Input(format!(
+                    "{}: cannot create the layers folder: {e}",
+                    dir.display()
+                ))
+            })?;
+            let internal = |e: composite::CompositeError| CliError::Internal(e.to_string());
+            let prop_layer = composite::prop_layer(frame).map_err(internal)?;
+            let shadow_layer = composite::shadow_layer(frame).map_err(internal)?;
+            write_png(&dir.join("prop.png"), &prop_layer)?;
+            write_png(&dir.join("shadow.png"), &shadow_layer)?;
+            io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
+        }
+        if let Some(path) = &args.overlay {
+            let img = crate::overlay::draw(&out, &est.estimate, &est.objects);
+            save_image(path, &img)?;
+        }
+        match args.json.as_deref() {
+            Some(path) if path == Path::new("-") => println!("{}", est.json.to_json()),
+            Some(path) => io::write_atomic(path, est.json.to_json().as_bytes())?,
+            None => {}
+        }
+        Ok(Finished {
+            output: p.output.clone(),
+            placed: p.layout.placements.len(),
+            prop_height_m: p.size.height,
+            camera: est.json.clone(),
+            estimate_ms: p.estimate_ms,
+            prepare_ms: p.prepare_ms,
+            render_ms,
+            finish_ms: ms(t0),
+        })
+    }
+
+    /// All three stages of one job, on this thread.
+    pub fn insert(&self, args: &InsertArgs, options: JobOptions) -> Result<Finished, CliError> {
+        let p = self.prepare(args, options)?;
+        let (frame, render_ms) = self.render(&p)?;
+        self.finish(p, &frame, render_ms)
+    }
+}
+
+fn ms(t0: Instant) -> f64 {
+    t0.elapsed().as_secs_f64() * 1e3
+}
+
 /// Run the main command.
 pub fn run(args: &InsertArgs) -> Result<(), CliError> {
     let t0 = Instant::now();
-    let photo_path = args
-        .photo
-        .as_deref()
-        .ok_or_else(|| CliError::Input("no photo given".into()))?;
-    let prop_path = args
-        .prop
-        .as_deref()
-        .ok_or_else(|| CliError::Input("no prop given (--prop FILE)".into()))?;
-    let output = args
-        .output
-        .clone()
-        .unwrap_or_else(|| default_output(photo_path));
-    io::check_output(&output, photo_path, args.force)?;
-    for p in [&args.overlay, &args.json].into_iter().flatten() {
-        if p != Path::new("-") {
-            io::check_output(p, photo_path, args.force)?;
-        }
-    }
-    if !args.yaw.is_finite() {
-        return Err(CliError::Input("--yaw must be a finite angle".into()));
-    }
-
-    let est = estimate_photo(photo_path, &args.camera)?;
-    let t_est = t0.elapsed();
-    let photo = io::load_rgb(photo_path, args.camera.max_pixels)?;
-    let prop = Prop::load(prop_path).map_err(|e| CliError::Input(e.to_string()))?;
-    let size = prop_size(&prop, args.height)?;
-    let cam = est.estimate.camera.camera;
-    let extra_yaw = args.yaw.to_radians();
-    let layout: Layout = if args.at.is_empty() {
-        let usable: Vec<bool> = est.estimate.objects.iter().map(|o| o.inlier).collect();
-        scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
-            .map_err(|e| CliError::Input(e.to_string()))?
-    } else {
-        let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-        scene::place_at_points(&cam, &pts, size, extra_yaw)
-            .map_err(|e| CliError::Input(format!("{}: {e}", photo_path.display())))?
-    };
-    for n in &layout.notes {
-        eprintln!("note: {n}");
-    }
-    if layout.placements.is_empty() {
-        return Err(CliError::Input(format!(
-            "{}: no usable person to stand the prop beside; pass --at X,Y (an image point on the ground)",
-            photo_path.display()
-        )));
-    }
-    let light = lighting(args, &photo)?;
-
-    let t_render = Instant::now();
-    let renderer = Renderer::new(&RendererOptions::default()).map_err(render_error)?;
-    let gpu = renderer.upload(&prop).map_err(render_error)?;
-    let mut instances = Vec::with_capacity(layout.placements.len());
-    for p in &layout.placements {
-        let model = prop
-            .model_matrix(
-                args.height,
-                p.yaw as f32,
-                Vec2::new(p.position.x as f32, p.position.z as f32),
-            )
-            .map_err(|e| CliError::Input(e.to_string()))?;
-        instances.push(Instance { prop: &gpu, model });
-    }
-    let frame = renderer
-        .render(&cam, &instances, &light)
-        .map_err(render_error)?;
-    let out =
-        composite::composite(&photo, &frame).map_err(|e| CliError::Internal(e.to_string()))?;
-    let t_render = t_render.elapsed();
-    save_image(&output, &out)?;
-
-    if let Some(dir) = &args.layers {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            CliError::Input(format!(
-                "{}: cannot create the layers folder: {e}",
-                dir.display()
-            ))
-        })?;
-        let internal = |e: composite::CompositeError| CliError::Internal(e.to_string());
-        let prop_layer = composite::prop_layer(&frame).map_err(internal)?;
-        let shadow_layer = composite::shadow_layer(&frame).map_err(internal)?;
-        write_png(&dir.join("prop.png"), &prop_layer)?;
-        write_png(&dir.join("shadow.png"), &shadow_layer)?;
-        io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
-    }
-    if let Some(path) = &args.overlay {
-        let img = crate::overlay::draw(&out, &est.estimate, &est.objects);
-        save_image(path, &img)?;
-    }
-    match args.json.as_deref() {
-        Some(p) if p == Path::new("-") => println!("{}", est.json.to_json()),
-        Some(p) => io::write_atomic(p, est.json.to_json().as_bytes())?,
-        None => {}
-    }
-    eprint!("{}", est.json.summary());
+    let options = JobOptions::default();
+    // Check the options and estimate before opening the GPU device: bad input fails fast.
+    let cache = PropCache::default();
+    let p = cache.prepare(args, options)?;
+    let inserter = Inserter::with_cache(cache)?;
+    let (frame, render_ms) = inserter.render(&p)?;
+    let summary = p.estimate.json.summary();
+    let done = inserter.finish(p, &frame, render_ms)?;
+    eprint!("{summary}");
     eprintln!(
         "placed {} prop(s) of {:.2} m; wrote {} (estimate {:.0} ms, render+composite {:.0} ms on {}, total {:.0} ms)",
-        layout.placements.len(),
-        size.height,
-        output.display(),
-        t_est.as_secs_f64() * 1e3,
-        t_render.as_secs_f64() * 1e3,
-        renderer.adapter_description(),
-        t0.elapsed().as_secs_f64() * 1e3
+        done.placed,
+        done.prop_height_m,
+        done.output.display(),
+        done.estimate_ms,
+        done.render_ms + done.finish_ms,
+        inserter.adapter_description(),
+        ms(t0)
     );
     Ok(())
 }
