@@ -81,6 +81,11 @@ pub struct Cli {
 pub enum Command {
     /// Estimate the camera (horizon, FOV, metric height) from the people and cars in a photo.
     Estimate(EstimateArgs),
+    /// Insert props into many photos (manifest or glob) with one warm renderer; resumable,
+    /// shardable (`--shard I/N`), with a `report.jsonl`.
+    Batch(crate::batch::BatchArgs),
+    /// Join the reports of the shards of a batch.
+    MergeReports(crate::batch::MergeReportsArgs),
 }
 
 /// What is known of the camera, and how to estimate the rest.
@@ -425,6 +430,8 @@ pub fn estimate_photo(photo: &Path, args: &CameraArgs) -> Result<PhotoEstimate, 
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Some(Command::Estimate(a)) => run_estimate(&a),
+        Some(Command::Batch(a)) => crate::batch::run(&a),
+        Some(Command::MergeReports(a)) => crate::batch::run_merge(&a),
         None => crate::insert::run(&cli.insert),
     }
 }

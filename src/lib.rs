@@ -4,6 +4,7 @@
 //! (placement) → [`render`] → [`composite`]; [`cli`] is the command line over it. The conventions
 //! (pixels x right, y down; metres; pitch positive looking down; roll positive when the horizon's
 //! right end is higher) are stated once, in [`camera`].
+pub mod batch;
 pub mod camera;
 pub mod cli;
 pub mod composite;

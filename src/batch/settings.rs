@@ -1,0 +1,321 @@
+//! Per-row settings: main-command options as `KEY=VALUE` pairs, turned into [`InsertArgs`] by the
+//! main command's own parser, so every value is checked exactly as on the command line.
+//!
+//! # Conventions
+//! A key is a main-command option's long name without the dashes (`sun-elevation`; `_` is read as
+//! `-`); values are as on the command line (degrees, metres). `at` and `prior` may repeat; for the
+//! other keys the last value wins. `camera-height=xS` (e.g. `x0.8`) is not a known height but a
+//! factor on the estimated one (a perturbation for studies).
+
+use std::path::Path;
+
+use clap::{Args, Parser};
+
+use crate::cli::{Cli, InsertArgs};
+use crate::insert::JobOptions;
+
+/// Keys accepted in manifests, `--set` and study settings.
+pub const KEYS: [&str; 21] = [
+    "prop",
+    "height",
+    "yaw",
+    "place",
+    "at",
+    "sun-elevation",
+    "sun-azimuth",
+    "shadow-softness",
+    "objects",
+    "horizon-y",
+    "pitch",
+    "roll",
+    "vfov",
+    "focal-px",
+    "focal-35mm",
+    "principal-point",
+    "camera-height",
+    "method",
+    "prior",
+    "max-pixels",
+    "layers",
+];
+
+/// Keys that may be given more than once.
+const MULTI_KEYS: [&str; 2] = ["at", "prior"];
+
+/// Keys whose values are paths (resolved against a manifest's folder).
+pub const PATH_KEYS: [&str; 3] = ["prop", "objects", "layers"];
+
+/// An ordered list of `KEY=VALUE` settings.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Settings {
+    pairs: Vec<(String, String)>,
+}
+
+/// Normalise a key (`sun_elevation` → `sun-elevation`, lower case) and check it is known.
+pub fn normalise_key(key: &str) -> Result<String, String> {
+    let k = key.trim().to_ascii_lowercase().replace('_', "-");
+    let k = k.trim_start_matches("--").to_owned();
+    if KEYS.contains(&k.as_str()) {
+        Ok(k)
+    } else {
+        Err(format!(
+            "unknown setting {key:?} (known: {})",
+            KEYS.join(", ")
+        ))
+    }
+}
+
+impl Settings {
+    /// No settings.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Add a setting (for single-valued keys, replacing an earlier value).
+    pub fn set(&mut self, key: &str, value: &str) -> Result<(), String> {
+        let k = normalise_key(key)?;
+        if !MULTI_KEYS.contains(&k.as_str()) {
+            self.pairs.retain(|(q, _)| *q != k);
+        }
+        self.pairs.push((k, value.trim().to_owned()));
+        Ok(())
+    }
+
+    /// Parse `KEY=VALUE` pairs separated by white space or commas outside values, e.g.
+    /// `"method=fixed-height camera-height=x0.8"`. A value with spaces is not supported.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut s = Self::new();
+        for tok in text.split_whitespace() {
+            let (k, v) = tok
+                .split_once('=')
+                .ok_or_else(|| format!("expected KEY=VALUE, got {tok:?}"))?;
+            s.set(k, v)?;
+        }
+        Ok(s)
+    }
+
+    /// `self` with every key of `over` replaced by `over`'s values.
+    pub fn overridden_by(&self, over: &Settings) -> Settings {
+        let mut pairs: Vec<(String, String)> = self
+            .pairs
+            .iter()
+            .filter(|(k, _)| !over.pairs.iter().any(|(q, _)| q == k))
+            .cloned()
+            .collect();
+        pairs.extend(over.pairs.iter().cloned());
+        Settings { pairs }
+    }
+
+    /// The value of a single-valued key.
+    pub fn get(&self, key: &str) -> Option<&str> {
+        self.pairs
+            .iter()
+            .rev()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// The pairs, in order.
+    pub fn pairs(&self) -> &[(String, String)] {
+        &self.pairs
+    }
+
+    /// Resolve relative path values against `dir`.
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        for (k, v) in &mut self.pairs {
+            if PATH_KEYS.contains(&k.as_str()) && !v.is_empty() && Path::new(v.as_str()).is_relative()
+            {
+                *v = dir.join(v.as_str()).to_string_lossy().into_owned();
+            }
+        }
+    }
+
+    /// `KEY=VALUE …` text (the inverse of [`Settings::parse`]).
+    pub fn to_text(&self) -> String {
+        self.pairs
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// The main command's arguments for `photo` → `output` with these settings, parsed and checked
+    /// by the main command's parser, and the job options (`camera-height=xS`).
+    pub fn to_insert_args(
+        &self,
+        photo: &Path,
+        output: &Path,
+    ) -> Result<(InsertArgs, JobOptions), String> {
+        let mut options = JobOptions {
+            check_outputs: false,
+            verbose: false,
+            ..JobOptions::default()
+        };
+        if self.get("prop").is_none_or(str::is_empty) {
+            return Err("no prop given (--prop FILE, or a `prop` field in the manifest)".into());
+        }
+        let mut argv: Vec<String> = vec![
+            "svm-insert".into(),
+            photo.to_string_lossy().into_owned(),
+            format!("--output={}", output.display()),
+        ];
+        for (k, v) in &self.pairs {
+            if k == "camera-height" {
+                if let Some(f) = v.strip_prefix(['x', 'X', '*']) {
+                    let f: f64 = f
+                        .parse()
+                        .map_err(|_| format!("camera-height={v}: expected xFACTOR, e.g. x0.8"))?;
+                    if !(f.is_finite() && f > 0.0) {
+                        return Err(format!("camera-height={v}: the factor must be positive"));
+                    }
+                    options.camera_height_scale = f;
+                    continue;
+                }
+            }
+            argv.push(format!("--{k}={v}"));
+        }
+        let cli = Cli::try_parse_from(&argv).map_err(|e| {
+            let text = e.render().to_string();
+            text.lines()
+                .take_while(|l| !l.starts_with("Usage:"))
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+                .collect::<Vec<_>>()
+                .join(" ")
+                .trim_start_matches("error: ")
+                .to_owned()
+        })?;
+        if cli.command.is_some() {
+            return Err("a setting was read as a subcommand".into());
+        }
+        Ok((cli.insert, options))
+    }
+}
+
+/// The main command's options shared by `batch` and `ab-pairs` (as text; each row's values are
+/// checked by the main command's parser).
+#[derive(Debug, Clone, Default, Args)]
+pub struct SharedOptions {
+    /// The prop to insert (glTF 2.0 or OBJ); rows may override it.
+    #[arg(long, value_name = "FILE")]
+    pub prop: Option<String>,
+    /// Height of the prop in metres, or `native`.
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    pub height: Option<String>,
+    /// Turn of the prop away from facing the camera, degrees.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub yaw: Option<String>,
+    /// Which people get a prop: all, largest, or the N largest.
+    #[arg(long, value_name = "MODE")]
+    pub place: Option<String>,
+    /// Sun elevation, degrees.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub sun_elevation: Option<String>,
+    /// Sun azimuth, degrees.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub sun_azimuth: Option<String>,
+    /// Shadow edge softness, 0 … 1.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub shadow_softness: Option<String>,
+    /// Camera pitch in degrees, positive looking down.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub pitch: Option<String>,
+    /// Camera roll in degrees.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub roll: Option<String>,
+    /// Vertical field of view in degrees.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub vfov: Option<String>,
+    /// Camera height above the ground in metres.
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    pub camera_height: Option<String>,
+    /// Estimation method (map, fixed-height, hoiem).
+    #[arg(long, value_name = "METHOD")]
+    pub method: Option<String>,
+    /// Height prior of a class, `CLASS=MEAN,SIGMA` (repeatable).
+    #[arg(long = "prior", value_name = "CLASS=MEAN,SIGMA")]
+    pub priors: Vec<String>,
+    /// Any other main-command option as KEY=VALUE (repeatable), e.g. `--set focal-35mm=28`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl SharedOptions {
+    /// These options as settings.
+    pub fn settings(&self) -> Result<Settings, String> {
+        let mut s = Settings::new();
+        let single = [
+            ("prop", &self.prop),
+            ("height", &self.height),
+            ("yaw", &self.yaw),
+            ("place", &self.place),
+            ("sun-elevation", &self.sun_elevation),
+            ("sun-azimuth", &self.sun_azimuth),
+            ("shadow-softness", &self.shadow_softness),
+            ("pitch", &self.pitch),
+            ("roll", &self.roll),
+            ("vfov", &self.vfov),
+            ("camera-height", &self.camera_height),
+            ("method", &self.method),
+        ];
+        for (k, v) in single {
+            if let Some(v) = v {
+                s.set(k, v)?;
+            }
+        }
+        for p in &self.priors {
+            s.set("prior", p)?;
+        }
+        for kv in &self.set {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| format!("--set {kv:?}: expected KEY=VALUE"))?;
+            s.set(k, v)?;
+        }
+        Ok(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_parse_override_and_check() {
+        let base = Settings::parse("prop=x.glb height=1.0 method=map at=10,20").unwrap();
+        let over = Settings::parse("method=fixed-height camera-height=x0.8 at=30,40").unwrap();
+        let s = base.overridden_by(&over);
+        assert_eq!(s.get("method"), Some("fixed-height"));
+        assert_eq!(s.get("height"), Some("1.0"));
+        let (args, opts) = s
+            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .unwrap();
+        assert_eq!(opts.camera_height_scale, 0.8);
+        assert_eq!(args.at, vec![(30.0, 40.0)]);
+        assert_eq!(args.camera.method, crate::estimate::Method::FixedHeight);
+        assert!(!opts.check_outputs);
+        // Values are checked by the main command's parser.
+        let bad = Settings::parse("prop=x.glb height=-1").unwrap();
+        let e = bad
+            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .unwrap_err();
+        assert!(e.contains("height"), "{e}");
+        assert!(Settings::parse("colour=red").is_err());
+        assert!(Settings::parse("novalue").is_err());
+        assert!(Settings::parse("height=1")
+            .unwrap()
+            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .unwrap_err()
+            .contains("prop"));
+        let neg = Settings::parse("prop=x.glb pitch=-5 sun_azimuth=-90").unwrap();
+        let (a, _) = neg
+            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .unwrap();
+        assert_eq!(a.camera.pitch, Some(-5.0));
+        assert_eq!(a.sun_azimuth, -90.0);
+        assert!(Settings::parse("prop=x.glb camera-height=x0")
+            .unwrap()
+            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .is_err());
+    }
+}
