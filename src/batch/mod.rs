@@ -42,6 +42,8 @@ pub const ROW_SCHEMA: &str = "svm-insert/batch-row@1";
 const PLAIN_PROGRESS_INTERVAL: Duration = Duration::from_secs(5);
 /// Rows queued for the GPU per worker: enough to keep it busy while workers prepare.
 const GPU_QUEUE_PER_WORKER: usize = 1;
+/// How long an idle worker waits for a rendered row before looking again.
+const FINISH_POLL: Duration = Duration::from_millis(20);
 /// PNG files end with the IEND chunk: length 0, type `IEND`, CRC `AE 42 60 82` (PNG spec §11.2.5).
 const PNG_TRAILER: [u8; 8] = [0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82];
 /// JPEG files end with the EOI marker `FF D9` (ITU T.81 §B.2.1).
@@ -497,9 +499,12 @@ fn worker(
             if gpu_tx.is_some() {
                 rx.try_recv().ok()
             } else {
-                match rx.recv() {
+                // Wait briefly, then let go of the lock: another worker may still hold a sender
+                // to the GPU thread and need the lock to drop it.
+                match rx.recv_timeout(FINISH_POLL) {
                     Ok(x) => Some(x),
-                    Err(_) => return,
+                    Err(mpsc::RecvTimeoutError::Timeout) => None,
+                    Err(mpsc::RecvTimeoutError::Disconnected) => return,
                 }
             }
         };
