@@ -86,6 +86,10 @@ pub enum Command {
     Batch(crate::batch::BatchArgs),
     /// Join the reports of the shards of a batch.
     MergeReports(crate::batch::MergeReportsArgs),
+    /// Render each photo under two settings for a blind A/B user study (pairs, key, study page).
+    AbPairs(crate::study::AbPairsArgs),
+    /// Score the answers of an A/B study: preferences, Wilson 95 % intervals, binomial p-values.
+    AbReport(crate::study::AbReportArgs),
 }
 
 /// What is known of the camera, and how to estimate the rest.
@@ -432,6 +436,8 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Estimate(a)) => run_estimate(&a),
         Some(Command::Batch(a)) => crate::batch::run(&a),
         Some(Command::MergeReports(a)) => crate::batch::run_merge(&a),
+        Some(Command::AbPairs(a)) => crate::study::run_pairs(&a),
+        Some(Command::AbReport(a)) => crate::study::run_report(&a),
         None => crate::insert::run(&cli.insert),
     }
 }

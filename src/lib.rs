@@ -17,3 +17,4 @@ pub mod prop;
 pub mod render;
 pub mod report;
 pub mod scene;
+pub mod study;
