@@ -1,0 +1,378 @@
+//! The study page in a real browser: Debian's `chromium`, headless, driven over the DevTools
+//! protocol (`--remote-debugging-pipe`, through two FIFOs). The test generates a study with
+//! `ab-pairs`, answers pairs with key presses (with an undo and a reload in between), exports the
+//! CSV with the `E` key, and checks `ab-report --json` against the key. Without chromium the test
+//! FAILS: CI installs it (`apt-get install -y chromium`).
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+/// How long any single wait on the browser may take.
+const WAIT: Duration = Duration::from_secs(60);
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_svm-insert"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("svm-insert-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn find_chromium() -> PathBuf {
+    let candidates = ["chromium", "chromium-browser"];
+    if let Some(path) = std::env::var_os("PATH") {
+        for dir in std::env::split_paths(&path) {
+            for c in candidates {
+                let p = dir.join(c);
+                if p.is_file() {
+                    return p;
+                }
+            }
+        }
+    }
+    panic!(
+        "chromium not found on PATH: the study-page test needs Debian's chromium \
+         (apt-get install -y chromium); CI installs it in .ci/run"
+    );
+}
+
+struct Browser {
+    child: Child,
+    tx: File,
+    rx: mpsc::Receiver<Value>,
+    next_id: u64,
+    session: Option<String>,
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Browser {
+    fn launch(dir: &Path) -> Browser {
+        let chromium = find_chromium();
+        let fin = dir.join("cdp-in");
+        let fout = dir.join("cdp-out");
+        for f in [&fin, &fout] {
+            let st = Command::new("mkfifo").arg(f).status().unwrap();
+            assert!(st.success(), "mkfifo failed");
+        }
+        let profile = dir.join("profile");
+        std::fs::create_dir_all(&profile).unwrap();
+        let child = Command::new("sh")
+            .arg("-c")
+            .arg(r#"exec "$0" "$@" 3<"$SVM_CDP_IN" 4>"$SVM_CDP_OUT""#)
+            .arg(&chromium)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                "--no-default-browser-check",
+                "--remote-debugging-pipe",
+            ])
+            .arg(format!("--user-data-dir={}", profile.display()))
+            .arg("about:blank")
+            .env("SVM_CDP_IN", &fin)
+            .env("SVM_CDP_OUT", &fout)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("cannot start chromium");
+        // The shell opens fd 3 (our writer) first, then fd 4 (our reader).
+        let tx = OpenOptions::new().write(true).open(&fin).unwrap();
+        let out = File::open(&fout).unwrap();
+        let (send, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut r = BufReader::new(out);
+            loop {
+                let mut buf = Vec::new();
+                match r.read_until(0, &mut buf) {
+                    Ok(0) | Err(_) => return,
+                    Ok(_) => {
+                        if buf.last() == Some(&0) {
+                            buf.pop();
+                        }
+                        if let Ok(v) = serde_json::from_slice::<Value>(&buf) {
+                            if send.send(v).is_err() {
+                                return;
+                            }
+                        }
+                    }
+                }
+            }
+        });
+        Browser {
+            child,
+            tx,
+            rx,
+            next_id: 1,
+            session: None,
+        }
+    }
+
+    fn call_in(&mut self, session: Option<String>, method: &str, params: Value) -> Value {
+        let id = self.next_id;
+        self.next_id += 1;
+        let mut msg = json!({"id": id, "method": method, "params": params});
+        if let Some(s) = session {
+            msg["sessionId"] = json!(s);
+        }
+        let mut bytes = serde_json::to_vec(&msg).unwrap();
+        bytes.push(0);
+        self.tx.write_all(&bytes).unwrap();
+        self.tx.flush().unwrap();
+        let t0 = Instant::now();
+        loop {
+            let left = WAIT.saturating_sub(t0.elapsed());
+            let v = self
+                .rx
+                .recv_timeout(left)
+                .unwrap_or_else(|_| panic!("no answer from chromium to {method}"));
+            if v["id"] == json!(id) {
+                assert!(v.get("error").is_none(), "{method}: {v}");
+                return v["result"].clone();
+            }
+        }
+    }
+
+    fn browser_call(&mut self, method: &str, params: Value) -> Value {
+        self.call_in(None, method, params)
+    }
+
+    fn call(&mut self, method: &str, params: Value) -> Value {
+        let s = self.session.clone();
+        self.call_in(s, method, params)
+    }
+
+    fn eval(&mut self, expr: &str) -> Value {
+        let r = self.call(
+            "Runtime.evaluate",
+            json!({"expression": expr, "returnByValue": true}),
+        );
+        r["result"]["value"].clone()
+    }
+
+    fn wait_for(&mut self, expr: &str, want: Value) {
+        let t0 = Instant::now();
+        loop {
+            let v = self.eval(expr);
+            if v == want {
+                return;
+            }
+            assert!(
+                t0.elapsed() < WAIT,
+                "waited for {expr} == {want}, still {v}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn key(&mut self, key: &str) {
+        let (code, vk, text) = match key {
+            "ArrowLeft" => ("ArrowLeft", 37, ""),
+            "ArrowRight" => ("ArrowRight", 39, ""),
+            "Enter" => ("Enter", 13, "\r"),
+            "Backspace" => ("Backspace", 8, ""),
+            "1" => ("Digit1", 49, "1"),
+            "2" => ("Digit2", 50, "2"),
+            "e" => ("KeyE", 69, "e"),
+            other => panic!("no key code for {other}"),
+        };
+        let mut down = json!({"type": "keyDown", "key": key, "code": code,
+            "windowsVirtualKeyCode": vk, "nativeVirtualKeyCode": vk});
+        if !text.is_empty() {
+            down["text"] = json!(text);
+        }
+        self.call("Input.dispatchKeyEvent", down);
+        self.call(
+            "Input.dispatchKeyEvent",
+            json!({"type": "keyUp", "key": key, "code": code,
+                "windowsVirtualKeyCode": vk, "nativeVirtualKeyCode": vk}),
+        );
+    }
+}
+
+fn wait_for_file(dir: &Path, ext: &str) -> PathBuf {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.extension().is_some_and(|x| x == ext) {
+                    return p;
+                }
+            }
+        }
+        assert!(t0.elapsed() < WAIT, "no .{ext} file appeared in {}", dir.display());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn study_page_answers_export_and_report() {
+    let dir = scratch("study-browser");
+    let photos = dir.join("photos");
+    std::fs::create_dir_all(&photos).unwrap();
+    for i in 1..=3 {
+        std::fs::copy(root().join("assets/demo/vtest.jpg"), photos.join(format!("s{i}.jpg")))
+            .unwrap();
+        std::fs::copy(
+            root().join("assets/demo/vtest.objects.json"),
+            photos.join(format!("s{i}.objects.json")),
+        )
+        .unwrap();
+    }
+    let study = dir.join("study");
+    let st = bin()
+        .arg("ab-pairs")
+        .arg(photos.join("*.jpg"))
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .args(["--height", "1.0", "--place", "largest"])
+        .args(["--a", "method=map", "--b", "camera-height=x0.6"])
+        .args(["--seed", "7", "-o"])
+        .arg(&study)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let key: Value =
+        serde_json::from_str(&std::fs::read_to_string(study.join("key.json")).unwrap()).unwrap();
+    let pairs = key["pairs"].as_array().unwrap().clone();
+    assert_eq!(pairs.len(), 3);
+    // The page has no A/B information.
+    let page = std::fs::read_to_string(study.join("index.html")).unwrap();
+    assert!(!page.contains("camera-height"));
+
+    let downloads = dir.join("downloads");
+    std::fs::create_dir_all(&downloads).unwrap();
+    let mut b = Browser::launch(&dir);
+    b.browser_call(
+        "Browser.setDownloadBehavior",
+        json!({"behavior": "allow", "downloadPath": downloads.to_str().unwrap()}),
+    );
+    let targets = b.browser_call("Target.getTargets", json!({}));
+    let target = targets["targetInfos"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["type"] == "page")
+        .map(|t| t["targetId"].clone())
+        .unwrap_or_else(|| {
+            b.browser_call("Target.createTarget", json!({"url": "about:blank"}))["targetId"].clone()
+        });
+    let att = b.browser_call(
+        "Target.attachToTarget",
+        json!({"targetId": target, "flatten": true}),
+    );
+    b.session = Some(att["sessionId"].as_str().unwrap().to_owned());
+    b.call("Page.enable", json!({}));
+    let url = format!("file://{}", study.join("index.html").display());
+    b.call("Page.navigate", json!({"url": url}));
+    b.wait_for(
+        "document.readyState === 'complete' && !!window.svmStudy",
+        json!(true),
+    );
+    // Images load from the folder, offline.
+    b.wait_for(
+        "document.getElementById('intro').classList.contains('hidden')",
+        json!(false),
+    );
+    b.call("Input.insertText", json!({"text": "ann"}));
+    b.key("Enter");
+    b.wait_for("document.body.dataset.pair", json!("p001"));
+    b.wait_for(
+        "(() => { const i = document.getElementById('left'); return i.complete && i.naturalWidth; })()",
+        json!(768),
+    );
+
+    // Answer: p001 left (arrow), p002 right (arrow) then undo and answer left with "1",
+    // reload (answers are kept in local storage), p003 right with "2".
+    b.key("ArrowLeft");
+    b.wait_for("document.body.dataset.pair", json!("p002"));
+    b.key("ArrowRight");
+    b.wait_for("document.body.dataset.pair", json!("p003"));
+    b.key("Backspace");
+    b.wait_for("document.body.dataset.pair", json!("p002"));
+    b.key("1");
+    b.wait_for("document.body.dataset.pair", json!("p003"));
+    b.call("Page.reload", json!({}));
+    b.wait_for(
+        "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered",
+        json!("2"),
+    );
+    b.wait_for("document.body.dataset.pair", json!("p003"));
+    b.key("2");
+    b.wait_for("document.body.dataset.answered", json!("3"));
+    b.wait_for(
+        "document.getElementById('done').classList.contains('hidden')",
+        json!(false),
+    );
+    b.key("e");
+    let csv = wait_for_file(&downloads, "csv");
+    drop(b);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "participant,pair,choice,response_ms,answered_at");
+    assert_eq!(lines.len(), 4, "{text}");
+    assert!(lines[1].starts_with("ann,p001,left,"), "{text}");
+    assert!(lines[2].starts_with("ann,p002,left,"), "{text}");
+    assert!(lines[3].starts_with("ann,p003,right,"), "{text}");
+
+    // The expected counts, from the key.
+    let chose = [("p001", "left"), ("p002", "left"), ("p003", "right")];
+    let mut want_a = 0;
+    for (id, side) in chose {
+        let p = pairs.iter().find(|p| p["pair"] == id).unwrap();
+        let a_left = p["left"] == "A";
+        if (side == "left") == a_left {
+            want_a += 1;
+        }
+    }
+    let st = bin()
+        .arg("ab-report")
+        .arg(&csv)
+        .arg("--key")
+        .arg(study.join("key.json"))
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let rep: Value = serde_json::from_slice(&st.stdout).unwrap();
+    let c = &rep["comparisons"][0];
+    assert_eq!(c["overall"]["n"], 3);
+    assert_eq!(c["overall"]["a"], want_a);
+    assert_eq!(c["overall"]["b"], 3 - want_a);
+    assert_eq!(c["participants"]["ann"]["a"], want_a);
+    assert_eq!(rep["participants"], 1);
+    // And the table.
+    let st = bin()
+        .arg("ab-report")
+        .arg(&csv)
+        .arg("--key")
+        .arg(study.join("key.json"))
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&st.stdout);
+    assert!(table.contains("camera-height=x0.6") && table.contains("ann"), "{table}");
+}
