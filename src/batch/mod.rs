@@ -431,6 +431,12 @@ impl Shared<'_> {
                 return None;
             }
         };
+        if let Some(dir) = output.parent() {
+            if let Err(e) = std::fs::create_dir_all(dir) {
+                self.fail(slot, format!("{}: cannot create the folder: {e}", dir.display()));
+                return None;
+            }
+        }
         remove_stale_temps(output);
         let r = std::panic::catch_unwind(AssertUnwindSafe(|| {
             self.inserter.prepare(&args, options)

@@ -179,7 +179,9 @@ impl Settings {
             text.lines()
                 .take_while(|l| !l.starts_with("Usage:"))
                 .map(str::trim)
-                .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+                .filter(|l| {
+                    !l.is_empty() && !l.starts_with("tip:") && !l.starts_with("For more information")
+                })
                 .collect::<Vec<_>>()
                 .join(" ")
                 .trim_start_matches("error: ")
