@@ -24,9 +24,7 @@ use crate::cli::{estimate_photo, save_image, CliError, InsertArgs, PhotoEstimate
 use crate::composite;
 use crate::io;
 use crate::prop::{Prop, PropScale};
-use crate::render::{
-    Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions,
-};
+use crate::render::{Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions};
 use crate::scene::{self, Layout, PropSize};
 
 /// Default output name: `PHOTO.svm.png` beside the photo.
@@ -91,7 +89,6 @@ pub fn prop_size(prop: &Prop, scale: PropScale) -> Result<PropSize, CliError> {
         height: s * f64::from(size.y),
     })
 }
-
 
 /// Options of a job beyond the command line.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -184,9 +181,7 @@ impl PropCache {
         }
         // Load outside the lock so that other workers are not held up; two workers loading the
         // same new prop at once both load it, and one result is kept.
-        let r: PropResult = Prop::load(path)
-            .map(Arc::new)
-            .map_err(|e| e.to_string());
+        let r: PropResult = Prop::load(path).map(Arc::new).map_err(|e| e.to_string());
         self.props
             .lock()
             .map_err(poisoned)?
@@ -349,8 +344,8 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let out = composite::composite(&p.photo, frame)
-            .map_err(|e| CliError::Internal(e.to_string()))?;
+        let out =
+            composite::composite(&p.photo, frame).map_err(|e| CliError::Internal(e.to_string()))?;
         save_image(&p.output, &out)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|e| {

@@ -139,11 +139,18 @@ fn jsonl_manifest_failures_resume_and_force() {
         .arg(&single)
         .output()
         .unwrap();
-    assert!(st1.status.success(), "{}", String::from_utf8_lossy(&st1.stderr));
+    assert!(
+        st1.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st1.stderr)
+    );
     assert_eq!(image::open(&single).unwrap().to_rgb8(), a);
 
     // Resume: finished rows are skipped and left alone.
-    let before = std::fs::metadata(out.join("img00.svm.png")).unwrap().modified().unwrap();
+    let before = std::fs::metadata(out.join("img00.svm.png"))
+        .unwrap()
+        .modified()
+        .unwrap();
     let st = run(&[]);
     assert_eq!(st.status.code(), Some(2));
     let rows = report(&out.join("report.jsonl"));
@@ -151,7 +158,10 @@ fn jsonl_manifest_failures_resume_and_force() {
         statuses(&rows),
         ["skipped", "failed", "failed", "failed", "skipped", "failed", "failed"]
     );
-    let after = std::fs::metadata(out.join("img00.svm.png")).unwrap().modified().unwrap();
+    let after = std::fs::metadata(out.join("img00.svm.png"))
+        .unwrap()
+        .modified()
+        .unwrap();
     assert_eq!(before, after);
     // A truncated output is not complete: it is redone.
     let bytes = std::fs::read(out.join("sub/crate.jpg")).unwrap();
@@ -191,7 +201,11 @@ fn csv_glob_shards_and_merge() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(statuses(&rows), ["ok", "ok"]);
     assert_eq!(rows[1]["placed"], 2);
@@ -210,7 +224,11 @@ fn csv_glob_shards_and_merge() {
             .arg(&out)
             .output()
             .unwrap();
-        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
     }
     let r0 = report(&out.join("report-0-of-2.jsonl"));
     let r1 = report(&out.join("report-1-of-2.jsonl"));
@@ -231,10 +249,16 @@ fn csv_glob_shards_and_merge() {
         .arg(&merged)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let m = report(&merged);
     assert_eq!(
-        m.iter().map(|r| r["row"].as_u64().unwrap()).collect::<Vec<_>>(),
+        m.iter()
+            .map(|r| r["row"].as_u64().unwrap())
+            .collect::<Vec<_>>(),
         [0, 1, 2, 3, 4]
     );
     // One shard alone is incomplete: merge-reports says so.
@@ -301,10 +325,7 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
             })
             .unwrap_or_default()
     };
-    let mut child = cmd()
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = cmd().stderr(std::process::Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
     while outputs().is_empty() && t0.elapsed() < Duration::from_secs(120) {
         std::thread::sleep(Duration::from_millis(5));
@@ -320,12 +341,20 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
     }
     // The rerun finishes the rest and cleans up leftovers of interrupted writes.
     let st = cmd().output().unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(rows.len(), n);
     let skipped = rows.iter().filter(|r| r["status"] == "skipped").count();
     let ok = rows.iter().filter(|r| r["status"] == "ok").count();
-    assert!(skipped >= done.len(), "{skipped} skipped, {} were done", done.len());
+    assert!(
+        skipped >= done.len(),
+        "{skipped} skipped, {} were done",
+        done.len()
+    );
     assert_eq!(skipped + ok, n);
     assert_eq!(outputs().len(), n);
     let leftovers: Vec<_> = std::fs::read_dir(&out)

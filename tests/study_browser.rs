@@ -224,7 +224,11 @@ fn wait_for_file(dir: &Path, ext: &str) -> PathBuf {
                 }
             }
         }
-        assert!(t0.elapsed() < WAIT, "no .{ext} file appeared in {}", dir.display());
+        assert!(
+            t0.elapsed() < WAIT,
+            "no .{ext} file appeared in {}",
+            dir.display()
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
 }
@@ -235,8 +239,11 @@ fn study_page_answers_export_and_report() {
     let photos = dir.join("photos");
     std::fs::create_dir_all(&photos).unwrap();
     for i in 1..=3 {
-        std::fs::copy(root().join("assets/demo/vtest.jpg"), photos.join(format!("s{i}.jpg")))
-            .unwrap();
+        std::fs::copy(
+            root().join("assets/demo/vtest.jpg"),
+            photos.join(format!("s{i}.jpg")),
+        )
+        .unwrap();
         std::fs::copy(
             root().join("assets/demo/vtest.objects.json"),
             photos.join(format!("s{i}.objects.json")),
@@ -255,7 +262,11 @@ fn study_page_answers_export_and_report() {
         .arg(&study)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let key: Value =
         serde_json::from_str(&std::fs::read_to_string(study.join("key.json")).unwrap()).unwrap();
     let pairs = key["pairs"].as_array().unwrap().clone();
@@ -357,7 +368,11 @@ fn study_page_answers_export_and_report() {
         .arg("--json")
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let rep: Value = serde_json::from_slice(&st.stdout).unwrap();
     let c = &rep["comparisons"][0];
     assert_eq!(c["overall"]["n"], 3);
@@ -374,5 +389,8 @@ fn study_page_answers_export_and_report() {
         .output()
         .unwrap();
     let table = String::from_utf8_lossy(&st.stdout);
-    assert!(table.contains("camera-height=x0.6") && table.contains("ann"), "{table}");
+    assert!(
+        table.contains("camera-height=x0.6") && table.contains("ann"),
+        "{table}"
+    );
 }

@@ -77,7 +77,10 @@ pub fn read_inputs(inputs: &[String]) -> Result<Vec<Row>, ManifestError> {
                 pattern: input.clone(),
                 why: e.to_string(),
             })?;
-            let mut found: Vec<PathBuf> = paths.filter_map(Result::ok).filter(|p| p.is_file()).collect();
+            let mut found: Vec<PathBuf> = paths
+                .filter_map(Result::ok)
+                .filter(|p| p.is_file())
+                .collect();
             found.sort();
             if found.is_empty() {
                 return Err(ManifestError::NoMatch {
@@ -362,7 +365,15 @@ not json
         assert_eq!(rows[0].settings.get("prop"), Some("./chair.glb"));
         assert_eq!(rows[0].settings.get("at"), None);
         assert_eq!(rows[1].settings.get("sun-azimuth"), Some("-90"));
-        assert_eq!(rows[1].settings.pairs().iter().filter(|(k, _)| k == "at").count(), 2);
+        assert_eq!(
+            rows[1]
+                .settings
+                .pairs()
+                .iter()
+                .filter(|(k, _)| k == "at")
+                .count(),
+            2
+        );
         assert_eq!(rows[1].output.as_deref(), Some(Path::new("b.jpg")));
         // A short record is a bad row, not a failed manifest.
         assert!(rows[2].error.is_some());

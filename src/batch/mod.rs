@@ -315,7 +315,11 @@ impl Progress {
     fn line(&self) -> String {
         let secs = self.start.elapsed().as_secs_f64();
         let worked = self.done - self.skipped;
-        let rate = if secs > 0.0 { worked as f64 / secs } else { 0.0 };
+        let rate = if secs > 0.0 {
+            worked as f64 / secs
+        } else {
+            0.0
+        };
         let left = self.total - self.done;
         let eta = if rate > 0.0 {
             format!("{:.0} s", left as f64 / rate)
@@ -387,11 +391,7 @@ struct Shared<'a> {
 
 impl Shared<'_> {
     fn complete(&self, slot: usize, f: impl FnOnce(&mut RowReport)) {
-        let t0 = self
-            .starts
-            .lock()
-            .ok()
-            .and_then(|m| m.get(&slot).copied());
+        let t0 = self.starts.lock().ok().and_then(|m| m.get(&slot).copied());
         let status = match self.reports.lock() {
             Ok(mut r) => {
                 let rep = &mut r[slot];
@@ -433,14 +433,16 @@ impl Shared<'_> {
         };
         if let Some(dir) = output.parent() {
             if let Err(e) = std::fs::create_dir_all(dir) {
-                self.fail(slot, format!("{}: cannot create the folder: {e}", dir.display()));
+                self.fail(
+                    slot,
+                    format!("{}: cannot create the folder: {e}", dir.display()),
+                );
                 return None;
             }
         }
         remove_stale_temps(output);
-        let r = std::panic::catch_unwind(AssertUnwindSafe(|| {
-            self.inserter.prepare(&args, options)
-        }));
+        let r =
+            std::panic::catch_unwind(AssertUnwindSafe(|| self.inserter.prepare(&args, options)));
         match r {
             Ok(Ok(p)) => Some(p),
             Ok(Err(e)) => {
@@ -568,10 +570,9 @@ fn run_pipeline(
         // This thread drives the GPU.
         for job in gpu_rx {
             let queue_ms = job.t_queued.elapsed().as_secs_f64() * 1e3;
-            let frame = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                inserter.render(&job.prepared)
-            }))
-            .unwrap_or_else(|p| Err(CliError::Internal(panic_text(p))));
+            let frame =
+                std::panic::catch_unwind(AssertUnwindSafe(|| inserter.render(&job.prepared)))
+                    .unwrap_or_else(|p| Err(CliError::Internal(panic_text(p))));
             let fin = FinishJob {
                 slot: job.slot,
                 prepared: job.prepared,
@@ -648,9 +649,11 @@ pub fn run(args: &BatchArgs) -> Result<(), CliError> {
     let mut pending = Vec::new();
     let mut skipped = Vec::new();
     for row in rows {
-        let output = args
-            .out
-            .join(row.output.clone().unwrap_or_else(|| default_name(&row.photo, args.format)));
+        let output = args.out.join(
+            row.output
+                .clone()
+                .unwrap_or_else(|| default_name(&row.photo, args.format)),
+        );
         let settings = base.overridden_by(&row.settings);
         // Duplicate outputs are checked over all rows, so every shard agrees.
         let dup = seen.get(&output).copied();

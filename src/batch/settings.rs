@@ -123,7 +123,9 @@ impl Settings {
     /// Resolve relative path values against `dir`.
     pub fn resolve_paths(&mut self, dir: &Path) {
         for (k, v) in &mut self.pairs {
-            if PATH_KEYS.contains(&k.as_str()) && !v.is_empty() && Path::new(v.as_str()).is_relative()
+            if PATH_KEYS.contains(&k.as_str())
+                && !v.is_empty()
+                && Path::new(v.as_str()).is_relative()
             {
                 *v = dir.join(v.as_str()).to_string_lossy().into_owned();
             }
@@ -180,7 +182,9 @@ impl Settings {
                 .take_while(|l| !l.starts_with("Usage:"))
                 .map(str::trim)
                 .filter(|l| {
-                    !l.is_empty() && !l.starts_with("tip:") && !l.starts_with("For more information")
+                    !l.is_empty()
+                        && !l.starts_with("tip:")
+                        && !l.starts_with("For more information")
                 })
                 .collect::<Vec<_>>()
                 .join(" ")

@@ -154,9 +154,9 @@ struct PageData<'a> {
 }
 
 fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes
-        .iter()
-        .fold(FNV_OFFSET, |h, &b| (h ^ u64::from(b)).wrapping_mul(FNV_PRIME))
+    bytes.iter().fold(FNV_OFFSET, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(FNV_PRIME)
+    })
 }
 
 /// The study page for a key (self-contained; images by relative path).
@@ -231,13 +231,15 @@ pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
     }
     let rows = manifest::read_inputs(&args.photos).map_err(|e| CliError::Input(e.to_string()))?;
     let pairs_dir = args.out.join("pairs");
-    std::fs::create_dir_all(&pairs_dir).map_err(|e| {
-        CliError::Input(format!("{}: cannot create: {e}", pairs_dir.display()))
-    })?;
+    std::fs::create_dir_all(&pairs_dir)
+        .map_err(|e| CliError::Input(format!("{}: cannot create: {e}", pairs_dir.display())))?;
 
     // Draw everything up front, so the study depends on the seed alone.
     let mut rng = rand::rngs::StdRng::seed_from_u64(args.seed);
-    let per = args.per_image.unwrap_or(comparisons.len()).min(comparisons.len());
+    let per = args
+        .per_image
+        .unwrap_or(comparisons.len())
+        .min(comparisons.len());
     let mut plan: Vec<(usize, usize, bool)> = Vec::new(); // (row, comparison, A on the left)
     for (r, _) in rows.iter().enumerate() {
         let mut ks: Vec<usize> = (0..comparisons.len()).collect();
@@ -295,8 +297,7 @@ pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
             }
         }
     }
-    let text = serde_json::to_string(&pairs)
-        .map_err(|e| CliError::Internal(e.to_string()))?;
+    let text = serde_json::to_string(&pairs).map_err(|e| CliError::Internal(e.to_string()))?;
     let key = Key {
         schema: KEY_SCHEMA.into(),
         study: format!("{:016x}", fnv1a(format!("{}:{text}", args.seed).as_bytes())),
@@ -368,7 +369,11 @@ pub fn read_answers(paths: &[PathBuf]) -> Result<Vec<Answer>, StudyError> {
             let left = match get(cc).to_ascii_lowercase().as_str() {
                 "left" | "l" => true,
                 "right" | "r" => false,
-                other => return Err(bad(format!("line {line}: choice {other:?} is not left/right"))),
+                other => {
+                    return Err(bad(format!(
+                        "line {line}: choice {other:?} is not left/right"
+                    )))
+                }
             };
             let a = Answer {
                 participant: get(cp),
@@ -447,7 +452,8 @@ pub struct StudyReport {
 pub fn score(key: &Key, answers: &[Answer]) -> StudyReport {
     let pairs: HashMap<&str, &KeyPair> = key.pairs.iter().map(|p| (p.pair.as_str(), p)).collect();
     // comparison → participant → (A count, n)
-    let mut counts: Vec<BTreeMap<String, (u64, u64)>> = vec![BTreeMap::new(); key.comparisons.len()];
+    let mut counts: Vec<BTreeMap<String, (u64, u64)>> =
+        vec![BTreeMap::new(); key.comparisons.len()];
     let mut unknown = 0;
     let mut used = 0;
     let mut people = std::collections::BTreeSet::new();
@@ -497,7 +503,12 @@ pub fn score(key: &Key, answers: &[Answer]) -> StudyReport {
 
 fn pct(frac: f64, ci: [f64; 2]) -> String {
     if frac.is_finite() {
-        format!("{:5.1}% [{:5.1}, {:5.1}]", 100.0 * frac, 100.0 * ci[0], 100.0 * ci[1])
+        format!(
+            "{:5.1}% [{:5.1}, {:5.1}]",
+            100.0 * frac,
+            100.0 * ci[0],
+            100.0 * ci[1]
+        )
     } else {
         format!("{:>21}", "—")
     }
@@ -519,7 +530,10 @@ pub fn format_table(r: &StudyReport) -> String {
         }
     );
     for c in &r.comparisons {
-        s.push_str(&format!("\ncomparison {}: A = {}  vs  B = {}\n", c.id, c.a, c.b));
+        s.push_str(&format!(
+            "\ncomparison {}: A = {}  vs  B = {}\n",
+            c.id, c.a, c.b
+        ));
         s.push_str(&format!(
             "  {:<20} {:>5}  {:<24} {:<24} {:>9}\n",
             "participant", "n", "prefer A [95% CI]", "prefer B [95% CI]", "p"
@@ -557,8 +571,8 @@ pub fn run_report(args: &AbReportArgs) -> Result<(), CliError> {
     let answers = read_answers(&args.answers)?;
     let report = score(&key, &answers);
     if args.json {
-        let t = serde_json::to_string_pretty(&report)
-            .map_err(|e| CliError::Internal(e.to_string()))?;
+        let t =
+            serde_json::to_string_pretty(&report).map_err(|e| CliError::Internal(e.to_string()))?;
         println!("{t}");
     } else {
         print!("{}", format_table(&report));
@@ -630,7 +644,10 @@ mod tests {
         assert_eq!(c.participants["ann"].a, 2);
         assert_eq!(c.participants["bob"].b, 1);
         let t = format_table(&r);
-        assert!(t.contains("method=fixed-height") && t.contains("ann"), "{t}");
+        assert!(
+            t.contains("method=fixed-height") && t.contains("ann"),
+            "{t}"
+        );
         // The page carries no side information.
         let page = page_html(&key).unwrap();
         assert!(page.contains("\"p002\"") && !page.contains("method=map"));

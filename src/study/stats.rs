@@ -64,7 +64,10 @@ mod tests {
         ];
         for (k, n, lo, hi) in cases {
             let (a, b) = wilson_interval(k, n, Z_95);
-            assert!((a - lo).abs() < 6e-5 && (b - hi).abs() < 6e-5, "{k}/{n}: {a} {b}");
+            assert!(
+                (a - lo).abs() < 6e-5 && (b - hi).abs() < 6e-5,
+                "{k}/{n}: {a} {b}"
+            );
         }
         assert_eq!(wilson_interval(0, 0, Z_95), (0.0, 1.0));
     }
