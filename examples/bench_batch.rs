@@ -233,16 +233,21 @@ fn main() {
     }
 
     let loop_secs = results[0].2;
+    let process_secs = results
+        .iter()
+        .find(|r| r.0.contains("processes"))
+        .map(|r| r.2);
     println!();
     println!(
         "{n} photos, {w}×{h}, {format} output, chair.glb beside every person; {} cores",
         std::thread::available_parallelism().map_or(1, |c| c.get())
     );
-    println!("| mode | jobs | seconds | images/s | speed-up vs in-process loop |");
-    println!("|---|---:|---:|---:|---:|");
+    println!("| mode | jobs | seconds | images/s | speed-up vs in-process loop | speed-up vs process loop |");
+    println!("|---|---:|---:|---:|---:|---:|");
     for (name, jobs, secs) in &results {
+        let vs_proc = process_secs.map_or("—".to_owned(), |p| format!("{:.2}×", p / secs));
         println!(
-            "| {name} | {jobs} | {secs:.2} | {:.2} | {:.2}× |",
+            "| {name} | {jobs} | {secs:.2} | {:.2} | {:.2}× | {vs_proc} |",
             n as f64 / secs,
             loop_secs / secs
         );

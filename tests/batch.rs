@@ -69,7 +69,7 @@ fn jsonl_manifest_failures_resume_and_force() {
     let crate_glb = root().join("assets/props/crate.glb");
     let lines = [
         // 0: fine, defaults from the command line.
-        format!(r#"{{"photo": "img00.jpg", "objects": "img00.objects.json", "id": "first"}}"#),
+        r#"{"photo": "img00.jpg", "objects": "img00.objects.json", "id": "first"}"#.to_owned(),
         // 1: unreadable photo.
         r#"{"photo": "junk.jpg", "objects": "nobody.json"}"#.to_owned(),
         // 2: no people.

@@ -622,8 +622,16 @@ pub fn run(args: &BatchArgs) -> Result<(), CliError> {
         .shared
         .settings()
         .map_err(|e| CliError::Input(format!("batch options: {e}")))?;
-    // Check the shared options once, up front (a row can still override them).
-    base.to_insert_args(Path::new("photo.jpg"), Path::new("out.png"))
+    // Check the shared options once, up front (a row can still override them, and may be the
+    // one to name the prop).
+    let mut probe = base.clone();
+    if probe.get("prop").is_none() {
+        probe
+            .set("prop", "prop.glb")
+            .map_err(|e| CliError::Internal(e.to_string()))?;
+    }
+    probe
+        .to_insert_args(Path::new("photo.jpg"), Path::new("out.png"))
         .map_err(|e| CliError::Input(format!("batch options: {e}")))?;
     let rows = manifest::read_inputs(&args.inputs).map_err(BatchError::from)?;
     let total = rows.len();
