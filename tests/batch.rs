@@ -334,6 +334,7 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
     child.wait().unwrap();
     let done = outputs();
     assert!(!done.is_empty());
+    eprintln!("killed after {} of {n} outputs", done.len());
     // Whatever is there is complete.
     for p in &done {
         let img = image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
