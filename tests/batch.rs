@@ -184,19 +184,22 @@ fn csv_glob_shards_and_merge() {
     let ph = photos(&dir.join("in"), 5);
     // CSV: relative paths to the manifest's folder, `at` points, an empty cell.
     let csv = dir.join("in/rows.csv");
+    // The prop comes from the rows only.
+    let c = chair();
     std::fs::write(
         &csv,
-        "photo,objects,height,at,sun_azimuth,output\n\
-         img00.jpg,img00.objects.json,0.8,,,a.png\n\
-         img01.jpg,,1.0,\"300,420;600,470\",-60,b.jpg\n",
+        format!(
+            "photo,objects,height,at,sun_azimuth,output,prop\n\
+             img00.jpg,img00.objects.json,0.8,,,a.png,{c}\n\
+             img01.jpg,,1.0,\"300,420;600,470\",-60,b.jpg,{c}\n",
+            c = c.display()
+        ),
     )
     .unwrap();
     let out = dir.join("csv-out");
     let st = bin()
         .arg("batch")
         .arg(&csv)
-        .arg("--prop")
-        .arg(chair())
         .args(["--camera-height", "3.0", "--progress", "plain", "-o"])
         .arg(&out)
         .output()
