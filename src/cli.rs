@@ -85,6 +85,15 @@ pub struct Cli {
 pub enum Command {
     /// Estimate the camera (horizon, FOV, metric height) from the people and cars in a photo.
     Estimate(EstimateArgs),
+    /// Insert props into many photos (manifest or glob) with one warm renderer; resumable,
+    /// shardable (`--shard I/N`), with a `report.jsonl`.
+    Batch(crate::batch::BatchArgs),
+    /// Join the reports of the shards of a batch.
+    MergeReports(crate::batch::MergeReportsArgs),
+    /// Render each photo under two settings for a blind A/B user study (pairs, key, study page).
+    AbPairs(crate::study::AbPairsArgs),
+    /// Score the answers of an A/B study: preferences, Wilson 95 % intervals, binomial p-values.
+    AbReport(crate::study::AbReportArgs),
     /// Detect the people (with keypoints) and cars in a photo.
     Detect(DetectArgs),
 }
@@ -580,6 +589,10 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Some(Command::Estimate(a)) => run_estimate(&a),
         Some(Command::Detect(a)) => run_detect(&a),
+        Some(Command::Batch(a)) => crate::batch::run(&a),
+        Some(Command::MergeReports(a)) => crate::batch::run_merge(&a),
+        Some(Command::AbPairs(a)) => crate::study::run_pairs(&a),
+        Some(Command::AbReport(a)) => crate::study::run_report(&a),
         None => crate::insert::run(&cli.insert),
     }
 }

@@ -195,6 +195,17 @@ fn bad_inputs_exit_2_with_one_line() {
     std::fs::write(&text_jpg, "hello, I am not a photo").unwrap();
     let empty = dir.join("empty.png");
     std::fs::write(&empty, "").unwrap();
+    let truncated = dir.join("truncated.jpg");
+    {
+        let mut jpg = Vec::new();
+        image::RgbImage::from_pixel(640, 480, image::Rgb([100, 120, 140]))
+            .write_to(
+                &mut std::io::Cursor::new(&mut jpg),
+                image::ImageFormat::Jpeg,
+            )
+            .unwrap();
+        std::fs::write(&truncated, &jpg[..jpg.len() / 3]).unwrap();
+    }
     let broken = dir.join("broken.json");
     std::fs::write(&broken, "[{\"class\": ").unwrap();
     let outside = dir.join("outside.json");
@@ -211,6 +222,10 @@ fn bad_inputs_exit_2_with_one_line() {
         ),
         (vec![p(&empty), "--objects".into(), p(&good)], "empty"),
         (vec![p(&text_jpg), "--objects".into(), p(&good)], "text.jpg"),
+        (
+            vec![p(&truncated), "--objects".into(), p(&good)],
+            "truncated.jpg",
+        ),
         (
             vec![p(&photo), "--objects".into(), p(&broken)],
             "broken.json",
@@ -291,4 +306,65 @@ fn bad_inputs_exit_2_with_one_line() {
         .unwrap();
     assert_eq!(st.status.code(), Some(2));
     assert!(image::open(&photo).is_ok());
+}
+
+#[test]
+fn unusual_pixel_formats_work() {
+    let dir = scratch("formats");
+    let objects = dir.join("o.json");
+    std::fs::write(&objects, r#"[{"class":"person","bbox":[100,150,140,300]},{"class":"person","bbox":[300,200,320,260]}]"#).unwrap();
+    let (w, h) = (640, 480);
+    let imgs: Vec<(&str, image::DynamicImage)> = vec![
+        (
+            "grey.png",
+            image::DynamicImage::ImageLuma8(image::GrayImage::from_pixel(w, h, image::Luma([90]))),
+        ),
+        (
+            "grey16.png",
+            image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(
+                w,
+                h,
+                image::Luma([30000u16]),
+            )),
+        ),
+        (
+            "rgb16.png",
+            image::DynamicImage::ImageRgb16(image::ImageBuffer::from_pixel(
+                w,
+                h,
+                image::Rgb([1000u16, 20000, 40000]),
+            )),
+        ),
+        (
+            "alpha.png",
+            image::DynamicImage::ImageRgba8(image::RgbaImage::from_pixel(
+                w,
+                h,
+                image::Rgba([10, 20, 30, 128]),
+            )),
+        ),
+        (
+            "grey.jpg",
+            image::DynamicImage::ImageLuma8(image::GrayImage::from_pixel(w, h, image::Luma([90]))),
+        ),
+    ];
+    for (name, img) in imgs {
+        let path = dir.join(name);
+        img.save(&path).unwrap();
+        let st = bin()
+            .arg("estimate")
+            .arg(&path)
+            .arg("--objects")
+            .arg(&objects)
+            .args(["--json", "-"])
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        assert_eq!(v["image"]["width"], 640, "{name}");
+    }
 }
