@@ -135,6 +135,9 @@ fn dimensions_of(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<(u32, u32
     if reader.format().is_none() {
         return Err(bad("unknown image format (expected JPEG or PNG)".into()));
     }
+    if reader.format() == Some(image::ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
+        return Err(bad("truncated JPEG (no end-of-image marker after the image data)".into()));
+    }
     let (w, h) = reader.into_dimensions().map_err(|e| bad(e.to_string()))?;
     if w == 0 || h == 0 {
         return Err(bad("the image has no pixels".into()));
@@ -148,6 +151,38 @@ fn dimensions_of(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<(u32, u32
         });
     }
     Ok((w, h))
+}
+
+/// Whether a JPEG stream has its end-of-image marker after the main image's scan data. JPEG
+/// decoders fill a truncated scan with grey instead of failing; this finds the first start-of-scan
+/// by walking the marker segments (so an EXIF thumbnail's markers inside APP1 do not count) and
+/// then looks for EOI (`FF D9`) after it.
+fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    const SOI: [u8; 2] = [0xFF, 0xD8];
+    const SOS: u8 = 0xDA;
+    if bytes.len() < 4 || bytes[..2] != SOI {
+        return false;
+    }
+    let mut i = 2;
+    while i + 4 <= bytes.len() {
+        if bytes[i] != 0xFF {
+            return false;
+        }
+        let marker = bytes[i + 1];
+        if marker == 0xFF {
+            i += 1; // fill byte
+            continue;
+        }
+        let len = usize::from(u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]));
+        if marker == SOS {
+            let scan = i + 2 + len;
+            return bytes
+                .get(scan..)
+                .is_some_and(|rest| rest.windows(2).any(|w| w == [0xFF, 0xD9]));
+        }
+        i += 2 + len;
+    }
+    false
 }
 
 /// Decode an image to 8-bit RGB (16-bit, grey, palette, alpha and CMYK JPEGs are converted),
@@ -239,5 +274,15 @@ mod tests {
             Err(IoError::TooLarge { .. })
         ));
         assert!(decode_rgb(p, &png[..png.len() / 2], 1000).is_err());
+        let mut jpg = Vec::new();
+        image::RgbImage::from_pixel(64, 48, image::Rgb([10, 200, 30]))
+            .write_to(&mut std::io::Cursor::new(&mut jpg), image::ImageFormat::Jpeg)
+            .unwrap();
+        assert!(jpeg_is_complete(&jpg));
+        assert_eq!(dimensions_of(p, &jpg, 10_000).unwrap(), (64, 48));
+        for cut in [jpg.len() - 2, jpg.len() / 2, 10] {
+            assert!(!jpeg_is_complete(&jpg[..cut]));
+            assert!(dimensions_of(p, &jpg[..cut], 10_000).is_err());
+        }
     }
 }

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what svm-insert needs on a fresh Debian/Ubuntu machine (run as root or with sudo):
-# the lavapipe software Vulkan driver (or any Vulkan driver) and the Rust components used by CI.
+# the lavapipe software Vulkan driver (or any Vulkan driver), Chromium for the study-page test,
+# libtorch for tch, and the Rust components used by CI.
 # Safe to run again: it only installs what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,7 +10,8 @@ SUDO=""
 if [ "$(id -u)" != 0 ] && command -v sudo >/dev/null; then SUDO=sudo; fi
 
 need_apt=()
-for pkg in mesa-vulkan-drivers libvulkan1; do
+# chromium: the headless browser that tests the A/B study page (tests/study_browser.rs).
+for pkg in mesa-vulkan-drivers libvulkan1 chromium; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then
