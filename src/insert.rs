@@ -151,12 +151,15 @@ pub struct Finished {
 
 type PropResult = Result<Arc<Prop>, String>;
 
+/// A detector's identity: its custom model (if any) and thread count.
+type DetectorKey = (Option<PathBuf>, usize);
+
 /// The CPU side of the pipeline: props loaded once each (failures too). Thread-safe.
 #[derive(Debug, Default)]
 pub struct PropCache {
     props: Mutex<HashMap<PathBuf, PropResult>>,
     /// Detectors loaded once per (custom model, threads).
-    detectors: Mutex<HashMap<(Option<PathBuf>, usize), Arc<Detector>>>,
+    detectors: Mutex<HashMap<DetectorKey, Arc<Detector>>>,
 }
 
 /// The reusable pipeline: one renderer, props loaded and uploaded once each.

@@ -136,7 +136,9 @@ fn dimensions_of(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<(u32, u32
         return Err(bad("unknown image format (expected JPEG or PNG)".into()));
     }
     if reader.format() == Some(image::ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
-        return Err(bad("truncated JPEG (no end-of-image marker after the image data)".into()));
+        return Err(bad(
+            "truncated JPEG (no end-of-image marker after the image data)".into(),
+        ));
     }
     let (w, h) = reader.into_dimensions().map_err(|e| bad(e.to_string()))?;
     if w == 0 || h == 0 {
@@ -276,7 +278,10 @@ mod tests {
         assert!(decode_rgb(p, &png[..png.len() / 2], 1000).is_err());
         let mut jpg = Vec::new();
         image::RgbImage::from_pixel(64, 48, image::Rgb([10, 200, 30]))
-            .write_to(&mut std::io::Cursor::new(&mut jpg), image::ImageFormat::Jpeg)
+            .write_to(
+                &mut std::io::Cursor::new(&mut jpg),
+                image::ImageFormat::Jpeg,
+            )
             .unwrap();
         assert!(jpeg_is_complete(&jpg));
         assert_eq!(dimensions_of(p, &jpg, 10_000).unwrap(), (64, 48));
