@@ -1070,8 +1070,10 @@ fn nelder_mead_2d(
     x0: (f64, f64),
     step: (f64, f64),
 ) -> (f64, f64) {
-    const ITERS: usize = 60;
-    const TOL: f64 = 1e-5;
+    // A change of 1e-3 in the negative log posterior is far below its curvature scale (≈ 0.5 per
+    // σ²), so stopping there loses no accuracy.
+    const ITERS: usize = 40;
+    const TOL: f64 = 1e-3;
     if step.0 == 0.0 && step.1 == 0.0 {
         return x0;
     }
@@ -1087,7 +1089,7 @@ fn nelder_mead_2d(
             |x| if i == 0 { f(x, x0.1) } else { f(x0.0, x) },
             c - 2.0 * s,
             c + 2.0 * s,
-            1e-5,
+            1e-4,
         );
         return if i == 0 { (x, x0.1) } else { (x0.0, x) };
     }
