@@ -326,11 +326,16 @@ impl Inserter {
     /// [`Inserter::new`] keeping the props already loaded into `cache`.
     pub fn with_cache(cache: PropCache) -> Result<Self, CliError> {
         let renderer = Renderer::new(&RendererOptions::default()).map_err(render_error)?;
-        Ok(Self {
+        Ok(Self::with_renderer(renderer, cache))
+    }
+
+    /// An inserter over a renderer opened elsewhere (e.g. on a start-up thread).
+    pub fn with_renderer(renderer: Renderer, cache: PropCache) -> Self {
+        Self {
             renderer,
             cache,
             gpu_props: Mutex::new(HashMap::new()),
-        })
+        }
     }
 
     /// The renderer's adapter, for messages.
@@ -437,9 +442,19 @@ pub fn run(args: &InsertArgs) -> Result<(), CliError> {
     let t0 = Instant::now();
     let options = JobOptions::default();
     // Check the options and estimate before opening the GPU device: bad input fails fast.
+    // Open the GPU device and let the driver compile its shaders on another thread meanwhile.
+    let gpu = std::thread::spawn(|| -> Result<Renderer, RenderError> {
+        let r = Renderer::new(&RendererOptions::default())?;
+        r.warm_up()?;
+        Ok(r)
+    });
     let cache = PropCache::default();
-    let p = cache.prepare(args, options)?;
-    let inserter = Inserter::with_cache(cache)?;
+    let prepared = cache.prepare(args, options);
+    let renderer = gpu
+        .join()
+        .map_err(|_| CliError::Internal("the GPU start-up thread panicked".into()))?;
+    let p = prepared?;
+    let inserter = Inserter::with_renderer(renderer.map_err(render_error)?, cache);
     let (frame, render_ms) = inserter.render(&p)?;
     let summary = p.estimate.json.summary();
     let done = inserter.finish(p, &frame, render_ms)?;

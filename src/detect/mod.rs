@@ -257,6 +257,10 @@ impl Detector {
         if opts.threads > 0 {
             tch::set_num_threads(i32::try_from(opts.threads).unwrap_or(i32::MAX));
         }
+        // The TorchScript graph executor's profiling passes cost ~0.5 s on the first calls of
+        // these traced CPU graphs and buy nothing measurable at steady state (examples/bench_detect.rs);
+        // a one-photo run pays them in full, so they are off.
+        tch::jit::f_set_graph_executor_optimize(false).map_err(torch_err("graph executor"))?;
         let boxes = match &opts.custom_model {
             Some(p) => BoxModel::Custom(torchvision::TorchvisionDetector::load(p)?),
             None => BoxModel::NanoDet(nanodet::NanoDet::new(load_module("NanoDet", NANODET_PT)?)),
