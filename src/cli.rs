@@ -111,10 +111,18 @@ pub struct DetectArgs {
     /// Overwrite existing output files.
     #[arg(long)]
     pub force: bool,
-    /// A TorchScript detector following torchvision's output convention.
+    #[command(flatten)]
+    pub input: InputArgs,
+}
+
+/// How photos are read and people detected (shared by every command that reads photos).
+#[derive(Debug, Clone, Args)]
+pub struct InputArgs {
+    /// A TorchScript detector following torchvision's output convention (boxes, labels, scores,
+    /// optional keypoints; COCO labels) instead of the built-in NanoDet + MoveNet.
     #[arg(long, value_name = "MODEL.pt")]
     pub detector: Option<PathBuf>,
-    /// libtorch threads.
+    /// libtorch threads for detection.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub threads: usize,
     /// Refuse images with more pixels than this (decompression-bomb guard).
@@ -168,16 +176,8 @@ pub struct CameraArgs {
     /// Height prior of a class, `CLASS=MEAN,SIGMA` in metres (repeatable), e.g. person=1.70,0.09.
     #[arg(long = "prior", value_name = "CLASS=MEAN,SIGMA", value_parser = parse_prior)]
     pub priors: Vec<(ObjectClass, HeightPrior)>,
-    /// A TorchScript detector following torchvision's output convention (boxes, labels, scores,
-    /// optional keypoints; COCO labels) instead of the built-in NanoDet + MoveNet.
-    #[arg(long, value_name = "MODEL.pt")]
-    pub detector: Option<PathBuf>,
-    /// libtorch threads for detection.
-    #[arg(long, default_value_t = 1, value_name = "N")]
-    pub threads: usize,
-    /// Refuse images with more pixels than this (decompression-bomb guard).
-    #[arg(long, default_value_t = DEFAULT_MAX_PIXELS, value_name = "N")]
-    pub max_pixels: u64,
+    #[command(flatten)]
+    pub input: InputArgs,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -425,7 +425,7 @@ impl CameraArgs {
 
     /// The detector these options ask for.
     pub fn detector(&self) -> Result<Detector, CliError> {
-        make_detector(self.detector.as_deref(), self.threads)
+        make_detector(self.input.detector.as_deref(), self.input.threads)
     }
 }
 
@@ -489,7 +489,7 @@ pub fn objects_from_detections(dets: &[Detection], width: f64, height: f64) -> V
 /// Estimate the camera of a photo from the command-line knowledge: calibration from its lines and
 /// EXIF, people and cars from `--objects` or the detector, then the metric estimate.
 pub fn estimate_photo(path: &Path, args: &CameraArgs) -> Result<PhotoEstimate, CliError> {
-    let (photo, exif) = io::load_photo(path, args.max_pixels)?;
+    let (photo, exif) = io::load_photo(path, args.input.max_pixels)?;
     estimate_photo_with(path, &photo, exif.as_ref(), args, None)
 }
 
@@ -606,8 +606,8 @@ fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
             io::check_output(out, &a.photo, a.force)?;
         }
     }
-    let (img, _) = io::load_photo(&a.photo, a.max_pixels)?;
-    let det = make_detector(a.detector.as_deref(), a.threads)?;
+    let (img, _) = io::load_photo(&a.photo, a.input.max_pixels)?;
+    let det = make_detector(a.input.detector.as_deref(), a.input.threads)?;
     let dets = det
         .detect(&img)
         .map_err(|e| CliError::Internal(format!("{}: detection failed: {e}", a.photo.display())))?;
@@ -665,7 +665,7 @@ fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
     }
     let r = estimate_photo(&a.photo, &a.camera)?;
     if let Some(path) = &a.overlay {
-        let (photo, _) = io::load_photo(&a.photo, a.camera.max_pixels)?;
+        let (photo, _) = io::load_photo(&a.photo, a.camera.input.max_pixels)?;
         let img = crate::overlay::draw(&photo, &r.estimate, &r.objects);
         save_image(path, &img)?;
     }

@@ -256,10 +256,13 @@ impl PropCache {
             )));
         }
 
-        let (photo, exif) = io::load_photo(photo_path, args.camera.max_pixels)?;
+        let (photo, exif) = io::load_photo(photo_path, args.camera.input.max_pixels)?;
         let detector = match args.camera.objects {
             Some(_) => None,
-            None => Some(self.detector(args.camera.detector.as_deref(), args.camera.threads)?),
+            None => Some(self.detector(
+                args.camera.input.detector.as_deref(),
+                args.camera.input.threads,
+            )?),
         };
         let mut est = estimate_photo_with(
             photo_path,
@@ -397,11 +400,7 @@ impl Inserter {
                     dir.display()
                 ))
             })?;
-            let internal = |e: composite::CompositeError| CliError::Internal(e.to_string());
-            let prop_layer = composite::prop_layer(frame).map_err(internal)?;
-            let shadow_layer = composite::shadow_layer(frame).map_err(internal)?;
-            write_png(&dir.join("prop.png"), &prop_layer)?;
-            write_png(&dir.join("shadow.png"), &shadow_layer)?;
+            composite::write_layers(dir, frame).map_err(|e| CliError::Internal(e.to_string()))?;
             io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
         }
         if let Some(path) = &args.overlay {
@@ -469,21 +468,5 @@ pub fn run(args: &InsertArgs) -> Result<(), CliError> {
         inserter.adapter_description(),
         ms(t0)
     );
-    Ok(())
-}
-
-fn write_png<P, C>(path: &Path, img: &image::ImageBuffer<P, C>) -> Result<(), CliError>
-where
-    P: image::PixelWithColorType,
-    [P::Subpixel]: image::EncodableLayout,
-    C: std::ops::Deref<Target = [P::Subpixel]>,
-{
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| CliError::Internal(format!("{}: cannot encode: {e}", path.display())))?;
-    io::write_atomic(path, &bytes)?;
     Ok(())
 }
