@@ -1,5 +1,5 @@
 //! Renderer benchmark: device start-up, first frame, and steady-state render + shadow +
-//! read-back + composite at 1920×1080 and 4000×3000 with a procedural 1 m chair.
+//! read-back + composite at 1920×1080 and 4000×3000 with the shipped 1 m chair (`assets/props/chair.glb`).
 //!
 //! Run: `cargo run --release --example bench_render [-- --frames N --msaa 1|4 --shadow-map SIZE
 //! --no-warm-up]`.
@@ -11,97 +11,17 @@ use glam::{Mat4, Quat, Vec3};
 use image::{Rgb, RgbImage};
 use svm_insert::camera::{focal_from_vfov, Camera};
 use svm_insert::composite::{ambient_from_photo, composite};
-use svm_insert::prop::{Primitive, Prop, Texture};
+use svm_insert::prop::Prop;
 use svm_insert::render::{Instance, Lighting, Renderer, RendererOptions};
 
 /// Steady-state frames measured per row (after one warm-up frame).
 const DEFAULT_FRAMES: usize = 10;
 
-fn add_box(p: &mut Primitive, lo: Vec3, hi: Vec3) {
-    let faces = [
-        (Vec3::X, Vec3::NEG_Z, Vec3::Y),
-        (Vec3::NEG_X, Vec3::Z, Vec3::Y),
-        (Vec3::Y, Vec3::X, Vec3::NEG_Z),
-        (Vec3::NEG_Y, Vec3::X, Vec3::Z),
-        (Vec3::Z, Vec3::X, Vec3::Y),
-        (Vec3::NEG_Z, Vec3::NEG_X, Vec3::Y),
-    ];
-    let c = 0.5 * (lo + hi);
-    let h = 0.5 * (hi - lo);
-    for (n, u, v) in faces {
-        let base = p.positions.len() as u32;
-        for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
-            p.positions
-                .push((c + n * h + u * (su * h) + v * (sv * h)).to_array());
-            p.normals.push(n.to_array());
-            p.uvs.push([0.5 * (su + 1.0), 0.5 * (1.0 - sv)]);
-        }
-        p.indices
-            .extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
-    }
-}
-
-fn empty(color: [f32; 4]) -> Primitive {
-    Primitive {
-        positions: vec![],
-        normals: vec![],
-        uvs: vec![],
-        indices: vec![],
-        base_color: color,
-        texture: None,
-    }
-}
-
-/// A 1 m chair of boxes with a textured seat.
-fn chair() -> Prop {
-    let mut wood = empty([0.45, 0.25, 0.12, 1.0]);
-    for (x, z) in [(-0.22, -0.22), (0.18, -0.22), (-0.22, 0.18), (0.18, 0.18)] {
-        add_box(
-            &mut wood,
-            Vec3::new(x, 0.0, z),
-            Vec3::new(x + 0.04, 0.43, z + 0.04),
-        );
-    }
-    add_box(
-        &mut wood,
-        Vec3::new(-0.22, 0.47, -0.22),
-        Vec3::new(-0.18, 1.0, -0.18),
-    );
-    add_box(
-        &mut wood,
-        Vec3::new(0.18, 0.47, -0.22),
-        Vec3::new(0.22, 1.0, -0.18),
-    );
-    add_box(
-        &mut wood,
-        Vec3::new(-0.18, 0.7, -0.215),
-        Vec3::new(0.18, 0.95, -0.185),
-    );
-    let mut seat = empty([1.0; 4]);
-    add_box(
-        &mut seat,
-        Vec3::new(-0.24, 0.43, -0.24),
-        Vec3::new(0.24, 0.47, 0.24),
-    );
-    let n = 64u32;
-    let rgba8 = (0..n * n)
-        .flat_map(|i| {
-            let on = ((i % n) / 8 + (i / n) / 8) % 2 == 0;
-            if on {
-                [200, 60, 40, 255]
-            } else {
-                [240, 220, 180, 255]
-            }
-        })
-        .collect();
-    seat.texture = Some(Texture {
-        width: n,
-        height: n,
-        rgba8,
-    });
-    Prop {
-        primitives: vec![wood, seat],
-    }
+/// The shipped 1 m chair (`assets/props/chair.glb`, made by `examples/make_props.rs`).
+fn chair() -> Result<Prop, Box<dyn std::error::Error>> {
+    Ok(Prop::load(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/props/chair.glb"),
+    )?)
 }
 
 fn photo(w: u32, h: u32) -> RgbImage {
@@ -144,7 +64,7 @@ fn bench(
         ambient: ambient_from_photo(&img),
         ..Default::default()
     };
-    let gpu = r.upload(&chair())?;
+    let gpu = r.upload(&chair()?)?;
     let model =
         Mat4::from_rotation_translation(Quat::from_rotation_y(0.6), Vec3::new(0.4, 0.0, -distance));
     let inst = [Instance { prop: &gpu, model }];
