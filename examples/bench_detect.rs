@@ -79,9 +79,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("| {threads} | preprocessing {name} (tensor, 416² + 256-wide resizes) | | | {pre} |");
             let (_, first) = time(|| det.detect(img));
             let steady = median((0..iters).map(|_| time(|| det.detect(img)).1).collect());
+            let crops = movenet::plan_crops(
+                &det.detect_boxes(img)?,
+                img.width(),
+                img.height(),
+                movenet::CropPlan {
+                    max_crops: opts.max_pose_crops,
+                    per_pass: opts.crops_per_pass,
+                    all_people: opts.pose_all_people,
+                },
+                &opts.usability,
+            )
+            .len();
             println!(
-                "| {threads} | detect step {name} ({:?}) | {load_ms:.0} | {first:.0} | {steady} |",
-                opts.pose
+                "| {threads} | detect step {name} ({:?}, default: {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
+                opts.pose,
+                crops.div_ceil(opts.crops_per_pass)
             );
         }
         let whole = Detector::new(&DetectorOptions {
@@ -91,42 +104,80 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })?;
         let steady = median((0..iters).map(|_| time(|| whole.detect(&hd)).1).collect());
         println!("| {threads} | detect step 1920×1080 (WholeImage) | | | {steady} |");
-        let three = Detector::new(&DetectorOptions {
-            threads,
-            max_pose_crops: 3,
-            ..DetectorOptions::default()
-        })?;
-        let steady = median((0..iters).map(|_| time(|| three.detect(&hd)).1).collect());
-        println!("| {threads} | detect step 1920×1080 (Crops, max_pose_crops 3: one MoveNet pass) | | | {steady} |");
+        for (label, o) in [
+            (
+                "Crops, every person cropped",
+                DetectorOptions {
+                    threads,
+                    pose_all_people: true,
+                    ..DetectorOptions::default()
+                },
+            ),
+            (
+                "Crops, 6 crops per pass",
+                DetectorOptions {
+                    threads,
+                    crops_per_pass: 6,
+                    ..DetectorOptions::default()
+                },
+            ),
+        ] {
+            let det = Detector::new(&o)?;
+            let steady = median((0..iters).map(|_| time(|| det.detect(&hd)).1).collect());
+            println!("| {threads} | detect step 1920×1080 ({label}) | | | {steady} |");
+        }
     }
 
     println!();
     println!("# keypoints found on the people of the test photos, by pose mode (1 thread)");
-    println!("| mode | people | with skeleton | visible keypoints (score ≥ 0.3) | usable |");
-    println!("| --- | --- | --- | --- | --- |");
+    println!("| mode | people | with skeleton | visible keypoints (score ≥ 0.3) | usable | MoveNet passes (at most) |");
+    println!("| --- | --- | --- | --- | --- | --- |");
     let photos = ["person.jpg", "kite.jpg", "vtest-0060.jpg", "vtest-0400.jpg"];
     let imgs: Vec<image::RgbImage> = photos
         .iter()
         .map(|p| image::open(dir.join(p)).map(|i| i.to_rgb8()))
         .collect::<Result<_, _>>()?;
-    for mode in [
-        PoseMode::WholeImage,
-        PoseMode::Crops,
-        PoseMode::WholeThenCrops,
+    for (mode, per_pass, all, max) in [
+        (PoseMode::WholeImage, 3, true, 16),
+        (PoseMode::Crops, 3, true, 16),
+        (PoseMode::Crops, 6, true, 16),
+        (PoseMode::Crops, 3, false, 16),
+        (PoseMode::Crops, 3, false, 6),
+        (PoseMode::WholeThenCrops, 3, true, 16),
     ] {
         let det = Detector::new(&DetectorOptions {
             threads: 1,
             pose: mode,
-            max_pose_crops: 16,
+            max_pose_crops: max,
+            crops_per_pass: per_pass,
+            pose_all_people: all,
             ..DetectorOptions::default()
         })?;
-        let (mut people, mut with, mut kps, mut usable) = (0, 0, 0, 0);
+        let (mut people, mut with, mut kps, mut usable, mut passes) = (0, 0, 0, 0, 0);
         for img in &imgs {
-            for d in det
-                .detect(img)?
+            let found = det.detect(img)?;
+            let persons = found
                 .iter()
-                .filter(|d| d.class == svm_insert::detect::ObjectClass::Person)
-            {
+                .filter(|d| d.class == svm_insert::detect::ObjectClass::Person);
+            // MoveNet passes: the crop plan of the raw boxes (for WholeThenCrops an upper bound:
+            // its crops are planned after the whole-image pass)
+            let plan = movenet::CropPlan {
+                max_crops: max,
+                per_pass,
+                all_people: all,
+            };
+            let raw = det.detect_boxes(img)?;
+            let (w, h) = (img.width(), img.height());
+            let n = match mode {
+                PoseMode::WholeThenCrops => persons.clone().count().min(max),
+                _ => movenet::plan_crops(&raw, w, h, plan, &det.options().usability).len(),
+            };
+            passes += match mode {
+                PoseMode::WholeImage => 1,
+                PoseMode::Crops => n.div_ceil(per_pass),
+                _ => 1 + n.div_ceil(per_pass),
+            };
+            for d in persons {
                 people += 1;
                 usable += usize::from(d.usable);
                 if let Some(k) = &d.keypoints {
@@ -135,7 +186,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
         }
-        println!("| {mode:?} | {people} | {with} | {kps} | {usable} |");
+        let who = if all {
+            "every person"
+        } else {
+            "references first"
+        };
+        println!("| {mode:?}, {per_pass} per pass, {who}, ≤ {max} crops | {people} | {with} | {kps} | {usable} | {passes} |");
     }
     Ok(())
 }

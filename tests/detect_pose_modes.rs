@@ -1,4 +1,4 @@
-//! MoveNet coordinate mapping: the whole-image pass, a single letterboxed crop and the 3-column
+//! MoveNet coordinate mapping: the whole-image pass, a single letterboxed crop and the grid
 //! crop mosaic put the keypoints of the same person at the same image positions.
 
 use std::path::PathBuf;
@@ -110,4 +110,66 @@ fn single_crop_matches_mosaic() {
                 && k[1] <= b.bbox[3] + 10.0
         );
     }
+}
+
+/// Every cell of a 2 × 3 mosaic maps back to the image: the same person cropped six times and tiled
+/// into one pass gives, in each cell that finds them, the keypoints of the single-crop pass.
+#[test]
+fn grid_mosaic_cells_map_back_to_the_image() {
+    let img = photo("person.jpg");
+    let det = Detector::new(&DetectorOptions::default()).unwrap();
+    let boxes = det.detect_boxes(&img).unwrap();
+    let b = boxes
+        .iter()
+        .find(|b| b.class == ObjectClass::Person)
+        .unwrap();
+    let crop = svm_insert::detect::movenet::crop_around(&b.bbox);
+    let (w, h) = (crop[2] - crop[0], crop[3] - crop[1]);
+    assert_eq!(
+        svm_insert::detect::movenet::mosaic_grid(&[(w, h); 6]),
+        Some((2, 3)),
+        "a person crop tiles 2 × 3"
+    );
+    let mut m = tch::CModule::load(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/movenet-multipose-256.pt"),
+    )
+    .unwrap();
+    m.to(tch::Device::Cpu, tch::Kind::Float, false);
+    let mv = svm_insert::detect::movenet::MoveNet::new(m);
+    let _g = tch::no_grad_guard();
+    let full = nanodet::image_tensor(&img).unwrap();
+    let single = mv
+        .run_tensor(&full, img.width(), img.height(), Some(crop))
+        .unwrap();
+    let single = &single
+        .iter()
+        .max_by(|a, b| a.score.total_cmp(&b.score))
+        .unwrap()
+        .keypoints;
+    let cells = mv
+        .run_mosaic(&full, img.width(), img.height(), &[crop; 6], 6)
+        .unwrap();
+    assert_eq!(cells.len(), 6);
+    let mut agreeing = 0;
+    for (c, poses) in cells.iter().enumerate() {
+        let Some(p) = poses.iter().max_by(|a, b| a.score.total_cmp(&b.score)) else {
+            continue;
+        };
+        let mut d: Vec<f64> = single
+            .iter()
+            .zip(&p.keypoints)
+            .filter(|(a, b)| a[2] > 0.5 && b[2] > 0.5)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .collect();
+        if d.len() < 6 {
+            continue;
+        }
+        d.sort_by(f64::total_cmp);
+        let med = d[d.len() / 2];
+        println!("cell {c}: median keypoint distance to the single crop {med:.1} px");
+        // half the input resolution of the single crop: twice its jitter
+        assert!(med < 2.0 * AGREE_PX, "cell {c}: median {med}");
+        agreeing += 1;
+    }
+    assert!(agreeing >= 4, "only {agreeing} of 6 cells found the person");
 }

@@ -155,11 +155,12 @@ pub enum PoseMode {
     /// One MoveNet pass on the whole (letterboxed) image.
     WholeImage,
     /// One MoveNet pass on the whole image, then crops around the person boxes that got no skeleton,
-    /// up to `max_pose_crops` (largest boxes first), three crops side by side per pass
-    /// ([`movenet::MOSAIC_COLUMNS`]).
+    /// up to `max_pose_crops` (largest boxes first), `crops_per_pass` crops tiled per pass
+    /// ([`movenet::mosaic_grid`]).
     WholeThenCrops,
-    /// Crops around the person boxes only (up to `max_pose_crops`, largest first, three per pass),
-    /// no whole-image pass. The default: on the test photos it finds skeletons for 14 of 15 people
+    /// Crops around the person boxes only (up to `max_pose_crops`, `crops_per_pass` tiled per
+    /// pass; candidate references first, largest first — see [`movenet::plan_crops`]), no
+    /// whole-image pass. The default: on the test photos, crops find skeletons for 14 of 15 people
     /// where the whole-image pass finds 5 (examples/bench_detect.rs).
     Crops,
 }
@@ -177,8 +178,13 @@ pub struct DetectorOptions {
     pub nms_iou: f64,
     /// How skeletons are found.
     pub pose: PoseMode,
-    /// Most MoveNet crop passes per image in the crop modes.
+    /// Most person crops per image in the crop modes.
     pub max_pose_crops: usize,
+    /// Person crops tiled into one MoveNet pass (1..=6).
+    pub crops_per_pass: usize,
+    /// Crop every person, not only those whose box leaves them a candidate scale reference
+    /// ([`movenet::CropPlan::all_people`]).
+    pub pose_all_people: bool,
     /// Usability thresholds.
     pub usability: usability::UsabilityOptions,
 }
@@ -189,8 +195,9 @@ pub struct DetectorOptions {
 pub const DEFAULT_SCORE_THRESHOLD: f64 = 0.4;
 /// NanoDet's own NMS IoU threshold (nanodet-m.yml, `nms: iou_threshold: 0.6`).
 pub const DEFAULT_NMS_IOU: f64 = 0.6;
-/// Default crop budget: two MoveNet passes (2 × 3 crops), bounding the detect step's cost on
-/// crowded photos; the largest people (the best scale references) go first.
+/// Default crop budget: at most two MoveNet passes (2 × 3 crops), bounding the detect step's cost
+/// on crowded photos; candidate references and the largest people (the best scale references) go
+/// first.
 pub const DEFAULT_MAX_POSE_CROPS: usize = 6;
 
 impl Default for DetectorOptions {
@@ -202,6 +209,8 @@ impl Default for DetectorOptions {
             nms_iou: DEFAULT_NMS_IOU,
             pose: PoseMode::Crops,
             max_pose_crops: DEFAULT_MAX_POSE_CROPS,
+            crops_per_pass: movenet::DEFAULT_CROPS_PER_PASS,
+            pose_all_people: false,
             usability: usability::UsabilityOptions::default(),
         }
     }
@@ -324,7 +333,12 @@ impl Detector {
                 h,
                 &mut boxes,
                 self.opts.pose,
-                self.opts.max_pose_crops,
+                movenet::CropPlan {
+                    max_crops: self.opts.max_pose_crops,
+                    per_pass: self.opts.crops_per_pass,
+                    all_people: self.opts.pose_all_people,
+                },
+                &self.opts.usability,
             )?;
         }
         Ok(usability::judge(

@@ -30,11 +30,49 @@ pub const MATCH_IOU: f64 = 0.3;
 /// Crop margin around a person box for the crop pass, as a fraction of the box's larger side
 /// (context MoveNet needs at the extremities, e.g. a raised arm or a foot cut by a tight box).
 pub const CROP_MARGIN: f64 = 0.1;
-/// Person crops per MoveNet pass in the crop modes: the 256×256 input is split into this many
-/// 85×256 columns, one letterboxed crop each (a standing person's box, about 0.4 as wide as tall,
-/// fills a column at ~140 px tall; MoveNet returns up to 6 people per pass, each assigned to the
-/// column holding its box centre).
-pub const MOSAIC_COLUMNS: usize = 3;
+/// Largest grid side of the crop mosaic: a pass packs its crops into a `rows × cols` grid of cells
+/// (each `256 / cols` wide and `256 / rows` tall, one letterboxed crop per cell), with rows and cols
+/// in `1..=MOSAIC_MAX_SIDE` — at most 9 cells, beyond MoveNet's 6 people per pass.
+pub const MOSAIC_MAX_SIDE: usize = 3;
+/// Default crops per MoveNet pass: three (a 1 × 3 grid of 85 × 256 columns, which a standing
+/// person's box — about 0.4 as wide as tall — fills at ~210 px tall). Six per pass (2 × 3 cells of
+/// 85 × 128, one pass for six people) is faster but found skeletons for 11 of the test photos' 15
+/// people where three per pass found 14 (examples/bench_detect.rs).
+pub const DEFAULT_CROPS_PER_PASS: usize = 3;
+
+/// Grid `(rows, cols)` for a pass over crops of the given `(width, height)` in pixels: among the
+/// grids with at least one cell per crop, the one whose smallest crop scale (cell fit, letterboxed)
+/// is largest; ties go to the grid with fewer cells. `None` for no crops or more than the largest
+/// grid holds.
+pub fn mosaic_grid(sizes: &[(f64, f64)]) -> Option<(usize, usize)> {
+    if sizes.is_empty() || sizes.len() > MOSAIC_MAX_SIDE * MOSAIC_MAX_SIDE {
+        return None;
+    }
+    let n = INPUT_SIZE as f64;
+    let mut best: Option<(f64, usize, (usize, usize))> = None;
+    for rows in 1..=MOSAIC_MAX_SIDE {
+        for cols in 1..=MOSAIC_MAX_SIDE {
+            if rows * cols < sizes.len() {
+                continue;
+            }
+            let (cw, ch) = (n / cols as f64, n / rows as f64);
+            let worst = sizes
+                .iter()
+                .map(|&(w, h)| (cw / w.max(1.0)).min(ch / h.max(1.0)))
+                .fold(f64::INFINITY, f64::min);
+            let better = match best {
+                None => true,
+                Some((s, cells, _)) => {
+                    worst > s * (1.0 + 1e-9) || (worst >= s * (1.0 - 1e-9) && rows * cols < cells)
+                }
+            };
+            if better {
+                best = Some((worst, rows * cols, (rows, cols)));
+            }
+        }
+    }
+    best.map(|(_, _, g)| g)
+}
 
 /// One skeleton in image pixels.
 #[derive(Debug, Clone, PartialEq)]
@@ -126,17 +164,19 @@ impl MoveNet {
 }
 
 impl MoveNet {
-    /// Skeletons inside each of `crops` (`[x1, y1, x2, y2]` image pixels), [`MOSAIC_COLUMNS`] crops
-    /// per pass; returns the poses found in each crop, in image pixels.
+    /// Skeletons inside each of `crops` (`[x1, y1, x2, y2]` image pixels), `per_pass` crops per
+    /// MoveNet pass (clamped to `1..=`[`MAX_POSES`]), each pass laid out by [`mosaic_grid`];
+    /// returns the poses found in each crop, in image pixels.
     pub fn run_mosaic(
         &self,
         full: &Tensor,
         w: u32,
         h: u32,
         crops: &[[f64; 4]],
+        per_pass: usize,
     ) -> Result<Vec<Vec<Pose>>> {
         let mut out = Vec::with_capacity(crops.len());
-        for group in crops.chunks(MOSAIC_COLUMNS) {
+        for group in crops.chunks(per_pass.clamp(1, MAX_POSES)) {
             out.extend(self.mosaic_pass(full, w, h, group)?);
         }
         Ok(out)
@@ -150,43 +190,57 @@ impl MoveNet {
         crops: &[[f64; 4]],
     ) -> Result<Vec<Vec<Pose>>> {
         let e = torch_err("MoveNet mosaic");
-        let cell_w = INPUT_SIZE / MOSAIC_COLUMNS as i64;
+        // integer pixel regions, clipped to the image
+        let regions: Vec<(i64, i64, i64, i64)> = crops
+            .iter()
+            .map(|crop| {
+                let x0 = crop[0].floor().max(0.0) as i64;
+                let y0 = crop[1].floor().max(0.0) as i64;
+                let x1 = (crop[2].ceil() as i64).min(i64::from(w));
+                let y1 = (crop[3].ceil() as i64).min(i64::from(h));
+                (x0, y0, x1 - x0, y1 - y0)
+            })
+            .collect();
+        let sizes: Vec<(f64, f64)> = regions
+            .iter()
+            .map(|r| (r.2.max(1) as f64, r.3.max(1) as f64))
+            .collect();
+        let Some((rows, cols)) = mosaic_grid(&sizes) else {
+            return Ok(vec![Vec::new(); crops.len()]);
+        };
+        let cell_w = INPUT_SIZE / cols as i64;
+        let cell_h = INPUT_SIZE / rows as i64;
         let canvas = Tensor::f_zeros(
             [1, 3, INPUT_SIZE, INPUT_SIZE],
             (Kind::Float, tch::Device::Cpu),
         )
         .map_err(e)?;
-        // per cell: (x0, y0, scale, cell x offset), or None for a degenerate crop
+        // per cell (row-major): (x0, y0, scale, cell offset), or None for a degenerate crop
         let mut cells = Vec::with_capacity(crops.len());
-        for (c, crop) in crops.iter().enumerate() {
-            let x0 = crop[0].floor().max(0.0) as i64;
-            let y0 = crop[1].floor().max(0.0) as i64;
-            let x1 = (crop[2].ceil() as i64).min(i64::from(w));
-            let y1 = (crop[3].ceil() as i64).min(i64::from(h));
-            let (rw, rh) = (x1 - x0, y1 - y0);
+        for (c, &(x0, y0, rw, rh)) in regions.iter().enumerate() {
             if rw < 2 || rh < 2 {
                 cells.push(None);
                 continue;
             }
-            let scale = (cell_w as f64 / rw as f64).min(INPUT_SIZE as f64 / rh as f64);
+            let scale = (cell_w as f64 / rw as f64).min(cell_h as f64 / rh as f64);
             let nw = ((rw as f64 * scale).round() as i64).clamp(1, cell_w);
-            let nh = ((rh as f64 * scale).round() as i64).clamp(1, INPUT_SIZE);
+            let nh = ((rh as f64 * scale).round() as i64).clamp(1, cell_h);
             let region = full
                 .f_narrow(2, y0, rh)
                 .and_then(|t| t.f_narrow(3, x0, rw))
                 .map_err(torch_err("MoveNet crop"))?;
             let resized = resize(&region, nh, nw)?;
-            let off = c as i64 * cell_w;
+            let off = ((c % cols) as i64 * cell_w, (c / cols) as i64 * cell_h);
             let mut dst = canvas
-                .f_narrow(3, off, nw)
-                .and_then(|t| t.f_narrow(2, 0, nh))
+                .f_narrow(3, off.0, nw)
+                .and_then(|t| t.f_narrow(2, off.1, nh))
                 .map_err(torch_err("MoveNet mosaic"))?;
             dst.f_copy_(&resized).map_err(torch_err("MoveNet mosaic"))?;
             cells.push(Some((
                 x0 as f64,
                 y0 as f64,
                 (nw as f64 / rw as f64, nh as f64 / rh as f64),
-                off as f64,
+                (off.0 as f64, off.1 as f64),
             )));
         }
         let input = to_network_input(&canvas)?;
@@ -195,12 +249,16 @@ impl MoveNet {
         let poses = decode(&raw, |v| f64::from(v) * n, |v| f64::from(v) * n);
         let mut per_cell: Vec<Vec<Pose>> = vec![Vec::new(); crops.len()];
         for p in poses {
+            // each pose belongs to the cell holding its box centre
             let cx = 0.5 * (p.bbox[0] + p.bbox[2]);
-            let c = (cx / cell_w as f64).floor().max(0.0) as usize;
+            let cy = 0.5 * (p.bbox[1] + p.bbox[3]);
+            let col = ((cx / cell_w as f64).floor().max(0.0) as usize).min(cols - 1);
+            let row = ((cy / cell_h as f64).floor().max(0.0) as usize).min(rows - 1);
+            let c = row * cols + col;
             let Some(Some((x0, y0, (sx, sy), off))) = cells.get(c).copied() else {
                 continue;
             };
-            let map = |q: [f64; 2]| [x0 + (q[0] - off) / sx, y0 + q[1] / sy];
+            let map = |q: [f64; 2]| [x0 + (q[0] - off.0) / sx, y0 + (q[1] - off.1) / sy];
             let keypoints = p
                 .keypoints
                 .iter()
@@ -286,7 +344,22 @@ pub fn crop_around(b: &[f64; 4]) -> [f64; 4] {
     [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
 }
 
-/// Attaches keypoints to the person boxes that have none, following `mode`.
+/// How the crop passes of [`attach_keypoints`] are planned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CropPlan {
+    /// Most person crops per image.
+    pub max_crops: usize,
+    /// Crops tiled into one MoveNet pass (clamped to `1..=`[`MAX_POSES`]).
+    pub per_pass: usize,
+    /// Crop every person. When false, people whose box alone already rules them out as a scale
+    /// reference (truncated, too small, overlapping: [`super::usability::box_reasons`]) only fill
+    /// cells left free in the passes the candidate references need, and never cost a pass.
+    pub all_people: bool,
+}
+
+/// Attaches keypoints to the person boxes that have none, following `mode`; crops are chosen by
+/// `plan`, references (by `usability`) and larger boxes first.
+#[allow(clippy::too_many_arguments)]
 pub fn attach_keypoints(
     m: &MoveNet,
     full: &Tensor,
@@ -294,7 +367,8 @@ pub fn attach_keypoints(
     h: u32,
     boxes: &mut [RawBox],
     mode: PoseMode,
-    max_crops: usize,
+    plan: CropPlan,
+    usability: &super::usability::UsabilityOptions,
 ) -> Result<()> {
     if matches!(mode, PoseMode::WholeImage | PoseMode::WholeThenCrops) {
         let poses = m.run_tensor(full, w, h, None)?;
@@ -305,16 +379,12 @@ pub fn attach_keypoints(
         }
     }
     if matches!(mode, PoseMode::WholeThenCrops | PoseMode::Crops) {
-        let mut todo: Vec<usize> = (0..boxes.len())
-            .filter(|&i| boxes[i].class == ObjectClass::Person && boxes[i].keypoints.is_none())
-            .collect();
-        todo.sort_by(|&a, &b| super::area(&boxes[b].bbox).total_cmp(&super::area(&boxes[a].bbox)));
-        todo.truncate(max_crops);
+        let todo = plan_crops(boxes, w, h, plan, usability);
         let crops: Vec<[f64; 4]> = todo
             .iter()
             .map(|&bi| crop_around(&boxes[bi].bbox))
             .collect();
-        let found = m.run_mosaic(full, w, h, &crops)?;
+        let found = m.run_mosaic(full, w, h, &crops, plan.per_pass)?;
         for (&bi, poses) in todo.iter().zip(&found) {
             let one = std::slice::from_ref(&boxes[bi]);
             if let Some(Some(pi)) = match_poses(one, poses).first() {
@@ -323,6 +393,35 @@ pub fn attach_keypoints(
         }
     }
     Ok(())
+}
+
+/// The person boxes (indices) to crop, in pass order: candidate references largest first, then —
+/// unless `plan.all_people` — the others largest first, only as far as the references' passes have
+/// free cells.
+pub fn plan_crops(
+    boxes: &[RawBox],
+    w: u32,
+    h: u32,
+    plan: CropPlan,
+    usability: &super::usability::UsabilityOptions,
+) -> Vec<usize> {
+    let by_area = |v: &mut Vec<usize>| {
+        v.sort_by(|&a, &b| super::area(&boxes[b].bbox).total_cmp(&super::area(&boxes[a].bbox)));
+    };
+    let (fw, fh) = (f64::from(w), f64::from(h));
+    let (mut refs, mut others): (Vec<usize>, Vec<usize>) = (0..boxes.len())
+        .filter(|&i| boxes[i].class == ObjectClass::Person && boxes[i].keypoints.is_none())
+        .partition(|&i| {
+            plan.all_people || super::usability::box_reasons(i, boxes, fw, fh, usability).is_empty()
+        });
+    by_area(&mut refs);
+    by_area(&mut others);
+    refs.truncate(plan.max_crops);
+    let per_pass = plan.per_pass.clamp(1, MAX_POSES);
+    let free = refs.len().div_ceil(per_pass) * per_pass - refs.len();
+    let room = free.min(plan.max_crops - refs.len());
+    refs.extend(others.into_iter().take(room));
+    refs
 }
 
 #[cfg(test)]
@@ -358,5 +457,72 @@ mod tests {
         };
         let m = match_poses(&[b(0.0), b(100.0), b(200.0)], &[p(101.0), p(1.0)]);
         assert_eq!(m, vec![Some(1), Some(0), None]);
+    }
+
+    #[test]
+    fn mosaic_grid_fits_the_crops() {
+        // one standing person: the whole input, not a third of it
+        assert_eq!(mosaic_grid(&[(40.0, 100.0)]), Some((1, 1)));
+        // three standing people side by side in columns
+        assert_eq!(mosaic_grid(&[(40.0, 100.0); 3]), Some((1, 3)));
+        // two wide crops (cars) stack in rows
+        assert_eq!(mosaic_grid(&[(200.0, 80.0); 2]), Some((2, 1)));
+        // six people: 2 × 3 cells of 85 × 128 px beat 3 × 2 cells of 128 × 85 px
+        assert_eq!(mosaic_grid(&[(40.0, 100.0); 6]), Some((2, 3)));
+        assert_eq!(mosaic_grid(&[]), None);
+        assert_eq!(mosaic_grid(&[(1.0, 1.0); 10]), None);
+    }
+
+    #[test]
+    fn crop_plan_puts_references_first_and_costs_no_pass_for_the_rest() {
+        let person = |x: f64, y2: f64, tall: f64| RawBox {
+            class: ObjectClass::Person,
+            bbox: [x, y2 - tall, x + 0.4 * tall, y2],
+            score: 0.9,
+            keypoints: None,
+        };
+        let o = super::super::usability::UsabilityOptions::default();
+        // 0: truncated at the bottom (largest), 1–4: candidate references, 5: too small
+        let boxes = vec![
+            person(10.0, 480.0, 300.0),
+            person(200.0, 400.0, 120.0),
+            person(300.0, 400.0, 110.0),
+            person(400.0, 400.0, 100.0),
+            person(500.0, 400.0, 90.0),
+            person(600.0, 300.0, 10.0),
+        ];
+        let plan = |all, per_pass, max_crops| CropPlan {
+            max_crops,
+            per_pass,
+            all_people: all,
+        };
+        // four references need two passes of three: the two free cells go to the others,
+        // largest first
+        assert_eq!(
+            plan_crops(&boxes, 640, 480, plan(false, 3, 16), &o),
+            vec![1, 2, 3, 4, 0, 5]
+        );
+        // one pass of six holds the four references and both others
+        assert_eq!(
+            plan_crops(&boxes, 640, 480, plan(false, 6, 16), &o),
+            vec![1, 2, 3, 4, 0, 5]
+        );
+        // three per pass with three references: no free cell, no extra pass
+        assert_eq!(
+            plan_crops(&boxes[..4], 640, 480, plan(false, 3, 16), &o),
+            vec![1, 2, 3]
+        );
+        // every person, largest first
+        assert_eq!(
+            plan_crops(&boxes[..4], 640, 480, plan(true, 3, 16), &o),
+            vec![0, 1, 2, 3]
+        );
+        // the budget caps the references too
+        assert_eq!(
+            plan_crops(&boxes, 640, 480, plan(false, 3, 2), &o),
+            vec![1, 2]
+        );
+        // no reference: no pass at all
+        assert!(plan_crops(&[boxes[0].clone()], 640, 480, plan(false, 3, 16), &o).is_empty());
     }
 }

@@ -93,25 +93,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
         .iter()
         .enumerate()
         .map(|(i, b)| {
-            let mut reasons: Vec<String> = Vec::new();
-            let [x1, y1, x2, y2] = b.bbox;
-            let m = o.border_margin_px;
-            let sides: Vec<&str> = [
-                (y1 <= m, "top"),
-                (y2 >= h - m, "bottom"),
-                (x1 <= m, "left"),
-                (x2 >= w - m, "right"),
-            ]
-            .iter()
-            .filter(|(hit, _)| *hit)
-            .map(|(_, s)| *s)
-            .collect();
-            if !sides.is_empty() {
-                reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
-            }
-            if y2 - y1 < o.min_height_px {
-                reasons.push("too small".into());
-            }
+            let mut reasons = box_reasons(i, boxes, w, h, o);
             if b.class == ObjectClass::Person {
                 match &b.keypoints {
                     None if o.require_keypoints => reasons.push("no keypoints".into()),
@@ -125,9 +107,6 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                         }
                     }
                 }
-            }
-            if covered_fraction(i, boxes) > o.max_covered_fraction {
-                reasons.push("overlapping".into());
             }
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),
@@ -149,6 +128,43 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
             }
         })
         .collect()
+}
+
+/// The reasons box `i` fails as a reference that its box alone decides (truncated, too small,
+/// overlapping), whatever its keypoints; empty when only keypoint checks remain.
+pub fn box_reasons(
+    i: usize,
+    boxes: &[RawBox],
+    w: f64,
+    h: f64,
+    o: &UsabilityOptions,
+) -> Vec<String> {
+    let mut reasons: Vec<String> = Vec::new();
+    let Some(b) = boxes.get(i) else {
+        return reasons;
+    };
+    let [x1, y1, x2, y2] = b.bbox;
+    let m = o.border_margin_px;
+    let sides: Vec<&str> = [
+        (y1 <= m, "top"),
+        (y2 >= h - m, "bottom"),
+        (x1 <= m, "left"),
+        (x2 >= w - m, "right"),
+    ]
+    .iter()
+    .filter(|(hit, _)| *hit)
+    .map(|(_, s)| *s)
+    .collect();
+    if !sides.is_empty() {
+        reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
+    }
+    if y2 - y1 < o.min_height_px {
+        reasons.push("too small".into());
+    }
+    if covered_fraction(i, boxes) > o.max_covered_fraction {
+        reasons.push("overlapping".into());
+    }
+    reasons
 }
 
 /// Largest fraction of box `i` covered by a single other box that reaches at least as low
