@@ -18,10 +18,16 @@
 //! parameters, with broad priors on what is unknown. Uncertainties come from the Laplace
 //! approximation (the Hessian of the negative log posterior at the optimum).
 //!
+//! The learned alternative, ScaleNet's camera-height cascade ([`Method::Learned`] = SN-L3,
+//! [`Method::LearnedL1`] = SN-L1), is in [`learned`], trained on the scenes of [`synth`].
+//!
 //! Baselines for comparison: [`Method::FixedHeight`] (every object at its canonical height, Hoiem's
 //! approximate model, least squares on the box tops — the paper's PGM-fixedH) and
 //! [`Method::Hoiem`] (Hoiem's approximate model, maximum likelihood camera height under the Gaussian
 //! height prior, no outlier model).
+
+pub mod learned;
+pub mod synth;
 
 use glam::DVec2;
 use serde::Serialize;
@@ -101,6 +107,9 @@ pub enum EstimateError {
     Invalid(String),
     #[error(transparent)]
     Camera(#[from] CameraError),
+    /// The learned estimator could not run (its weights or libtorch).
+    #[error(transparent)]
+    Learned(#[from] learned::LearnedError),
 }
 
 /// Result alias of this module.
@@ -216,6 +225,14 @@ pub enum Method {
     FixedHeight,
     /// Baseline: Hoiem's approximate model, ML camera height under the Gaussian prior.
     Hoiem,
+    /// ScaleNet's learned cascade with two refinement layers (SN-L3), [`learned`].
+    Learned,
+    /// ScaleNet's learned camera-height bins without refinement (SN-L1), [`learned`].
+    LearnedL1,
+    /// [`Method::Map`] when the horizon is given (a horizon row or a fixed pitch), otherwise
+    /// [`Method::Learned`]: each where `examples/bench_estimate.rs` measured it best (README). The
+    /// estimate reports the method that ran.
+    Auto,
 }
 
 impl std::str::FromStr for Method {
@@ -225,7 +242,12 @@ impl std::str::FromStr for Method {
             "map" => Ok(Method::Map),
             "fixed-height" => Ok(Method::FixedHeight),
             "hoiem" => Ok(Method::Hoiem),
-            o => Err(format!("unknown method {o:?} (map, fixed-height, hoiem)")),
+            "learned" => Ok(Method::Learned),
+            "learned-l1" => Ok(Method::LearnedL1),
+            "auto" => Ok(Method::Auto),
+            o => Err(format!(
+                "unknown method {o:?} (map, fixed-height, hoiem, learned, learned-l1, auto)"
+            )),
         }
     }
 }
@@ -237,6 +259,9 @@ impl Method {
             Method::Map => "map",
             Method::FixedHeight => "fixed-height",
             Method::Hoiem => "hoiem",
+            Method::Learned => "learned",
+            Method::LearnedL1 => "learned-l1",
+            Method::Auto => "auto",
         }
     }
 }
@@ -647,6 +672,27 @@ pub fn estimate(
     known: &CameraKnowledge,
     opts: &EstimateOptions,
 ) -> Result<Estimate> {
+    if opts.method == Method::Auto {
+        let horizon_given =
+            known.horizon_row.is_some() || matches!(known.pitch, Knowledge::Fixed { .. });
+        let method = if horizon_given {
+            Method::Map
+        } else {
+            Method::Learned
+        };
+        let resolved = EstimateOptions { method, ..*opts };
+        return estimate(width, height, objects, known, &resolved);
+    }
+    let variant = match opts.method {
+        Method::Learned => Some(learned::Variant::L3),
+        Method::LearnedL1 => Some(learned::Variant::L1),
+        _ => None,
+    };
+    if let Some(v) = variant {
+        return learned::with_embedded(|net| {
+            learned::estimate_learned(net, v, width, height, objects, known, opts)
+        })?;
+    }
     if !(width.is_finite() && height.is_finite() && width >= 1.0 && height >= 1.0) {
         return Err(EstimateError::Invalid(format!(
             "image size {width}×{height}"
