@@ -13,8 +13,9 @@ use thiserror::Error;
 use crate::calibrate;
 use crate::camera;
 use crate::detect::{Detection, Detector, DetectorOptions};
+use crate::estimate::learned::{self, TrainOptions};
 use crate::estimate::{
-    self, CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Source,
+    self, CameraKnowledge, EstimateError, EstimateOptions, HeightPrior, Knowledge, Method, Source,
 };
 use crate::io::{self, IoError, DEFAULT_MAX_PIXELS};
 use crate::objects::{self, Object, ObjectClass};
@@ -96,6 +97,39 @@ pub enum Command {
     AbReport(crate::study::AbReportArgs),
     /// Detect the people (with keypoints) and cars in a photo.
     Detect(DetectArgs),
+    /// Train ScaleNet's learned camera-height cascade (`--method learned`) on seeded synthetic
+    /// scenes; writes safetensors weights with their provenance in the header.
+    TrainScale(TrainScaleArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct TrainScaleArgs {
+    /// Output weights (safetensors).
+    #[arg(
+        short = 'o',
+        long = "output",
+        value_name = "FILE",
+        default_value = "assets/models/scalenet.safetensors"
+    )]
+    pub output: PathBuf,
+    /// Training seed (initialisation and scene stream; never one of the benchmark's held-out seeds).
+    #[arg(long, default_value_t = TrainOptions::default().seed)]
+    pub seed: u64,
+    /// Optimisation steps.
+    #[arg(long, default_value_t = TrainOptions::default().steps)]
+    pub steps: usize,
+    /// Scenes per step.
+    #[arg(long, default_value_t = TrainOptions::default().batch)]
+    pub batch: usize,
+    /// Peak learning rate (Adam, cosine decay).
+    #[arg(long, default_value_t = TrainOptions::default().lr)]
+    pub lr: f64,
+    /// libtorch threads.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub threads: usize,
+    /// Overwrite an existing output.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -170,8 +204,9 @@ pub struct CameraArgs {
     /// Camera height above the ground in metres (skips the metric estimate).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
-    /// Estimation method.
-    #[arg(long, default_value = "map", value_parser = parse_method)]
+    /// Estimation method: auto (map when the horizon is given, learned otherwise: where each
+    /// measured best, README), map, fixed-height, hoiem, learned (ScaleNet SN-L3), learned-l1 (SN-L1).
+    #[arg(long, default_value = "auto", value_parser = parse_method)]
     pub method: Method,
     /// Height prior of a class, `CLASS=MEAN,SIGMA` in metres (repeatable), e.g. person=1.70,0.09.
     #[arg(long = "prior", value_name = "CLASS=MEAN,SIGMA", value_parser = parse_prior)]
@@ -564,8 +599,11 @@ pub fn estimate_photo_with(
         }
     };
     let opts = args.options();
-    let est = estimate::estimate(wf, hf, &objects, &known, &opts)
-        .map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
+    let est = estimate::estimate(wf, hf, &objects, &known, &opts).map_err(|e| match e {
+        // The learned model's weights or libtorch failing is not the photo's fault.
+        EstimateError::Learned(_) => CliError::Internal(format!("{}: {e}", path.display())),
+        _ => CliError::Input(format!("{}: {e}", path.display())),
+    })?;
     let json = EstimateJson::new(
         ImageInfo {
             path: path.display().to_string(),
@@ -589,6 +627,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Some(Command::Estimate(a)) => run_estimate(&a),
         Some(Command::Detect(a)) => run_detect(&a),
+        Some(Command::TrainScale(a)) => run_train_scale(&a),
         Some(Command::Batch(a)) => crate::batch::run(&a),
         Some(Command::MergeReports(a)) => crate::batch::run_merge(&a),
         Some(Command::AbPairs(a)) => crate::study::run_pairs(&a),
@@ -654,6 +693,59 @@ fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
             );
         }
     }
+    Ok(())
+}
+
+fn run_train_scale(a: &TrainScaleArgs) -> Result<(), CliError> {
+    if a.output.exists() && !a.force {
+        return Err(CliError::Input(format!(
+            "{}: exists (pass --force to overwrite)",
+            a.output.display()
+        )));
+    }
+    if a.threads == 0 || a.threads > MAX_THREADS {
+        return Err(CliError::Input(format!(
+            "--threads {}: must be in 1..={MAX_THREADS}",
+            a.threads
+        )));
+    }
+    tch::set_num_threads(i32::try_from(a.threads).unwrap_or(1));
+    let opts = TrainOptions {
+        seed: a.seed,
+        steps: a.steps,
+        batch: a.batch,
+        lr: a.lr,
+        ..TrainOptions::default()
+    };
+    let (net, report) =
+        learned::train(&opts, |line| eprintln!("train-scale: {line}")).map_err(|e| match e {
+            learned::LearnedError::Options(_) => CliError::Input(e.to_string()),
+            _ => CliError::Internal(e.to_string()),
+        })?;
+    let command = format!(
+        "svm-insert train-scale --seed {} --steps {} --batch {} --lr {} --threads {}",
+        a.seed, a.steps, a.batch, a.lr, a.threads
+    );
+    let bytes = net
+        .to_bytes(&learned::provenance(&opts, &report, &command))
+        .map_err(|e| CliError::Internal(e.to_string()))?;
+    io::write_atomic(&a.output, &bytes)?;
+    println!(
+        "{}: {} parameters, {} steps in {:.0} s, loss {:.3} → {:.3}",
+        a.output.display(),
+        report.parameters,
+        report.steps,
+        report.seconds,
+        report.first_loss,
+        report.last_loss
+    );
+    for (j, l) in report.validation.iter().enumerate() {
+        println!(
+            "  layer {j}: L_vt {:.4}, prior NLL {:.3}, |ln h_cam − ln h| {:.4} (validation, training seed space)",
+            l.l_vt, l.prior, l.ln_cam_err
+        );
+    }
+    println!("  command: {command}");
     Ok(())
 }
 

@@ -368,3 +368,82 @@ fn unusual_pixel_formats_work() {
         assert_eq!(v["image"]["width"], 640, "{name}");
     }
 }
+
+#[test]
+fn learned_methods_from_the_command_line() {
+    let dir = scratch("learned");
+    let f = focal_from_vfov(55f64.to_radians(), 720.0).unwrap();
+    let cam = Camera::new(1280.0, 720.0, f, 6f64.to_radians(), 0.0, 2.2).unwrap();
+    let photo = write_photo(&dir, 1280, 720);
+    let objects = write_objects(&dir, &cam);
+    for method in ["learned", "learned-l1"] {
+        let st = bin()
+            .arg("estimate")
+            .arg(&photo)
+            .arg("--objects")
+            .arg(&objects)
+            .args([
+                "--vfov", "55", "--pitch", "6", "--method", method, "--json", "-",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{method}: {}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        let c = &v["camera"];
+        assert_eq!(c["method"], method);
+        let h = c["height_m"].as_f64().unwrap();
+        assert!((h - 2.2).abs() < 0.15, "{method}: {h}");
+        assert_eq!(c["sources"]["height"], "objects");
+    }
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .args(["--objects"])
+        .arg(&objects)
+        .args(["--method", "scalenet"])
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("learned-l1"));
+}
+
+#[test]
+fn train_scale_writes_loadable_weights_and_refuses_to_overwrite() {
+    let dir = scratch("train");
+    let out = dir.join("net.safetensors");
+    let run = |force: bool| {
+        let mut c = bin();
+        c.args([
+            "train-scale",
+            "--steps",
+            "3",
+            "--batch",
+            "4",
+            "--seed",
+            "2",
+            "-o",
+        ])
+        .arg(&out);
+        if force {
+            c.arg("--force");
+        }
+        c.output().unwrap()
+    };
+    let st = run(false);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let net = svm_insert::estimate::learned::ScaleNet::load(&out).unwrap();
+    assert_eq!(net.provenance.get("seed").map(String::as_str), Some("2"));
+    assert!(net.provenance["command"].contains("train-scale --seed 2 --steps 3"));
+    let st = run(false);
+    assert_eq!(st.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("--force"));
+    assert!(run(true).status.success());
+}

@@ -235,7 +235,7 @@ pub struct SharedOptions {
     /// Camera height above the ground in metres.
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<String>,
-    /// Estimation method (map, fixed-height, hoiem).
+    /// Estimation method (auto, map, fixed-height, hoiem, learned, learned-l1).
     #[arg(long, value_name = "METHOD")]
     pub method: Option<String>,
     /// Height prior of a class, `CLASS=MEAN,SIGMA` (repeatable).
