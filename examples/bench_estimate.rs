@@ -8,109 +8,19 @@
 //! per scene (sitting people at 0.5–0.75 of their height, children 0.9–1.35 m, objects standing
 //! 0.2–0.6 m off the ground). Prints the paper's Table-3 metrics (E_hobj, L_vt, E_hcam: mean / std /
 //! median) per method and case, plus the relative camera-height error and the time per scene.
+//!
+//! The scenes come from `svm_insert::estimate::synth` with a held-out seed (default 2020; the
+//! training of the learned cascade draws only seeds from `synth::TRAINING_SEED_OFFSET` up). Rows
+//! SN-L1 and SN-L3 are the learned cascade (`--method learned-l1` / `learned`) with the weights
+//! embedded in the binary (or `--model FILE`); where the horizon/focal are unknown it gets the MAP
+//! estimator's horizon and focal, as `--method learned` does.
 
 use std::time::Instant;
 
-use glam::DVec3;
-use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Normal};
-use svm_insert::camera::{self, Camera};
-use svm_insert::estimate::{
-    self, CameraKnowledge, EstimateOptions, Knowledge, Method, Source, CAR_HEIGHT_PRIOR,
-    PERSON_HEIGHT_PRIOR,
-};
-use svm_insert::objects::{Object, ObjectClass};
-
-const W: f64 = 1920.0;
-const H: f64 = 1080.0;
-/// Box-edge noise of the simulated detector (fraction of box height).
-const NOISE_FRAC: f64 = 0.02;
-/// Smallest box height kept (pixels): detectors miss smaller people.
-const MIN_BOX_PX: f64 = 20.0;
-
-struct Scene {
-    camera: Camera,
-    objects: Vec<Object>,
-    true_heights: Vec<f64>,
-}
-
-fn sample_scene(rng: &mut impl Rng) -> Scene {
-    loop {
-        let h_cam = rng.random_range(0.5..5.0);
-        let pitch = rng.random_range(-30.0f64..30.0).to_radians();
-        let vfov = rng.random_range(25.0f64..90.0).to_radians();
-        let f = camera::focal_from_vfov(vfov, H).expect("valid vfov");
-        let cam = Camera::new(W, H, f, pitch, 0.0, h_cam).expect("valid camera");
-        if cam.horizon_row() > H - 40.0 {
-            continue; // almost no ground in view
-        }
-        let n = rng.random_range(1..=12);
-        let outlier_rate = rng.random_range(0.10..0.20);
-        let mut objects = Vec::new();
-        let mut true_heights = Vec::new();
-        let person = Normal::new(PERSON_HEIGHT_PRIOR.mean, PERSON_HEIGHT_PRIOR.sigma).unwrap();
-        let car = Normal::new(CAR_HEIGHT_PRIOR.mean, CAR_HEIGHT_PRIOR.sigma).unwrap();
-        let noise = Normal::new(0.0, NOISE_FRAC).unwrap();
-        let mut tries = 0;
-        while objects.len() < n && tries < 200 {
-            tries += 1;
-            let is_car = rng.random_bool(0.2);
-            let mut height = if is_car {
-                car.sample(rng)
-            } else {
-                person.sample(rng)
-            };
-            let mut base = 0.0;
-            if rng.random_bool(outlier_rate) {
-                match rng.random_range(0..3) {
-                    0 => height *= rng.random_range(0.5..0.75), // sitting
-                    1 if !is_car => height = rng.random_range(0.9..1.35), // child
-                    _ => base = rng.random_range(0.2..0.6),     // off the ground
-                }
-            }
-            // A foot point somewhere in the lower part of the view.
-            let v0 = cam.horizon_row().max(0.0);
-            let v_foot = rng.random_range(v0 + 5.0..H);
-            let Ok(z) = cam.distance_of_bottom_row(v_foot) else {
-                continue;
-            };
-            let u = rng.random_range(0.0..W);
-            let x = (u - 0.5 * W) * z / f; // approximate lateral position
-            let Ok(foot) = cam.project(DVec3::new(x, base, -z)) else {
-                continue;
-            };
-            let Ok(head) = cam.project(DVec3::new(x, base + height, -z)) else {
-                continue;
-            };
-            let bh = foot.y - head.y;
-            if bh < MIN_BOX_PX {
-                continue;
-            }
-            let width = if is_car { 2.4 * bh } else { 0.4 * bh };
-            let y1 = head.y + noise.sample(rng) * bh;
-            let y2 = foot.y + noise.sample(rng) * bh;
-            let x1 = foot.x - 0.5 * width;
-            let x2 = foot.x + 0.5 * width;
-            if y1 < 0.0 || y2 > H || x1 < 0.0 || x2 > W || y2 <= y1 {
-                continue;
-            }
-            let class = if is_car {
-                ObjectClass::Car
-            } else {
-                ObjectClass::Person
-            };
-            objects.push(Object::new(class, [x1, y1, x2, y2]));
-            true_heights.push(height);
-        }
-        if !objects.is_empty() {
-            return Scene {
-                camera: cam,
-                objects,
-                true_heights,
-            };
-        }
-    }
-}
+use svm_insert::estimate::learned::{self, ScaleNet, Variant};
+use svm_insert::estimate::synth::{self, Scene, SceneConfig};
+use svm_insert::estimate::{self, CameraKnowledge, EstimateOptions, Knowledge, Method, Source};
+use svm_insert::objects::ObjectClass;
 
 #[derive(Clone, Copy, PartialEq)]
 enum Case {
@@ -170,6 +80,7 @@ fn median(v: &[f64]) -> f64 {
 fn main() {
     let mut scenes_n = 2000usize;
     let mut seed = 2020u64;
+    let mut model = None;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -182,35 +93,55 @@ fn main() {
                 seed = args[i + 1].parse().expect("--seed S");
                 i += 1;
             }
+            "--model" => {
+                model = Some(std::path::PathBuf::from(&args[i + 1]));
+                i += 1;
+            }
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
         i += 1;
     }
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let scenes: Vec<Scene> = (0..scenes_n).map(|_| sample_scene(&mut rng)).collect();
+    let mut rng = synth::held_out_rng(seed).expect("a held-out seed");
+    let cfg = SceneConfig::default();
+    let scenes: Vec<Scene> = (0..scenes_n)
+        .map(|_| synth::sample_scene(&mut rng, &cfg).expect("scene"))
+        .collect();
+    let net = match &model {
+        Some(p) => ScaleNet::load(p),
+        None => ScaleNet::embedded(),
+    }
+    .expect("ScaleNet weights");
+    let (w, h) = (cfg.width, cfg.height);
     let n_obj: usize = scenes.iter().map(|s| s.objects.len()).sum();
     println!(
-        "bench_estimate: {} scenes (seed {seed}), {} objects, image {W}×{H}, box noise {:.0} % of box height",
+        "bench_estimate: {} scenes (seed {seed}), {} objects, image {w}×{h}, box noise {:.0} % of box height",
         scenes.len(),
         n_obj,
-        NOISE_FRAC * 100.0
+        cfg.noise_frac * 100.0
     );
-    let methods = [Method::FixedHeight, Method::Hoiem, Method::Map];
+    let methods = [
+        Method::FixedHeight,
+        Method::Hoiem,
+        Method::Map,
+        Method::LearnedL1,
+        Method::Learned,
+    ];
     for case in [Case::Given, Case::HorizonUnknown, Case::BothUnknown] {
         println!("\n## {}\n", case.name());
         println!(
             "| method | E_hobj m (mean / std / med) | L_vt (mean / std / med) | E_hcam m (mean / std / med) | E_hcam/h med | ≥3 people: E_hcam/h med | horizon err px med | vfov err ° med | µs/scene |"
         );
         println!("|---|---|---|---|---|---|---|---|---|");
+        let mut per_method = Vec::new();
         for method in methods {
-            let st = run(&scenes, case, method);
+            let st = run(&scenes, case, method, &net);
             let (a, b, c) = summary(&st.e_hobj);
             let (d, e, f) = summary(&st.l_vt);
             let (g, h, k) = summary(&st.e_hcam);
             println!(
                 "| {}{} | {a:.3} / {b:.3} / {c:.3} | {d:.3} / {e:.3} / {f:.3} | {g:.3} / {h:.3} / {k:.3} | {:.1} % | {:.1} % (n={}) | {:.1} | {:.1} | {:.1} |",
-                method.name(),
+                row_name(method),
                 note(&st),
                 100.0 * median(&st.e_rel),
                 100.0 * median(&st.e_rel_3p),
@@ -219,7 +150,49 @@ fn main() {
                 median(&st.e_vfov_deg),
                 median(&st.micros),
             );
+            per_method.push((method, st.e_rel));
         }
+        paired(&per_method);
+    }
+}
+
+/// Paired comparison of each learned variant with `map` on the same scenes: the share of scenes
+/// where its relative camera-height error is smaller (with the sign test's z: |z| > 1.96 is
+/// significant at 5 %), and the mean of the paired difference.
+fn paired(per_method: &[(Method, Vec<f64>)]) {
+    let Some((_, map)) = per_method.iter().find(|(m, _)| *m == Method::Map) else {
+        return;
+    };
+    for (m, e) in per_method {
+        if !matches!(m, Method::Learned | Method::LearnedL1) || e.len() != map.len() {
+            continue;
+        }
+        let (mut wins, mut losses, mut diff) = (0usize, 0usize, 0.0);
+        for (a, b) in e.iter().zip(map) {
+            if a < b {
+                wins += 1;
+            } else if a > b {
+                losses += 1;
+            }
+            diff += a - b;
+        }
+        let n = (wins + losses).max(1) as f64;
+        let z = (wins as f64 - 0.5 * n) / (0.25 * n).sqrt();
+        println!(
+            "\n{} vs map, paired over {} scenes: smaller E_hcam/h in {:.1} % of them (sign test z = {z:.2}), mean difference {:+.2} points",
+            row_name(*m),
+            e.len(),
+            100.0 * wins as f64 / n,
+            100.0 * diff / e.len().max(1) as f64
+        );
+    }
+}
+
+fn row_name(m: Method) -> &'static str {
+    match m {
+        Method::LearnedL1 => "SN-L1 (learned-l1)",
+        Method::Learned => "SN-L3 (learned)",
+        _ => m.name(),
     }
 }
 
@@ -238,7 +211,7 @@ fn note(st: &Stats) -> String {
     }
 }
 
-fn run(scenes: &[Scene], case: Case, method: Method) -> Stats {
+fn run(scenes: &[Scene], case: Case, method: Method, net: &ScaleNet) -> Stats {
     let mut st = Stats::default();
     let opts = EstimateOptions {
         method,
@@ -266,7 +239,18 @@ fn run(scenes: &[Scene], case: Case, method: Method) -> Stats {
             horizon_row: None,
         };
         let t0 = Instant::now();
-        let r = estimate::estimate(W, H, &s.objects, &known, &opts);
+        let (w, h) = (s.camera.width, s.camera.height);
+        let r = match method {
+            Method::Learned | Method::LearnedL1 => {
+                let v = if method == Method::Learned {
+                    Variant::L3
+                } else {
+                    Variant::L1
+                };
+                learned::estimate_learned(net, v, w, h, &s.objects, &known, &opts)
+            }
+            _ => estimate::estimate(w, h, &s.objects, &known, &opts),
+        };
         st.micros.push(t0.elapsed().as_secs_f64() * 1e6);
         let Ok(e) = r else {
             st.failures += 1;
