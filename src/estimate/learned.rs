@@ -895,10 +895,11 @@ pub fn train(opts: &TrainOptions, mut log: impl FnMut(&str)) -> Result<(ScaleNet
         let b = Batch::new(&inp, Some(&h))?;
         let outs = net.forward(&b, 1 + REFINE_LAYERS);
         let losses = layer_losses(&b, &outs);
-        let mut total = Tensor::zeros([], (Kind::Float, Device::Cpu));
-        for (t, _, _, _) in &losses {
-            total = total + t;
-        }
+        let total = losses
+            .iter()
+            .fold(Tensor::zeros([], (Kind::Float, Device::Cpu)), |acc, l| {
+                acc + &l.0
+            });
         adam.backward_step_clip_norm(&total, GRAD_CLIP);
         acc += total.f_double_value(&[]).map_err(torch("train"))?;
         acc_n += 1;
