@@ -46,7 +46,7 @@ fn pairs(study: &Path, photos: &Path, seed: &str, extra: &[&str]) -> std::proces
         .arg(root().join("assets/props/chair.glb"))
         .args(["--height", "1.0", "--place", "largest"])
         .args(["--a", "method=map", "--b", "method=fixed-height"])
-        .args(["--a", "method=map", "--b", "camera-height=x0.7"])
+        .args(["--a", "method=map", "--b", "method=map camera-height=x0.7"])
         .args(["--seed", seed, "-o"])
         .arg(study)
         .args(extra)
