@@ -107,7 +107,8 @@ const W_CAMERA: f64 = 1.0;
 const ANGLE_JITTER_SHARE: f64 = 0.5;
 const HORIZON_JITTER: f64 = 0.01;
 const LN_FOCAL_JITTER: f64 = 0.05;
-/// Outlier prior and inlier threshold used for the reported inlier probabilities.
+/// An object counts as an inlier when its posterior inlier probability (class prior against the
+/// estimator's outlier model) exceeds this, as in the MAP estimator.
 const INLIER_THRESHOLD: f64 = 0.5;
 /// ln(2π)/2.
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
@@ -983,7 +984,9 @@ pub fn with_embedded<R>(f: impl FnOnce(&ScaleNet) -> R) -> Result<R> {
 /// The learned estimate: the camera angles as the MAP estimator finds them from `known` (exactly
 /// the given ones when the horizon and focal are given; otherwise its horizon/focal estimate, the
 /// same camera knowledge the other methods have), then the camera height and object heights from
-/// the network. With a given camera height it is the MAP estimate.
+/// the network. With a given camera height it is the MAP estimate; a camera-height prior (not a
+/// fixed value) is not used by the network. Objects the network does not take (unusable, or the
+/// foot within a pixel of the horizon) keep the MAP estimate's height.
 pub fn estimate_learned(
     net: &ScaleNet,
     variant: Variant,
