@@ -15,15 +15,28 @@
 //! the other). `--gt-principal-point` gives the calibration its known principal point from
 //! `principal_point_px` (known-intrinsics setting; the default is the blind image centre).
 //! `--dump-segments IMAGE` prints the LSD segments as CSV instead (for comparisons).
+//! `--with-objects` also runs the whole estimate (`svm_insert::cli::estimate_photo_with`: the
+//! built-in detector's people and cars fused with the calibration by the MAP estimator) and
+//! prints the horizon AUC of the fused camera; photos without a usable person keep the
+//! calibration's horizon.
 //! Environment `BENCH_VPS=1` (with `--per-image`) prints the VPs and horizons per image.
 
 use std::path::PathBuf;
+
+use clap::Parser;
 use std::time::Instant;
 
 use svm_insert::calibrate::{calibrate, load_oriented, Source, UserCamera};
 
 /// Largest horizon error of the AUC metric, in image heights (the standard 0.25).
 const AUC_MAX_ERROR: f64 = 0.25;
+
+/// The estimator's camera options with their defaults (as the CLI parses them).
+#[derive(clap::Parser)]
+struct Wrap {
+    #[command(flatten)]
+    camera: svm_insert::cli::CameraArgs,
+}
 
 fn percentile(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -63,6 +76,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let per_image = args.iter().any(|a| a == "--per-image");
     // Use the data set's calibrated principal point (known intrinsics) instead of the centre.
     let use_gt_pp = args.iter().any(|a| a == "--gt-principal-point");
+    let with_objects = args.iter().any(|a| a == "--with-objects");
+    let detector = if with_objects {
+        Some(svm_insert::detect::Detector::new(
+            &svm_insert::detect::DetectorOptions::default(),
+        )?)
+    } else {
+        None
+    };
+    let camera_args = Wrap::parse_from(["bench"]).camera;
+    let (mut herr_obj, mut fused) = (vec![], 0usize);
     let gt: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;
@@ -98,6 +121,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let gr = e["horizon"]["y_at_right_px"].as_f64().ok_or("no horizon")?;
         let err = (hl.y_at_left - gl).abs().max((hl.y_at_right - gr).abs()) / h;
         herr.push(err);
+        if let Some(det) = &detector {
+            let rgb = img.to_rgb8();
+            let path = dir.join(file);
+            let hl = match svm_insert::cli::estimate_photo_with(
+                &path,
+                &rgb,
+                exif.as_ref(),
+                &camera_args,
+                Some(det),
+            ) {
+                Ok(pe) => {
+                    fused += 1;
+                    pe.estimate.camera.camera.horizon_line()
+                }
+                Err(_) => hl,
+            };
+            herr_obj.push((hl.y_at_left - gl).abs().max((hl.y_at_right - gr).abs()) / h);
+        }
         let gt_vfov = e["vfov_deg"].as_f64().or_else(|| {
             e["focal_px"]
                 .as_f64()
@@ -155,11 +196,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if n == 0 {
         return Err("no images".into());
     }
-    let auc = herr
-        .iter()
-        .map(|e| (AUC_MAX_ERROR - e.min(AUC_MAX_ERROR)) / AUC_MAX_ERROR)
-        .sum::<f64>()
-        / n as f64;
+    let auc_of = |errs: &[f64]| {
+        errs.iter()
+            .map(|e| (AUC_MAX_ERROR - e.min(AUC_MAX_ERROR)) / AUC_MAX_ERROR)
+            .sum::<f64>()
+            / errs.len().max(1) as f64
+    };
+    let auc = auc_of(&herr);
     // 12-megapixel timing on an upscaled copy of the first image (resize not timed).
     let mut t12 = vec![];
     let mut parts12 = None;
@@ -192,6 +235,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "| horizon error median (% of height)  | {:7.2} |",
         100.0 * percentile(&herr, 0.5)
     );
+    if with_objects {
+        println!(
+            "| horizon AUC with objects (%)        | {:7.2} |",
+            100.0 * auc_of(&herr_obj)
+        );
+        println!(
+            "| horizon error median with objects   | {:7.2} |",
+            100.0 * percentile(&herr_obj, 0.5)
+        );
+        println!(
+            "| photos with a usable person (%)     | {:7.1} |",
+            100.0 * fused as f64 / n as f64
+        );
+    }
     println!(
         "| horizon error p90 (% of height)     | {:7.2} |",
         100.0 * percentile(&herr, 0.9)
