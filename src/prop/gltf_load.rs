@@ -16,7 +16,7 @@ use glam::Mat4;
 use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::Mode;
 
-use super::uri::{read_capped, resolve_uri, Target};
+use super::uri::{resolve_uri, Files, Target};
 use super::{
     decode_texture, flat_shade, transform_primitive, Budget, Primitive, Prop, PropError, Result,
     Texture, DEFAULT_BASE_COLOR, MAX_NODE_DEPTH, MAX_TEXTURE_SIDE,
@@ -28,14 +28,15 @@ use super::{
 const MAX_TOTAL_TEXELS: u64 = MAX_TEXTURE_SIDE as u64 * MAX_TEXTURE_SIDE as u64;
 
 /// Loads a `.glb` or `.gltf` file.
-pub(super) fn load(path: &Path) -> Result<Prop> {
-    let bytes = read_capped(path, path)?;
+pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
+    let bytes = files.read(path)?;
     let gltf = gltf::Gltf::from_slice(&bytes).map_err(|source| PropError::Gltf {
         path: path.to_path_buf(),
         source,
     })?;
     drop(bytes);
     let mut loader = Loader {
+        files,
         path,
         buffers: Vec::new(),
         textures: HashMap::new(),
@@ -67,6 +68,7 @@ pub(super) fn load(path: &Path) -> Result<Prop> {
 }
 
 struct Loader<'a> {
+    files: &'a dyn Files,
     path: &'a Path,
     buffers: Vec<Vec<u8>>,
     /// Decoded base-colour textures by image index.
@@ -151,8 +153,8 @@ impl<'a> Loader<'a> {
 
     /// Bytes behind a URI (file beside the asset or data URI).
     fn fetch(&self, uri: &str) -> Result<Vec<u8>> {
-        match resolve_uri(self.path, uri)? {
-            Target::File(p) => read_capped(&p, &p),
+        match resolve_uri(self.files, self.path, uri)? {
+            Target::File(p) => self.files.read(&p),
             Target::Data { bytes, .. } => Ok(bytes),
         }
     }

@@ -36,6 +36,9 @@ mod gltf_load;
 mod obj_load;
 mod uri;
 
+pub use uri::MemoryFolder;
+use uri::{Disk, Files};
+
 use std::path::{Path, PathBuf};
 
 use glam::{Mat3, Mat4, Vec2, Vec3};
@@ -243,14 +246,24 @@ impl Prop {
     /// does not matter). The result has at least one triangle, finite positions and a non-zero
     /// height (see [`Prop::validate`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Prop> {
-        let path = path.as_ref();
+        Self::load_with(&Disk, path.as_ref())
+    }
+
+    /// Loads the prop `name` (a relative path, whose extension picks the loader as in
+    /// [`Prop::load`]) from an in-memory folder that also holds the files it refers to. The same
+    /// checks apply as on disk: references leaving the folder are refused, sizes are capped.
+    pub fn load_from_memory(name: impl AsRef<Path>, folder: &MemoryFolder) -> Result<Prop> {
+        Self::load_with(folder, name.as_ref())
+    }
+
+    fn load_with(files: &dyn Files, path: &Path) -> Result<Prop> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase());
         let prop = match ext.as_deref() {
-            Some("glb") | Some("gltf") => gltf_load::load(path)?,
-            Some("obj") => obj_load::load(path)?,
+            Some("glb") | Some("gltf") => gltf_load::load(files, path)?,
+            Some("obj") => obj_load::load(files, path)?,
             _ => {
                 return Err(PropError::UnsupportedFormat {
                     path: path.to_path_buf(),

@@ -14,7 +14,7 @@ use std::collections::HashMap;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use super::uri::{read_capped, resolve_path};
+use super::uri::{resolve_path, Files};
 use super::{
     decode_texture, flat_shade, Budget, Primitive, Prop, PropError, Result, Texture,
     MAX_TEXTURE_SIDE, MAX_TOTAL_INDICES,
@@ -28,8 +28,8 @@ const DEFAULT_DIFFUSE: [f32; 3] = [0.8, 0.8, 0.8];
 const MAX_TOTAL_TEXELS: u64 = MAX_TEXTURE_SIDE as u64 * MAX_TEXTURE_SIDE as u64;
 
 /// Loads an `.obj` file and the `.mtl` files it names.
-pub(super) fn load(path: &Path) -> Result<Prop> {
-    let bytes = read_capped(path, path)?;
+pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
+    let bytes = files.read(path)?;
     precheck_faces(path, &bytes)?;
     let options = tobj::LoadOptions {
         single_index: true,
@@ -40,7 +40,7 @@ pub(super) fn load(path: &Path) -> Result<Prop> {
     // The first error met while loading an MTL (tobj's callback cannot return ours).
     let mtl_error: RefCell<Option<PropError>> = RefCell::new(None);
     let loaded = tobj::load_obj_buf(&mut BufReader::new(&bytes[..]), &options, |mtl| {
-        match load_mtl(path, mtl) {
+        match load_mtl(files, path, mtl) {
             Ok(r) => r,
             // A missing or unreadable MTL file is an error too (naming that file).
             Err(e) => {
@@ -104,11 +104,11 @@ pub(super) fn load(path: &Path) -> Result<Prop> {
                 let texture = match &m.diffuse_texture {
                     Some(t) => {
                         let file = texture_file(t);
-                        let tex_path = resolve_path(path, file)?;
+                        let tex_path = resolve_path(files, path, file)?;
                         let tex = match textures.get(&tex_path) {
                             Some(t) => t.clone(),
                             None => {
-                                let bytes = read_capped(&tex_path, &tex_path)?;
+                                let bytes = files.read(&tex_path)?;
                                 let tex = decode_texture(path, file, &bytes)?;
                                 texels = texels
                                     .saturating_add(u64::from(tex.width) * u64::from(tex.height));
@@ -225,10 +225,10 @@ fn texture_file(value: &str) -> &str {
 /// Reads an MTL file named by `mtllib` in `obj`, after checking it stays in the OBJ's folder.
 /// The outer error is ours (unsafe path, unreadable or malformed file); the inner result is
 /// always `Ok`, in the form `tobj` wants back from its callback.
-fn load_mtl(obj: &Path, mtl: &Path) -> Result<tobj::MTLLoadResult> {
+fn load_mtl(files: &dyn Files, obj: &Path, mtl: &Path) -> Result<tobj::MTLLoadResult> {
     let reference = mtl.to_string_lossy();
-    let file = resolve_path(obj, &reference)?;
-    let bytes = read_capped(&file, &file)?;
+    let file = resolve_path(files, obj, &reference)?;
+    let bytes = files.read(&file)?;
     match tobj::load_mtl_buf(&mut BufReader::new(&bytes[..])) {
         Err(source) => Err(PropError::Obj { path: file, source }),
         ok => Ok(ok),

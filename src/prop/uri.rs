@@ -7,15 +7,114 @@
 //! `http:`, …; `data:` is decoded instead), or has a `..` segment; `/` and `\` both separate
 //! segments. After that lexical check, a target that exists is canonicalised (this only reads
 //! metadata) and refused when symbolic links put it outside the canonical asset folder.
+//!
+//! Files are read through a [`Files`] source: the file system ([`Disk`]) or a [`MemoryFolder`]
+//! (an asset and the files beside it held in memory, for tests and fuzzing); both go through the
+//! same lexical checks, and both cap what they return at [`MAX_FILE_BYTES`].
 
+use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Component, Path, PathBuf};
 
 use super::{PropError, Result, MAX_DATA_URI_BYTES, MAX_FILE_BYTES};
 
+/// Where the loaders read an asset and the files it refers to from.
+pub(super) trait Files {
+    /// The whole file at `path` (already resolved), capped at [`MAX_FILE_BYTES`].
+    fn read(&self, path: &Path) -> Result<Vec<u8>>;
+    /// True when `full` (inside `folder` lexically) is really outside it, through symbolic links.
+    fn leaves_folder(&self, folder: &Path, full: &Path) -> bool;
+}
+
+/// The file system.
+pub(super) struct Disk;
+
+impl Files for Disk {
+    fn read(&self, path: &Path) -> Result<Vec<u8>> {
+        read_capped(path, path)
+    }
+
+    fn leaves_folder(&self, folder: &Path, full: &Path) -> bool {
+        match (folder.canonicalize(), full.canonicalize()) {
+            (Ok(real_folder), Ok(real_full)) => !real_full.starts_with(&real_folder),
+            _ => false,
+        }
+    }
+}
+
+/// A virtual folder of files held in memory: an asset and the buffers, materials and textures
+/// it refers to, by relative path (`/`-separated; `./` prefixes are ignored). Loading from it
+/// ([`super::Prop::load_from_memory`]) applies the same reference checks as loading from disk: a
+/// reference with `..`, an absolute path or a scheme is refused even when the folder holds a file
+/// of that name. There are no symbolic links in it.
+#[derive(Debug, Clone, Default)]
+pub struct MemoryFolder {
+    files: HashMap<PathBuf, Vec<u8>>,
+}
+
+impl MemoryFolder {
+    /// An empty folder.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds (or replaces) the file `name` (a relative path).
+    pub fn insert(&mut self, name: impl AsRef<Path>, bytes: Vec<u8>) {
+        self.files.insert(normalise(name.as_ref()), bytes);
+    }
+
+    /// Number of files held.
+    pub fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    /// True when no file is held.
+    pub fn is_empty(&self) -> bool {
+        self.files.is_empty()
+    }
+}
+
+/// `path` without `.` segments and roots, so `./a/b` and `a/b` name the same file.
+fn normalise(path: &Path) -> PathBuf {
+    path.components()
+        .filter_map(|c| match c {
+            Component::Normal(s) => Some(s),
+            _ => None,
+        })
+        .collect()
+}
+
+impl Files for MemoryFolder {
+    fn read(&self, path: &Path) -> Result<Vec<u8>> {
+        let bytes = self
+            .files
+            .get(&normalise(path))
+            .ok_or_else(|| PropError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "no such file in the in-memory folder",
+                ),
+            })?;
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(PropError::TooLarge {
+                path: path.to_path_buf(),
+                what: "the file size in bytes",
+                size: bytes.len() as u64,
+                limit: MAX_FILE_BYTES,
+            });
+        }
+        Ok(bytes.clone())
+    }
+
+    fn leaves_folder(&self, _folder: &Path, _full: &Path) -> bool {
+        false
+    }
+}
+
 /// Reads a whole file, refusing files over [`MAX_FILE_BYTES`] (checked on the metadata and again
 /// while reading, in case the file grows).
-pub(super) fn read_capped(path: &Path, names: &Path) -> Result<Vec<u8>> {
+fn read_capped(path: &Path, names: &Path) -> Result<Vec<u8>> {
     let io = |source| PropError::Io {
         path: names.to_path_buf(),
         source,
@@ -51,7 +150,7 @@ pub(super) enum Target {
 }
 
 /// Resolves a glTF URI (RFC 3986 reference, percent-encoded) found in `asset`.
-pub(super) fn resolve_uri(asset: &Path, uri: &str) -> Result<Target> {
+pub(super) fn resolve_uri(files: &dyn Files, asset: &Path, uri: &str) -> Result<Target> {
     if let Some(rest) = uri.strip_prefix("data:") {
         return decode_data_uri(asset, rest);
     }
@@ -64,11 +163,11 @@ pub(super) fn resolve_uri(asset: &Path, uri: &str) -> Result<Target> {
     }
     let decoded =
         percent_decode(uri).ok_or_else(|| unsafe_path(asset, uri, "bad percent-encoding"))?;
-    resolve_relative(asset, uri, &decoded).map(Target::File)
+    resolve_relative(files, asset, uri, &decoded).map(Target::File)
 }
 
 /// Resolves a plain relative path (OBJ `mtllib`, MTL `map_Kd`) found in `asset`.
-pub(super) fn resolve_path(asset: &Path, reference: &str) -> Result<PathBuf> {
+pub(super) fn resolve_path(files: &dyn Files, asset: &Path, reference: &str) -> Result<PathBuf> {
     if has_scheme(reference) {
         return Err(unsafe_path(
             asset,
@@ -76,7 +175,7 @@ pub(super) fn resolve_path(asset: &Path, reference: &str) -> Result<PathBuf> {
             "only relative paths are allowed",
         ));
     }
-    resolve_relative(asset, reference, reference)
+    resolve_relative(files, asset, reference, reference)
 }
 
 fn unsafe_path(asset: &Path, uri: &str, why: &'static str) -> PropError {
@@ -102,7 +201,12 @@ fn has_scheme(s: &str) -> bool {
 }
 
 /// The lexical and symlink checks; `shown` is the reference as written (for the error).
-fn resolve_relative(asset: &Path, shown: &str, reference: &str) -> Result<PathBuf> {
+fn resolve_relative(
+    files: &dyn Files,
+    asset: &Path,
+    shown: &str,
+    reference: &str,
+) -> Result<PathBuf> {
     if reference.is_empty() {
         return Err(unsafe_path(asset, shown, "empty path"));
     }
@@ -136,14 +240,12 @@ fn resolve_relative(asset: &Path, shown: &str, reference: &str) -> Result<PathBu
     }
     let folder = asset_folder(asset);
     let full = folder.join(&rel);
-    if let (Ok(real_folder), Ok(real_full)) = (folder.canonicalize(), full.canonicalize()) {
-        if !real_full.starts_with(&real_folder) {
-            return Err(unsafe_path(
-                asset,
-                shown,
-                "a symbolic link leads outside the asset's folder",
-            ));
-        }
+    if files.leaves_folder(&folder, &full) {
+        return Err(unsafe_path(
+            asset,
+            shown,
+            "a symbolic link leads outside the asset's folder",
+        ));
     }
     Ok(full)
 }
@@ -293,11 +395,11 @@ mod tests {
             "",
         ] {
             assert!(
-                matches!(resolve_uri(asset, uri), Err(PropError::UnsafePath { .. })),
+                matches!(resolve_uri(&Disk, asset, uri), Err(PropError::UnsafePath { .. })),
                 "{uri}"
             );
         }
-        match resolve_uri(asset, "tex/a%20b.png") {
+        match resolve_uri(&Disk, asset, "tex/a%20b.png") {
             Ok(Target::File(p)) => assert_eq!(p, Path::new("/nonexistent/dir/tex/a b.png")),
             _ => panic!("relative URI refused"),
         }
