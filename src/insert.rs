@@ -346,6 +346,11 @@ impl Inserter {
         self.renderer.adapter_description()
     }
 
+    /// Why the GPU device was lost, once it is: nothing more renders on this inserter.
+    pub fn device_lost(&self) -> Option<String> {
+        self.renderer.device_lost()
+    }
+
     /// The CPU stage ([`PropCache::prepare`]) with this pipeline's prop cache. Thread-safe.
     pub fn prepare(&self, args: &InsertArgs, options: JobOptions) -> Result<Prepared, CliError> {
         self.cache.prepare(args, options)

@@ -328,9 +328,18 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
             })
             .unwrap_or_default()
     };
+    let report_path = out.join("report.jsonl");
+    let ok_lines = || {
+        std::fs::read_to_string(&report_path)
+            .unwrap_or_default()
+            .lines()
+            .filter(|l| l.contains(r#""status":"ok""#))
+            .count()
+    };
     let mut child = cmd().stderr(std::process::Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
-    while outputs().is_empty() && t0.elapsed() < Duration::from_secs(120) {
+    // Kill it once a row is finished and in the report (appended as rows finish).
+    while (outputs().is_empty() || ok_lines() == 0) && t0.elapsed() < Duration::from_secs(120) {
         std::thread::sleep(Duration::from_millis(5));
     }
     child.kill().unwrap(); // SIGKILL
@@ -342,6 +351,15 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
     for p in &done {
         let img = image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         assert_eq!(img.width(), 768);
+    }
+    // The killed run left a valid partial report: every line parses, and every row it calls ok
+    // has its complete output.
+    let partial = report(&report_path);
+    let partial_ok: Vec<&Value> = partial.iter().filter(|r| r["status"] == "ok").collect();
+    assert!(!partial_ok.is_empty() && partial.len() < n, "{partial:?}");
+    for r in partial_ok {
+        let p = PathBuf::from(r["output"].as_str().unwrap());
+        assert!(svm_insert::batch::output_is_complete(&p), "{}", p.display());
     }
     // The rerun finishes the rest and cleans up leftovers of interrupted writes.
     let st = cmd().output().unwrap();
@@ -367,4 +385,142 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
         .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// A glob batch over `n` copies of the demo photo, one worker (rows render in order), with the
+/// test-only GPU fault `fault` (see `src/render/fault.rs`) when given.
+fn faulty_batch(dir: &Path, n: usize) -> impl Fn(Option<&str>) -> std::process::Output {
+    photos(&dir.join("in"), n);
+    let pattern = dir.join("in/*.jpg").to_string_lossy().into_owned();
+    let out = dir.join("out");
+    move |fault| {
+        let mut c = bin();
+        c.arg("batch")
+            .arg(&pattern)
+            .arg("--prop")
+            .arg(chair())
+            .args(["--height", "1.0", "--jobs", "1", "--progress", "none", "-o"])
+            .arg(&out);
+        match fault {
+            Some(f) => c.env("SVM_INSERT_TEST_FAULT", f),
+            None => c.env_remove("SVM_INSERT_TEST_FAULT"),
+        };
+        c.output().unwrap()
+    }
+}
+
+fn png_outputs(out: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn no_gpu_adapter_fails_every_row_in_the_report_and_rerun_resumes() {
+    let dir = scratch("batch-no-adapter");
+    let run = faulty_batch(&dir, 2);
+    let st = run(Some("no-adapter"));
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert_eq!(st.status.code(), Some(1), "{err}");
+    assert!(err.contains("no GPU adapter found"), "{err}");
+    assert!(err.contains("rerun the same command to resume"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let rows = report(&dir.join("out/report.jsonl"));
+    assert_eq!(statuses(&rows), ["failed", "failed"]);
+    for r in &rows {
+        let e = r["error"].as_str().unwrap();
+        assert!(e.starts_with("not rendered: no GPU adapter found"), "{e}");
+    }
+    assert!(png_outputs(&dir.join("out")).is_empty());
+    // With a GPU back, the rerun does every row.
+    let st = run(None);
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert_eq!(
+        statuses(&report(&dir.join("out/report.jsonl"))),
+        ["ok", "ok"]
+    );
+}
+
+#[test]
+fn device_lost_mid_batch_keeps_finished_outputs_and_rerun_resumes() {
+    let dir = scratch("batch-device-lost");
+    let n = 5;
+    let run = faulty_batch(&dir, n);
+    let st = run(Some("device-lost-after=2"));
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert_eq!(st.status.code(), Some(1), "{err}");
+    assert!(err.contains("the GPU device was lost at row 2"), "{err}");
+    assert!(err.contains("2 rows done"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let out = dir.join("out");
+    let rows = report(&out.join("report.jsonl"));
+    assert_eq!(statuses(&rows), ["ok", "ok", "failed", "failed", "failed"]);
+    assert!(rows[2]["error"]
+        .as_str()
+        .unwrap()
+        .contains("the GPU device was lost"));
+    for r in &rows[3..] {
+        let e = r["error"].as_str().unwrap();
+        assert!(e.starts_with("not rendered: the GPU device was lost at row 2"), "{e}");
+    }
+    // The two finished outputs are there and complete; nothing else was written.
+    let done = png_outputs(&out);
+    assert_eq!(done.len(), 2, "{done:?}");
+    for (p, r) in done.iter().zip(&rows) {
+        assert_eq!(Path::new(r["output"].as_str().unwrap()), p);
+        assert!(svm_insert::batch::output_is_complete(p));
+        assert_eq!(image::open(p).unwrap().width(), 768);
+    }
+    let before: Vec<std::time::SystemTime> = done
+        .iter()
+        .map(|p| std::fs::metadata(p).unwrap().modified().unwrap())
+        .collect();
+    // The rerun skips the finished rows (untouched) and does the rest.
+    let st = run(None);
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let rows = report(&out.join("report.jsonl"));
+    assert_eq!(statuses(&rows), ["skipped", "skipped", "ok", "ok", "ok"]);
+    assert_eq!(png_outputs(&out).len(), n);
+    for (p, t) in done.iter().zip(before) {
+        assert_eq!(std::fs::metadata(p).unwrap().modified().unwrap(), t);
+    }
+}
+
+#[test]
+fn gpu_out_of_memory_fails_those_rows_and_the_batch_goes_on() {
+    let dir = scratch("batch-oom");
+    let run = faulty_batch(&dir, 3);
+    let st = run(Some("oom-after=1"));
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert_eq!(st.status.code(), Some(2), "{err}");
+    assert!(err.contains("2 of 3 rows failed"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let rows = report(&dir.join("out/report.jsonl"));
+    assert_eq!(statuses(&rows), ["ok", "failed", "failed"]);
+    for r in &rows[1..] {
+        let e = r["error"].as_str().unwrap();
+        assert!(e.contains("the GPU ran out of memory"), "{e}");
+    }
+    assert_eq!(png_outputs(&dir.join("out")).len(), 1);
+    let st = run(None);
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert_eq!(
+        statuses(&report(&dir.join("out/report.jsonl"))),
+        ["skipped", "ok", "ok"]
+    );
+}
+
+#[test]
+fn a_misspelt_fault_is_an_error_not_a_silent_pass() {
+    let dir = scratch("batch-bad-fault");
+    let run = faulty_batch(&dir, 1);
+    let st = run(Some("device-lost"));
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert_ne!(st.status.code(), Some(0), "{err}");
+    assert!(err.contains("SVM_INSERT_TEST_FAULT"), "{err}");
 }

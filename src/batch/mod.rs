@@ -370,6 +370,11 @@ struct FinishJob {
     queue_ms: f64,
 }
 
+/// The error of a row left undone because the GPU failed for good (`why`).
+fn not_rendered(why: &str) -> String {
+    format!("not rendered: {why}; rerun the batch to resume")
+}
+
 fn panic_text(p: Box<dyn std::any::Any + Send>) -> String {
     let msg = p
         .downcast_ref::<&str>()
@@ -377,6 +382,57 @@ fn panic_text(p: Box<dyn std::any::Any + Send>) -> String {
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into());
     format!("internal error (panic): {msg}")
+}
+
+/// The report file while the batch runs: each finished row is appended as one line and flushed,
+/// so a batch that is killed leaves a valid report of the rows finished so far. At the end the
+/// file is replaced (atomically) by the complete report, sorted by row.
+struct ReportLog {
+    path: PathBuf,
+    file: Mutex<Option<std::fs::File>>,
+    /// Whether a failed append was reported on standard error already.
+    warned: std::sync::atomic::AtomicBool,
+}
+
+impl ReportLog {
+    /// Starts the report at `path` (emptying what a previous run left there).
+    fn create(path: &Path) -> Result<Self, CliError> {
+        let file = std::fs::File::create(path).map_err(|e| {
+            CliError::Internal(format!("{}: cannot write the report: {e}", path.display()))
+        })?;
+        Ok(Self {
+            path: path.to_owned(),
+            file: Mutex::new(Some(file)),
+            warned: std::sync::atomic::AtomicBool::new(false),
+        })
+    }
+
+    /// Appends one row (one `write` of the whole line) and flushes it to the file.
+    fn append(&self, report: &RowReport) {
+        use std::io::Write;
+        let result = serde_json::to_string(report)
+            .map_err(std::io::Error::other)
+            .and_then(|mut line| {
+                line.push('\n');
+                match self.file.lock() {
+                    Ok(mut f) => match f.as_mut() {
+                        Some(f) => f.write_all(line.as_bytes()).and_then(|()| f.flush()),
+                        None => Ok(()),
+                    },
+                    Err(_) => Err(std::io::Error::other("report lock poisoned")),
+                }
+            });
+        if let Err(e) = result {
+            // The complete report is still written at the end; say once that the partial one is
+            // not being kept up to date.
+            if !self.warned.swap(true, Ordering::SeqCst) {
+                eprintln!(
+                    "svm-insert: warning: {}: cannot append to the report: {e}",
+                    self.path.display()
+                );
+            }
+        }
+    }
 }
 
 /// State shared by the workers.
@@ -387,9 +443,17 @@ struct Shared<'a> {
     progress: Mutex<Progress>,
     starts: Mutex<HashMap<usize, Instant>>,
     inserter: &'a Inserter,
+    log: &'a ReportLog,
+    /// Set when the GPU device is lost: the error given to every row not rendered yet.
+    gpu_down: Mutex<Option<String>>,
 }
 
 impl Shared<'_> {
+    /// The error for rows that cannot be rendered because the device is lost, if it is.
+    fn gpu_down(&self) -> Option<String> {
+        self.gpu_down.lock().ok().and_then(|g| g.clone())
+    }
+
     fn complete(&self, slot: usize, f: impl FnOnce(&mut RowReport)) {
         let t0 = self.starts.lock().ok().and_then(|m| m.get(&slot).copied());
         let status = match self.reports.lock() {
@@ -399,6 +463,7 @@ impl Shared<'_> {
                 if let Some(t0) = t0 {
                     rep.timings_ms.total = t0.elapsed().as_secs_f64() * 1e3;
                 }
+                self.log.append(rep);
                 rep.status
             }
             Err(_) => Status::Failed,
@@ -526,6 +591,10 @@ fn worker(
             gpu_tx = None;
             continue;
         }
+        if let Some(why) = shared.gpu_down() {
+            shared.fail(slot, not_rendered(&why));
+            continue;
+        }
         if let Some(prepared) = shared.prepare(slot) {
             let job = GpuJob {
                 slot,
@@ -540,6 +609,7 @@ fn worker(
 }
 
 /// Run the rows of `pending` (indices into `tasks`) through the pipeline.
+/// Returns the reports of `pending`, the progress, and why the GPU device was lost if it was.
 fn run_pipeline(
     inserter: &Inserter,
     tasks: &[Task],
@@ -547,7 +617,8 @@ fn run_pipeline(
     reports: Vec<RowReport>,
     progress: Progress,
     jobs: usize,
-) -> (Vec<RowReport>, Progress) {
+    log: &ReportLog,
+) -> (Vec<RowReport>, Progress, Option<String>) {
     let shared = Shared {
         tasks,
         pending,
@@ -555,6 +626,8 @@ fn run_pipeline(
         progress: Mutex::new(progress),
         starts: Mutex::new(HashMap::new()),
         inserter,
+        log,
+        gpu_down: Mutex::new(None),
     };
     let next = AtomicUsize::new(0);
     let (gpu_tx, gpu_rx) = mpsc::sync_channel::<GpuJob>(jobs * GPU_QUEUE_PER_WORKER);
@@ -568,11 +641,30 @@ fn run_pipeline(
         }
         drop(gpu_tx);
         // This thread drives the GPU.
+        let mut lost: Option<String> = None;
         for job in gpu_rx {
             let queue_ms = job.t_queued.elapsed().as_secs_f64() * 1e3;
-            let frame =
-                std::panic::catch_unwind(AssertUnwindSafe(|| inserter.render(&job.prepared)))
+            let frame = match &lost {
+                // Rows queued after the loss are not tried on the dead device.
+                Some(why) => Err(CliError::Internal(why.clone())),
+                None => {
+                    let frame = std::panic::catch_unwind(AssertUnwindSafe(|| {
+                        inserter.render(&job.prepared)
+                    }))
                     .unwrap_or_else(|p| Err(CliError::Internal(panic_text(p))));
+                    if frame.is_err() {
+                        if let Some(why) = inserter.device_lost() {
+                            let row = tasks[pending[job.slot]].row.index;
+                            let why = format!("the GPU device was lost at row {row} ({why})");
+                            if let Ok(mut g) = shared.gpu_down.lock() {
+                                *g = Some(why.clone());
+                            }
+                            lost = Some(not_rendered(&why));
+                        }
+                    }
+                    frame
+                }
+            };
             let fin = FinishJob {
                 slot: job.slot,
                 prepared: job.prepared,
@@ -585,12 +677,13 @@ fn run_pipeline(
         }
         drop(fin_tx);
     });
+    let lost = shared.gpu_down();
     let reports = shared.reports.into_inner().unwrap_or_default();
     let progress = match shared.progress.into_inner() {
         Ok(p) => p,
         Err(e) => e.into_inner(),
     };
-    (reports, progress)
+    (reports, progress, lost)
 }
 
 fn write_report(path: &Path, reports: &[RowReport]) -> Result<(), CliError> {
@@ -692,11 +785,13 @@ pub fn run(args: &BatchArgs) -> Result<(), CliError> {
         reports.push(rep);
         tasks.push(task);
     }
+    let log = ReportLog::create(&report_path)?;
     let mut progress = Progress::new(tasks.len(), args.progress);
     for r in &reports {
         // Skipped rows and rows that failed before starting are done already.
         if r.status == Status::Skipped || r.error.is_some() {
             progress.record(r.status);
+            log.append(r);
         }
     }
 
@@ -707,15 +802,41 @@ pub fn run(args: &BatchArgs) -> Result<(), CliError> {
         .filter_map(|&t| final_reports[t].take())
         .collect();
     let mut adapter = String::from("-");
+    // Why nothing (no adapter) or not everything (device lost) could be rendered.
+    let mut gpu_failure: Option<String> = None;
     if !pending.is_empty() {
-        let inserter = Inserter::new()?;
-        adapter = inserter.adapter_description();
-        let (done, p) = run_pipeline(&inserter, &tasks, &pending, slot_reports, progress, jobs);
-        progress = p;
-        for (slot, rep) in pending.iter().zip(done) {
-            final_reports[*slot] = Some(rep);
+        match Inserter::new() {
+            Ok(inserter) => {
+                adapter = inserter.adapter_description();
+                let (done, p, lost) = run_pipeline(
+                    &inserter,
+                    &tasks,
+                    &pending,
+                    slot_reports,
+                    progress,
+                    jobs,
+                    &log,
+                );
+                progress = p;
+                gpu_failure = lost;
+                for (slot, rep) in pending.iter().zip(done) {
+                    final_reports[*slot] = Some(rep);
+                }
+            }
+            Err(e) => {
+                // No GPU: every row still to do fails with the reason; the report says so.
+                let why = not_rendered(&e.to_string());
+                for (slot, mut rep) in pending.iter().zip(slot_reports) {
+                    rep.error = Some(why.clone());
+                    progress.record(rep.status);
+                    log.append(&rep);
+                    final_reports[*slot] = Some(rep);
+                }
+                gpu_failure = Some(e.to_string());
+            }
         }
     }
+    drop(log);
     progress.finish();
     let mut all: Vec<RowReport> = final_reports.into_iter().flatten().collect();
     all.sort_by_key(|r| r.row);
@@ -745,7 +866,15 @@ pub fn run(args: &BatchArgs) -> Result<(), CliError> {
         if secs > 0.0 { ok as f64 / secs } else { 0.0 },
         report_path.display()
     );
-    if failed.is_empty() {
+    if let Some(why) = gpu_failure {
+        Err(CliError::Internal(format!(
+            "{why}; {ok} rows done, {} skipped, {} failed or not rendered; finished outputs \
+             are kept: rerun the same command to resume (see {})",
+            skipped.len(),
+            failed.len(),
+            report_path.display()
+        )))
+    } else if failed.is_empty() {
         Ok(())
     } else {
         Err(CliError::Input(format!(

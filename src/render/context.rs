@@ -4,6 +4,8 @@
 //! One [`GpuContext`] per [`super::Renderer`], created once. The device is requested with the
 //! adapter's own limits so that large photos (4000 × 3000 and more) fit in one texture.
 
+use std::sync::{Arc, Mutex};
+
 use super::RenderError;
 
 /// The wgpu device and queue plus what we learnt about the adapter.
@@ -17,6 +19,10 @@ pub struct GpuContext {
     pub max_texture_dimension: u32,
     /// Whether 4x MSAA works for the colour and depth formats the renderer uses.
     pub msaa4_supported: bool,
+    /// Why the device was lost (driver reset, GPU removed, destroyed), once wgpu reports it.
+    lost: Arc<Mutex<Option<String>>>,
+    /// The first GPU error that no error scope caught (wgpu's default would panic).
+    uncaptured: Arc<Mutex<Option<String>>>,
 }
 
 /// How to pick the adapter.
@@ -57,13 +63,47 @@ impl GpuContext {
             ..Default::default()
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
+        let lost = Arc::new(Mutex::new(None));
+        let slot = Arc::clone(&lost);
+        device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut s) = slot.lock() {
+                s.get_or_insert(format!("{reason:?}: {message}"));
+            }
+        });
+        let uncaptured = Arc::new(Mutex::new(None));
+        let slot = Arc::clone(&uncaptured);
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut s) = slot.lock() {
+                s.get_or_insert(e.to_string());
+            }
+        }));
         Ok(Self {
             device,
             queue,
             adapter_info,
             max_texture_dimension: limits.max_texture_dimension_2d,
             msaa4_supported,
+            lost,
+            uncaptured,
         })
+    }
+
+    /// Why the device was lost, once it is (it then stays lost: open a new context).
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().ok().and_then(|s| s.clone())
+    }
+
+    /// Marks the device lost with `why` (kept if wgpu reports a reason later) and destroys it.
+    pub fn lose(&self, why: &str) {
+        if let Ok(mut s) = self.lost.lock() {
+            s.get_or_insert_with(|| why.to_string());
+        }
+        self.device.destroy();
+    }
+
+    /// The first GPU error no error scope caught since the last call, if any.
+    pub fn take_uncaptured(&self) -> Option<String> {
+        self.uncaptured.lock().ok().and_then(|mut s| s.take())
     }
 
     /// One line describing the adapter: `name (backend, device type, driver)`.

@@ -42,6 +42,7 @@
 //!   maximum texture size.
 
 pub mod context;
+pub mod fault;
 pub mod forward;
 pub mod ground;
 pub mod mesh;
@@ -49,6 +50,7 @@ pub mod shaders;
 pub mod shadow;
 pub mod view;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use bytemuck::{Pod, Zeroable};
@@ -110,6 +112,12 @@ pub enum RenderError {
     Readback(String),
     #[error("GPU error: {0}")]
     Gpu(String),
+    /// The device stopped working (driver reset, GPU removed): nothing more renders on it.
+    #[error("the GPU device was lost ({0})")]
+    DeviceLost(String),
+    /// The GPU could not allocate what a frame needs (the device stays usable).
+    #[error("the GPU ran out of memory: {0}")]
+    OutOfMemory(String),
 }
 
 /// Options of [`Renderer::new`].
@@ -330,6 +338,10 @@ pub struct Renderer {
     targets: Mutex<Option<Targets>>,
     /// IEEE half → f32 for every bit pattern (read-back of the Rgba16Float target).
     half_lut: Vec<f32>,
+    /// Test-only injected fault ([`fault`]).
+    fault: Option<fault::Fault>,
+    /// Frames that reached the GPU (counts for [`fault`]).
+    frames: AtomicUsize,
 }
 
 impl std::fmt::Debug for Renderer {
@@ -350,6 +362,13 @@ impl Renderer {
             return Err(RenderError::InvalidOption(format!(
                 "msaa_samples must be 1 or 4, not {}",
                 options.msaa_samples
+            )));
+        }
+        let fault = fault::from_env()?;
+        if fault == Some(fault::Fault::NoAdapter) {
+            return Err(RenderError::NoAdapter(format!(
+                "simulated by {}=no-adapter",
+                fault::FAULT_ENV
             )));
         }
         let ctx = GpuContext::new(options.adapter)?;
@@ -495,7 +514,52 @@ impl Renderer {
             ground,
             targets: Mutex::new(None),
             half_lut,
+            fault,
+            frames: AtomicUsize::new(0),
         })
+    }
+
+    /// Why the device was lost, once it is: every later frame fails, open a new renderer.
+    pub fn device_lost(&self) -> Option<String> {
+        self.ctx.lost()
+    }
+
+    /// Fails with [`RenderError::DeviceLost`] when the device is lost.
+    fn check_lost(&self) -> Result<(), RenderError> {
+        match self.ctx.lost() {
+            Some(why) => Err(RenderError::DeviceLost(why)),
+            None => Ok(()),
+        }
+    }
+
+    /// Counts a frame that is about to reach the GPU and applies an injected fault.
+    fn count_frame(&self) -> Result<(), RenderError> {
+        let done = self.frames.fetch_add(1, Ordering::SeqCst);
+        match self.fault {
+            Some(fault::Fault::DeviceLostAfter(n)) if done >= n => {
+                self.ctx.lose(&format!(
+                    "simulated by {}=device-lost-after={n}",
+                    fault::FAULT_ENV
+                ));
+                self.check_lost()
+            }
+            Some(fault::Fault::OutOfMemoryAfter(n)) if done >= n => {
+                Err(RenderError::OutOfMemory(format!(
+                    "simulated by {}=oom-after={n}",
+                    fault::FAULT_ENV
+                )))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// After a failed GPU operation: [`RenderError::DeviceLost`] when the device is the cause,
+    /// else `e`.
+    fn lost_or(&self, e: RenderError) -> RenderError {
+        match self.ctx.lost() {
+            Some(why) => RenderError::DeviceLost(why),
+            None => e,
+        }
     }
 
     /// Render one tiny throw-away frame so that drivers which compile shader variants lazily
@@ -529,7 +593,8 @@ impl Renderer {
         )
         .map_err(RenderError::Camera)?;
         let model = Mat4::from_translation(glam::Vec3::new(0.0, 0.0, -3.0));
-        self.render(
+        // Not counted as a frame for the test-only faults.
+        self.render_frame(
             &cam,
             &[Instance { prop: &gpu, model }],
             &Lighting::default(),
@@ -554,6 +619,7 @@ impl Renderer {
             .targets
             .lock()
             .map_err(|_| RenderError::Readback("render targets lock poisoned".into()))?;
+        self.check_lost()?;
         let device = &self.ctx.device;
         let oom_scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation_scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -568,12 +634,29 @@ impl Renderer {
             },
             prop,
         );
-        pop_scopes(validation_scope, oom_scope)?;
-        gpu
+        pop_scopes(validation_scope, oom_scope).map_err(|e| self.lost_or(e))?;
+        gpu.map_err(|e| self.lost_or(e))
     }
 
-    /// Render the props and the ground shadow for `camera` and read them back.
+    /// Render the props and the ground shadow for `camera` and read them back. Fails with
+    /// [`RenderError::DeviceLost`] once the device is lost (for good: later calls fail too) and
+    /// with [`RenderError::OutOfMemory`] when the frame does not fit in GPU memory.
     pub fn render(
+        &self,
+        camera: &Camera,
+        instances: &[Instance<'_>],
+        lighting: &Lighting,
+    ) -> Result<Frame, RenderError> {
+        self.check_lost()?;
+        if !instances.is_empty() {
+            self.count_frame()?;
+        }
+        self.render_frame(camera, instances, lighting)
+            .map_err(|e| self.lost_or(e))
+    }
+
+    /// [`Renderer::render`] without the device-loss check and the frame count.
+    fn render_frame(
         &self,
         camera: &Camera,
         instances: &[Instance<'_>],
@@ -770,6 +853,12 @@ impl Renderer {
 
         let color = self.read_buffer(&t.color_buf)?;
         let matte = self.read_buffer(&t.matte_buf)?;
+        if let Some(e) = self.ctx.take_uncaptured() {
+            t.color_buf.unmap();
+            t.matte_buf.unmap();
+            *guard = None;
+            return Err(RenderError::Gpu(e));
+        }
         let (w, h) = (rect.width as usize, rect.height as usize);
         let mut prop = Vec::with_capacity(w * h);
         for y in 0..h {
@@ -967,9 +1056,12 @@ fn pop_scopes(
 ) -> Result<(), RenderError> {
     let v = pollster::block_on(validation.pop());
     let o = pollster::block_on(oom.pop());
-    match v.or(o) {
-        Some(e) => Err(RenderError::Gpu(e.to_string())),
-        None => Ok(()),
+    match (v, o) {
+        (_, Some(e)) | (Some(e @ wgpu::Error::OutOfMemory { .. }), None) => {
+            Err(RenderError::OutOfMemory(e.to_string()))
+        }
+        (Some(e), None) => Err(RenderError::Gpu(e.to_string())),
+        (None, None) => Ok(()),
     }
 }
 
