@@ -11,6 +11,10 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_svm-insert"))
 }
 
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("svm-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -366,5 +370,112 @@ fn unusual_pixel_formats_work() {
         );
         let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
         assert_eq!(v["image"]["width"], 640, "{name}");
+    }
+}
+
+/// A `w`×`h` palette (indexed, 8-bit) PNG with a transparency chunk: left half palette entry 0
+/// (red), right half entry 1 (blue, half transparent).
+fn palette_png(w: u32, h: u32) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    let mut enc = png::Encoder::new(&mut bytes, w, h);
+    enc.set_color(png::ColorType::Indexed);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_palette(vec![255, 0, 0, 0, 0, 255]);
+    enc.set_trns(vec![255, 128]);
+    let mut writer = enc.write_header().unwrap();
+    let data: Vec<u8> = (0..h)
+        .flat_map(|_| (0..w).map(move |x| u8::from(x >= w / 2)))
+        .collect();
+    writer.write_image_data(&data).unwrap();
+    writer.finish().unwrap();
+    bytes
+}
+
+#[test]
+fn palette_cmyk_grey_alpha_and_rgba16_photos_work_through_estimate_and_insert() {
+    let dir = scratch("formats-2");
+    let (w, h) = (320u32, 240u32);
+    let objects = dir.join("o.json");
+    std::fs::write(
+        &objects,
+        r#"[{"class":"person","bbox":[50,75,70,150]},{"class":"person","bbox":[150,100,160,130]}]"#,
+    )
+    .unwrap();
+    // A CMYK JPEG as Photoshop writes it (Adobe APP14 marker, inverted CMYK): left half red,
+    // right half blue, bottom 40 rows green; made by assets/test/formats/README.md's command.
+    let cmyk = root().join("assets/test/formats/cmyk.jpg");
+    let palette = dir.join("palette.png");
+    std::fs::write(&palette, palette_png(w, h)).unwrap();
+    let grey_alpha = dir.join("grey-alpha.png");
+    image::DynamicImage::ImageLumaA8(image::ImageBuffer::from_pixel(
+        w,
+        h,
+        image::LumaA([90u8, 200]),
+    ))
+    .save(&grey_alpha)
+    .unwrap();
+    let rgba16 = dir.join("rgba16.png");
+    image::DynamicImage::ImageRgba16(image::ImageBuffer::from_pixel(
+        w,
+        h,
+        image::Rgba([1000u16, 20000, 40000, 50000]),
+    ))
+    .save(&rgba16)
+    .unwrap();
+
+    // The pixels come out as 8-bit RGB with the right colours (CMYK not inverted, palette
+    // entries looked up).
+    let near = |a: [u8; 3], b: [u8; 3]| a.iter().zip(b).all(|(&x, y)| x.abs_diff(y) <= 40);
+    let px = |path: &Path, x: u32, y: u32| {
+        let img = svm_insert::io::load_rgb(path, 100_000_000).unwrap();
+        assert_eq!(img.dimensions(), (w, h), "{}", path.display());
+        img.get_pixel(x, y).0
+    };
+    for (path, x, y, want) in [
+        (&cmyk, 40, 100, [255, 0, 0]),
+        (&cmyk, 280, 100, [0, 0, 255]),
+        (&cmyk, 160, 230, [0, 255, 0]),
+        (&palette, 40, 100, [255, 0, 0]),
+        (&palette, 280, 100, [0, 0, 255]),
+        (&grey_alpha, 10, 10, [90, 90, 90]),
+        (&rgba16, 10, 10, [4, 78, 156]),
+    ] {
+        let got = px(path, x, y);
+        assert!(near(got, want), "{} at ({x}, {y}): {got:?}, want {want:?}", path.display());
+    }
+
+    for photo in [&cmyk, &palette, &grey_alpha, &rgba16] {
+        let st = bin()
+            .arg("estimate")
+            .arg(photo)
+            .arg("--objects")
+            .arg(&objects)
+            .args(["--json", "-"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert!(st.status.success(), "{}: {err}", photo.display());
+        let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        assert_eq!(v["image"]["width"], w, "{}", photo.display());
+
+        // The main command composites over it and writes an RGB image of the same size.
+        let out = dir.join(format!(
+            "{}.svm.png",
+            photo.file_stem().unwrap().to_string_lossy()
+        ));
+        let st = bin()
+            .arg(photo)
+            .arg("--objects")
+            .arg(&objects)
+            .arg("--prop")
+            .arg(root().join("assets/props/chair.glb"))
+            .args(["--height", "1.0", "-o"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert!(st.status.success(), "{}: {err}", photo.display());
+        let img = image::open(&out).unwrap();
+        assert_eq!((img.width(), img.height()), (w, h), "{}", out.display());
     }
 }
