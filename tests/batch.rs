@@ -439,7 +439,11 @@ fn no_gpu_adapter_fails_every_row_in_the_report_and_rerun_resumes() {
     assert!(png_outputs(&dir.join("out")).is_empty());
     // With a GPU back, the rerun does every row.
     let st = run(None);
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     assert_eq!(
         statuses(&report(&dir.join("out/report.jsonl"))),
         ["ok", "ok"]
@@ -466,7 +470,10 @@ fn device_lost_mid_batch_keeps_finished_outputs_and_rerun_resumes() {
         .contains("the GPU device was lost"));
     for r in &rows[3..] {
         let e = r["error"].as_str().unwrap();
-        assert!(e.starts_with("not rendered: the GPU device was lost at row 2"), "{e}");
+        assert!(
+            e.starts_with("not rendered: the GPU device was lost at row 2"),
+            "{e}"
+        );
     }
     // The two finished outputs are there and complete; nothing else was written.
     let done = png_outputs(&out);
@@ -482,7 +489,11 @@ fn device_lost_mid_batch_keeps_finished_outputs_and_rerun_resumes() {
         .collect();
     // The rerun skips the finished rows (untouched) and does the rest.
     let st = run(None);
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(statuses(&rows), ["skipped", "skipped", "ok", "ok", "ok"]);
     assert_eq!(png_outputs(&out).len(), n);
@@ -508,7 +519,11 @@ fn gpu_out_of_memory_fails_those_rows_and_the_batch_goes_on() {
     }
     assert_eq!(png_outputs(&dir.join("out")).len(), 1);
     let st = run(None);
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     assert_eq!(
         statuses(&report(&dir.join("out/report.jsonl"))),
         ["skipped", "ok", "ok"]

@@ -441,7 +441,11 @@ fn palette_cmyk_grey_alpha_and_rgba16_photos_work_through_estimate_and_insert() 
         (&rgba16, 10, 10, [4, 78, 156]),
     ] {
         let got = px(path, x, y);
-        assert!(near(got, want), "{} at ({x}, {y}): {got:?}, want {want:?}", path.display());
+        assert!(
+            near(got, want),
+            "{} at ({x}, {y}): {got:?}, want {want:?}",
+            path.display()
+        );
     }
 
     for photo in [&cmyk, &palette, &grey_alpha, &rgba16] {

@@ -395,7 +395,10 @@ mod tests {
             "",
         ] {
             assert!(
-                matches!(resolve_uri(&Disk, asset, uri), Err(PropError::UnsafePath { .. })),
+                matches!(
+                    resolve_uri(&Disk, asset, uri),
+                    Err(PropError::UnsafePath { .. })
+                ),
                 "{uri}"
             );
         }

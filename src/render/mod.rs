@@ -543,12 +543,9 @@ impl Renderer {
                 ));
                 self.check_lost()
             }
-            Some(fault::Fault::OutOfMemoryAfter(n)) if done >= n => {
-                Err(RenderError::OutOfMemory(format!(
-                    "simulated by {}=oom-after={n}",
-                    fault::FAULT_ENV
-                )))
-            }
+            Some(fault::Fault::OutOfMemoryAfter(n)) if done >= n => Err(RenderError::OutOfMemory(
+                format!("simulated by {}=oom-after={n}", fault::FAULT_ENV),
+            )),
             _ => Ok(()),
         }
     }
