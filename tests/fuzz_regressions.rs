@@ -1,0 +1,120 @@
+//! Regression tests from fuzzing (`fuzz/`, `tools/fuzz.sh`): every input a fuzz target crashed
+//! on is kept under `tests/fuzz_regressions/TARGET/` and run here through the same code the
+//! target runs (`fuzz/fuzz_targets/common.rs`, included below), without the fuzzer. The seed
+//! corpora are checked too: every seed must load or parse, so the fuzzers start from valid files.
+
+use std::path::{Path, PathBuf};
+
+use svm_insert::prop::Prop;
+
+#[path = "../fuzz/fuzz_targets/common.rs"]
+#[allow(dead_code)]
+mod common;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The files in `dir` (none when it does not exist), sorted.
+fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.is_file())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// The name the prop targets give the main file, by target.
+fn main_name(target: &str) -> &'static str {
+    match target {
+        "gltf" => "model.gltf",
+        "glb" => "model.glb",
+        _ => "model.obj",
+    }
+}
+
+/// Runs `target`'s code on `data` (panics, as the fuzz target would crash, on a bug).
+fn run_target(target: &str, data: &[u8]) {
+    match target {
+        "gltf" | "glb" | "obj" => common::load_and_use(data, main_name(target)),
+        "objects" => common::objects(data),
+        "manifest" => common::manifest(data),
+        other => panic!("unknown fuzz target {other}"),
+    }
+}
+
+const TARGETS: [&str; 5] = ["gltf", "glb", "obj", "objects", "manifest"];
+
+#[test]
+fn prop_seeds_load_and_are_usable() {
+    let mut n = 0;
+    for target in ["gltf", "glb", "obj"] {
+        let seeds = files(&root().join("fuzz/corpus").join(target));
+        assert!(!seeds.is_empty(), "no seeds for {target}");
+        for seed in seeds {
+            let data = std::fs::read(&seed).unwrap();
+            let folder = common::folder(&data, main_name(target));
+            let prop = Prop::load_from_memory(main_name(target), &folder)
+                .unwrap_or_else(|e| panic!("{}: {e}", seed.display()));
+            assert!(prop.bounds().is_some(), "{}", seed.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 10, "{n} prop seeds");
+}
+
+#[test]
+fn objects_and_manifest_seeds_parse() {
+    let (w, h) = common::OBJECTS_IMAGE;
+    for seed in files(&root().join("fuzz/corpus/objects")) {
+        let text = std::fs::read_to_string(&seed).unwrap();
+        let objects = svm_insert::objects::parse_objects(&text, w, h)
+            .unwrap_or_else(|e| panic!("{}: {e}", seed.display()));
+        assert!(!objects.is_empty(), "{}", seed.display());
+    }
+    for seed in files(&root().join("fuzz/corpus/manifest")) {
+        let data = std::fs::read(&seed).unwrap();
+        let text = std::str::from_utf8(&data[1..]).unwrap();
+        let mut rows = Vec::new();
+        if data[0] % 2 == 0 {
+            svm_insert::batch::manifest::parse_jsonl(text, Path::new("m.jsonl"), &mut rows);
+        } else {
+            svm_insert::batch::manifest::parse_csv(text, Path::new("m.csv"), &mut rows).unwrap();
+        }
+        assert!(!rows.is_empty(), "{}", seed.display());
+        for r in &rows {
+            assert!(r.error.is_none(), "{}: {:?}", seed.display(), r.error);
+        }
+    }
+}
+
+#[test]
+fn in_memory_loading_keeps_the_reference_checks() {
+    // A glTF whose buffer climbs out of its folder is refused, even though the in-memory folder
+    // holds a file of that name (the `..` is dropped when it is stored).
+    let seed = std::fs::read(root().join("fuzz/corpus/gltf/chair.gltf")).unwrap();
+    let text = String::from_utf8_lossy(&seed).replace("\"model.bin\"", "\"../model.bin\"");
+    let folder = common::folder(text.as_bytes(), "model.gltf");
+    let err = Prop::load_from_memory("model.gltf", &folder).unwrap_err();
+    assert!(err.to_string().contains("refusing to follow"), "{err}");
+}
+
+/// Every crash input found by the fuzzers, through its target's code: no panic.
+#[test]
+fn fuzz_crash_inputs_do_not_panic() {
+    let mut n = 0;
+    for target in TARGETS {
+        for input in files(&root().join("tests/fuzz_regressions").join(target)) {
+            let data = std::fs::read(&input).unwrap();
+            let r = std::panic::catch_unwind(|| run_target(target, &data));
+            assert!(r.is_ok(), "{target}: {} panics", input.display());
+            n += 1;
+        }
+    }
+    eprintln!("{n} fuzz regression inputs");
+}
