@@ -118,3 +118,50 @@ fn fuzz_crash_inputs_do_not_panic() {
     }
     eprintln!("{n} fuzz regression inputs");
 }
+
+/// The crash inputs of the prop targets are refused with a one-line loader error, by name.
+fn refused(target: &str, file: &str, needle: &str) {
+    let data = std::fs::read(
+        root()
+            .join("tests/fuzz_regressions")
+            .join(target)
+            .join(file),
+    )
+    .unwrap();
+    let folder = common::folder(&data, main_name(target));
+    let err = Prop::load_from_memory(main_name(target), &folder)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(needle), "{file}: {err}");
+    assert_eq!(err.lines().count(), 1, "{file}: {err}");
+}
+
+#[test]
+fn gltf_position_accessor_out_of_range_is_an_error_not_a_panic() {
+    // gltf-json 1.4.1's validation indexed the POSITION accessor unchecked (mesh.rs:151).
+    for file in [
+        "position-accessor-out-of-range-1.gltf",
+        "position-accessor-out-of-range-2.gltf",
+    ] {
+        refused("gltf", file, "invalid glTF");
+    }
+    // The same in a GLB: the JSON chunk of a minimal GLB names accessor 5 of none.
+    let json =
+        br#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":5}}]}]}"#;
+    let mut glb = Vec::new();
+    let total = 12 + 8 + json.len() as u32;
+    for v in [0x4654_6C67u32, 2, total, json.len() as u32, 0x4E4F_534A] {
+        glb.extend_from_slice(&v.to_le_bytes());
+    }
+    glb.extend_from_slice(json);
+    let mut folder = svm_insert::prop::MemoryFolder::new();
+    folder.insert("model.glb", glb);
+    let err = Prop::load_from_memory("model.glb", &folder)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("invalid glTF"), "{err}");
+    assert!(
+        err.contains("meshes[0].primitives[0].attributes[\"POSITION\"]"),
+        "{err}"
+    );
+}

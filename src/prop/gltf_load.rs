@@ -30,11 +30,20 @@ const MAX_TOTAL_TEXELS: u64 = MAX_TEXTURE_SIDE as u64 * MAX_TEXTURE_SIDE as u64;
 /// Loads a `.glb` or `.gltf` file.
 pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
     let bytes = files.read(path)?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|source| PropError::Gltf {
+    let gltf_error = |source| PropError::Gltf {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    // Parse, check what the `gltf` crate's validation would index unchecked, then validate.
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(&bytes).map_err(gltf_error)?;
     drop(bytes);
+    let json = document.into_json();
+    check_attribute_indices(&json).map_err(gltf_error)?;
+    let gltf = gltf::Gltf {
+        document: gltf::Document::from_json(json).map_err(gltf_error)?,
+        blob,
+    };
     let mut loader = Loader {
         files,
         path,
@@ -65,6 +74,40 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
         loader.visit(&root, Mat4::IDENTITY, &mut stack)?;
     }
     Ok(loader.prop)
+}
+
+/// Fails (as a glTF validation error) when a primitive's attribute names an accessor that does
+/// not exist. The `gltf` crate's validation (1.4) looks up the `POSITION` accessor without a
+/// bounds check and panics on such a file (found by fuzzing: `tests/fuzz_regressions/gltf/`).
+fn check_attribute_indices(json: &gltf::json::Root) -> std::result::Result<(), gltf::Error> {
+    let mut errors = Vec::new();
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            for (semantic, index) in &primitive.attributes {
+                if index.value() >= json.accessors.len() {
+                    let name = match semantic {
+                        gltf::json::validation::Checked::Valid(s) => s.to_string(),
+                        gltf::json::validation::Checked::Invalid => "?".to_string(),
+                    };
+                    errors.push((
+                        gltf::json::Path::new()
+                            .field("meshes")
+                            .index(m)
+                            .field("primitives")
+                            .index(p)
+                            .field("attributes")
+                            .key(&name),
+                        gltf::json::validation::Error::IndexOutOfBounds,
+                    ));
+                }
+            }
+        }
+    }
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(gltf::Error::Validation(errors))
+    }
 }
 
 struct Loader<'a> {
