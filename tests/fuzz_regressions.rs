@@ -165,3 +165,30 @@ fn gltf_position_accessor_out_of_range_is_an_error_not_a_panic() {
         "{err}"
     );
 }
+
+#[test]
+fn gltf_image_without_source_or_mime_type_is_an_error_not_a_panic() {
+    // gltf 1.4.1's Image::source unwrapped `uri`, and `mimeType` when a bufferView is given.
+    refused("gltf", "image-without-uri.gltf", "images[0].uri");
+    let seed = std::fs::read(root().join("fuzz/corpus/gltf/triangle-texture.gltf")).unwrap();
+    let text = String::from_utf8_lossy(&seed);
+    for (image, needle) in [
+        (r#"{"name":"x"}"#, "images[0].uri"),
+        (r#"{"bufferView":0}"#, "images[0].mimeType"),
+        (
+            r#"{"bufferView":0,"uri":"tex/t.png"}"#,
+            "images[0].mimeType",
+        ),
+    ] {
+        let t = text.replace(r#"{"uri":"tex/t.png"}"#, image);
+        assert_ne!(t, text);
+        let folder = common::folder(t.as_bytes(), "model.gltf");
+        let err = Prop::load_from_memory("model.gltf", &folder)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("invalid glTF") && err.contains(needle),
+            "{image}: {err}"
+        );
+    }
+}

@@ -39,7 +39,7 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
         gltf::Gltf::from_slice_without_validation(&bytes).map_err(gltf_error)?;
     drop(bytes);
     let json = document.into_json();
-    check_attribute_indices(&json).map_err(gltf_error)?;
+    check_unvalidated(&json).map_err(gltf_error)?;
     let gltf = gltf::Gltf {
         document: gltf::Document::from_json(json).map_err(gltf_error)?,
         blob,
@@ -76,11 +76,27 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
     Ok(loader.prop)
 }
 
-/// Fails (as a glTF validation error) when a primitive's attribute names an accessor that does
-/// not exist. The `gltf` crate's validation (1.4) looks up the `POSITION` accessor without a
-/// bounds check and panics on such a file (found by fuzzing: `tests/fuzz_regressions/gltf/`).
-fn check_attribute_indices(json: &gltf::json::Root) -> std::result::Result<(), gltf::Error> {
+/// Fails (as a glTF validation error) on what the `gltf` crate (1.4) does not validate but
+/// unwraps or indexes unchecked, panicking (both found by fuzzing, inputs in
+/// `tests/fuzz_regressions/gltf/`): a primitive attribute naming an accessor that does not exist
+/// (its validation looks up `POSITION` without a bounds check), and an image with neither a `uri`
+/// nor a `bufferView`, or a `bufferView` (with or without a `uri`) without the `mimeType` the spec
+/// then requires (`Image::source` unwraps them).
+fn check_unvalidated(json: &gltf::json::Root) -> std::result::Result<(), gltf::Error> {
     let mut errors = Vec::new();
+    for (i, image) in json.images.iter().enumerate() {
+        let path = || gltf::json::Path::new().field("images").index(i);
+        match (&image.uri, &image.buffer_view, &image.mime_type) {
+            (None, None, _) => {
+                errors.push((path().field("uri"), gltf::json::validation::Error::Missing))
+            }
+            (_, Some(_), None) => errors.push((
+                path().field("mimeType"),
+                gltf::json::validation::Error::Missing,
+            )),
+            _ => {}
+        }
+    }
     for (m, mesh) in json.meshes.iter().enumerate() {
         for (p, primitive) in mesh.primitives.iter().enumerate() {
             for (semantic, index) in &primitive.attributes {
