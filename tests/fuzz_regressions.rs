@@ -192,3 +192,24 @@ fn gltf_image_without_source_or_mime_type_is_an_error_not_a_panic() {
         );
     }
 }
+
+#[test]
+fn props_whose_extent_overflows_are_refused_at_load() {
+    // Finite coordinates near ±f32::MAX give an infinite size: such a prop loaded but could not
+    // be placed (the fuzz targets' placement check caught it); now loading refuses it.
+    let mut folder = svm_insert::prop::MemoryFolder::new();
+    folder.insert(
+        "model.obj",
+        b"v 0 -3e38 0\nv 1 3e38 0\nv 0 0 1\nf 1 2 3\n".to_vec(),
+    );
+    let err = Prop::load_from_memory("model.obj", &folder)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("extent is not finite"), "{err}");
+    // The same prop at a sane scale loads.
+    folder.insert(
+        "model.obj",
+        b"v 0 -3 0\nv 1 3 0\nv 0 0 1\nf 1 2 3\n".to_vec(),
+    );
+    assert!(Prop::load_from_memory("model.obj", &folder).is_ok());
+}

@@ -147,6 +147,9 @@ pub enum PropError {
     /// stood up or scaled to a height.
     #[error("{}: the prop's vertical extent {extent} is too small to scale", .path.display())]
     ZeroSize { path: PathBuf, extent: f32 },
+    /// The prop's extent overflows (coordinates near the f32 limit): it cannot be scaled.
+    #[error("{}: the prop's extent is not finite (coordinates too large)", .path.display())]
+    InfiniteExtent { path: PathBuf },
     /// The node hierarchy is cyclic or deeper than [`MAX_NODE_DEPTH`].
     #[error("{}: node hierarchy is cyclic or deeper than {limit} levels", .path.display())]
     BadHierarchy { path: PathBuf, limit: usize },
@@ -275,8 +278,8 @@ impl Prop {
     }
 
     /// Checks what every loaded prop guarantees: at least one triangle, all indices in range,
-    /// finite positions, one normal and one uv per position, and a vertical extent of at least
-    /// [`MIN_VERTICAL_EXTENT`]. `path` only names the asset in the error.
+    /// finite positions, one normal and one uv per position, a finite extent, and a vertical
+    /// extent of at least [`MIN_VERTICAL_EXTENT`]. `path` only names the asset in the error.
     pub fn validate(&self, path: &Path) -> Result<()> {
         let mut triangles = 0usize;
         for p in &self.primitives {
@@ -311,7 +314,13 @@ impl Prop {
                 path: path.to_path_buf(),
             });
         }
-        let extent = self.bounds().map(|b| b.size().y).unwrap_or(0.0);
+        let size = self.bounds().map(|b| b.size()).unwrap_or(Vec3::ZERO);
+        if !size.is_finite() {
+            return Err(PropError::InfiniteExtent {
+                path: path.to_path_buf(),
+            });
+        }
+        let extent = size.y;
         if extent.is_nan() || extent < MIN_VERTICAL_EXTENT {
             return Err(PropError::ZeroSize {
                 path: path.to_path_buf(),
