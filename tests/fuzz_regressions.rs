@@ -213,3 +213,29 @@ fn props_whose_extent_overflows_are_refused_at_load() {
     );
     assert!(Prop::load_from_memory("model.obj", &folder).is_ok());
 }
+
+#[test]
+fn glb_header_length_below_the_header_size_is_an_error_not_an_overflow() {
+    // gltf 1.4.1 computed `header.length - 12` unchecked (binary.rs:252): an overflow panic in
+    // builds with overflow checks (tests, fuzzing), a huge bogus length otherwise.
+    refused(
+        "glb",
+        "header-length-below-12.glb",
+        "invalid GLB: the header declares",
+    );
+    for declared in [0u32, 11] {
+        let mut glb = b"glTF".to_vec();
+        glb.extend_from_slice(&2u32.to_le_bytes());
+        glb.extend_from_slice(&declared.to_le_bytes());
+        glb.extend_from_slice(&[0; 20]);
+        let mut folder = svm_insert::prop::MemoryFolder::new();
+        folder.insert("model.glb", glb);
+        let err = Prop::load_from_memory("model.glb", &folder)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(&format!("total length of {declared} bytes")),
+            "{err}"
+        );
+    }
+}

@@ -27,6 +27,32 @@ use super::{
 /// large images.
 const MAX_TOTAL_TEXELS: u64 = MAX_TEXTURE_SIDE as u64 * MAX_TEXTURE_SIDE as u64;
 
+/// The GLB header: magic `glTF`, version and total length, three little-endian u32s (glTF 2.0
+/// spec, "Binary glTF Layout").
+const GLB_HEADER_BYTES: usize = 12;
+
+/// Refuses a GLB whose header declares a total length shorter than the header itself: the `gltf`
+/// crate (1.4) subtracts the header size from it unchecked, which overflows (a panic with
+/// overflow checks, found by fuzzing: `tests/fuzz_regressions/glb/`).
+fn check_glb_header(path: &Path, bytes: &[u8]) -> Result<()> {
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    if let Some(len) = bytes.get(8..GLB_HEADER_BYTES) {
+        let declared = u32::from_le_bytes([len[0], len[1], len[2], len[3]]);
+        if (declared as usize) < GLB_HEADER_BYTES {
+            return Err(PropError::BadGlb {
+                path: path.to_path_buf(),
+                why: format!(
+                    "the header declares a total length of {declared} bytes, less than the \
+                     {GLB_HEADER_BYTES}-byte header"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Loads a `.glb` or `.gltf` file.
 pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
     let bytes = files.read(path)?;
@@ -34,6 +60,7 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
         path: path.to_path_buf(),
         source,
     };
+    check_glb_header(path, &bytes)?;
     // Parse, check what the `gltf` crate's validation would index unchecked, then validate.
     let gltf::Gltf { document, blob } =
         gltf::Gltf::from_slice_without_validation(&bytes).map_err(gltf_error)?;

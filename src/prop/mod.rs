@@ -88,6 +88,9 @@ pub enum PropError {
         #[source]
         source: gltf::Error,
     },
+    /// The GLB container's header is malformed (checked before the `gltf` crate reads it).
+    #[error("{}: invalid GLB: {why}", .path.display())]
+    BadGlb { path: PathBuf, why: String },
     /// The OBJ or MTL file is malformed (including face indices out of range).
     #[error("{}: invalid OBJ/MTL: {source}", .path.display())]
     Obj {
