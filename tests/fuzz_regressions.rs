@@ -239,3 +239,35 @@ fn glb_header_length_below_the_header_size_is_an_error_not_an_overflow() {
         );
     }
 }
+
+#[test]
+fn mtl_colour_with_fewer_than_three_values_is_an_error_not_a_panic() {
+    // tobj 4.0.5 converted Ka/Kd/Ks/Ke values to [f32; 3] with an unwrap (lib.rs:783).
+    refused("obj", "mtl-kd-short.obj", "needs three numbers");
+    for (line, ok) in [
+        ("Kd 0.5", false),
+        ("Ka", false),
+        ("  Ks 1 1\r", false),
+        ("Ke 1 1 1", true),
+        ("Kd 0.1 0.2 0.3 0.4", true),
+    ] {
+        let mut folder = svm_insert::prop::MemoryFolder::new();
+        folder.insert(
+            "model.obj",
+            b"mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl x\nf 1 2 3\n".to_vec(),
+        );
+        folder.insert("m.mtl", format!("newmtl x\n{line}\n").into_bytes());
+        let r = Prop::load_from_memory("model.obj", &folder);
+        match (r, ok) {
+            (Ok(_), true) => {}
+            (Err(e), false) => {
+                let e = e.to_string();
+                assert!(
+                    e.contains("m.mtl: line 2:") && e.contains("needs three"),
+                    "{line}: {e}"
+                );
+            }
+            (r, _) => panic!("{line:?}: {r:?}"),
+        }
+    }
+}

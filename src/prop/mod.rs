@@ -98,6 +98,13 @@ pub enum PropError {
         #[source]
         source: tobj::LoadError,
     },
+    /// An MTL statement is malformed (checked before `tobj` reads the file).
+    #[error("{}: line {line}: {why}", .path.display())]
+    BadMtlLine {
+        path: PathBuf,
+        line: usize,
+        why: String,
+    },
     /// A URI or path inside the asset would leave the asset's folder (absolute path, `..`,
     /// `file:` or another scheme); nothing was read.
     #[error("{}: refusing to follow {uri:?}: {why}", .path.display())]

@@ -212,6 +212,29 @@ fn precheck_faces(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// MTL statements that `tobj` (4.0) reads with an unchecked conversion to three numbers: with
+/// fewer than three values it panics (found by fuzzing: `tests/fuzz_regressions/obj/`).
+const MTL_COLOUR_KEYS: [&str; 4] = ["Ka", "Kd", "Ks", "Ke"];
+
+/// Refuses an MTL file with a colour statement of fewer than three values, naming the line.
+fn precheck_mtl(path: &Path, bytes: &[u8]) -> Result<()> {
+    for (n, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let text = String::from_utf8_lossy(line);
+        let mut words = text.split_whitespace();
+        if let Some(key) = words.next().filter(|k| MTL_COLOUR_KEYS.contains(k)) {
+            let values = words.count();
+            if values < 3 {
+                return Err(PropError::BadMtlLine {
+                    path: path.to_path_buf(),
+                    line: n + 1,
+                    why: format!("{key} needs three numbers (r g b), found {values} values"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The file name in a `map_Kd` value: the whole value, or its last word when options come first.
 fn texture_file(value: &str) -> &str {
     let v = value.trim();
@@ -229,6 +252,7 @@ fn load_mtl(files: &dyn Files, obj: &Path, mtl: &Path) -> Result<tobj::MTLLoadRe
     let reference = mtl.to_string_lossy();
     let file = resolve_path(files, obj, &reference)?;
     let bytes = files.read(&file)?;
+    precheck_mtl(&file, &bytes)?;
     match tobj::load_mtl_buf(&mut BufReader::new(&bytes[..])) {
         Err(source) => Err(PropError::Obj { path: file, source }),
         ok => Ok(ok),
