@@ -19,6 +19,10 @@ if [ ${#targets[@]} -eq 0 ]; then
     targets=(gltf glb obj objects manifest)
 fi
 export RUSTC_BOOTSTRAP=1
+# The fuzz binaries link libtorch (through the svm_insert library) but, unlike svm-insert's own
+# binaries (build.rs), carry no rpath to it.
+LIBTORCH_LIB="$(readlink -f .libtorch)/lib"
+export LD_LIBRARY_PATH="$LIBTORCH_LIB${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 target_dir="${FUZZ_TARGET_DIR:-fuzz/target}"
 # Limits per input: 10 s (a slow input is reported as a timeout) and 2 GiB of memory (the
 # loaders cap what they allocate far below; libFuzzer's default is also 2048 MB).
@@ -31,7 +35,7 @@ for t in "${targets[@]}"; do
         "fuzz/work/$t" "fuzz/corpus/$t" -- \
         -max_total_time="$seconds" -timeout="$timeout_s" -rss_limit_mb="$rss_mb" \
         -print_final_stats=1 -fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1 \
-        -artifact_prefix="fuzz/artifacts/$t/" 2>&1 | tee "fuzz/work/$t.log" | grep -E \
+        2>&1 | tee "fuzz/work/$t.log" | grep -E \
         '^(#[0-9]+: |INFO: fuzzed|==[0-9]+== ERROR|SUMMARY|stat::|Done )' | tail -n 4 || true
     if [ -n "$(ls -A "fuzz/artifacts/$t")" ]; then
         echo "!! $t: crash inputs in fuzz/artifacts/$t/" >&2
