@@ -16,7 +16,7 @@ use glam::Mat4;
 use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::Mode;
 
-use super::uri::{read_capped, resolve_uri, Target};
+use super::uri::{resolve_uri, Files, Target};
 use super::{
     decode_texture, flat_shade, transform_primitive, Budget, Primitive, Prop, PropError, Result,
     Texture, DEFAULT_BASE_COLOR, MAX_NODE_DEPTH, MAX_TEXTURE_SIDE,
@@ -27,15 +27,52 @@ use super::{
 /// large images.
 const MAX_TOTAL_TEXELS: u64 = MAX_TEXTURE_SIDE as u64 * MAX_TEXTURE_SIDE as u64;
 
+/// The GLB header: magic `glTF`, version and total length, three little-endian u32s (glTF 2.0
+/// spec, "Binary glTF Layout").
+const GLB_HEADER_BYTES: usize = 12;
+
+/// Refuses a GLB whose header declares a total length shorter than the header itself: the `gltf`
+/// crate (1.4) subtracts the header size from it unchecked, which overflows (a panic with
+/// overflow checks, found by fuzzing: `tests/fuzz_regressions/glb/`).
+fn check_glb_header(path: &Path, bytes: &[u8]) -> Result<()> {
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    if let Some(len) = bytes.get(8..GLB_HEADER_BYTES) {
+        let declared = u32::from_le_bytes([len[0], len[1], len[2], len[3]]);
+        if (declared as usize) < GLB_HEADER_BYTES {
+            return Err(PropError::BadGlb {
+                path: path.to_path_buf(),
+                why: format!(
+                    "the header declares a total length of {declared} bytes, less than the \
+                     {GLB_HEADER_BYTES}-byte header"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Loads a `.glb` or `.gltf` file.
-pub(super) fn load(path: &Path) -> Result<Prop> {
-    let bytes = read_capped(path, path)?;
-    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|source| PropError::Gltf {
+pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
+    let bytes = files.read(path)?;
+    let gltf_error = |source| PropError::Gltf {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    check_glb_header(path, &bytes)?;
+    // Parse, check what the `gltf` crate's validation would index unchecked, then validate.
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(&bytes).map_err(gltf_error)?;
     drop(bytes);
+    let json = document.into_json();
+    check_unvalidated(&json).map_err(gltf_error)?;
+    let gltf = gltf::Gltf {
+        document: gltf::Document::from_json(json).map_err(gltf_error)?,
+        blob,
+    };
     let mut loader = Loader {
+        files,
         path,
         buffers: Vec::new(),
         textures: HashMap::new(),
@@ -66,7 +103,58 @@ pub(super) fn load(path: &Path) -> Result<Prop> {
     Ok(loader.prop)
 }
 
+/// Fails (as a glTF validation error) on what the `gltf` crate (1.4) does not validate but
+/// unwraps or indexes unchecked, panicking (both found by fuzzing, inputs in
+/// `tests/fuzz_regressions/gltf/`): a primitive attribute naming an accessor that does not exist
+/// (its validation looks up `POSITION` without a bounds check), and an image with neither a `uri`
+/// nor a `bufferView`, or a `bufferView` (with or without a `uri`) without the `mimeType` the spec
+/// then requires (`Image::source` unwraps them).
+fn check_unvalidated(json: &gltf::json::Root) -> std::result::Result<(), gltf::Error> {
+    let mut errors = Vec::new();
+    for (i, image) in json.images.iter().enumerate() {
+        let path = || gltf::json::Path::new().field("images").index(i);
+        match (&image.uri, &image.buffer_view, &image.mime_type) {
+            (None, None, _) => {
+                errors.push((path().field("uri"), gltf::json::validation::Error::Missing))
+            }
+            (_, Some(_), None) => errors.push((
+                path().field("mimeType"),
+                gltf::json::validation::Error::Missing,
+            )),
+            _ => {}
+        }
+    }
+    for (m, mesh) in json.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            for (semantic, index) in &primitive.attributes {
+                if index.value() >= json.accessors.len() {
+                    let name = match semantic {
+                        gltf::json::validation::Checked::Valid(s) => s.to_string(),
+                        gltf::json::validation::Checked::Invalid => "?".to_string(),
+                    };
+                    errors.push((
+                        gltf::json::Path::new()
+                            .field("meshes")
+                            .index(m)
+                            .field("primitives")
+                            .index(p)
+                            .field("attributes")
+                            .key(&name),
+                        gltf::json::validation::Error::IndexOutOfBounds,
+                    ));
+                }
+            }
+        }
+    }
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(gltf::Error::Validation(errors))
+    }
+}
+
 struct Loader<'a> {
+    files: &'a dyn Files,
     path: &'a Path,
     buffers: Vec<Vec<u8>>,
     /// Decoded base-colour textures by image index.
@@ -151,8 +239,8 @@ impl<'a> Loader<'a> {
 
     /// Bytes behind a URI (file beside the asset or data URI).
     fn fetch(&self, uri: &str) -> Result<Vec<u8>> {
-        match resolve_uri(self.path, uri)? {
-            Target::File(p) => read_capped(&p, &p),
+        match resolve_uri(self.files, self.path, uri)? {
+            Target::File(p) => self.files.read(&p),
             Target::Data { bytes, .. } => Ok(bytes),
         }
     }

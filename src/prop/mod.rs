@@ -36,6 +36,9 @@ mod gltf_load;
 mod obj_load;
 mod uri;
 
+pub use uri::MemoryFolder;
+use uri::{Disk, Files};
+
 use std::path::{Path, PathBuf};
 
 use glam::{Mat3, Mat4, Vec2, Vec3};
@@ -85,12 +88,22 @@ pub enum PropError {
         #[source]
         source: gltf::Error,
     },
+    /// The GLB container's header is malformed (checked before the `gltf` crate reads it).
+    #[error("{}: invalid GLB: {why}", .path.display())]
+    BadGlb { path: PathBuf, why: String },
     /// The OBJ or MTL file is malformed (including face indices out of range).
     #[error("{}: invalid OBJ/MTL: {source}", .path.display())]
     Obj {
         path: PathBuf,
         #[source]
         source: tobj::LoadError,
+    },
+    /// An MTL statement is malformed (checked before `tobj` reads the file).
+    #[error("{}: line {line}: {why}", .path.display())]
+    BadMtlLine {
+        path: PathBuf,
+        line: usize,
+        why: String,
     },
     /// A URI or path inside the asset would leave the asset's folder (absolute path, `..`,
     /// `file:` or another scheme); nothing was read.
@@ -144,6 +157,9 @@ pub enum PropError {
     /// stood up or scaled to a height.
     #[error("{}: the prop's vertical extent {extent} is too small to scale", .path.display())]
     ZeroSize { path: PathBuf, extent: f32 },
+    /// The prop's extent overflows (coordinates near the f32 limit): it cannot be scaled.
+    #[error("{}: the prop's extent is not finite (coordinates too large)", .path.display())]
+    InfiniteExtent { path: PathBuf },
     /// The node hierarchy is cyclic or deeper than [`MAX_NODE_DEPTH`].
     #[error("{}: node hierarchy is cyclic or deeper than {limit} levels", .path.display())]
     BadHierarchy { path: PathBuf, limit: usize },
@@ -243,14 +259,24 @@ impl Prop {
     /// does not matter). The result has at least one triangle, finite positions and a non-zero
     /// height (see [`Prop::validate`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Prop> {
-        let path = path.as_ref();
+        Self::load_with(&Disk, path.as_ref())
+    }
+
+    /// Loads the prop `name` (a relative path, whose extension picks the loader as in
+    /// [`Prop::load`]) from an in-memory folder that also holds the files it refers to. The same
+    /// checks apply as on disk: references leaving the folder are refused, sizes are capped.
+    pub fn load_from_memory(name: impl AsRef<Path>, folder: &MemoryFolder) -> Result<Prop> {
+        Self::load_with(folder, name.as_ref())
+    }
+
+    fn load_with(files: &dyn Files, path: &Path) -> Result<Prop> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase());
         let prop = match ext.as_deref() {
-            Some("glb") | Some("gltf") => gltf_load::load(path)?,
-            Some("obj") => obj_load::load(path)?,
+            Some("glb") | Some("gltf") => gltf_load::load(files, path)?,
+            Some("obj") => obj_load::load(files, path)?,
             _ => {
                 return Err(PropError::UnsupportedFormat {
                     path: path.to_path_buf(),
@@ -262,8 +288,8 @@ impl Prop {
     }
 
     /// Checks what every loaded prop guarantees: at least one triangle, all indices in range,
-    /// finite positions, one normal and one uv per position, and a vertical extent of at least
-    /// [`MIN_VERTICAL_EXTENT`]. `path` only names the asset in the error.
+    /// finite positions, one normal and one uv per position, a finite extent, and a vertical
+    /// extent of at least [`MIN_VERTICAL_EXTENT`]. `path` only names the asset in the error.
     pub fn validate(&self, path: &Path) -> Result<()> {
         let mut triangles = 0usize;
         for p in &self.primitives {
@@ -298,7 +324,13 @@ impl Prop {
                 path: path.to_path_buf(),
             });
         }
-        let extent = self.bounds().map(|b| b.size().y).unwrap_or(0.0);
+        let size = self.bounds().map(|b| b.size()).unwrap_or(Vec3::ZERO);
+        if !size.is_finite() {
+            return Err(PropError::InfiniteExtent {
+                path: path.to_path_buf(),
+            });
+        }
+        let extent = size.y;
         if extent.is_nan() || extent < MIN_VERTICAL_EXTENT {
             return Err(PropError::ZeroSize {
                 path: path.to_path_buf(),
