@@ -3,25 +3,12 @@
 //! resume and `--force`, shards and their merge, and an interrupted run (kill -9).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_svm-insert"))
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("svm-insert-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{bin, root, scratch};
 
 /// `n` copies of the demo photo with sidecar objects files in `dir`.
 fn photos(dir: &Path, n: usize) -> Vec<PathBuf> {

@@ -2,25 +2,12 @@
 //! known camera, the JSON schema, and bad inputs.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use glam::DVec3;
 use svm_insert::camera::{focal_from_vfov, Camera};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_svm-insert"))
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("svm-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{bin, root, scratch};
 
 fn write_photo(dir: &Path, w: u32, h: u32) -> PathBuf {
     let p = dir.join("photo.png");

@@ -9,18 +9,13 @@ use svm_insert::prop::{
     Prop, PropError, PropScale, MAX_DATA_URI_BYTES, MAX_TOTAL_INDICES, MAX_TOTAL_VERTICES,
 };
 
+mod common;
+use common::scratch;
+
 fn asset(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("assets/props")
         .join(name)
-}
-
-/// A fresh, empty scratch folder for one test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("svm-prop-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// Standard base64 with padding (RFC 4648 §4), for data URIs.

@@ -2,25 +2,12 @@
 //! `study_browser.rs`): deterministic draws, several comparisons, per-image sampling, a bad photo
 //! that does not lose the others, and the report's counts and statistics.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use serde_json::Value;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_svm-insert"))
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("svm-insert-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{bin, root, scratch};
 
 fn photos(dir: &Path, n: usize) {
     std::fs::create_dir_all(dir).unwrap();

@@ -1,0 +1,28 @@
+//! Helpers shared by the integration tests (each test file has `mod common;`).
+#![allow(dead_code)] // each test binary uses only some of them
+
+use std::path::PathBuf;
+use std::process::Command;
+
+/// The `svm-insert` binary under test.
+pub fn bin() -> Command {
+    Command::new(bin_path())
+}
+
+/// Path of the `svm-insert` binary under test.
+pub fn bin_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_svm-insert"))
+}
+
+/// The repository root (shipped assets are below it).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh, empty scratch folder for one test, private to this test process.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("svm-insert-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
