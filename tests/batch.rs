@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 mod common;
-use common::{bin, root, scratch};
+use common::{assert_ok, bin, root, scratch};
 
 /// `n` copies of the demo photo with sidecar objects files in `dir`.
 fn photos(dir: &Path, n: usize) -> Vec<PathBuf> {
@@ -126,11 +126,7 @@ fn jsonl_manifest_failures_resume_and_force() {
         .arg(&single)
         .output()
         .unwrap();
-    assert!(
-        st1.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st1.stderr)
-    );
+    assert_ok(&st1);
     assert_eq!(image::open(&single).unwrap().to_rgb8(), a);
 
     // Resume: finished rows are skipped and left alone.
@@ -191,11 +187,7 @@ fn csv_glob_shards_and_merge() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(statuses(&rows), ["ok", "ok"]);
     assert_eq!(rows[1]["placed"], 2);
@@ -214,11 +206,7 @@ fn csv_glob_shards_and_merge() {
             .arg(&out)
             .output()
             .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
-        );
+        assert_ok(&st);
     }
     let r0 = report(&out.join("report-0-of-2.jsonl"));
     let r1 = report(&out.join("report-1-of-2.jsonl"));
@@ -239,11 +227,7 @@ fn csv_glob_shards_and_merge() {
         .arg(&merged)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let m = report(&merged);
     assert_eq!(
         m.iter()
@@ -350,11 +334,7 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
     }
     // The rerun finishes the rest and cleans up leftovers of interrupted writes.
     let st = cmd().output().unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(rows.len(), n);
     let skipped = rows.iter().filter(|r| r["status"] == "skipped").count();
@@ -426,11 +406,7 @@ fn no_gpu_adapter_fails_every_row_in_the_report_and_rerun_resumes() {
     assert!(png_outputs(&dir.join("out")).is_empty());
     // With a GPU back, the rerun does every row.
     let st = run(None);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     assert_eq!(
         statuses(&report(&dir.join("out/report.jsonl"))),
         ["ok", "ok"]
@@ -476,11 +452,7 @@ fn device_lost_mid_batch_keeps_finished_outputs_and_rerun_resumes() {
         .collect();
     // The rerun skips the finished rows (untouched) and does the rest.
     let st = run(None);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(statuses(&rows), ["skipped", "skipped", "ok", "ok", "ok"]);
     assert_eq!(png_outputs(&out).len(), n);
@@ -506,11 +478,7 @@ fn gpu_out_of_memory_fails_those_rows_and_the_batch_goes_on() {
     }
     assert_eq!(png_outputs(&dir.join("out")).len(), 1);
     let st = run(None);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     assert_eq!(
         statuses(&report(&dir.join("out/report.jsonl"))),
         ["skipped", "ok", "ok"]

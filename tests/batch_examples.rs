@@ -8,7 +8,7 @@ use std::process::Command;
 use serde_json::Value;
 
 mod common;
-use common::{bin_path as bin, root, scratch};
+use common::{assert_ok, bin_path as bin, root, scratch};
 
 fn report(path: &Path) -> Vec<Value> {
     std::fs::read_to_string(path)
@@ -96,11 +96,7 @@ fn slurm_array_script_shards_and_merges() {
         .arg(&merged)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let rows = report(&merged);
     assert_eq!(rows.len(), 3);
     assert_eq!(rows[0]["shard"], serde_json::json!([0, 2]));

@@ -7,7 +7,7 @@ use glam::DVec3;
 use svm_insert::camera::{focal_from_vfov, Camera};
 
 mod common;
-use common::{bin, root, scratch};
+use common::{assert_ok, bin, root, scratch};
 
 fn write_photo(dir: &Path, w: u32, h: u32) -> PathBuf {
     let p = dir.join("photo.png");
@@ -59,11 +59,7 @@ fn estimate_json_follows_the_schema_and_recovers_the_camera() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(v["schema"], "svm-insert/estimate@1");
@@ -137,11 +133,7 @@ fn horizon_unknown_is_estimated_from_the_people() {
         .args(["--vfov", "55", "--json", "-"])
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(v["camera"]["sources"]["horizon"], "objects");
     assert!((v["camera"]["pitch_deg"].as_f64().unwrap() - 10.0).abs() < 1.0);
@@ -166,11 +158,7 @@ fn coco_objects_are_read() {
         .args(["--json", "-"])
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(v["objects"].as_array().unwrap().len(), 2);
     assert_eq!(v["objects"][0]["bbox_px"][2], 140.0);
@@ -425,11 +413,7 @@ fn train_scale_writes_loadable_weights_and_refuses_to_overwrite() {
         c.output().unwrap()
     };
     let st = run(false);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let net = svm_insert::estimate::learned::ScaleNet::load(&out).unwrap();
     assert_eq!(net.provenance.get("seed").map(String::as_str), Some("2"));
     assert!(net.provenance["command"].contains("train-scale --seed 2 --steps 3"));

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{bin, root, scratch};
+use common::{assert_ok, bin, root, scratch};
 
 fn demo() -> (PathBuf, PathBuf) {
     (
@@ -33,11 +33,7 @@ fn demo_composite_changes_only_pixels_near_people() {
         .arg(&overlay)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let stderr = String::from_utf8_lossy(&st.stderr);
     assert!(stderr.contains("placed"), "{stderr}");
     let input = image::open(&photo).unwrap().to_rgb8();
@@ -96,11 +92,7 @@ fn glb_and_obj_chairs_composite_alike() {
             .arg(&out)
             .output()
             .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
-        );
+        assert_ok(&st);
         outs.push(image::open(&out).unwrap().to_rgb8());
     }
     let (a, b) = (&outs[0], &outs[1]);
@@ -203,11 +195,7 @@ fn detect_command_and_automatic_detection() {
         .args(["--json", "-"])
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(v["schema"], "svm-insert/detect@1");
     assert_eq!(v["image"]["width"], 768);
@@ -234,11 +222,7 @@ fn detect_command_and_automatic_detection() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let cam: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("cam.json")).unwrap()).unwrap();
     assert_eq!(cam["camera"]["sources"]["height"], "objects");

@@ -7,7 +7,7 @@ use std::path::Path;
 use serde_json::Value;
 
 mod common;
-use common::{bin, root, scratch};
+use common::{assert_ok, bin, root, scratch};
 
 fn photos(dir: &Path, n: usize) {
     std::fs::create_dir_all(dir).unwrap();
@@ -53,11 +53,7 @@ fn pairs_are_deterministic_blind_and_scored() {
     let (s1, s2) = (dir.join("s1"), dir.join("s2"));
     for s in [&s1, &s2] {
         let st = pairs(s, &ph, "5", &[]);
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
-        );
+        assert_ok(&st);
     }
     let (k1, k2) = (key(&s1), key(&s2));
     assert_eq!(k1, k2, "same seed, same study");
@@ -87,11 +83,7 @@ fn pairs_are_deterministic_blind_and_scored() {
     assert_eq!(st.status.code(), Some(2));
     let s3 = dir.join("s3");
     let st = pairs(&s3, &ph, "6", &["--per-image", "1"]);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     assert_eq!(key(&s3)["pairs"].as_array().unwrap().len(), 3);
 
     // Answers: ann prefers A in every pair, bob prefers B in comparison 0; a repeated answer
@@ -118,11 +110,7 @@ fn pairs_are_deterministic_blind_and_scored() {
         .arg("--json")
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let r: Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(r["participants"], 2);
     assert_eq!(r["unknown_pairs"], 1);

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 
 mod common;
-use common::{bin, root, scratch};
+use common::{assert_ok, bin, root, scratch};
 
 /// How long any single wait on the browser may take.
 const WAIT: Duration = Duration::from_secs(60);
@@ -250,11 +250,7 @@ fn study_page_answers_export_and_report() {
         .arg(&study)
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let key: Value =
         serde_json::from_str(&std::fs::read_to_string(study.join("key.json")).unwrap()).unwrap();
     let pairs = key["pairs"].as_array().unwrap().clone();
@@ -356,11 +352,7 @@ fn study_page_answers_export_and_report() {
         .arg("--json")
         .output()
         .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    assert_ok(&st);
     let rep: Value = serde_json::from_slice(&st.stdout).unwrap();
     let c = &rep["comparisons"][0];
     assert_eq!(c["overall"]["n"], 3);
