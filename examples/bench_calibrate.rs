@@ -16,7 +16,7 @@
 //! the other). `--gt-principal-point` gives the calibration its known principal point from
 //! `principal_point_px` (known-intrinsics setting; the default is the blind image centre).
 //! `--dump-segments IMAGE` prints the LSD segments as CSV instead (for comparisons).
-//! `--with-objects` also runs the whole estimate (`svm_insert::cli::estimate_photo_with`: the
+//! `--with-objects` also runs the whole estimate (`svm_insert::app::photo::estimate_photo_with`: the
 //! built-in detector's people and cars fused with the calibration by the MAP estimator) and
 //! prints the horizon AUC of the fused camera; photos without a usable person keep the
 //! calibration's horizon.
@@ -199,7 +199,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         None
     };
-    let camera_args = Wrap::parse_from(["bench"]).camera;
+    let camera_args = Wrap::parse_from(["bench"]).camera.to_options();
     let (mut herr_obj, mut fused) = (vec![], 0usize);
     let gt: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
@@ -290,7 +290,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(det) = &detector {
             let rgb = img.to_rgb8();
             let path = dir.join(file);
-            let hl = match svm_insert::cli::estimate_photo_with(
+            let hl = match svm_insert::app::photo::estimate_photo_with(
                 &path,
                 &rgb,
                 exif.as_ref(),

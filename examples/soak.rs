@@ -16,8 +16,9 @@ use std::time::Instant;
 
 use clap::Parser;
 use rand::{Rng, SeedableRng};
-use svm_insert::cli::Cli;
-use svm_insert::insert::{Inserter, JobOptions};
+use svm_insert::app::options::InsertOptions;
+use svm_insert::prop::PropScale;
+use svm_insert::app::insert::{Inserter, JobOptions};
 
 /// Composites by default: the issue asks for 500.
 const DEFAULT_N: usize = 500;
@@ -100,26 +101,21 @@ fn main() {
     for i in 1..=args.n {
         let height = rng.random_range(HEIGHTS_M.0..HEIGHTS_M.1);
         let yaw = rng.random_range(-180.0..180.0f64);
-        let mut argv: Vec<String> = vec![
-            "svm-insert".into(),
-            photo.display().to_string(),
-            format!("--objects={}", objects.display()),
-            format!("--prop={}", chair.display()),
-            format!("--height={height:.3}"),
-            format!("--yaw={yaw:.1}"),
-            format!("--output={}", out.display()),
-        ];
+        let mut opts = InsertOptions::new(&photo, &chair);
+        opts.camera.objects = Some(objects.clone());
+        opts.height = PropScale::Height(height as f32);
+        opts.yaw = yaw;
+        opts.output = Some(out.clone());
         // Every other composite stands chairs beside the people, the rest at 1–3 ground points.
         if i % 2 == 1 {
             for _ in 0..rng.random_range(1..=3) {
                 let x = rng.random_range(AT_X.0..AT_X.1);
                 let y = rng.random_range(AT_Y.0..AT_Y.1);
-                argv.push(format!("--at={x:.0},{y:.0}"));
+                opts.at.push((x.round(), y.round()));
             }
         }
-        let cli = Cli::try_parse_from(&argv).unwrap_or_else(|e| fail(e.to_string()));
         let done = inserter
-            .insert(&cli.insert, options)
+            .insert(&opts, options)
             .unwrap_or_else(|e| fail(format!("composite {i}: {e}")));
         placed += done.placed;
         if i == args.warm_up || i == args.n {

@@ -1,22 +1,36 @@
 //! svm-insert: single-view metrology in the wild.
 //!
-//! Pipeline: [`camera`] (model and conversions) → detect → calibrate/[`estimate`] → [`scene`]
-//! (placement) → [`render`] → [`composite`]; [`cli`] is the command line over it. The conventions
-//! (pixels x right, y down; metres; pitch positive looking down; roll positive when the horizon's
-//! right end is higher) are stated once, in [`camera`].
-pub mod batch;
-pub mod calibrate;
-pub mod camera;
+//! The pipeline is photo → [`detect`] → [`calibrate`] → [`estimate`] → [`scene`] → [`render`] →
+//! [`composite`], in layers that import only downward (`ARCHITECTURE.md`; checked by
+//! `tests/architecture.rs`):
+//! - [`cli`]: clap definitions, printing, exit codes (the only place `CliError` and clap exist);
+//! - [`app`]: the use cases (estimate a photo, insert, batch, A/B study) on plain option structs;
+//! - domain: [`detect`], [`calibrate`], [`estimate`], [`scene`], [`render`], [`composite`],
+//!   [`overlay`], [`report`], [`study`];
+//! - foundations: [`camera`], [`objects`], [`io`], [`prop`].
+//!
+//! The conventions (pixels x right, y down, origin top-left; metres; pitch positive looking down;
+//! roll positive when the horizon's right end is higher) are stated once, in [`camera`].
+
+// Layer 4: the command line.
 pub mod cli;
+
+// Layer 3: the use cases.
+pub mod app;
+
+// Layer 2: the domain.
+pub mod calibrate;
 pub mod composite;
 pub mod detect;
 pub mod estimate;
-pub mod insert;
-pub mod io;
-pub mod objects;
 pub mod overlay;
-pub mod prop;
 pub mod render;
 pub mod report;
 pub mod scene;
 pub mod study;
+
+// Layer 1: the foundations.
+pub mod camera;
+pub mod io;
+pub mod objects;
+pub mod prop;

@@ -330,7 +330,7 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
     assert!(!partial_ok.is_empty() && partial.len() < n, "{partial:?}");
     for r in partial_ok {
         let p = PathBuf::from(r["output"].as_str().unwrap());
-        assert!(svm_insert::batch::output_is_complete(&p), "{}", p.display());
+        assert!(svm_insert::app::batch::output_is_complete(&p), "{}", p.display());
     }
     // The rerun finishes the rest and cleans up leftovers of interrupted writes.
     let st = cmd().output().unwrap();
@@ -443,7 +443,7 @@ fn device_lost_mid_batch_keeps_finished_outputs_and_rerun_resumes() {
     assert_eq!(done.len(), 2, "{done:?}");
     for (p, r) in done.iter().zip(&rows) {
         assert_eq!(Path::new(r["output"].as_str().unwrap()), p);
-        assert!(svm_insert::batch::output_is_complete(p));
+        assert!(svm_insert::app::batch::output_is_complete(p));
         assert_eq!(image::open(p).unwrap().width(), 768);
     }
     let before: Vec<std::time::SystemTime> = done

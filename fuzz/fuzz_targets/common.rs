@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use svm_insert::batch::manifest::{parse_csv, parse_jsonl};
+use svm_insert::app::batch::manifest::{parse_csv, parse_jsonl};
 use svm_insert::objects::parse_objects;
 use svm_insert::prop::{MemoryFolder, Prop, PropScale};
 
@@ -105,7 +105,7 @@ pub fn manifest(data: &[u8]) {
         if row.error.is_none() {
             let _ = row
                 .settings
-                .to_insert_args(&row.photo, Path::new("out/x.svm.png"));
+                .to_insert_options(&row.photo, Path::new("out/x.svm.png"));
         }
     }
 }

@@ -26,7 +26,6 @@
 //! focal in pixels of the image as given (after EXIF orientation, see [`load_oriented`]). VPs are
 //! homogeneous pixel coordinates `[x, y, w]` (`w = 0` at infinity).
 
-pub mod exif;
 pub mod lsd;
 pub mod vp;
 
@@ -37,7 +36,7 @@ use glam::DVec2;
 use image::DynamicImage;
 use serde::Serialize;
 
-pub use exif::{read_exif, ExifError, ExifInfo, FocalFrom};
+pub use crate::io::exif::{read_exif, ExifError, ExifInfo, FocalFrom};
 pub use lsd::Segment;
 
 /// Largest side of the working copy before LSD's 0.8 sub-sampling: 800 px. Larger images are

@@ -1,5 +1,6 @@
-//! Per-row settings: main-command options as `KEY=VALUE` pairs, turned into [`InsertArgs`] by the
-//! main command's own parser, so every value is checked exactly as on the command line.
+//! Per-row settings: main-command options as `KEY=VALUE` pairs, turned into [`InsertOptions`] by
+//! the value parsers the command line uses too ([`crate::app::options`]), so every value is
+//! checked exactly as on the command line.
 //!
 //! # Conventions
 //! A key is a main-command option's long name without the dashes (`sun-elevation`; `_` is read as
@@ -9,10 +10,8 @@
 
 use std::path::Path;
 
-use clap::{Args, Parser};
-
-use crate::cli::{Cli, InsertArgs};
-use crate::insert::JobOptions;
+use crate::app::insert::JobOptions;
+use crate::app::options::InsertOptions;
 
 /// Keys accepted in manifests, `--set` and study settings.
 pub const KEYS: [&str; 21] = [
@@ -141,26 +140,26 @@ impl Settings {
             .join(" ")
     }
 
-    /// The main command's arguments for `photo` → `output` with these settings, parsed and checked
-    /// by the main command's parser, and the job options (`camera-height=xS`).
-    pub fn to_insert_args(
+    /// The main command's options for `photo` → `output` with these settings, each value checked
+    /// as on the command line, and the job options (`camera-height=xS`).
+    pub fn to_insert_options(
         &self,
         photo: &Path,
         output: &Path,
-    ) -> Result<(InsertArgs, JobOptions), String> {
+    ) -> Result<(InsertOptions, JobOptions), String> {
         let mut options = JobOptions {
             check_outputs: false,
             verbose: false,
             ..JobOptions::default()
         };
-        if self.get("prop").is_none_or(str::is_empty) {
-            return Err("no prop given (--prop FILE, or a `prop` field in the manifest)".into());
-        }
-        let mut argv: Vec<String> = vec![
-            "svm-insert".into(),
-            photo.to_string_lossy().into_owned(),
-            format!("--output={}", output.display()),
-        ];
+        let prop = match self.get("prop") {
+            Some(p) if !p.is_empty() => p,
+            _ => {
+                return Err("no prop given (--prop FILE, or a `prop` field in the manifest)".into())
+            }
+        };
+        let mut args = InsertOptions::new(photo, Path::new(prop));
+        args.output = Some(output.to_owned());
         for (k, v) in &self.pairs {
             if k == "camera-height" {
                 if let Some(f) = v.strip_prefix(['x', 'X', '*']) {
@@ -174,111 +173,10 @@ impl Settings {
                     continue;
                 }
             }
-            argv.push(format!("--{k}={v}"));
+            args.set(k, v)?;
         }
-        let cli = Cli::try_parse_from(&argv).map_err(|e| {
-            let text = e.render().to_string();
-            text.lines()
-                .take_while(|l| !l.starts_with("Usage:"))
-                .map(str::trim)
-                .filter(|l| {
-                    !l.is_empty()
-                        && !l.starts_with("tip:")
-                        && !l.starts_with("For more information")
-                })
-                .collect::<Vec<_>>()
-                .join(" ")
-                .trim_start_matches("error: ")
-                .to_owned()
-        })?;
-        if cli.command.is_some() {
-            return Err("a setting was read as a subcommand".into());
-        }
-        Ok((cli.insert, options))
-    }
-}
-
-/// The main command's options shared by `batch` and `ab-pairs` (as text; each row's values are
-/// checked by the main command's parser).
-#[derive(Debug, Clone, Default, Args)]
-pub struct SharedOptions {
-    /// The prop to insert (glTF 2.0 or OBJ); rows may override it.
-    #[arg(long, value_name = "FILE")]
-    pub prop: Option<String>,
-    /// Height of the prop in metres, or `native`.
-    #[arg(long, value_name = "M", allow_negative_numbers = true)]
-    pub height: Option<String>,
-    /// Turn of the prop away from facing the camera, degrees.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    pub yaw: Option<String>,
-    /// Which people get a prop: all, largest, or the N largest.
-    #[arg(long, value_name = "MODE")]
-    pub place: Option<String>,
-    /// Sun elevation, degrees.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    pub sun_elevation: Option<String>,
-    /// Sun azimuth, degrees.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    pub sun_azimuth: Option<String>,
-    /// Shadow edge softness, 0 … 1.
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
-    pub shadow_softness: Option<String>,
-    /// Camera pitch in degrees, positive looking down.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    pub pitch: Option<String>,
-    /// Camera roll in degrees.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    pub roll: Option<String>,
-    /// Vertical field of view in degrees.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    pub vfov: Option<String>,
-    /// Camera height above the ground in metres.
-    #[arg(long, value_name = "M", allow_negative_numbers = true)]
-    pub camera_height: Option<String>,
-    /// Estimation method (auto, map, fixed-height, hoiem, learned, learned-l1).
-    #[arg(long, value_name = "METHOD")]
-    pub method: Option<String>,
-    /// Height prior of a class, `CLASS=MEAN,SIGMA` (repeatable).
-    #[arg(long = "prior", value_name = "CLASS=MEAN,SIGMA")]
-    pub priors: Vec<String>,
-    /// Any other main-command option as KEY=VALUE (repeatable), e.g. `--set focal-35mm=28`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-}
-
-impl SharedOptions {
-    /// These options as settings.
-    pub fn settings(&self) -> Result<Settings, String> {
-        let mut s = Settings::new();
-        let single = [
-            ("prop", &self.prop),
-            ("height", &self.height),
-            ("yaw", &self.yaw),
-            ("place", &self.place),
-            ("sun-elevation", &self.sun_elevation),
-            ("sun-azimuth", &self.sun_azimuth),
-            ("shadow-softness", &self.shadow_softness),
-            ("pitch", &self.pitch),
-            ("roll", &self.roll),
-            ("vfov", &self.vfov),
-            ("camera-height", &self.camera_height),
-            ("method", &self.method),
-        ];
-        for (k, v) in single {
-            if let Some(v) = v {
-                s.set(k, v)?;
-            }
-        }
-        for p in &self.priors {
-            s.set("prior", p)?;
-        }
-        for kv in &self.set {
-            let (k, v) = kv
-                .split_once('=')
-                .ok_or_else(|| format!("--set {kv:?}: expected KEY=VALUE"))?;
-            s.set(k, v)?;
-        }
-        Ok(s)
+        args.camera.check_conflicts().map_err(|e| e.to_string())?;
+        Ok((args, options))
     }
 }
 
@@ -294,34 +192,35 @@ mod tests {
         assert_eq!(s.get("method"), Some("fixed-height"));
         assert_eq!(s.get("height"), Some("1.0"));
         let (args, opts) = s
-            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
             .unwrap();
         assert_eq!(opts.camera_height_scale, 0.8);
         assert_eq!(args.at, vec![(30.0, 40.0)]);
         assert_eq!(args.camera.method, crate::estimate::Method::FixedHeight);
+        assert_eq!(args.output.as_deref(), Some(Path::new("o.png")));
         assert!(!opts.check_outputs);
         // Values are checked by the main command's parser.
         let bad = Settings::parse("prop=x.glb height=-1").unwrap();
         let e = bad
-            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
             .unwrap_err();
         assert!(e.contains("height"), "{e}");
         assert!(Settings::parse("colour=red").is_err());
         assert!(Settings::parse("novalue").is_err());
         assert!(Settings::parse("height=1")
             .unwrap()
-            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
             .unwrap_err()
             .contains("prop"));
         let neg = Settings::parse("prop=x.glb pitch=-5 sun_azimuth=-90").unwrap();
         let (a, _) = neg
-            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
             .unwrap();
         assert_eq!(a.camera.pitch, Some(-5.0));
         assert_eq!(a.sun_azimuth, -90.0);
         assert!(Settings::parse("prop=x.glb camera-height=x0")
             .unwrap()
-            .to_insert_args(Path::new("p.jpg"), Path::new("o.png"))
+            .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
             .is_err());
     }
 }

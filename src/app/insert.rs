@@ -19,10 +19,10 @@ use std::time::Instant;
 
 use glam::{DVec2, Vec2};
 
+use super::options::{InsertOptions, OptionsError};
+use super::photo::{estimate_photo_with, make_detector, PhotoEstimate};
+use super::{ms, Error, Result};
 use crate::camera::Camera;
-use crate::cli::{
-    estimate_photo_with, make_detector, save_image, CliError, InsertArgs, PhotoEstimate,
-};
 use crate::composite;
 use crate::detect::Detector;
 use crate::io;
@@ -39,34 +39,28 @@ pub fn default_output(photo: &Path) -> PathBuf {
     photo.with_file_name(format!("{stem}.svm.png"))
 }
 
-fn render_error(e: RenderError) -> CliError {
-    match e {
-        RenderError::Camera(_)
-        | RenderError::InvalidLighting(_)
-        | RenderError::InvalidInstance(_) => CliError::Input(e.to_string()),
-        other => CliError::Internal(other.to_string()),
-    }
-}
-
-/// Lighting from the command line, with the ambient tinted from the photo.
-pub fn lighting(args: &InsertArgs, photo: &image::RgbImage) -> Result<Lighting, CliError> {
+/// Lighting from the options, with the ambient tinted from the photo.
+pub fn lighting(args: &InsertOptions, photo: &image::RgbImage) -> Result<Lighting> {
     if !(args.sun_elevation > 0.0 && args.sun_elevation <= 90.0) {
-        return Err(CliError::Input(format!(
+        return Err(OptionsError::Invalid(format!(
             "--sun-elevation {}: must be in (0, 90] degrees",
             args.sun_elevation
-        )));
+        ))
+        .into());
     }
     if !(args.sun_azimuth.is_finite() && args.sun_azimuth.abs() <= 360.0) {
-        return Err(CliError::Input(format!(
+        return Err(OptionsError::Invalid(format!(
             "--sun-azimuth {}: must be in [−360, 360] degrees",
             args.sun_azimuth
-        )));
+        ))
+        .into());
     }
     if !(0.0..=1.0).contains(&args.shadow_softness) {
-        return Err(CliError::Input(format!(
+        return Err(OptionsError::Invalid(format!(
             "--shadow-softness {}: must be in [0, 1]",
             args.shadow_softness
-        )));
+        ))
+        .into());
     }
     Ok(Lighting {
         sun_elevation: args.sun_elevation.to_radians(),
@@ -78,10 +72,10 @@ pub fn lighting(args: &InsertArgs, photo: &image::RgbImage) -> Result<Lighting, 
 }
 
 /// Bounding-cylinder size of a prop after scaling.
-pub fn prop_size(prop: &Prop, scale: PropScale) -> Result<PropSize, CliError> {
+pub fn prop_size(prop: &Prop, scale: PropScale) -> Result<PropSize> {
     let b = prop
         .bounds()
-        .ok_or_else(|| CliError::Input("the prop has no geometry".into()))?;
+        .ok_or_else(|| Error::Prop("the prop has no geometry".into()))?;
     let size = b.size();
     let s = match scale {
         PropScale::Native => 1.0,
@@ -118,7 +112,7 @@ impl Default for JobOptions {
 
 /// A job after its CPU preparation, ready to render.
 pub struct Prepared {
-    pub args: InsertArgs,
+    pub args: InsertOptions,
     pub options: JobOptions,
     pub output: PathBuf,
     pub estimate: PhotoEstimate,
@@ -149,7 +143,7 @@ pub struct Finished {
     pub finish_ms: f64,
 }
 
-type PropResult = Result<Arc<Prop>, String>;
+type PropResult = std::result::Result<Arc<Prop>, String>;
 
 /// A detector's identity: its custom model (if any) and thread count.
 type DetectorKey = (Option<PathBuf>, usize);
@@ -177,15 +171,15 @@ impl std::fmt::Debug for Inserter {
     }
 }
 
-fn poisoned<T>(_: T) -> CliError {
-    CliError::Internal("a worker thread panicked while holding the prop cache".into())
+fn poisoned<T>(_: T) -> Error {
+    Error::Internal("a worker thread panicked while holding the prop cache".into())
 }
 
 impl PropCache {
     /// Load a prop once (later calls, and failures, come from the cache).
-    pub fn load_prop(&self, path: &Path) -> Result<Arc<Prop>, CliError> {
+    pub fn load_prop(&self, path: &Path) -> Result<Arc<Prop>> {
         if let Some(r) = self.props.lock().map_err(poisoned)?.get(path) {
-            return r.clone().map_err(CliError::Input);
+            return r.clone().map_err(Error::Prop);
         }
         // Load outside the lock so that other workers are not held up; two workers loading the
         // same new prop at once both load it, and one result is kept.
@@ -196,15 +190,11 @@ impl PropCache {
             .entry(path.to_owned())
             .or_insert(r)
             .clone()
-            .map_err(CliError::Input)
+            .map_err(Error::Prop)
     }
 
     /// The detector for these options, loaded once.
-    pub fn detector(
-        &self,
-        model: Option<&Path>,
-        threads: usize,
-    ) -> Result<Arc<Detector>, CliError> {
+    pub fn detector(&self, model: Option<&Path>, threads: usize) -> Result<Arc<Detector>> {
         let key = (model.map(Path::to_path_buf), threads);
         if let Some(d) = self.detectors.lock().map_err(poisoned)?.get(&key) {
             return Ok(Arc::clone(d));
@@ -221,16 +211,10 @@ impl PropCache {
 
     /// The CPU stage: check the options, estimate the camera, decode the photo, load the prop,
     /// place the props and set the light. Thread-safe.
-    pub fn prepare(&self, args: &InsertArgs, options: JobOptions) -> Result<Prepared, CliError> {
+    pub fn prepare(&self, args: &InsertOptions, options: JobOptions) -> Result<Prepared> {
         let t0 = Instant::now();
-        let photo_path = args
-            .photo
-            .as_deref()
-            .ok_or_else(|| CliError::Input("no photo given".into()))?;
-        let prop_path = args
-            .prop
-            .as_deref()
-            .ok_or_else(|| CliError::Input("no prop given (--prop FILE)".into()))?;
+        let photo_path = args.photo.as_path();
+        let prop_path = args.prop.as_path();
         let output = args
             .output
             .clone()
@@ -247,13 +231,14 @@ impl PropCache {
             io::check_output(&output, photo_path, true)?;
         }
         if !args.yaw.is_finite() {
-            return Err(CliError::Input("--yaw must be a finite angle".into()));
+            return Err(OptionsError::Invalid("--yaw must be a finite angle".into()).into());
         }
         let s = options.camera_height_scale;
         if !(s.is_finite() && s > 0.0) {
-            return Err(CliError::Input(format!(
+            return Err(OptionsError::Invalid(format!(
                 "camera height scale {s}: must be a positive number"
-            )));
+            ))
+            .into());
         }
 
         let (photo, exif) = io::load_photo(photo_path, args.camera.input.max_pixels)?;
@@ -284,11 +269,15 @@ impl PropCache {
         let layout: Layout = if args.at.is_empty() {
             let usable: Vec<bool> = est.estimate.objects.iter().map(|o| o.inlier).collect();
             scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
-                .map_err(|e| CliError::Input(e.to_string()))?
+                .map_err(Error::Scene)?
         } else {
             let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-            scene::place_at_points(&cam, &pts, size, extra_yaw)
-                .map_err(|e| CliError::Input(format!("{}: {e}", photo_path.display())))?
+            scene::place_at_points(&cam, &pts, size, extra_yaw).map_err(|source| {
+                Error::PlaceAt {
+                    path: photo_path.to_owned(),
+                    source,
+                }
+            })?
         };
         if options.verbose {
             for n in &layout.notes {
@@ -296,10 +285,9 @@ impl PropCache {
             }
         }
         if layout.placements.is_empty() {
-            return Err(CliError::Input(format!(
-                "{}: no usable person to stand the prop beside; pass --at X,Y (an image point on the ground)",
-                photo_path.display()
-            )));
+            return Err(Error::NothingToStandBeside {
+                path: photo_path.to_owned(),
+            });
         }
         let light = lighting(args, &photo)?;
         Ok(Prepared {
@@ -322,13 +310,13 @@ impl PropCache {
 
 impl Inserter {
     /// Open the GPU device and build the pipelines (expensive: do it once).
-    pub fn new() -> Result<Self, CliError> {
+    pub fn new() -> Result<Self> {
         Self::with_cache(PropCache::default())
     }
 
     /// [`Inserter::new`] keeping the props already loaded into `cache`.
-    pub fn with_cache(cache: PropCache) -> Result<Self, CliError> {
-        let renderer = Renderer::new(&RendererOptions::default()).map_err(render_error)?;
+    pub fn with_cache(cache: PropCache) -> Result<Self> {
+        let renderer = Renderer::new(&RendererOptions::default())?;
         Ok(Self::with_renderer(renderer, cache))
     }
 
@@ -352,23 +340,23 @@ impl Inserter {
     }
 
     /// The CPU stage ([`PropCache::prepare`]) with this pipeline's prop cache. Thread-safe.
-    pub fn prepare(&self, args: &InsertArgs, options: JobOptions) -> Result<Prepared, CliError> {
+    pub fn prepare(&self, args: &InsertOptions, options: JobOptions) -> Result<Prepared> {
         self.cache.prepare(args, options)
     }
 
-    fn gpu_prop(&self, path: &Path, prop: &Prop) -> Result<Arc<GpuProp>, CliError> {
+    fn gpu_prop(&self, path: &Path, prop: &Prop) -> Result<Arc<GpuProp>> {
         let mut cache = self.gpu_props.lock().map_err(poisoned)?;
         if let Some(g) = cache.get(path) {
             return Ok(Arc::clone(g));
         }
-        let g = Arc::new(self.renderer.upload(prop).map_err(render_error)?);
+        let g = Arc::new(self.renderer.upload(prop)?);
         cache.insert(path.to_owned(), Arc::clone(&g));
         Ok(g)
     }
 
     /// The GPU stage: upload the prop if it is new, render the props and their shadows. Returns
     /// the frame and the time it took (ms).
-    pub fn render(&self, p: &Prepared) -> Result<(Frame, f64), CliError> {
+    pub fn render(&self, p: &Prepared) -> Result<(Frame, f64)> {
         let t0 = Instant::now();
         let gpu = self.gpu_prop(&p.prop_path, &p.prop)?;
         let mut instances = Vec::with_capacity(p.layout.placements.len());
@@ -380,37 +368,31 @@ impl Inserter {
                     pl.yaw as f32,
                     Vec2::new(pl.position.x as f32, pl.position.z as f32),
                 )
-                .map_err(|e| CliError::Input(e.to_string()))?;
+                .map_err(|e| Error::Prop(e.to_string()))?;
             instances.push(Instance { prop: &gpu, model });
         }
-        let frame = self
-            .renderer
-            .render(&p.camera, &instances, &p.lighting)
-            .map_err(render_error)?;
+        let frame = self.renderer.render(&p.camera, &instances, &p.lighting)?;
         Ok((frame, ms(t0)))
     }
 
     /// The last CPU stage: composite, encode and write the output (and layers, overlay, JSON).
-    pub fn finish(&self, p: Prepared, frame: &Frame, render_ms: f64) -> Result<Finished, CliError> {
+    pub fn finish(&self, p: Prepared, frame: &Frame, render_ms: f64) -> Result<Finished> {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let out =
-            composite::composite(&p.photo, frame).map_err(|e| CliError::Internal(e.to_string()))?;
-        save_image(&p.output, &out)?;
+        let out = composite::composite(&p.photo, frame)?;
+        io::save_image(&p.output, &out)?;
         if let Some(dir) = &args.layers {
-            std::fs::create_dir_all(dir).map_err(|e| {
-                CliError::Input(format!(
-                    "{}: cannot create the layers folder: {e}",
-                    dir.display()
-                ))
+            std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
+                path: dir.clone(),
+                source,
             })?;
-            composite::write_layers(dir, frame).map_err(|e| CliError::Internal(e.to_string()))?;
+            composite::write_layers(dir, frame)?;
             io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
         }
         if let Some(path) = &args.overlay {
             let img = crate::overlay::draw(&out, &est.estimate, &est.objects);
-            save_image(path, &img)?;
+            io::save_image(path, &img)?;
         }
         match args.json.as_deref() {
             Some(path) if path == Path::new("-") => println!("{}", est.json.to_json()),
@@ -430,24 +412,30 @@ impl Inserter {
     }
 
     /// All three stages of one job, on this thread.
-    pub fn insert(&self, args: &InsertArgs, options: JobOptions) -> Result<Finished, CliError> {
+    pub fn insert(&self, args: &InsertOptions, options: JobOptions) -> Result<Finished> {
         let p = self.prepare(args, options)?;
         let (frame, render_ms) = self.render(&p)?;
         self.finish(p, &frame, render_ms)
     }
 }
 
-fn ms(t0: Instant) -> f64 {
-    t0.elapsed().as_secs_f64() * 1e3
+/// What the main command did.
+#[derive(Debug, Clone)]
+pub struct InsertOutcome {
+    pub finished: Finished,
+    /// The renderer's adapter, for messages.
+    pub adapter: String,
+    /// Wall-clock time of the whole job (ms).
+    pub total_ms: f64,
 }
 
-/// Run the main command.
-pub fn run(args: &InsertArgs) -> Result<(), CliError> {
+/// The main job on one photo: the options are checked and the camera estimated while the GPU
+/// device opens on another thread (bad input fails fast, and the driver compiles its shaders
+/// meanwhile); then render, composite and write.
+pub fn insert_photo(args: &InsertOptions) -> Result<InsertOutcome> {
     let t0 = Instant::now();
     let options = JobOptions::default();
-    // Check the options and estimate before opening the GPU device: bad input fails fast.
-    // Open the GPU device and let the driver compile its shaders on another thread meanwhile.
-    let gpu = std::thread::spawn(|| -> Result<Renderer, RenderError> {
+    let gpu = std::thread::spawn(|| -> std::result::Result<Renderer, RenderError> {
         let r = Renderer::new(&RendererOptions::default())?;
         r.warm_up()?;
         Ok(r)
@@ -456,22 +444,14 @@ pub fn run(args: &InsertArgs) -> Result<(), CliError> {
     let prepared = cache.prepare(args, options);
     let renderer = gpu
         .join()
-        .map_err(|_| CliError::Internal("the GPU start-up thread panicked".into()))?;
+        .map_err(|_| Error::Internal("the GPU start-up thread panicked".into()))?;
     let p = prepared?;
-    let inserter = Inserter::with_renderer(renderer.map_err(render_error)?, cache);
+    let inserter = Inserter::with_renderer(renderer?, cache);
     let (frame, render_ms) = inserter.render(&p)?;
-    let summary = p.estimate.json.summary();
-    let done = inserter.finish(p, &frame, render_ms)?;
-    eprint!("{summary}");
-    eprintln!(
-        "placed {} prop(s) of {:.2} m; wrote {} (estimate {:.0} ms, render+composite {:.0} ms on {}, total {:.0} ms)",
-        done.placed,
-        done.prop_height_m,
-        done.output.display(),
-        done.estimate_ms,
-        done.render_ms + done.finish_ms,
-        inserter.adapter_description(),
-        ms(t0)
-    );
-    Ok(())
+    let finished = inserter.finish(p, &frame, render_ms)?;
+    Ok(InsertOutcome {
+        finished,
+        adapter: inserter.adapter_description(),
+        total_ms: ms(t0),
+    })
 }

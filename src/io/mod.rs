@@ -4,6 +4,9 @@
 //! Every output is written to a temporary file in the destination's folder and renamed over the
 //! destination once complete, so an interrupted run never leaves a half-written file. Images larger
 //! than [`DEFAULT_MAX_PIXELS`] are refused from their header, before any pixel is decoded.
+//! Output images are encoded by their extension (`.png`, `.jpg`/`.jpeg`).
+
+pub mod exif;
 
 use std::fs;
 use std::io::Write;
@@ -41,6 +44,17 @@ pub enum IoError {
     WouldOverwriteInput { path: PathBuf },
     #[error("{path}: exists (pass --force to overwrite)")]
     Exists { path: PathBuf },
+    #[error("{path}: unknown output format (use .png, .jpg or .jpeg)")]
+    UnknownFormat { path: PathBuf },
+    #[error("{path}: cannot encode: {why}")]
+    Encode { path: PathBuf, why: String },
+}
+
+impl IoError {
+    /// Whether the failure is the machine's (writing, encoding) rather than the input's.
+    pub fn is_internal(&self) -> bool {
+        matches!(self, IoError::Write { .. } | IoError::Encode { .. })
+    }
 }
 
 /// Read a whole file.
@@ -200,11 +214,11 @@ pub fn load_rgb(path: &Path, max_pixels: u64) -> Result<image::RgbImage, IoError
 pub fn load_photo(
     path: &Path,
     max_pixels: u64,
-) -> Result<(image::RgbImage, Option<crate::calibrate::ExifInfo>), IoError> {
+) -> Result<(image::RgbImage, Option<exif::ExifInfo>), IoError> {
     let bytes = read(path)?;
     let mut img = image::DynamicImage::ImageRgb8(decode_rgb(path, &bytes, max_pixels)?);
     // A malformed EXIF block must not make the photo unreadable: treat it as absent.
-    let exif = crate::calibrate::read_exif(&bytes).unwrap_or(None);
+    let exif = exif::read_exif(&bytes).unwrap_or(None);
     if let Some(o) = exif
         .as_ref()
         .and_then(|i| image::metadata::Orientation::from_exif(i.orientation as u8))
@@ -212,6 +226,31 @@ pub fn load_photo(
         img.apply_orientation(o);
     }
     Ok((img.into_rgb8(), exif))
+}
+
+/// Encode an image by the output's extension (PNG or JPEG) and write it atomically.
+pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
+    let format = match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
+        Some("png") => image::ImageFormat::Png,
+        Some("jpg") | Some("jpeg") => image::ImageFormat::Jpeg,
+        _ => {
+            return Err(IoError::UnknownFormat {
+                path: path.to_owned(),
+            })
+        }
+    };
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
+        .map_err(|e| IoError::Encode {
+            path: path.to_owned(),
+            why: e.to_string(),
+        })?;
+    write_atomic(path, &bytes)
 }
 
 /// [`load_rgb`] on bytes already read.

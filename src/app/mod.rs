@@ -1,0 +1,114 @@
+//! The use cases: estimate a photo's camera ([`photo`]), insert props into a photo ([`insert`]),
+//! many photos ([`batch`]), and A/B study pairs ([`study`]). They take plain option structs
+//! ([`options`]) and return [`Error`]; the command line ([`crate::cli`]) parses into those
+//! structs, prints, and maps errors to exit codes.
+//!
+//! # Conventions
+//! As in [`crate::camera`]: pixels x right, y down, origin top-left; metres; degrees in options.
+//! Every error message is one line naming the file or option and the problem. Timings are
+//! wall-clock milliseconds.
+
+pub mod batch;
+pub mod insert;
+pub mod options;
+pub mod photo;
+pub mod study;
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+use crate::calibrate::CalibrateError;
+use crate::composite::CompositeError;
+use crate::detect::DetectError;
+use crate::estimate::learned::LearnedError;
+use crate::estimate::EstimateError;
+use crate::io::IoError;
+use crate::render::RenderError;
+use crate::scene::SceneError;
+use crate::study::StudyError;
+
+pub use batch::BatchError;
+pub use options::OptionsError;
+
+/// Errors of the use cases: each stage's error with the file it concerns.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// A bad option value or options file.
+    #[error(transparent)]
+    Options(#[from] OptionsError),
+    /// Reading or writing a file.
+    #[error(transparent)]
+    Io(#[from] IoError),
+    /// The photo's lines could not be measured.
+    #[error("{}: calibration failed: {source}", path.display())]
+    Calibrate {
+        path: PathBuf,
+        source: CalibrateError,
+    },
+    /// A user's detector model does not exist.
+    #[error("{}: no such detector model", .0.display())]
+    NoDetectorModel(PathBuf),
+    /// A user's detector model could not be loaded.
+    #[error("{}: {source}", path.display())]
+    DetectorModel { path: PathBuf, source: DetectError },
+    /// The built-in detector could not be loaded (libtorch or its weights).
+    #[error(transparent)]
+    Detector(DetectError),
+    /// Detection failed on a photo.
+    #[error("{}: detection failed: {source}", path.display())]
+    Detect { path: PathBuf, source: DetectError },
+    /// The metric estimate failed on a photo.
+    #[error("{}: {source}", path.display())]
+    Estimate {
+        path: PathBuf,
+        source: EstimateError,
+    },
+    /// The prop could not be loaded or placed (the loader's message, naming the file).
+    #[error("{0}")]
+    Prop(String),
+    /// Placement beside the people failed.
+    #[error(transparent)]
+    Scene(SceneError),
+    /// Placement at a `--at` point failed.
+    #[error("{}: {source}", path.display())]
+    PlaceAt { path: PathBuf, source: SceneError },
+    /// Nothing to stand a prop beside.
+    #[error(
+        "{}: no usable person to stand the prop beside; pass --at X,Y (an image point on the ground)",
+        path.display()
+    )]
+    NothingToStandBeside { path: PathBuf },
+    /// Rendering failed.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// Compositing failed.
+    #[error(transparent)]
+    Composite(#[from] CompositeError),
+    /// The `--layers` folder could not be created.
+    #[error("{}: cannot create the layers folder: {source}", path.display())]
+    LayersFolder {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Batch bookkeeping.
+    #[error(transparent)]
+    Batch(#[from] BatchError),
+    /// A/B study files.
+    #[error(transparent)]
+    Study(#[from] StudyError),
+    /// Training or loading the learned estimator.
+    #[error(transparent)]
+    Learned(#[from] LearnedError),
+    /// A failure of this program (a worker thread panicked, a result could not be serialised).
+    #[error("{0}")]
+    Internal(String),
+}
+
+/// Result alias of the use cases.
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Milliseconds since `t0`.
+pub(crate) fn ms(t0: std::time::Instant) -> f64 {
+    t0.elapsed().as_secs_f64() * 1e3
+}

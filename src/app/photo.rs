@@ -1,0 +1,177 @@
+//! Photo → camera: calibration from the photo's lines and EXIF, people and cars from an objects
+//! file or the detector, then the metric estimate.
+//!
+//! # Conventions
+//! As in [`crate::camera`]. What the user gave ([`CameraOptions`]) always wins over what is
+//! measured; measured values enter the estimate as priors with their uncertainties.
+
+use std::path::Path;
+
+use glam::DVec2;
+
+use super::options::{check_threads, CameraOptions};
+use super::{Error, Result};
+use crate::calibrate;
+use crate::detect::{Detection, Detector, DetectorOptions};
+use crate::estimate::{self, Knowledge, Source};
+use crate::io;
+use crate::objects::Object;
+use crate::report::{EstimateJson, ImageInfo};
+
+/// The result of estimating one photo.
+pub struct PhotoEstimate {
+    pub width: u32,
+    pub height: u32,
+    pub objects: Vec<Object>,
+    pub estimate: estimate::Estimate,
+    pub json: EstimateJson,
+}
+
+/// Load the built-in detector, or a user's TorchScript model.
+pub fn make_detector(model: Option<&Path>, threads: usize) -> Result<Detector> {
+    if let Some(p) = model {
+        if !p.is_file() {
+            return Err(Error::NoDetectorModel(p.to_owned()));
+        }
+    }
+    check_threads(threads)?;
+    Detector::new(&DetectorOptions {
+        threads,
+        custom_model: model.map(Path::to_path_buf),
+        ..DetectorOptions::default()
+    })
+    .map_err(|source| match model {
+        Some(p) => Error::DetectorModel {
+            path: p.to_owned(),
+            source,
+        },
+        None => Error::Detector(source),
+    })
+}
+
+/// Estimator objects from detections: boxes that leave the frame are clipped to it (such objects
+/// are already marked unusable by the detector).
+pub fn objects_from_detections(dets: &[Detection], width: f64, height: f64) -> Vec<Object> {
+    dets.iter()
+        .map(|d| {
+            let mut o = d.to_object();
+            if o.validate(width, height).is_err() {
+                let b = d.bbox_px;
+                o.bbox = [
+                    b[0].clamp(0.0, width),
+                    b[1].clamp(0.0, height),
+                    b[2].clamp(0.0, width),
+                    b[3].clamp(0.0, height),
+                ];
+                o.upright_ratio = None;
+            }
+            o
+        })
+        .filter(|o| o.validate(width, height).is_ok())
+        .collect()
+}
+
+/// Estimate the camera of the photo at `path`: [`estimate_photo_with`] after loading it.
+pub fn estimate_photo(path: &Path, opts: &CameraOptions) -> Result<PhotoEstimate> {
+    let (photo, exif) = io::load_photo(path, opts.input.max_pixels)?;
+    estimate_photo_with(path, &photo, exif.as_ref(), opts, None)
+}
+
+fn source_of(s: calibrate::Source) -> Source {
+    match s {
+        calibrate::Source::VanishingPoints => Source::VanishingPoints,
+        calibrate::Source::Exif => Source::Exif,
+        calibrate::Source::Prior => Source::Prior,
+        calibrate::Source::User => Source::User,
+    }
+}
+
+fn measured(m: &calibrate::Measured) -> Knowledge {
+    if m.source == calibrate::Source::User || m.sigma <= 0.0 {
+        Knowledge::Fixed {
+            value: m.value,
+            source: source_of(m.source),
+        }
+    } else {
+        Knowledge::Prior {
+            mean: m.value,
+            sigma: m.sigma,
+            source: source_of(m.source),
+        }
+    }
+}
+
+/// Estimate the camera of a decoded (upright) photo, with an already loaded detector if any
+/// (otherwise one is loaded when the options give no objects file).
+pub fn estimate_photo_with(
+    path: &Path,
+    photo: &image::RgbImage,
+    exif: Option<&calibrate::ExifInfo>,
+    opts: &CameraOptions,
+    detector: Option<&Detector>,
+) -> Result<PhotoEstimate> {
+    let (w, h) = photo.dimensions();
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let mut known = opts.knowledge(wf, hf)?;
+    let fixed = |k: Knowledge| match k {
+        Knowledge::Fixed { value, .. } => Some(value),
+        _ => None,
+    };
+    // Calibrate from the pixels and EXIF; what the user gave wins.
+    let user = calibrate::UserCamera {
+        pitch: fixed(known.pitch),
+        roll: opts.roll.map(f64::to_radians),
+        focal_px: fixed(known.focal_px),
+        principal_point: opts.principal_point.map(|(x, y)| DVec2::new(x, y)),
+    };
+    let cal = calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
+        .map_err(|source| Error::Calibrate {
+            path: path.to_owned(),
+            source,
+        })?;
+    if known.horizon_row.is_none() {
+        known.pitch = measured(&cal.pitch);
+    }
+    known.roll = measured(&cal.roll);
+    known.focal_px = measured(&cal.focal_px);
+    let objects = match opts.read_objects(wf, hf)? {
+        Some(o) => o,
+        None => {
+            let owned;
+            let det = match detector {
+                Some(d) => d,
+                None => {
+                    owned = make_detector(opts.input.detector.as_deref(), opts.input.threads)?;
+                    &owned
+                }
+            };
+            let dets = det.detect(photo).map_err(|source| Error::Detect {
+                path: path.to_owned(),
+                source,
+            })?;
+            objects_from_detections(&dets, wf, hf)
+        }
+    };
+    let est = estimate::estimate(wf, hf, &objects, &known, &opts.estimate_options()).map_err(
+        |source| Error::Estimate {
+            path: path.to_owned(),
+            source,
+        },
+    )?;
+    let json = EstimateJson::new(
+        ImageInfo {
+            path: path.display().to_string(),
+            width: w,
+            height: h,
+        },
+        &objects,
+        &est,
+    );
+    Ok(PhotoEstimate {
+        width: w,
+        height: h,
+        objects,
+        estimate: est,
+        json,
+    })
+}

@@ -1,0 +1,154 @@
+//! The command line: clap definitions ([`args`], [`batch`], [`study`]), the commands that parse
+//! into the use cases' option structs and print their results ([`commands`]), and the one place
+//! where errors become messages and exit codes ([`CliError`]).
+//!
+//! # Conventions
+//! Degrees and metres on the command line; see [`crate::camera`] for the signs. Exit codes: 0 on
+//! success, 2 for bad input (the message names the file and the problem), 1 for internal errors.
+//! Results go to standard output, notes and progress to standard error.
+
+pub mod args;
+pub mod batch;
+pub mod commands;
+pub mod study;
+
+use clap::{Parser, Subcommand};
+use thiserror::Error;
+
+use crate::app::{self, BatchError, OptionsError};
+use crate::estimate::learned::LearnedError;
+use crate::estimate::EstimateError;
+use crate::io::IoError;
+use crate::render::RenderError;
+
+pub use args::{CameraArgs, DetectArgs, EstimateArgs, InputArgs, InsertArgs, TrainScaleArgs};
+
+/// Errors of a command, split by who must act.
+#[derive(Debug, Error)]
+pub enum CliError {
+    /// Bad input: exit code 2.
+    #[error("{0}")]
+    Input(String),
+    /// Internal failure: exit code 1.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl CliError {
+    /// The process exit code.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Internal(_) => 1,
+        }
+    }
+}
+
+/// Whether a use case's error is the input's fault (exit 2) rather than this program's or the
+/// machine's (exit 1).
+fn is_input_error(e: &app::Error) -> bool {
+    use app::Error as E;
+    match e {
+        E::Io(io) | E::Options(OptionsError::Io(io)) => !io.is_internal(),
+        E::Options(_)
+        | E::Calibrate { .. }
+        | E::NoDetectorModel(_)
+        | E::DetectorModel { .. }
+        | E::Prop(_)
+        | E::Scene(_)
+        | E::PlaceAt { .. }
+        | E::NothingToStandBeside { .. }
+        | E::LayersFolder { .. }
+        | E::Study(_) => true,
+        // The learned model's weights or libtorch failing is not the photo's fault.
+        E::Estimate { source, .. } => !matches!(source, EstimateError::Learned(_)),
+        E::Detector(_) | E::Detect { .. } => false,
+        E::Render(r) => matches!(
+            r,
+            RenderError::Camera(_)
+                | RenderError::InvalidLighting(_)
+                | RenderError::InvalidInstance(_)
+        ),
+        E::Batch(b) => !matches!(b, BatchError::Gpu { .. } | BatchError::ReportWrite { .. }),
+        E::Learned(l) => matches!(l, LearnedError::Options(_)),
+        E::Composite(_) | E::Internal(_) => false,
+    }
+}
+
+impl From<app::Error> for CliError {
+    fn from(e: app::Error) -> Self {
+        if is_input_error(&e) {
+            CliError::Input(e.to_string())
+        } else {
+            CliError::Internal(e.to_string())
+        }
+    }
+}
+
+impl From<IoError> for CliError {
+    fn from(e: IoError) -> Self {
+        app::Error::from(e).into()
+    }
+}
+
+impl From<BatchError> for CliError {
+    fn from(e: BatchError) -> Self {
+        app::Error::from(e).into()
+    }
+}
+
+impl From<crate::study::StudyError> for CliError {
+    fn from(e: crate::study::StudyError) -> Self {
+        app::Error::from(e).into()
+    }
+}
+
+/// svm-insert: measure the world in a single photo and put things into it at their true size.
+#[derive(Debug, Parser)]
+#[command(
+    name = "svm-insert",
+    version,
+    about,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub insert: InsertArgs,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Estimate the camera (horizon, FOV, metric height) from the people and cars in a photo.
+    Estimate(EstimateArgs),
+    /// Insert props into many photos (manifest or glob) with one warm renderer; resumable,
+    /// shardable (`--shard I/N`), with a `report.jsonl`.
+    Batch(batch::BatchArgs),
+    /// Join the reports of the shards of a batch.
+    MergeReports(batch::MergeReportsArgs),
+    /// Render each photo under two settings for a blind A/B user study (pairs, key, study page).
+    AbPairs(study::AbPairsArgs),
+    /// Score the answers of an A/B study: preferences, Wilson 95 % intervals, binomial p-values.
+    AbReport(study::AbReportArgs),
+    /// Detect the people (with keypoints) and cars in a photo.
+    Detect(DetectArgs),
+    /// Train ScaleNet's learned camera-height cascade (`--method learned`) on seeded synthetic
+    /// scenes; writes safetensors weights with their provenance in the header.
+    TrainScale(TrainScaleArgs),
+}
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Some(Command::Estimate(a)) => commands::run_estimate(&a),
+        Some(Command::Detect(a)) => commands::run_detect(&a),
+        Some(Command::TrainScale(a)) => commands::run_train_scale(&a),
+        Some(Command::Batch(a)) => batch::run_batch(&a),
+        Some(Command::MergeReports(a)) => batch::run_merge(&a),
+        Some(Command::AbPairs(a)) => study::run_pairs(&a),
+        Some(Command::AbReport(a)) => study::run_report(&a),
+        None => commands::run_insert(&cli.insert),
+    }
+}
