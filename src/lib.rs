@@ -8,6 +8,7 @@ pub mod batch;
 pub mod calibrate;
 pub mod camera;
 pub mod cli;
+pub mod color;
 pub mod composite;
 pub mod detect;
 pub mod estimate;

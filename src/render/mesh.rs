@@ -220,7 +220,7 @@ pub fn mip_chain(t: &Texture) -> (Vec<u8>, u32) {
     let mut levels = 1;
     let mut level = t.rgba8.clone();
     let decode: Vec<f32> = (0..256)
-        .map(|i| crate::composite::srgb_to_linear(i as f32 / 255.0))
+        .map(|i| crate::color::srgb_to_linear(i as f32 / 255.0))
         .collect();
     while w > 1 || h > 1 {
         let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
@@ -241,7 +241,7 @@ pub fn mip_chain(t: &Texture) -> (Vec<u8>, u32) {
                 let o = &mut next[(y * nw + x) * 4..][..4];
                 for k in 0..3 {
                     let c = if acc[3] > 0.0 { acc[k] / acc[3] } else { 0.0 };
-                    o[k] = (crate::composite::linear_to_srgb(c) * 255.0).round() as u8;
+                    o[k] = (crate::color::linear_to_srgb(c) * 255.0).round() as u8;
                 }
                 o[3] = (acc[3] / 4.0 * 255.0).round() as u8;
             }

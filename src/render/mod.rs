@@ -164,7 +164,7 @@ pub struct Lighting {
     pub sun_azimuth: f64,
     /// Shadow edge softness in [0, 1]: 0 = hard (one bilinear PCF tap), 1 = widest penumbra.
     pub softness: f32,
-    /// Linear RGB ambient light (e.g. [`crate::composite::ambient_from_photo`]).
+    /// Linear RGB ambient light (e.g. from the photo, by the compositor's `ambient_from_photo`).
     pub ambient: [f32; 3],
     /// Sun irradiance on a surface facing it (linear, white).
     pub sun_intensity: f32,
