@@ -37,6 +37,7 @@
 //! right hip, left knee, right knee, left ankle, right ankle), score in [0, 1]. Scores are the
 //! networks' own confidences in [0, 1]. Networks run on the CPU in f32.
 
+pub mod keypoints;
 pub mod movenet;
 pub mod nanodet;
 pub mod overlay;

@@ -11,6 +11,7 @@
 
 use tch::{CModule, Kind, Tensor};
 
+pub use super::keypoints::NUM_KEYPOINTS;
 use super::nanodet::{image_tensor, resize};
 use super::{iou, to_vec_f32, torch_err, DetectError, ObjectClass, PoseMode, RawBox, Result};
 
@@ -20,8 +21,6 @@ pub const INPUT_SIZE: i64 = 256;
 pub const MAX_POSES: usize = 6;
 /// Values per person in the output: 17 × 3 keypoint values + 4 box + 1 score.
 pub const VALUES_PER_POSE: usize = 56;
-/// COCO keypoints per person.
-pub const NUM_KEYPOINTS: usize = 17;
 /// Poses below this score are dropped (TF Hub's MoveNet MultiPose example uses 0.2 for display).
 pub const MIN_POSE_SCORE: f64 = 0.2;
 /// A skeleton is matched to a person box when their IoU exceeds this (boxes of the same person

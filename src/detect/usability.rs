@@ -14,31 +14,11 @@
 //! Boxes and keypoints in image pixels, as in [`super`]. A keypoint counts as visible when its score
 //! is at least [`UsabilityOptions::min_keypoint_score`].
 
+use super::keypoints::NUM_KEYPOINTS;
 use super::{area, intersection, Detection, ObjectClass, RawBox};
 
-/// COCO keypoint indices.
-pub mod kp {
-    /// Nose.
-    pub const NOSE: usize = 0;
-    /// Right ear (last head keypoint: 0..=4 are nose, eyes, ears).
-    pub const RIGHT_EAR: usize = 4;
-    /// Left shoulder.
-    pub const L_SHOULDER: usize = 5;
-    /// Right shoulder.
-    pub const R_SHOULDER: usize = 6;
-    /// Left hip.
-    pub const L_HIP: usize = 11;
-    /// Right hip.
-    pub const R_HIP: usize = 12;
-    /// Left knee.
-    pub const L_KNEE: usize = 13;
-    /// Right knee.
-    pub const R_KNEE: usize = 14;
-    /// Left ankle.
-    pub const L_ANKLE: usize = 15;
-    /// Right ankle.
-    pub const R_ANKLE: usize = 16;
-}
+/// COCO keypoint indices ([`super::keypoints`]).
+pub use super::keypoints as kp;
 
 /// Anthropometric heights as fractions of stature (Drillis & Contini 1966, as tabulated in Winter,
 /// "Biomechanics and Motor Control of Human Movement"): eye 0.936, shoulder 0.818, knee 0.285,
@@ -259,7 +239,7 @@ pub const AMODAL_EDGE_TOLERANCE: f64 = 0.1;
 /// ([`head_top`], [`sole`]) within [`AMODAL_EDGE_TOLERANCE`], else the estimate; where the head or
 /// the ankles are not visible the detection box's edge is kept on that side.
 pub fn amodal_box(bbox: &[f64; 4], k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 4]> {
-    if k.len() != super::movenet::NUM_KEYPOINTS {
+    if k.len() != NUM_KEYPOINTS {
         return None;
     }
     let top = head_top(k, o).map(|p| p[1]);
@@ -284,7 +264,7 @@ pub fn amodal_box(bbox: &[f64; 4], k: &[[f64; 3]], o: &UsabilityOptions) -> Opti
 /// person standing upright in the image; a sitting person's horizontal thighs or a bending person's
 /// tilted trunk add length but no height, lowering it. `None` unless every link is visible.
 pub fn upright_ratio(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<f64> {
-    if k.len() != super::movenet::NUM_KEYPOINTS {
+    if k.len() != NUM_KEYPOINTS {
         return None;
     }
     let chain = [
