@@ -1,0 +1,583 @@
+//! The metric estimator: camera height (and, where unknown, horizon and focal) from the boxes of
+//! people and cars, after *Single View Metrology in the Wild* (Zhu et al., ECCV 2020).
+//!
+//! # Conventions
+//! As in [`crate::camera`]: pixels x right, y down; pitch positive looking down; roll positive when
+//! the horizon's right end is higher; metres; radians. Boxes are rectified for roll by rotating their
+//! top-centre and bottom-centre points about the principal point.
+//!
+//! # The model ([`Method::Map`])
+//! For a camera `(θ, f, h_cam)` each box with rows `(v_t, v_b)` implies an object height
+//! `h_cam · g`, `g = 1 − tan α_t / tan α_b` (the full perspective form of the paper's Eq. 2–3).
+//! Its detected rows carry Gaussian noise of [`DETECTOR_NOISE_FRAC`] of the box height; the object's
+//! true height follows its class prior (person 1.70 ± 0.09 m, car 1.59 ± 0.21 m). An object is an
+//! inlier with probability `1 − ε` ([`OUTLIER_PRIOR`]) or an outlier (sitting, a child, standing on a
+//! step, a false detection) whose implied height is uniform over `[0, OUTLIER_SPAN · μ]`. The
+//! estimator maximises the posterior of the data (the box tops, with the Jacobian of the change of
+//! variables, so that hypotheses of different focal/pitch are comparable) over the free camera
+//! parameters, with broad priors on what is unknown. Uncertainties come from the Laplace
+//! approximation (the Hessian of the negative log posterior at the optimum).
+//!
+//! The learned alternative, ScaleNet's camera-height cascade ([`Method::Learned`] = SN-L3,
+//! [`Method::LearnedL1`] = SN-L1), is in [`learned`], trained on the scenes of [`synth`].
+//!
+//! Baselines for comparison: [`Method::FixedHeight`] (every object at its canonical height, Hoiem's
+//! approximate model, least squares on the box tops — the paper's PGM-fixedH) and
+//! [`Method::Hoiem`] (Hoiem's approximate model, maximum likelihood camera height under the Gaussian
+//! height prior, no outlier model).
+//!
+//! Code layout: this file prepares the objects and reports the [`Estimate`]; what is known before
+//! estimating (priors, camera knowledge, method, options) is in `knowledge.rs`, the MAP solver in
+//! `map.rs`, the fixed-height baseline in `baselines.rs`, the paper's metrics in `metrics.rs`.
+
+pub mod learned;
+pub mod synth;
+
+mod baselines;
+mod knowledge;
+mod map;
+mod metrics;
+
+use glam::DVec2;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::camera::{Camera, CameraError};
+use crate::objects::Object;
+
+use baselines::solve_fixed_height;
+use knowledge::{knowledge_value, validate_knowledge};
+pub use knowledge::{
+    CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Priors, Source,
+    CAR_HEIGHT_PRIOR, DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, PERSON_HEIGHT_PRIOR,
+};
+use map::{solve_map, AngleTerms, Problem, Ref, Solution};
+pub use map::{
+    CAMERA_HEIGHT_PRIOR_LOG_SIGMA, CAMERA_HEIGHT_PRIOR_MEDIAN_M, PITCH_PRIOR_SIGMA_RAD,
+    VFOV_PRIOR_MEAN_RAD, VFOV_PRIOR_SIGMA_RAD,
+};
+pub use metrics::{e_hcam, e_hobj, l_vt};
+
+/// Outliers' implied height is uniform over `[0, OUTLIER_SPAN · prior mean]`.
+pub const OUTLIER_SPAN: f64 = 3.0;
+/// Upright ratios (visible height over standing height, from keypoints) at or above this count as
+/// standing: the keypoint estimate scatters by ~5–10 % on upright people.
+pub const UPRIGHT_STANDING_RATIO: f64 = 0.85;
+/// An object counts as an inlier when its posterior inlier probability exceeds this.
+const INLIER_THRESHOLD: f64 = 0.5;
+/// A quantity is said to be decided by the objects when they shrink its prior std by this factor.
+const OBJECTS_DECIDE_FACTOR: f64 = 0.7;
+
+/// Errors of the estimator.
+#[derive(Debug, Error)]
+pub enum EstimateError {
+    #[error(
+        "no usable scale reference: {0}; pass --camera-height, or objects standing on the ground"
+    )]
+    NoReference(String),
+    #[error("invalid input: {0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+    /// The learned estimator could not run (its weights or libtorch).
+    #[error(transparent)]
+    Learned(#[from] learned::LearnedError),
+}
+
+/// Result alias of this module.
+pub type Result<T> = std::result::Result<T, EstimateError>;
+
+/// Per-object result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectEstimate {
+    /// Index into the input objects.
+    pub index: usize,
+    /// Whether the object took part in the estimate (usable and on the ground side of the horizon).
+    pub used: bool,
+    /// Estimated height (metres).
+    pub height_m: f64,
+    pub height_sigma_m: f64,
+    /// Posterior probability that the object is a standing reference of its class.
+    pub inlier_prob: f64,
+    pub inlier: bool,
+    /// Ground distance (metres) along the camera's forward direction.
+    pub distance_m: f64,
+    /// Image row of the box top reprojected from the estimated camera and object height.
+    pub reprojected_top_px: f64,
+    /// `reprojected_top_px − detected top` (pixels).
+    pub residual_px: f64,
+}
+
+/// The estimated camera with uncertainties and sources.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraEstimate {
+    pub camera: Camera,
+    pub pitch_sigma: f64,
+    pub focal_sigma_px: f64,
+    pub height_sigma_m: f64,
+    pub horizon_source: Source,
+    pub focal_source: Source,
+    pub height_source: Source,
+}
+
+/// The estimator's output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    pub camera: CameraEstimate,
+    pub objects: Vec<ObjectEstimate>,
+    pub method: Method,
+}
+
+/// Estimate the camera from objects. `width`/`height` are the image size in pixels.
+pub fn estimate(
+    width: f64,
+    height: f64,
+    objects: &[Object],
+    known: &CameraKnowledge,
+    opts: &EstimateOptions,
+) -> Result<Estimate> {
+    if opts.method == Method::Auto {
+        let horizon_given =
+            known.horizon_row.is_some() || matches!(known.pitch, Knowledge::Fixed { .. });
+        let method = if horizon_given {
+            Method::Map
+        } else {
+            Method::Learned
+        };
+        let resolved = EstimateOptions { method, ..*opts };
+        return estimate(width, height, objects, known, &resolved);
+    }
+    let variant = match opts.method {
+        Method::Learned => Some(learned::Variant::L3),
+        Method::LearnedL1 => Some(learned::Variant::L1),
+        _ => None,
+    };
+    if let Some(v) = variant {
+        return learned::with_embedded(|net| {
+            learned::estimate_learned(net, v, width, height, objects, known, opts)
+        })?;
+    }
+    if !(width.is_finite() && height.is_finite() && width >= 1.0 && height >= 1.0) {
+        return Err(EstimateError::Invalid(format!(
+            "image size {width}×{height}"
+        )));
+    }
+    for p in [opts.priors.person, opts.priors.car] {
+        if !(p.mean.is_finite() && p.mean > 0.0 && p.sigma.is_finite() && p.sigma > 0.0) {
+            return Err(EstimateError::Invalid(format!(
+                "height prior {} ± {} must be positive",
+                p.mean, p.sigma
+            )));
+        }
+    }
+    if !(opts.outlier_prior > 0.0 && opts.outlier_prior < 1.0) {
+        return Err(EstimateError::Invalid(format!(
+            "outlier prior {} must be in (0, 1)",
+            opts.outlier_prior
+        )));
+    }
+    if !(opts.noise_frac.is_finite() && opts.noise_frac > 0.0) {
+        return Err(EstimateError::Invalid(format!(
+            "detector noise {} must be positive",
+            opts.noise_frac
+        )));
+    }
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    validate_knowledge("pitch", known.pitch, -half_pi + 1e-3, half_pi - 1e-3)?;
+    validate_knowledge("roll", known.roll, -half_pi, half_pi)?;
+    validate_knowledge("focal", known.focal_px, 1e-3, 1e7)?;
+    validate_knowledge("camera height", known.height_m, 1e-3, 1e4)?;
+    let pp = known
+        .principal_point
+        .unwrap_or(DVec2::new(0.5 * width, 0.5 * height));
+    let roll = knowledge_value(known.roll).unwrap_or(0.0);
+    // A camera for rectification only (pitch, focal and height do not matter for it).
+    let rect = Camera::with_principal_point(width, height, 1.0, pp, 0.0, roll, 1.0)?;
+
+    let mut refs = Vec::new();
+    for (index, o) in objects.iter().enumerate() {
+        o.validate(width, height)
+            .map_err(|why| EstimateError::Invalid(format!("object {index}: {why}")))?;
+        if !o.usable {
+            continue;
+        }
+        let base = opts.priors.of(o.class);
+        // A visibly bent or sitting pose scales the prior; ratios near 1 are keypoint noise on a
+        // standing person and must not bias every height.
+        let ratio = o
+            .upright_ratio
+            .filter(|&r| r < UPRIGHT_STANDING_RATIO)
+            .unwrap_or(1.0);
+        let top = rect.rectify(DVec2::new(o.centre_x(), o.top()));
+        let bot = rect.rectify(DVec2::new(o.centre_x(), o.bottom()));
+        if bot.y <= top.y {
+            continue;
+        }
+        let span_m = OUTLIER_SPAN * base.mean * ratio;
+        let box_px = bot.y - top.y;
+        refs.push(Ref {
+            index,
+            v_t: top.y,
+            v_b: bot.y,
+            prior: HeightPrior {
+                mean: base.mean * ratio,
+                sigma: base.sigma * ratio,
+            },
+            span_m,
+            ln_span_m: span_m.ln(),
+            ln_box_px: box_px.ln(),
+            ln_span_px: (OUTLIER_SPAN * box_px).ln(),
+        });
+    }
+    if refs.is_empty() && !matches!(known.height_m, Knowledge::Fixed { .. }) {
+        return Err(EstimateError::NoReference(if objects.is_empty() {
+            "no people or cars were given".into()
+        } else {
+            "none of the people or cars is usable".into()
+        }));
+    }
+
+    let problem = Problem {
+        refs: &refs,
+        cy: pp.y,
+        image_height: height,
+        opts: *opts,
+        approximate: opts.method != Method::Map,
+        robust: opts.method == Method::Map,
+        pitch: known.pitch,
+        focal: known.focal_px,
+        height: known.height_m,
+        horizon_row: known.horizon_row.map(|(v, _)| v),
+        ln_eps: opts.outlier_prior.ln(),
+        ln_one_minus_eps: if opts.method == Method::Map {
+            (1.0 - opts.outlier_prior).ln()
+        } else {
+            0.0
+        },
+    };
+
+    let Solution {
+        pitch,
+        focal,
+        height: h_cam,
+        sigmas: cov,
+    } = match opts.method {
+        Method::FixedHeight => solve_fixed_height(&problem, width, height)?,
+        _ => solve_map(&problem, height),
+    };
+    let camera = Camera::with_principal_point(width, height, focal, pp, pitch, roll, h_cam)?;
+
+    // Per-object posteriors given the camera.
+    let mut buf = Vec::new();
+    problem.angle_terms(pitch, focal, &mut buf);
+    let mut out = Vec::with_capacity(objects.len());
+    let mut used = vec![None; objects.len()];
+    for (r, t) in refs.iter().zip(&buf) {
+        used[r.index] = Some((*r, *t));
+    }
+    for (index, o) in objects.iter().enumerate() {
+        out.push(object_result(
+            &problem,
+            &camera,
+            cov.2,
+            index,
+            o,
+            used[index],
+        ));
+    }
+
+    let decided = |k: Knowledge, posterior_sigma: f64, default_sigma: f64| match k {
+        Knowledge::Fixed { source, .. } => source,
+        Knowledge::Prior { sigma, source, .. } => {
+            if !refs.is_empty() && posterior_sigma < OBJECTS_DECIDE_FACTOR * sigma {
+                Source::Objects
+            } else {
+                source
+            }
+        }
+        Knowledge::Unknown => {
+            if !refs.is_empty() && posterior_sigma < OBJECTS_DECIDE_FACTOR * default_sigma {
+                Source::Objects
+            } else {
+                Source::Prior
+            }
+        }
+    };
+    let focal_default_sigma = {
+        // Std of the focal implied by the vfov prior, linearised at the estimate.
+        let dv_df = height / (focal * focal + 0.25 * height * height);
+        VFOV_PRIOR_SIGMA_RAD / dv_df
+    };
+    let horizon_source = match known.horizon_row {
+        Some((_, source)) => source,
+        None => decided(known.pitch, cov.0, PITCH_PRIOR_SIGMA_RAD),
+    };
+    let focal_source = decided(known.focal_px, cov.1, focal_default_sigma);
+    let height_source = match known.height_m {
+        Knowledge::Fixed { source, .. } => source,
+        _ if refs.is_empty() => Source::Prior,
+        _ => Source::Objects,
+    };
+    Ok(Estimate {
+        camera: CameraEstimate {
+            camera,
+            pitch_sigma: cov.0,
+            focal_sigma_px: cov.1,
+            height_sigma_m: cov.2,
+            horizon_source,
+            focal_source,
+            height_source,
+        },
+        objects: out,
+        method: opts.method,
+    })
+}
+
+fn object_result(
+    problem: &Problem,
+    camera: &Camera,
+    h_sigma: f64,
+    index: usize,
+    o: &Object,
+    used: Option<(Ref, AngleTerms)>,
+) -> ObjectEstimate {
+    let h = camera.height_m;
+    let rect_top = camera.rectify(DVec2::new(o.centre_x(), o.top()));
+    let rect_bot = camera.rectify(DVec2::new(o.centre_x(), o.bottom()));
+    let (height_m, sigma, inlier_prob, is_used) = match used {
+        Some((r, t)) if t.valid => {
+            let (_, w) = problem.object_nll(&r, &t, h, h.ln());
+            let meas = h * t.g;
+            let meas_var = (h * t.sigma_g).powi(2) + (t.g * h_sigma).powi(2);
+            let (hm, var) = match problem.opts.method {
+                Method::FixedHeight => (r.prior.mean, 0.0),
+                _ if w > INLIER_THRESHOLD => {
+                    let pv = r.prior.sigma.powi(2);
+                    let var = 1.0 / (1.0 / meas_var + 1.0 / pv);
+                    (var * (meas / meas_var + r.prior.mean / pv), var)
+                }
+                _ => (meas, meas_var),
+            };
+            (hm, var.sqrt(), w, true)
+        }
+        _ => {
+            // Not a reference: report the height the camera implies, when it can.
+            match camera.invert_object(rect_top.y, rect_bot.y) {
+                Ok(g) => (g.height_m, f64::NAN, 0.0, false),
+                Err(_) => (f64::NAN, f64::NAN, 0.0, false),
+            }
+        }
+    };
+    let distance = camera
+        .distance_of_bottom_row(rect_bot.y)
+        .unwrap_or(f64::NAN);
+    let reprojected = if height_m.is_finite() && distance.is_finite() {
+        let v_t = if problem.approximate {
+            // The baselines' own (approximate) model: v_t = v_b − (v_b − v0)·h_obj/h_cam.
+            rect_bot.y - (rect_bot.y - camera.horizon_row()) * height_m / h
+        } else {
+            camera.row_of_point(distance, height_m).unwrap_or(f64::NAN)
+        };
+        camera.unrectify(DVec2::new(rect_top.x, v_t)).y
+    } else {
+        f64::NAN
+    };
+    ObjectEstimate {
+        index,
+        used: is_used,
+        height_m,
+        height_sigma_m: sigma,
+        inlier_prob,
+        inlier: is_used && inlier_prob > INLIER_THRESHOLD,
+        distance_m: distance,
+        reprojected_top_px: reprojected,
+        residual_px: reprojected - o.top(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera;
+    use crate::objects::ObjectClass;
+
+    fn scene(cam: &Camera, items: &[(f64, f64, f64)]) -> Vec<Object> {
+        // (distance, lateral x, object height) → person boxes.
+        items
+            .iter()
+            .map(|&(z, x, h)| {
+                let foot = cam.project(glam::DVec3::new(x, 0.0, -z)).unwrap();
+                let head = cam.project(glam::DVec3::new(x, h, -z)).unwrap();
+                let w = 0.25 * (foot.y - head.y);
+                Object::new(
+                    ObjectClass::Person,
+                    [foot.x - w, head.y, foot.x + w, foot.y],
+                )
+            })
+            .filter(|o| o.validate(cam.width, cam.height).is_ok())
+            .collect()
+    }
+
+    fn fixed(v: f64) -> Knowledge {
+        Knowledge::Fixed {
+            value: v,
+            source: Source::User,
+        }
+    }
+
+    #[test]
+    fn exact_scene_recovers_height() {
+        let f = camera::focal_from_vfov(50f64.to_radians(), 1080.0).unwrap();
+        for pitch in [-10f64, 0.0, 25.0] {
+            let cam = Camera::new(1920.0, 1080.0, f, pitch.to_radians(), 0.0, 2.4).unwrap();
+            let objs = scene(
+                &cam,
+                &[
+                    (5.0, -1.0, 1.7),
+                    (10.0, 1.5, 1.7),
+                    (14.0, 0.5, 1.7),
+                    (25.0, 0.0, 1.7),
+                ],
+            );
+            assert!(objs.len() >= 2);
+            let known = CameraKnowledge {
+                pitch: fixed(cam.pitch),
+                roll: fixed(0.0),
+                focal_px: fixed(f),
+                ..Default::default()
+            };
+            let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
+            let h = e.camera.camera.height_m;
+            assert!((h - 2.4).abs() < 0.02, "pitch {pitch}: {h}");
+            for o in &e.objects {
+                assert!(o.inlier);
+                assert!((o.height_m - 1.7).abs() < 0.02);
+                assert!(o.residual_px.abs() < 2.0, "{}", o.residual_px);
+            }
+            assert_eq!(e.camera.height_source, Source::Objects);
+            assert_eq!(e.camera.horizon_source, Source::User);
+        }
+    }
+
+    #[test]
+    fn sitting_person_is_an_outlier() {
+        let f = camera::focal_from_vfov(60f64.to_radians(), 1080.0).unwrap();
+        let cam = Camera::new(1920.0, 1080.0, f, 0.1, 0.0, 1.6).unwrap();
+        let objs = scene(
+            &cam,
+            &[
+                (4.0, -1.0, 1.7),
+                (6.0, 1.0, 1.72),
+                (8.0, 0.0, 1.68),
+                (5.0, 2.0, 1.0),
+            ],
+        );
+        let known = CameraKnowledge {
+            pitch: fixed(0.1),
+            focal_px: fixed(f),
+            ..Default::default()
+        };
+        let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
+        assert!((e.camera.camera.height_m - 1.6).abs() < 0.03);
+        assert!(!e.objects[3].inlier);
+        assert!(e.objects[..3].iter().all(|o| o.inlier));
+        assert!((e.objects[3].height_m - 1.0).abs() < 0.05);
+        // The non-robust baseline is dragged away by the outlier.
+        let opts = EstimateOptions {
+            method: Method::Hoiem,
+            ..Default::default()
+        };
+        let b = estimate(1920.0, 1080.0, &objs, &known, &opts).unwrap();
+        assert!(
+            (b.camera.camera.height_m - 1.6).abs() > (e.camera.camera.height_m - 1.6).abs() + 0.05,
+            "{} {}",
+            b.camera.camera.height_m,
+            e.camera.camera.height_m
+        );
+    }
+
+    #[test]
+    fn horizon_from_objects_at_different_depths() {
+        let f = camera::focal_from_vfov(55f64.to_radians(), 1080.0).unwrap();
+        let cam = Camera::new(1920.0, 1080.0, f, 12f64.to_radians(), 0.0, 3.0).unwrap();
+        let objs = scene(
+            &cam,
+            &[
+                (4.0, -1.0, 1.7),
+                (7.0, 1.0, 1.7),
+                (12.0, 0.0, 1.7),
+                (20.0, -2.0, 1.7),
+                (30.0, 3.0, 1.7),
+            ],
+        );
+        let known = CameraKnowledge {
+            focal_px: fixed(f),
+            ..Default::default()
+        };
+        let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
+        let c = e.camera.camera;
+        assert!(
+            (c.pitch.to_degrees() - 12.0).abs() < 1.0,
+            "{}",
+            c.pitch.to_degrees()
+        );
+        assert!((c.height_m - 3.0).abs() < 0.1, "{}", c.height_m);
+        assert_eq!(e.camera.horizon_source, Source::Objects);
+        assert!(e.camera.pitch_sigma > 0.0 && e.camera.pitch_sigma < 0.05);
+    }
+
+    #[test]
+    fn roll_is_rectified() {
+        let f = camera::focal_from_vfov(50f64.to_radians(), 1080.0).unwrap();
+        let cam = Camera::new(1920.0, 1080.0, f, 0.15, 8f64.to_radians(), 2.0).unwrap();
+        let objs = scene(&cam, &[(5.0, -2.0, 1.7), (8.0, 2.0, 1.7)]);
+        let known = CameraKnowledge {
+            pitch: fixed(0.15),
+            roll: fixed(cam.roll),
+            focal_px: fixed(f),
+            ..Default::default()
+        };
+        let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
+        // Axis-aligned boxes of a rolled view: small error from the box centre line.
+        assert!(
+            (e.camera.camera.height_m - 2.0).abs() < 0.06,
+            "{}",
+            e.camera.camera.height_m
+        );
+    }
+
+    #[test]
+    fn errors_are_typed() {
+        let known = CameraKnowledge::default();
+        let opts = EstimateOptions::default();
+        assert!(matches!(
+            estimate(640.0, 480.0, &[], &known, &opts),
+            Err(EstimateError::NoReference(_))
+        ));
+        let bad = [Object::new(ObjectClass::Person, [10.0, 10.0, 5.0, 5.0])];
+        assert!(matches!(
+            estimate(640.0, 480.0, &bad, &known, &opts),
+            Err(EstimateError::Invalid(_))
+        ));
+        let k = CameraKnowledge {
+            height_m: fixed(-1.0),
+            ..Default::default()
+        };
+        let ok = [Object::new(ObjectClass::Person, [10.0, 100.0, 50.0, 400.0])];
+        assert!(estimate(640.0, 480.0, &ok, &k, &opts).is_err());
+        // Fixed camera height and no objects is fine.
+        let k = CameraKnowledge {
+            height_m: fixed(1.5),
+            ..Default::default()
+        };
+        let e = estimate(640.0, 480.0, &[], &k, &opts).unwrap();
+        assert_eq!(e.camera.camera.height_m, 1.5);
+    }
+
+    #[test]
+    fn metrics() {
+        assert!((l_vt(&[100.0, 50.0], &[110.0, 50.0], &[100.0, 10.0]) - 0.05).abs() < 1e-12);
+        assert_eq!(e_hcam(1.5, 1.7), (1.5f64 - 1.7).abs());
+        assert!((e_hobj(&[1.0, 2.0], &[1.5, 2.0]) - 0.25).abs() < 1e-12);
+    }
+}
