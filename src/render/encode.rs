@@ -1,0 +1,448 @@
+//! One frame's work ([`Renderer::render`] without the device-loss check and the frame count): the
+//! rectangle that covers the props and their shadows, the frame's uniforms ([`GlobalsRaw`]), the
+//! shadow, forward and ground passes encoded into one command buffer, the copies to the read-back
+//! buffers, and the read-back into a [`Frame`]; the render targets ([`Targets`]) are kept between
+//! frames of the same rectangle size.
+//!
+//! # Conventions
+//! As in [`super`]. Read-back rows are padded to [`wgpu::COPY_BYTES_PER_ROW_ALIGNMENT`]; the
+//! colour target is Rgba16Float (8 bytes per pixel), the matte R8Unorm.
+
+use bytemuck::{Pod, Zeroable};
+use glam::DVec3;
+use wgpu::util::DeviceExt;
+
+use super::frame::{matte_scale, upsample_matte, Frame, MatteReadback};
+use super::instance::{footprint, instance_raw, DrawItem, FootprintRaw};
+use super::lighting::check_lighting;
+use super::renderer::pop_scopes;
+use super::{
+    forward, view, Instance, Lighting, RenderError, Renderer, COLOR_FORMAT, DEPTH_FORMAT,
+    MATTE_FORMAT, MAX_CONTACT_SHADOWS,
+};
+use crate::camera::{Camera, CameraError};
+
+/// Row pitch alignment of texture → buffer copies (WebGPU `COPY_BYTES_PER_ROW_ALIGNMENT`).
+const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+/// Largest PCF filter radius (metres on the light's image plane) at `softness = 1`; about the
+/// penumbra of a chair-sized object in sunlight.
+const MAX_PCF_RADIUS_M: f64 = 0.08;
+/// Receiver depth bias (metres along the sun direction) against shadow acne.
+const RECEIVER_BIAS_M: f64 = 0.01;
+
+/// Mirror of `Globals` in `shaders/common.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(super) struct GlobalsRaw {
+    view_proj: [[f32; 4]; 4],
+    light_view_proj: [[f32; 4]; 4],
+    cam_to_world: [[f32; 4]; 4],
+    intrinsics: [f32; 4],
+    rect: [f32; 4],
+    sun_dir: [f32; 4],
+    ambient: [f32; 4],
+    shadow: [f32; 4],
+    counts: [f32; 4],
+    footprints: [FootprintRaw; MAX_CONTACT_SHADOWS],
+}
+
+/// Render targets and read-back buffers for one rectangle size, kept between frames.
+pub(super) struct Targets {
+    width: u32,
+    height: u32,
+    msaa_color: Option<wgpu::TextureView>,
+    resolve: wgpu::Texture,
+    resolve_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    matte: wgpu::Texture,
+    matte_view: wgpu::TextureView,
+    color_buf: wgpu::Buffer,
+    matte_buf: wgpu::Buffer,
+    /// Matte texels per side are `ceil(width / matte_scale)` × `ceil(height / matte_scale)`.
+    matte_scale: u32,
+    matte_width: u32,
+    matte_height: u32,
+    color_pitch: u32,
+    matte_pitch: u32,
+}
+
+impl Renderer {
+    /// [`Renderer::render`] without the device-loss check and the frame count.
+    pub(super) fn render_frame(
+        &self,
+        camera: &Camera,
+        instances: &[Instance<'_>],
+        lighting: &Lighting,
+    ) -> Result<Frame, RenderError> {
+        let (width, height) = image_size(camera)?;
+        let max = self.ctx.max_texture_dimension;
+        if width > max || height > max {
+            return Err(RenderError::TooLarge { width, height, max });
+        }
+        check_lighting(lighting)?;
+        if instances.is_empty() {
+            return Ok(Frame::empty(width, height));
+        }
+        let to_sun = view::sun_direction(lighting.sun_elevation, lighting.sun_azimuth);
+
+        // World bounds of the casters, footprints, and the points whose image the frame covers.
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        let mut raws = Vec::with_capacity(instances.len());
+        let mut footprints = [FootprintRaw::zeroed(); MAX_CONTACT_SHADOWS];
+        let mut cover = Vec::with_capacity(instances.len() * 24);
+        for (k, inst) in instances.iter().enumerate() {
+            raws.push(instance_raw(&inst.model)?);
+            let corners =
+                view::transformed_corners(&inst.model, inst.prop.bounds_min, inst.prop.bounds_max);
+            for c in corners {
+                lo = lo.min(c);
+                hi = hi.max(c);
+                cover.push(c);
+            }
+            let fp = footprint(&inst.model, inst.prop);
+            if k < MAX_CONTACT_SHADOWS {
+                footprints[k] = fp.raw;
+            }
+            cover.extend_from_slice(&fp.corners);
+        }
+        lo.y = lo.y.min(0.0);
+        let fit = view::fit_light(lo, hi, to_sun, self.shadow.size);
+        let pcf_radius_m = f64::from(lighting.softness) * MAX_PCF_RADIUS_M;
+        // Ground shadow of each caster corner (along −to_sun), grown by the PCF radius.
+        let grow = pcf_radius_m + fit.texel_m * 2.0;
+        let casters: Vec<DVec3> = cover.iter().take(instances.len() * 8).copied().collect();
+        for c in casters {
+            let g = c - to_sun * (c.y.max(0.0) / to_sun.y);
+            for (dx, dz) in [(-grow, -grow), (-grow, grow), (grow, -grow), (grow, grow)] {
+                cover.push(DVec3::new(g.x + dx, 0.0, g.z + dz));
+            }
+        }
+        let rect = view::covering_rect(camera, &cover, width, height);
+        if rect.is_empty() {
+            return Ok(Frame::empty(width, height));
+        }
+
+        let globals = GlobalsRaw {
+            view_proj: view::view_projection(camera, &rect).to_cols_array_2d(),
+            light_view_proj: fit.view_proj.to_cols_array_2d(),
+            cam_to_world: view::camera_to_world(camera).as_mat4().to_cols_array_2d(),
+            intrinsics: [
+                camera.focal_px as f32,
+                camera.principal_point.x as f32,
+                camera.principal_point.y as f32,
+                matte_scale(width, height) as f32,
+            ],
+            rect: [
+                rect.x as f32,
+                rect.y as f32,
+                rect.width as f32,
+                rect.height as f32,
+            ],
+            sun_dir: [
+                to_sun.x as f32,
+                to_sun.y as f32,
+                to_sun.z as f32,
+                lighting.sun_intensity,
+            ],
+            ambient: [
+                lighting.ambient[0],
+                lighting.ambient[1],
+                lighting.ambient[2],
+                0.0,
+            ],
+            shadow: [
+                1.0 / self.shadow.size as f32,
+                (RECEIVER_BIAS_M / fit.depth_range_m) as f32,
+                (pcf_radius_m / fit.texel_m).max(1.0) as f32,
+                lighting.shadow_opacity,
+            ],
+            counts: [
+                instances.len().min(MAX_CONTACT_SHADOWS) as f32,
+                lighting.contact_strength,
+                0.0,
+                0.0,
+            ],
+            footprints,
+        };
+        let device = &self.ctx.device;
+        let queue = &self.ctx.queue;
+        // One frame at a time: the lock also keeps the error scopes below from interleaving
+        // between threads (with wgpu's `std` feature off they are global, not thread-local).
+        let mut guard = self
+            .targets
+            .lock()
+            .map_err(|_| RenderError::Readback("render targets lock poisoned".into()))?;
+        let oom_scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation_scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        queue.write_buffer(&self.globals_buf, 0, bytemuck::bytes_of(&globals));
+        let instance_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("instances"),
+            contents: bytemuck::cast_slice(&raws),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let items: Vec<DrawItem<'_>> = instances
+            .iter()
+            .enumerate()
+            .map(|(i, inst)| DrawItem {
+                prop: inst.prop,
+                index: i as u32,
+            })
+            .collect();
+
+        let scale = matte_scale(width, height);
+        let reuse = matches!(&*guard, Some(t) if t.width == rect.width && t.height == rect.height && t.matte_scale == scale);
+        if !reuse {
+            *guard = Some(self.create_targets(rect.width, rect.height, scale));
+        }
+        let t = guard
+            .as_ref()
+            .ok_or_else(|| RenderError::Readback("render targets missing".into()))?;
+
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("frame"),
+        });
+        self.shadow
+            .encode(&mut encoder, &self.shadow_globals_bg, &instance_buf, &items);
+        self.forward.encode(
+            &mut encoder,
+            &forward::ForwardTargets {
+                msaa_color: t.msaa_color.as_ref(),
+                resolve: &t.resolve_view,
+                depth: &t.depth_view,
+            },
+            &self.globals_bg,
+            &instance_buf,
+            &items,
+        );
+        self.ground
+            .encode(&mut encoder, &t.matte_view, &self.globals_bg);
+        for (tex, buf, pitch, w, h) in [
+            (
+                &t.resolve,
+                &t.color_buf,
+                t.color_pitch,
+                rect.width,
+                rect.height,
+            ),
+            (
+                &t.matte,
+                &t.matte_buf,
+                t.matte_pitch,
+                t.matte_width,
+                t.matte_height,
+            ),
+        ] {
+            let extent = wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            };
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: tex,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: buf,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(pitch),
+                        rows_per_image: Some(h),
+                    },
+                },
+                extent,
+            );
+        }
+        queue.submit([encoder.finish()]);
+        if let Err(e) = pop_scopes(validation_scope, oom_scope) {
+            // The targets may be the failed allocation: rebuild them next time.
+            *guard = None;
+            return Err(e);
+        }
+
+        let color = self.read_buffer(&t.color_buf)?;
+        let matte = self.read_buffer(&t.matte_buf)?;
+        if let Some(e) = self.ctx.take_uncaptured() {
+            t.color_buf.unmap();
+            t.matte_buf.unmap();
+            *guard = None;
+            return Err(RenderError::Gpu(e));
+        }
+        let (w, h) = (rect.width as usize, rect.height as usize);
+        let mut prop = Vec::with_capacity(w * h);
+        for y in 0..h {
+            let row = &color[y * t.color_pitch as usize..][..w * 8];
+            prop.extend(row.chunks_exact(8).map(|px| {
+                let c = |i: usize| {
+                    self.half_lut[u16::from_le_bytes([px[2 * i], px[2 * i + 1]]) as usize]
+                };
+                [c(0), c(1), c(2), c(3)]
+            }));
+        }
+        let shadow = upsample_matte(
+            &MatteReadback {
+                bytes: &matte,
+                pitch: t.matte_pitch as usize,
+                scale: t.matte_scale,
+                width: t.matte_width as usize,
+                height: t.matte_height as usize,
+            },
+            w,
+            h,
+        );
+        t.color_buf.unmap();
+        t.matte_buf.unmap();
+        Ok(Frame {
+            width,
+            height,
+            rect,
+            prop,
+            shadow,
+        })
+    }
+
+    /// Map a read-back buffer, wait for the GPU, copy its bytes out.
+    fn read_buffer(&self, buf: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            // The receiver outlives this callback (we wait for it below).
+            let _ = tx.send(r);
+        });
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let view = buf
+            .slice(..)
+            .get_mapped_range()
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        Ok(view.to_vec())
+    }
+
+    fn create_targets(&self, width: u32, height: u32, matte_scale: u32) -> Targets {
+        let device = &self.ctx.device;
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let tex = |label, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let msaa_color = (self.samples > 1).then(|| {
+            tex("msaa colour", COLOR_FORMAT, self.samples, attach)
+                .create_view(&wgpu::TextureViewDescriptor::default())
+        });
+        let resolve = tex(
+            "prop colour",
+            COLOR_FORMAT,
+            1,
+            attach | wgpu::TextureUsages::COPY_SRC,
+        );
+        let depth = tex("depth", DEPTH_FORMAT, self.samples, attach);
+        let matte_width = width.div_ceil(matte_scale);
+        let matte_height = height.div_ceil(matte_scale);
+        let matte = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow matte"),
+            size: wgpu::Extent3d {
+                width: matte_width,
+                height: matte_height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: MATTE_FORMAT,
+            usage: attach | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let color_pitch = align_up(width * 8, ROW_ALIGN);
+        let matte_pitch = align_up(matte_width, ROW_ALIGN);
+        let buf = |label, pitch: u32, rows: u32| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: u64::from(pitch) * u64::from(rows),
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            })
+        };
+        Targets {
+            width,
+            height,
+            msaa_color,
+            resolve_view: resolve.create_view(&wgpu::TextureViewDescriptor::default()),
+            resolve,
+            depth_view: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+            matte_view: matte.create_view(&wgpu::TextureViewDescriptor::default()),
+            matte,
+            color_buf: buf("colour read-back", color_pitch, height),
+            matte_buf: buf("matte read-back", matte_pitch, matte_height),
+            matte_scale,
+            matte_width,
+            matte_height,
+            color_pitch,
+            matte_pitch,
+        }
+    }
+}
+
+/// `v` rounded up to a multiple of `a`.
+fn align_up(v: u32, a: u32) -> u32 {
+    v.div_ceil(a) * a
+}
+
+/// Integer image size of a camera.
+fn image_size(camera: &Camera) -> Result<(u32, u32), RenderError> {
+    let ok = |v: f64| v.fract() == 0.0 && v >= 1.0 && v <= f64::from(u32::MAX);
+    if !ok(camera.width) || !ok(camera.height) {
+        return Err(RenderError::Camera(CameraError::InvalidParameter {
+            name: "image size",
+            value: camera.width,
+            why: "width and height must be positive integers",
+        }));
+    }
+    Ok((camera.width as u32, camera.height as u32))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::shaders;
+
+    #[test]
+    fn globals_layout_matches_wgsl_size() {
+        // The Rust mirror must have exactly the size naga computes for the WGSL struct.
+        let module = naga::front::wgsl::parse_str(shaders::COMMON).unwrap();
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let size_of = |name: &str| {
+            let (handle, _) = module
+                .types
+                .iter()
+                .find(|(_, t)| t.name.as_deref() == Some(name))
+                .unwrap();
+            layouter[handle].size as usize
+        };
+        assert_eq!(std::mem::size_of::<GlobalsRaw>(), size_of("Globals"));
+        assert_eq!(std::mem::size_of::<FootprintRaw>(), size_of("Footprint"));
+    }
+}
