@@ -16,9 +16,9 @@ use std::time::Instant;
 
 use clap::Parser;
 use rand::{Rng, SeedableRng};
+use svm_insert::app::insert::{Inserter, JobOptions};
 use svm_insert::app::options::InsertOptions;
 use svm_insert::prop::PropScale;
-use svm_insert::app::insert::{Inserter, JobOptions};
 
 /// Composites by default: the issue asks for 500.
 const DEFAULT_N: usize = 500;

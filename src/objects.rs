@@ -87,6 +87,15 @@ pub struct Object {
     /// Why it is not usable (or a note), empty otherwise.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub reason: String,
+    /// Whether its ground contact (a person's feet) is in view, so that a prop can stand beside
+    /// it even when it is no scale reference (too small, head cut off, an outlier of the height
+    /// model). True unless a detector saw otherwise.
+    #[serde(default = "default_true", skip_serializing_if = "is_true")]
+    pub feet_visible: bool,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 fn default_true() -> bool {
@@ -104,6 +113,7 @@ impl Object {
             upright_ratio: None,
             usable: true,
             reason: String::new(),
+            feet_visible: true,
         }
     }
 
@@ -172,6 +182,8 @@ struct PlainObject {
     upright_ratio: Option<f64>,
     #[serde(default = "default_true")]
     usable: bool,
+    #[serde(default = "default_true")]
+    feet_visible: bool,
     #[serde(default)]
     reason: String,
 }
@@ -238,6 +250,7 @@ fn plain(items: &[serde_json::Value]) -> Result<Vec<Object>, ObjectsError> {
                 upright_ratio: p.upright_ratio,
                 usable: p.usable,
                 reason: p.reason,
+                feet_visible: p.feet_visible,
             })
         })
         .collect()

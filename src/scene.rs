@@ -141,8 +141,9 @@ fn inside_frame(camera: &Camera, b: &[f64; 4]) -> bool {
         && b[3] <= camera.height - FRAME_MARGIN_PX
 }
 
-/// Place props beside people. `usable[i]` says whether object `i` may anchor a prop (e.g. an
-/// estimator inlier); only people anchor props; every object's box is kept clear.
+/// Place props beside people. `usable[i]` says whether object `i` may anchor a prop (a person
+/// whose feet are in view, whether or not they are a scale reference); only people anchor props;
+/// every object's box is kept clear.
 pub fn place_beside_people(
     camera: &Camera,
     objects: &[Object],
@@ -162,7 +163,7 @@ pub fn place_beside_people(
         if !usable.get(i).copied().unwrap_or(false) {
             layout
                 .notes
-                .push(format!("person #{i}: skipped (not a usable reference)"));
+                .push(format!("person #{i}: skipped (feet not in view)"));
             continue;
         }
         let [x1, y1, x2, y2] = o.bbox;

@@ -96,7 +96,10 @@ fn check(files: &BTreeMap<PathBuf, String>) -> Vec<String> {
         };
         if from != "cli" {
             for name in CLI_ONLY {
-                if text.lines().any(|l| !l.trim_start().starts_with("//") && l.contains(name)) {
+                if text
+                    .lines()
+                    .any(|l| !l.trim_start().starts_with("//") && l.contains(name))
+                {
                     errors.push(format!(
                         "{}: uses `{name}`, which belongs to the command line only",
                         rel.display()
@@ -183,7 +186,11 @@ fn the_sources_import_only_downward_without_circles() {
     read_tree(&root, &root, &mut files);
     assert!(files.len() > 40, "read only {} files", files.len());
     let errors = check(&files);
-    assert!(errors.is_empty(), "layer violations:\n{}", errors.join("\n"));
+    assert!(
+        errors.is_empty(),
+        "layer violations:\n{}",
+        errors.join("\n")
+    );
 }
 
 #[test]
@@ -198,7 +205,10 @@ fn the_guard_catches_upward_imports_circles_and_clap_below_the_cli() {
     let ok = tree(&[
         ("cli/mod.rs", "use crate::app::Error;\nuse clap::Parser;"),
         ("app/insert.rs", "use crate::{render, scene::Layout};"),
-        ("composite.rs", "use crate::render::Frame;\n/// See [`crate::app`]."),
+        (
+            "composite.rs",
+            "use crate::render::Frame;\n/// See [`crate::app`].",
+        ),
         ("render/mesh.rs", "use crate::color::srgb_to_linear;"),
     ]);
     assert_eq!(check(&ok), Vec::<String>::new());
@@ -217,7 +227,10 @@ fn the_guard_catches_upward_imports_circles_and_clap_below_the_cli() {
     let e = check(&circle);
     assert!(e.iter().any(|e| e.contains("import circle")), "{e:?}");
     // clap below the command line, and a module without a layer.
-    let misplaced = tree(&[("app/batch/mod.rs", "#[derive(clap::Args)]"), ("gui.rs", "")]);
+    let misplaced = tree(&[
+        ("app/batch/mod.rs", "#[derive(clap::Args)]"),
+        ("gui.rs", ""),
+    ]);
     let e = check(&misplaced);
     assert!(e.iter().any(|e| e.contains("command line only")), "{e:?}");
     assert!(e.iter().any(|e| e.contains("no layer")), "{e:?}");

@@ -102,7 +102,10 @@ fn jsonl_manifest_failures_resume_and_force() {
     );
     assert_eq!(rows[0]["id"], "first");
     assert!(rows[1]["error"].as_str().unwrap().contains("junk.jpg"));
-    assert!(rows[2]["error"].as_str().unwrap().contains("no people"));
+    assert!(rows[2]["error"]
+        .as_str()
+        .unwrap()
+        .contains("no usable person"));
     assert!(rows[3]["error"].as_str().unwrap().contains("broken.glb"));
     assert!(rows[5]["error"].as_str().unwrap().contains("rows.jsonl:6"));
     assert!(rows[6]["error"].as_str().unwrap().contains("height"));
@@ -330,7 +333,11 @@ fn killed_run_leaves_no_partial_output_and_resumes() {
     assert!(!partial_ok.is_empty() && partial.len() < n, "{partial:?}");
     for r in partial_ok {
         let p = PathBuf::from(r["output"].as_str().unwrap());
-        assert!(svm_insert::app::batch::output_is_complete(&p), "{}", p.display());
+        assert!(
+            svm_insert::app::batch::output_is_complete(&p),
+            "{}",
+            p.display()
+        );
     }
     // The rerun finishes the rest and cleans up leftovers of interrupted writes.
     let st = cmd().output().unwrap();

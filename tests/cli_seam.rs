@@ -107,7 +107,11 @@ fn layer_rows(path: &Path) -> (f64, f64) {
     let rows: Vec<u32> = (0..img.height())
         .filter(|&y| (0..img.width()).any(|x| img.get_pixel(x, y).0[3] >= ALPHA_ON))
         .collect();
-    assert!(!rows.is_empty(), "{}: the prop layer is empty", path.display());
+    assert!(
+        !rows.is_empty(),
+        "{}: the prop layer is empty",
+        path.display()
+    );
     (f64::from(rows[0]), f64::from(rows[rows.len() - 1] + 1))
 }
 

@@ -84,7 +84,8 @@ fn objects_and_manifest_seeds_parse() {
         if data[0] % 2 == 0 {
             svm_insert::app::batch::manifest::parse_jsonl(text, Path::new("m.jsonl"), &mut rows);
         } else {
-            svm_insert::app::batch::manifest::parse_csv(text, Path::new("m.csv"), &mut rows).unwrap();
+            svm_insert::app::batch::manifest::parse_csv(text, Path::new("m.csv"), &mut rows)
+                .unwrap();
         }
         assert!(!rows.is_empty(), "{}", seed.display());
         for r in &rows {

@@ -137,6 +137,8 @@ pub struct Finished {
     pub prop_height_m: f64,
     /// The camera JSON (`svm-insert/estimate@1`) of the camera used.
     pub camera: crate::report::EstimateJson,
+    /// One-line warnings about the estimate (e.g. the camera height is the prior's).
+    pub warnings: Vec<String>,
     pub estimate_ms: f64,
     pub prepare_ms: f64,
     pub render_ms: f64,
@@ -267,7 +269,9 @@ impl PropCache {
         }
         let extra_yaw = args.yaw.to_radians();
         let layout: Layout = if args.at.is_empty() {
-            let usable: Vec<bool> = est.estimate.objects.iter().map(|o| o.inlier).collect();
+            // Anchors are people standing in view, not only the height model's inliers: a
+            // child, or a person a forced camera height makes 1.1 m tall, still stands there.
+            let usable: Vec<bool> = est.objects.iter().map(|o| o.feet_visible).collect();
             scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
                 .map_err(Error::Scene)?
         } else {
@@ -404,6 +408,7 @@ impl Inserter {
             placed: p.layout.placements.len(),
             prop_height_m: p.size.height,
             camera: est.json.clone(),
+            warnings: est.warnings.clone(),
             estimate_ms: p.estimate_ms,
             prepare_ms: p.prepare_ms,
             render_ms,

@@ -25,6 +25,8 @@ pub struct PhotoEstimate {
     pub objects: Vec<Object>,
     pub estimate: estimate::Estimate,
     pub json: EstimateJson,
+    /// One-line warnings for the user (e.g. the camera height came from the prior alone).
+    pub warnings: Vec<String>,
 }
 
 /// Load the built-in detector, or a user's TorchScript model.
@@ -158,6 +160,21 @@ pub fn estimate_photo_with(
             source,
         },
     )?;
+    let mut warnings = Vec::new();
+    if est.camera.height_source == Source::Prior {
+        let why = if objects.is_empty() {
+            "no people or cars"
+        } else {
+            "none of the people or cars is usable"
+        };
+        warnings.push(format!(
+            "{}: no usable scale reference ({why}); the camera height {:.2} m (± {:.2}) is the \
+             eye-level prior: pass --camera-height M to set it",
+            path.display(),
+            est.camera.camera.height_m,
+            est.camera.height_sigma_m
+        ));
+    }
     let json = EstimateJson::new(
         ImageInfo {
             path: path.display().to_string(),
@@ -173,5 +190,6 @@ pub fn estimate_photo_with(
         objects,
         estimate: est,
         json,
+        warnings,
     })
 }

@@ -52,6 +52,8 @@ pub struct PairsOutcome {
     pub photos: usize,
     /// `SOURCE (side): error` of each pair that could not be rendered.
     pub failures: Vec<String>,
+    /// `SOURCE (side): warning` of the sides rendered with a warning (e.g. a prior camera height).
+    pub warnings: Vec<String>,
 }
 
 impl PairsOutcome {
@@ -135,6 +137,7 @@ pub fn make_pairs(args: &PairsOptions) -> Result<PairsOutcome> {
     let inserter = Inserter::new()?;
     let mut pairs = Vec::new();
     let mut failures = Vec::new();
+    let mut warnings = Vec::new();
     for (n, &(r, k, a_left)) in plan.iter().enumerate() {
         let row = &rows[r];
         let id = format!("p{:03}", n + 1);
@@ -150,11 +153,18 @@ pub fn make_pairs(args: &PairsOptions) -> Result<PairsOutcome> {
                 .and_then(|()| settings.to_insert_options(&row.photo, &args.out.join(&image)))
                 .and_then(|(ia, opts)| inserter.insert(&ia, opts).map_err(|e| e.to_string()));
             match result {
-                Ok(done) => rendered.push(KeySide {
-                    settings: settings.to_text(),
-                    image,
-                    camera: serde_json::to_value(&done.camera.camera)
-                        .unwrap_or(serde_json::Value::Null),
+                Ok(done) => rendered.push({
+                    warnings.extend(
+                        done.warnings
+                            .iter()
+                            .map(|w| format!("{} ({side}): {w}", row.source)),
+                    );
+                    KeySide {
+                        settings: settings.to_text(),
+                        image,
+                        camera: serde_json::to_value(&done.camera.camera)
+                            .unwrap_or(serde_json::Value::Null),
+                    }
                 }),
                 Err(e) => {
                     failures.push(format!("{} ({side}): {e}", row.source));
@@ -198,6 +208,7 @@ pub fn make_pairs(args: &PairsOptions) -> Result<PairsOutcome> {
         page_path,
         photos: rows.len(),
         failures,
+        warnings,
     })
 }
 

@@ -14,7 +14,7 @@ use super::CliError;
 use crate::app::batch::settings::Settings;
 use crate::app::batch::{self, BatchError, BatchOptions, OutputFormat, ProgressMode, Status};
 
-/// Failed rows printed at the end of a batch (the report has them all).
+/// Failed (and warned) rows printed at the end of a batch (the report has them all).
 const FAILED_ROWS_SHOWN: usize = 10;
 
 fn parse_format(s: &str) -> Result<OutputFormat, String> {
@@ -182,6 +182,22 @@ pub fn run_batch(args: &BatchArgs) -> Result<(), CliError> {
             r.row,
             r.source,
             r.error.as_deref().unwrap_or("?")
+        );
+    }
+    let warned: Vec<_> = done
+        .rows
+        .iter()
+        .filter(|r| !r.warnings.is_empty())
+        .collect();
+    for r in warned.iter().take(FAILED_ROWS_SHOWN) {
+        for w in &r.warnings {
+            eprintln!("warning: row {} ({}): {w}", r.row, r.source);
+        }
+    }
+    if warned.len() > FAILED_ROWS_SHOWN {
+        eprintln!(
+            "warning: {} more rows have warnings (see the report)",
+            warned.len() - FAILED_ROWS_SHOWN
         );
     }
     let ok = done.count(Status::Ok);

@@ -19,6 +19,9 @@ pub fn run_insert(a: &InsertArgs) -> Result<(), CliError> {
     let opts = a.to_options()?;
     let done = insert_photo(&opts)?;
     let f = &done.finished;
+    for w in &f.warnings {
+        eprintln!("warning: {w}");
+    }
     eprint!("{}", f.camera.summary());
     eprintln!(
         "placed {} prop(s) of {:.2} m; wrote {} (estimate {:.0} ms, render+composite {:.0} ms on {}, total {:.0} ms)",
@@ -148,6 +151,9 @@ pub fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
         }
     }
     let r = estimate_photo(&a.photo, &a.camera.to_options())?;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
     if let Some(path) = &a.overlay {
         let (photo, _) = io::load_photo(&a.photo, a.camera.input.max_pixels)?;
         let img = crate::overlay::draw(&photo, &r.estimate, &r.objects);

@@ -71,6 +71,9 @@ pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
         force: args.force,
         shared,
     })?;
+    for w in &done.warnings {
+        eprintln!("warning: {w}");
+    }
     for f in &done.failures {
         eprintln!("failed: {f}");
     }

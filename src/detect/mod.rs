@@ -116,6 +116,9 @@ pub struct Detection {
     pub usable: bool,
     /// `"ok"` or why not usable (e.g. `"truncated by the frame (bottom)"`, `"feet not visible"`).
     pub reason: String,
+    /// Whether the ground contact is in view: the box is not cut by the frame's bottom edge and,
+    /// for a person with a skeleton, an ankle is visible. A place to stand a prop beside.
+    pub feet_visible: bool,
     /// Person box from the head top to the soles: the detection box corrected by keypoints where its
     /// top or bottom edge is not the head or the feet ([`usability::amodal_box`]).
     pub amodal_bbox_px: Option<[f64; 4]>,
@@ -144,6 +147,7 @@ impl Detection {
             } else {
                 self.reason.clone()
             },
+            feet_visible: self.feet_visible,
         }
     }
 }

@@ -121,6 +121,7 @@ mod tests {
             keypoints: Some(k),
             usable: false,
             reason: "feet not visible".into(),
+            feet_visible: false,
             amodal_bbox_px: None,
             upright_ratio: None,
         };

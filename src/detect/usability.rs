@@ -74,6 +74,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
         .enumerate()
         .map(|(i, b)| {
             let mut reasons = box_reasons(i, boxes, w, h, o);
+            let mut feet_visible = b.bbox[3] < h - o.border_margin_px;
             if b.class == ObjectClass::Person {
                 match &b.keypoints {
                     None if o.require_keypoints => reasons.push("no keypoints".into()),
@@ -84,6 +85,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                         }
                         if !visible(k, kp::L_ANKLE, o) && !visible(k, kp::R_ANKLE, o) {
                             reasons.push("feet not visible".into());
+                            feet_visible = false;
                         }
                     }
                 }
@@ -103,6 +105,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                 } else {
                     reasons.join("; ")
                 },
+                feet_visible,
                 amodal_bbox_px: amodal,
                 upright_ratio: upright,
             }

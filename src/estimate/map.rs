@@ -197,9 +197,13 @@ impl Problem<'_> {
         match self.height {
             Knowledge::Prior { mean, sigma, .. } => 0.5 * ((h - mean) / sigma).powi(2),
             _ => {
+                // The prior is Gaussian in ln h, the variable the height is searched in, so its
+                // peak is the stated median. (Taken as a density in h it would carry a further
+                // `+ ln h`, which moves its mode to 1.6·e^(−0.7²) ≈ 0.98 m: with one or two
+                // objects, whose boxes fix only h·g(θ), that pulled street cameras ~0.3 m low.)
                 let z =
                     (h.ln() - CAMERA_HEIGHT_PRIOR_MEDIAN_M.ln()) / CAMERA_HEIGHT_PRIOR_LOG_SIGMA;
-                0.5 * z * z + h.ln()
+                0.5 * z * z
             }
         }
     }

@@ -56,7 +56,7 @@ pub use map::{
     CAMERA_HEIGHT_PRIOR_LOG_SIGMA, CAMERA_HEIGHT_PRIOR_MEDIAN_M, PITCH_PRIOR_SIGMA_RAD,
     VFOV_PRIOR_MEAN_RAD, VFOV_PRIOR_SIGMA_RAD,
 };
-pub use metrics::{e_hcam, e_hobj, l_vt};
+pub use metrics::{e_hcam, e_hobj, horizon_auc, horizon_error, l_vt, HORIZON_AUC_MAX_ERROR};
 
 /// Outliers' implied height is uniform over `[0, OUTLIER_SPAN · prior mean]`.
 pub const OUTLIER_SPAN: f64 = 3.0;
@@ -71,10 +71,6 @@ const OBJECTS_DECIDE_FACTOR: f64 = 0.7;
 /// Errors of the estimator.
 #[derive(Debug, Error)]
 pub enum EstimateError {
-    #[error(
-        "no usable scale reference: {0}; pass --camera-height, or objects standing on the ground"
-    )]
-    NoReference(String),
     #[error("invalid input: {0}")]
     Invalid(String),
     #[error(transparent)]
@@ -136,6 +132,16 @@ pub fn estimate(
     known: &CameraKnowledge,
     opts: &EstimateOptions,
 ) -> Result<Estimate> {
+    // Without a usable reference every method reduces to the camera the priors and the
+    // calibration give (the height from the eye-level prior): that is the MAP with no boxes.
+    let height_fixed = matches!(known.height_m, Knowledge::Fixed { .. });
+    if opts.method != Method::Map && !height_fixed && !objects.iter().any(|o| o.usable) {
+        let resolved = EstimateOptions {
+            method: Method::Map,
+            ..*opts
+        };
+        return estimate(width, height, objects, known, &resolved);
+    }
     if opts.method == Method::Auto {
         let horizon_given =
             known.horizon_row.is_some() || matches!(known.pitch, Knowledge::Fixed { .. });
@@ -229,14 +235,6 @@ pub fn estimate(
             ln_span_px: (OUTLIER_SPAN * box_px).ln(),
         });
     }
-    if refs.is_empty() && !matches!(known.height_m, Knowledge::Fixed { .. }) {
-        return Err(EstimateError::NoReference(if objects.is_empty() {
-            "no people or cars were given".into()
-        } else {
-            "none of the people or cars is usable".into()
-        }));
-    }
-
     let problem = Problem {
         refs: &refs,
         cy: pp.y,
@@ -550,10 +548,29 @@ mod tests {
     fn errors_are_typed() {
         let known = CameraKnowledge::default();
         let opts = EstimateOptions::default();
-        assert!(matches!(
-            estimate(640.0, 480.0, &[], &known, &opts),
-            Err(EstimateError::NoReference(_))
-        ));
+        // No reference: the camera of the priors, the height from the eye-level prior.
+        for method in [
+            Method::Map,
+            Method::Auto,
+            Method::FixedHeight,
+            Method::Learned,
+        ] {
+            let e = estimate(
+                640.0,
+                480.0,
+                &[],
+                &known,
+                &EstimateOptions { method, ..opts },
+            )
+            .unwrap();
+            assert_eq!(e.camera.height_source, Source::Prior, "{method:?}");
+            assert!(
+                (e.camera.camera.height_m - CAMERA_HEIGHT_PRIOR_MEDIAN_M).abs() < 0.01,
+                "{method:?}: {}",
+                e.camera.camera.height_m
+            );
+            assert!(e.camera.height_sigma_m > 0.5, "{}", e.camera.height_sigma_m);
+        }
         let bad = [Object::new(ObjectClass::Person, [10.0, 10.0, 5.0, 5.0])];
         assert!(matches!(
             estimate(640.0, 480.0, &bad, &known, &opts),

@@ -61,6 +61,9 @@ pub struct RowReport {
     pub placed: Option<usize>,
     /// The camera used (`camera` of `svm-insert/estimate@1`).
     pub camera: Option<serde_json::Value>,
+    /// One-line warnings (e.g. the camera height is the eye-level prior's).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// The report file while the batch runs: each finished row is appended as one line and flushed,
@@ -191,6 +194,7 @@ mod tests {
             timings_ms: Timings::default(),
             placed: None,
             camera: None,
+            warnings: Vec::new(),
         }
     }
 

@@ -51,6 +51,7 @@ pub(super) fn row_report(task: &Task, shard: (usize, usize), total: usize) -> Ro
         timings_ms: Timings::default(),
         placed: None,
         camera: None,
+        warnings: Vec::new(),
     }
 }
 
@@ -190,6 +191,7 @@ impl Shared<'_> {
                 rep.status = Status::Ok;
                 rep.placed = Some(done.placed);
                 rep.camera = serde_json::to_value(&done.camera.camera).ok();
+                rep.warnings = done.warnings.clone();
                 rep.timings_ms = Timings {
                     estimate: done.estimate_ms,
                     prepare: done.prepare_ms,
