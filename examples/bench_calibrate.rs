@@ -205,6 +205,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;
     let (mut herr, mut vfov_err, mut roll_err, mut times) = (vec![], vec![], vec![], vec![]);
+    // Per photo: file, horizon error at x = 0 and x = W, signed at the principal-point column,
+    // max |error| (pixels).
+    let mut frames: Vec<(String, f64, f64, f64, f64)> = vec![];
     let (mut z_pitch, mut z_roll, mut z_f) = (vec![], vec![], vec![]);
     let (mut found, mut n, mut from_vp_f) = (0usize, 0usize, 0usize);
     let mut first_image = None;
@@ -236,6 +239,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let gr = e["horizon"]["y_at_right_px"].as_f64().ok_or("no horizon")?;
         let err = (hl.y_at_left - gl).abs().max((hl.y_at_right - gr).abs()) / h;
         herr.push(err);
+        // Signed offset (pixels, + = estimate below) at the ground truth's principal-point column
+        // (the image centre if gt.json has none).
+        let xc = e["principal_point_px"][0].as_f64().unwrap_or(0.5 * w);
+        let at = |yl: f64, yr: f64| yl + (yr - yl) * xc / w;
+        frames.push((
+            file.to_string(),
+            hl.y_at_left - gl,
+            hl.y_at_right - gr,
+            at(hl.y_at_left, hl.y_at_right) - at(gl, gr),
+            err * h,
+        ));
         if let Some((hls, zs)) = &original {
             let row: usize = file
                 .split('.')
@@ -419,6 +433,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "| horizon error p90 (% of height)     | {:7.2} |",
         100.0 * percentile(&herr, 0.9)
     );
+    let px: Vec<f64> = frames.iter().map(|f| f.4).collect();
+    println!(
+        "| horizon max error median (px)       | {:7.1} |",
+        percentile(&px, 0.5)
+    );
+    println!(
+        "| horizon max error mean (px)         | {:7.1} |",
+        px.iter().sum::<f64>() / px.len().max(1) as f64
+    );
+    let signed: Vec<f64> = frames.iter().map(|f| f.3).collect();
+    println!(
+        "| horizon at pp column, median (px, +below) | {:7.1} |",
+        percentile(&signed, 0.5)
+    );
     println!(
         "| vfov abs error median (deg)         | {:7.2} |",
         percentile(&vfov_err, 0.5)
@@ -550,6 +578,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ),
         ] {
             println!("| {label:<50} | {:7.2} |", 100.0 * auc_of(errs));
+        }
+    }
+    if per_image {
+        println!("per-photo horizon error (px; + = estimate below the ground truth):");
+        println!("| photo | at x = 0 | at x = W | at the pp column | max abs |");
+        println!("|---|---|---|---|---|");
+        for (f, l, r, c, m) in &frames {
+            println!("| {f} | {l:+.1} | {r:+.1} | {c:+.1} | {m:.1} |");
         }
     }
     if let Some(p) = parts12 {
