@@ -678,3 +678,60 @@ fn camera_sweep_telephoto() {
     let f = sweep(2.5);
     assert!(f.is_empty(), "{}", f.join("\n"));
 }
+
+/// A street receding straight ahead: kerbs, lane marks and facade courses all run along one
+/// horizontal direction (one horizontal VP), plus vertical facade edges and poles.
+fn straight_street() -> Vec<(DVec3, DVec3)> {
+    let mut segs = Vec::new();
+    for &x in &[-9.0f64, 9.0] {
+        // Facade courses along the street, at several heights.
+        for k in 0..6 {
+            let y = 0.8 + 1.6 * k as f64;
+            segs.push((DVec3::new(x, y, -6.0), DVec3::new(x, y, -90.0)));
+        }
+        // Vertical facade edges and window columns every 4 m.
+        for k in 0..20 {
+            let z = -6.0 - 4.0 * k as f64;
+            segs.push((DVec3::new(x, 0.0, z), DVec3::new(x, 10.0, z)));
+        }
+        // Kerb.
+        let kx = x.signum() * 5.0;
+        segs.push((DVec3::new(kx, 0.0, -3.0), DVec3::new(kx, 0.0, -90.0)));
+    }
+    // Dashed lane marks.
+    for k in 0..15 {
+        let z = -4.0 - 6.0 * k as f64;
+        segs.push((DVec3::new(0.0, 0.0, z), DVec3::new(0.0, 0.0, z - 3.0)));
+    }
+    segs
+}
+
+#[test]
+fn one_horizontal_vp_fixes_the_horizon_whatever_the_principal_point() {
+    // A wide street camera whose principal point is 15 px above the centre (the calibration
+    // assumes the centre): the horizontal VP lies on the horizon whatever the principal point,
+    // so the horizon line must come out right even though the pitch refers to the centre.
+    let (w, h) = (1200.0, 400.0);
+    let cam = Camera::with_principal_point(
+        w,
+        h,
+        720.0,
+        DVec2::new(0.5 * w + 4.0, 0.5 * h - 15.0),
+        1f64.to_radians(),
+        0.5f64.to_radians(),
+        1.6,
+    )
+    .unwrap();
+    let img = render(&cam, &straight_street());
+    let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
+    assert!(!cal.vanishing_points.horizontal.is_empty(), "{cal:#?}");
+    let est = cal.camera(1.6).unwrap();
+    let (a, b) = (cam.horizon_line(), est.horizon_line());
+    let err = (a.y_at_left - b.y_at_left)
+        .abs()
+        .max((a.y_at_right - b.y_at_right).abs());
+    assert!(
+        err < 2.0,
+        "horizon error {err} px: {a:?} vs {b:?}: {cal:#?}"
+    );
+}

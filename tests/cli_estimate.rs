@@ -525,3 +525,80 @@ fn palette_cmyk_grey_alpha_and_rgba16_photos_work_through_estimate_and_insert() 
         assert_eq!((img.width(), img.height()), (w, h), "{}", out.display());
     }
 }
+
+/// Issue 14: a photo without a usable reference still gets a camera: the measured (here: given)
+/// angles, the height from the eye-level prior, `sources.height = "prior"`, a one-line warning, exit 0.
+#[test]
+fn a_photo_without_references_gets_the_prior_camera() {
+    let dir = scratch("noref");
+    let photo = write_photo(&dir, 640, 480);
+    let nobody = dir.join("nobody.json");
+    // A person cut by the frame's bottom edge is no reference.
+    std::fs::write(
+        &nobody,
+        r#"[{"class": "person", "bbox": [100, 200, 140, 480], "usable": false}]"#,
+    )
+    .unwrap();
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&nobody)
+        .args(["--vfov", "50", "--json", "-"])
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let err = String::from_utf8_lossy(&st.stderr);
+    let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    assert!(warnings[0].contains("--camera-height"), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(v["camera"]["sources"]["height"], "prior", "{v}");
+    let h = v["camera"]["height_m"].as_f64().unwrap();
+    assert!((h - 1.6).abs() < 0.01, "{h}");
+    assert!(v["camera"]["height_sigma_m"].as_f64().unwrap() > 0.5);
+    assert_eq!(v["camera"]["sources"]["focal"], "user");
+    // An empty list of objects is fine too, and `--camera-height` still wins.
+    let empty = dir.join("empty.json");
+    std::fs::write(&empty, "[]").unwrap();
+    let st = bin()
+        .arg("estimate")
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&empty)
+        .args(["--camera-height", "2.5", "--json", "-"])
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(v["camera"]["sources"]["height"], "user");
+    assert_eq!(v["camera"]["height_m"].as_f64().unwrap(), 2.5);
+    assert!(!String::from_utf8_lossy(&st.stderr).contains("warning:"));
+}
+
+/// Issue 14: `auto` runs the method the README names (map), horizon given or not.
+#[test]
+fn auto_runs_map() {
+    let dir = scratch("auto");
+    let f = focal_from_vfov(55f64.to_radians(), 720.0).unwrap();
+    let cam = Camera::new(1280.0, 720.0, f, 6f64.to_radians(), 0.0, 2.2).unwrap();
+    let photo = write_photo(&dir, 1280, 720);
+    let objects = write_objects(&dir, &cam);
+    for extra in [
+        vec![],
+        vec!["--horizon-y".to_owned(), cam.horizon_row().to_string()],
+    ] {
+        let st = bin()
+            .arg("estimate")
+            .arg(&photo)
+            .arg("--objects")
+            .arg(&objects)
+            .args(&extra)
+            .args(["--json", "-"])
+            .output()
+            .unwrap();
+        assert_ok(&st);
+        let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        assert_eq!(v["camera"]["method"], "map", "{extra:?}");
+    }
+}

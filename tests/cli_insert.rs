@@ -231,3 +231,60 @@ fn detect_command_and_automatic_detection() {
     assert!((2.5..7.0).contains(&h), "camera height {h}");
     assert!(image::open(&out).is_ok());
 }
+
+/// Issue 14: a place to stand is not a scale reference. With a camera height forced far below
+/// the truth (the demo camera is ~5 m up, pitched 16° down), every person measures well under a
+/// metre and is an outlier of the height model, yet props still stand beside them.
+#[test]
+fn outlier_people_still_anchor_props() {
+    let dir = scratch("outlier-anchor");
+    let (photo, objects) = demo();
+    let out = dir.join("out.png");
+    let st = bin()
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&objects)
+        .arg("--prop")
+        .arg(root().join("assets/props/cone.glb"))
+        .args([
+            "--height",
+            "0.5",
+            "--camera-height",
+            "1.2",
+            "--pitch",
+            "16",
+            "--json",
+        ])
+        .arg(dir.join("cam.json"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("cam.json")).unwrap()).unwrap();
+    let people: Vec<&serde_json::Value> = cam["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|o| o["class"] == "person" && o["usable"] == true)
+        .collect();
+    assert!(!people.is_empty());
+    for p in &people {
+        assert_eq!(p["inlier"], false, "{p}");
+        assert!(p["height_m"].as_f64().unwrap() < 1.0, "{p}");
+    }
+    let err = String::from_utf8_lossy(&st.stderr);
+    let placed: usize = err
+        .split("placed ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(placed >= 1, "{err}");
+    let (a, b) = (
+        image::open(&photo).unwrap().to_rgb8(),
+        image::open(&out).unwrap().to_rgb8(),
+    );
+    assert!(a.pixels().zip(b.pixels()).any(|(p, q)| p != q));
+}

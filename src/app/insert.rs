@@ -284,6 +284,9 @@ impl PropCache {
             })?
         };
         if options.verbose {
+            for w in &est.warnings {
+                eprintln!("warning: {w}");
+            }
             for n in &layout.notes {
                 eprintln!("note: {n}");
             }

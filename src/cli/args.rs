@@ -125,8 +125,8 @@ pub struct CameraArgs {
     /// Camera height above the ground in metres (skips the metric estimate).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub camera_height: Option<f64>,
-    /// Estimation method: auto (map when the horizon is given, learned otherwise: where each
-    /// measured best, README), map, fixed-height, hoiem, learned (ScaleNet SN-L3), learned-l1 (SN-L1).
+    /// Estimation method: auto (the one that measured best on real photos: map, README), map,
+    /// fixed-height, hoiem, learned (ScaleNet SN-L3), learned-l1 (SN-L1).
     #[arg(long, default_value = "auto", value_parser = parse_method)]
     pub method: Method,
     /// Height prior of a class, `CLASS=MEAN,SIGMA` in metres (repeatable), e.g. person=1.70,0.09.

@@ -19,9 +19,6 @@ pub fn run_insert(a: &InsertArgs) -> Result<(), CliError> {
     let opts = a.to_options()?;
     let done = insert_photo(&opts)?;
     let f = &done.finished;
-    for w in &f.warnings {
-        eprintln!("warning: {w}");
-    }
     eprint!("{}", f.camera.summary());
     eprintln!(
         "placed {} prop(s) of {:.2} m; wrote {} (estimate {:.0} ms, render+composite {:.0} ms on {}, total {:.0} ms)",

@@ -145,11 +145,16 @@ pub enum Method {
     Learned,
     /// ScaleNet's learned camera-height bins without refinement (SN-L1), [`learned`](super::learned).
     LearnedL1,
-    /// [`Method::Map`] when the horizon is given (a horizon row or a fixed pitch), otherwise
-    /// [`Method::Learned`]: each where `examples/bench_estimate.rs` measured it best (README). The
-    /// estimate reports the method that ran.
+    /// The method that measured best on real photos with ground truth ([`AUTO_METHOD`]:
+    /// `examples/bench_real.rs` and the demo, README). The estimate reports the method that ran.
     Auto,
 }
+
+/// What [`Method::Auto`] runs. On real photos the MAP measured better than the learned cascade:
+/// the demo's adults 1.69–1.71 m (learned 1.48–1.62 m) and KITTI's object heights 0.10 m off
+/// (learned 0.13 m), while the learned cascade's edge on synthetic scenes with the horizon unknown
+/// (a 52–53 % paired win rate) did not carry over (README, "Which method `auto` runs").
+pub const AUTO_METHOD: Method = Method::Map;
 
 impl std::str::FromStr for Method {
     type Err = String;

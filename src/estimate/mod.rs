@@ -48,7 +48,7 @@ use crate::objects::Object;
 use baselines::solve_fixed_height;
 use knowledge::{knowledge_value, validate_knowledge};
 pub use knowledge::{
-    CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Priors, Source,
+    CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Priors, Source, AUTO_METHOD,
     CAR_HEIGHT_PRIOR, DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, PERSON_HEIGHT_PRIOR,
 };
 use map::{solve_map, AngleTerms, Problem, Ref, Solution};
@@ -143,14 +143,10 @@ pub fn estimate(
         return estimate(width, height, objects, known, &resolved);
     }
     if opts.method == Method::Auto {
-        let horizon_given =
-            known.horizon_row.is_some() || matches!(known.pitch, Knowledge::Fixed { .. });
-        let method = if horizon_given {
-            Method::Map
-        } else {
-            Method::Learned
+        let resolved = EstimateOptions {
+            method: AUTO_METHOD,
+            ..*opts
         };
-        let resolved = EstimateOptions { method, ..*opts };
         return estimate(width, height, objects, known, &resolved);
     }
     let variant = match opts.method {
@@ -542,6 +538,30 @@ mod tests {
             "{}",
             e.camera.camera.height_m
         );
+    }
+
+    #[test]
+    fn auto_runs_the_method_the_readme_names() {
+        // README, "Which method `auto` runs": the MAP, with the horizon given or not.
+        assert_eq!(AUTO_METHOD, Method::Map);
+        let person = |x: f64, top: f64, bottom: f64| {
+            Object::new(ObjectClass::Person, [x, top, x + 40.0, bottom])
+        };
+        let objs = [person(100.0, 200.0, 400.0), person(400.0, 220.0, 350.0)];
+        let opts = EstimateOptions {
+            method: Method::Auto,
+            ..EstimateOptions::default()
+        };
+        for known in [
+            CameraKnowledge::default(),
+            CameraKnowledge {
+                pitch: fixed(0.05),
+                ..CameraKnowledge::default()
+            },
+        ] {
+            let e = estimate(640.0, 480.0, &objs, &known, &opts).unwrap();
+            assert_eq!(e.method, Method::Map);
+        }
     }
 
     #[test]
