@@ -12,7 +12,7 @@
 //! Prints, per box source (labelled / detected) and method: frames answered and how many of them
 //! measured the height from references, the camera-height error (mean / median / bias, metres),
 //! the object-height error of the usable labelled objects (mean, metres; detections matched at
-//! IoU ≥ 0.5), the horizon AUC, the median focal error and the time per frame. With labelled
+//! IoU ≥ 0.5), the horizon AUC, the median focal and vertical-FOV errors and the time per frame. With labelled
 //! boxes, every labelled car and pedestrian is given, usable as `usable_reference` says.
 
 use std::path::{Path, PathBuf};
@@ -21,6 +21,7 @@ use std::time::Instant;
 use serde::Deserialize;
 use svm_insert::app::options::CameraOptions;
 use svm_insert::app::photo::{estimate_photo_with, make_detector, PhotoEstimate};
+use svm_insert::camera::vfov_from_focal;
 use svm_insert::detect::Detector;
 use svm_insert::estimate::{horizon_auc, horizon_error, Method, Source};
 use svm_insert::io;
@@ -82,6 +83,7 @@ struct Result1 {
     obj_errs: Vec<f64>,
     horizon_err: Option<f64>,
     focal_err: f64,
+    vfov_err_deg: f64,
     ms: f64,
     h_cam: f64,
 }
@@ -133,6 +135,10 @@ fn measure(frame: &Frame, pe: &PhotoEstimate, labelled: bool, ms: f64) -> Result
             )
         }),
         focal_err: (cam.camera.focal_px - frame.focal_px).abs() / frame.focal_px,
+        vfov_err_deg: (vfov_from_focal(cam.camera.focal_px, frame.height).unwrap_or(f64::NAN)
+            - vfov_from_focal(frame.focal_px, frame.height).unwrap_or(f64::NAN))
+        .abs()
+        .to_degrees(),
         ms,
         h_cam,
     }
@@ -252,10 +258,10 @@ fn main() {
     );
     println!();
     println!(
-        "| boxes    | method     | answered | from refs | h_cam err mean | median | bias   | obj err mean | horizon AUC | focal err med | ms/frame |"
+        "| boxes    | method     | answered | from refs | h_cam err mean | median | bias   | obj err mean | horizon AUC | focal err med | vfov err med | ms/frame |"
     );
     println!(
-        "|----------|------------|---------:|----------:|---------------:|-------:|-------:|-------------:|------------:|--------------:|---------:|"
+        "|----------|------------|---------:|----------:|---------------:|-------:|-------:|-------------:|------------:|--------------:|-------------:|---------:|"
     );
     let mut per_frame_rows = Vec::new();
     for &(label, labelled) in &sources {
@@ -305,6 +311,7 @@ fn main() {
             let obj: Vec<f64> = results.iter().flat_map(|r| r.obj_errs.clone()).collect();
             let hz: Vec<f64> = results.iter().filter_map(|r| r.horizon_err).collect();
             let focal: Vec<f64> = results.iter().map(|r| r.focal_err).collect();
+            let vfov: Vec<f64> = results.iter().map(|r| r.vfov_err_deg).collect();
             let dash = |v: f64, d: usize| {
                 if v.is_finite() {
                     format!("{v:.d$}")
@@ -313,7 +320,7 @@ fn main() {
                 }
             };
             println!(
-                "| {label:<8} | {:<10} | {:>5}/{:<2} | {:>9} | {:>14} | {:>6} | {:>6} | {:>12} | {:>10}% | {:>12}% | {:>8.0} |",
+                "| {label:<8} | {:<10} | {:>5}/{:<2} | {:>9} | {:>14} | {:>6} | {:>6} | {:>12} | {:>10}% | {:>12}% | {:>11}° | {:>8.0} |",
                 format!("{method:?}").to_lowercase(),
                 results.len(),
                 results.len() + failures,
@@ -324,6 +331,7 @@ fn main() {
                 dash(mean(&obj), 3),
                 dash(100.0 * horizon_auc(&hz), 1),
                 dash(100.0 * median(&focal), 1),
+                dash(median(&vfov), 2),
                 mean(&results.iter().map(|r| r.ms).collect::<Vec<_>>()),
             );
         }
