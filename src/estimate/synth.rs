@@ -14,11 +14,15 @@
 //! height), and 10–20 % outliers per scene (sitting people at 0.5–0.75 of their height, children
 //! 0.9–1.35 m, objects standing 0.2–0.6 m off the ground). [`Artefacts`] add what real detectors do
 //! (tops cut at the head, feet cut by the frame, two people merged into one box); the benchmark
-//! runs without them.
+//! runs without them. [`Realism`] (training only) widens the draw towards real photos: other image
+//! sizes and aspect ratios, principal points off centre, street and elevated camera heights up to
+//! 10 m, scenes of one to three objects and of mostly cars, cars as 3-D boxes (the box top is the
+//! roof's far edge when seen from above), box noise with a pixel floor, and boxes truncated by the
+//! frame; the benchmark runs without it, so its scenes stay the same.
 
 use std::ops::Range;
 
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
@@ -89,15 +93,70 @@ impl Artefacts {
     };
 }
 
+/// A wider, more realistic draw for training (see the module doc). Ranges are `(lo, hi)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Realism {
+    /// Image height (pixels) and width over height, both drawn log-uniformly.
+    pub image_height_px: (f64, f64),
+    pub aspect: (f64, f64),
+    /// Principal point offset from the centre, uniform in ± this fraction of the image height (each
+    /// axis).
+    pub principal_offset: f64,
+    /// Share of street-level cameras, drawn uniformly in `street_height_m`; the others are drawn
+    /// log-uniformly in `camera_height_m`.
+    pub street_share: f64,
+    pub street_height_m: (f64, f64),
+    pub camera_height_m: (f64, f64),
+    /// Share of scenes with [`FEW_OBJECTS`] objects (a few detections, the rest missed).
+    pub few_objects_share: f64,
+    /// Share of cars, drawn uniformly per scene.
+    pub car_share: (f64, f64),
+    /// Per-scene factor on the box-edge noise (log-uniform), and the noise floor (pixels) added to
+    /// it: small boxes are relatively noisier.
+    pub noise_scale: (f64, f64),
+    pub noise_floor_px: f64,
+    /// Probability that an object crossing the left/right/bottom frame edge is kept, cut by it
+    /// (otherwise it is not detected).
+    pub truncated: f64,
+}
+
+/// Objects per scene of the "few objects" draw of [`Realism`].
+pub const FEW_OBJECTS: std::ops::RangeInclusive<usize> = 1..=3;
+/// Car footprint (metres): length and width of a 3-D car box (compact to large saloons).
+const CAR_LENGTH_M: Range<f64> = 3.8..4.9;
+const CAR_WIDTH_M: Range<f64> = 1.6..1.95;
+
+impl Realism {
+    /// The training draw (ours): phone, dash-cam and surveillance-like frames (portrait 3:4 to wide
+    /// 3.4:1 crops, 300–1500 px high), principal points within ±5 % of H, 40 % street cameras at
+    /// 1.2–2 m and the rest 0.5–10 m, a third of the scenes with 1–3 objects, 0–80 % cars, box noise
+    /// ×0.5–2 plus a 1 px floor, half the frame-crossing objects kept truncated.
+    pub const TRAINING: Realism = Realism {
+        image_height_px: (300.0, 1500.0),
+        aspect: (0.75, 3.4),
+        principal_offset: 0.05,
+        street_share: 0.4,
+        street_height_m: (1.2, 2.0),
+        camera_height_m: (0.5, 10.0),
+        few_objects_share: 0.35,
+        car_share: (0.0, 0.8),
+        noise_scale: (0.5, 2.0),
+        noise_floor_px: 1.0,
+        truncated: 0.5,
+    };
+}
+
 /// What is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneConfig {
-    /// Image size (pixels).
+    /// Image size (pixels; with [`Realism`], drawn per scene instead).
     pub width: f64,
     pub height: f64,
     /// Box-edge noise, fraction of the box height.
     pub noise_frac: f64,
     pub artefacts: Artefacts,
+    /// The wider training draw (`None`: the benchmark's scenes).
+    pub realism: Option<Realism>,
 }
 
 impl Default for SceneConfig {
@@ -108,6 +167,7 @@ impl Default for SceneConfig {
             height: 1080.0,
             noise_frac: NOISE_FRAC,
             artefacts: Artefacts::default(),
+            realism: None,
         }
     }
 }
@@ -148,6 +208,9 @@ pub fn sample_scene(rng: &mut impl Rng, cfg: &SceneConfig) -> Result<Scene> {
     let car = normal(CAR_HEIGHT_PRIOR.mean, CAR_HEIGHT_PRIOR.sigma)?;
     let noise = normal(0.0, cfg.noise_frac)?;
     let art = cfg.artefacts;
+    if let Some(r) = &cfg.realism {
+        return sample_realistic(rng, cfg, r);
+    }
     loop {
         let h_cam = rng.random_range(CAMERA_HEIGHT_RANGE_M);
         let pitch = rng.random_range(PITCH_RANGE_DEG).to_radians();
@@ -208,33 +271,9 @@ pub fn sample_scene(rng: &mut impl Rng, cfg: &SceneConfig) -> Result<Scene> {
             if !is_car && art != Artefacts::default() {
                 // Detector artefacts (drawn only when enabled, so that the benchmark's scenes do
                 // not depend on them).
-                if rng.random_bool(art.head_cut) {
-                    y1 += rng.random_range(HEAD_CUT_FRAC) * bh;
-                }
-                if rng.random_bool(art.frame_cut) {
-                    // Move the person down so that part of it is below the frame, cut at the edge.
-                    let shift = h + rng.random_range(FRAME_CUT_FRAC) * bh - y2;
-                    if shift > 0.0 {
-                        y1 += shift;
-                        y2 = h;
-                    }
-                }
-                if rng.random_bool(art.merged) {
-                    let dz = rng.random_range(MERGE_DEPTH);
-                    let dx = rng.random_range(MERGE_OFFSET_M)
-                        * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-                    let h2 = person.sample(rng);
-                    if let (Ok(f2), Ok(t2)) = (
-                        cam.project(DVec3::new(x + dx, 0.0, -z * dz)),
-                        cam.project(DVec3::new(x + dx, h2, -z * dz)),
-                    ) {
-                        let w2 = PERSON_ASPECT * (f2.y - t2.y);
-                        y1 = y1.min(t2.y);
-                        y2 = y2.max(f2.y).min(h);
-                        x1 = x1.min(f2.x - 0.5 * w2);
-                        x2 = x2.max(f2.x + 0.5 * w2);
-                    }
-                }
+                let mut b = [x1, y1, x2, y2];
+                person_artefacts(rng, &cam, art, &person, (x, z, bh), &mut b)?;
+                [x1, y1, x2, y2] = b;
             }
             if y1 < 0.0 || y2 > h || x1 < 0.0 || x2 > w || y2 <= y1 {
                 continue;
@@ -245,6 +284,196 @@ pub fn sample_scene(rng: &mut impl Rng, cfg: &SceneConfig) -> Result<Scene> {
                 ObjectClass::Person
             };
             objects.push(Object::new(class, [x1, y1, x2, y2]));
+            true_heights.push(height);
+        }
+        if !objects.is_empty() {
+            return Ok(Scene {
+                camera: cam,
+                objects,
+                true_heights,
+            });
+        }
+    }
+}
+
+/// The person artefacts of [`Artefacts`] applied to box `b` (`[x1, y1, x2, y2]`) of a person at
+/// lateral `x`, depth `z`, box height `bh` (head cut, frame cut, merged neighbour).
+fn person_artefacts(
+    rng: &mut impl Rng,
+    cam: &Camera,
+    art: Artefacts,
+    person: &Normal<f64>,
+    (x, z, bh): (f64, f64, f64),
+    b: &mut [f64; 4],
+) -> Result<()> {
+    let h = cam.height;
+    let [mut x1, mut y1, mut x2, mut y2] = *b;
+    if rng.random_bool(art.head_cut) {
+        y1 += rng.random_range(HEAD_CUT_FRAC) * bh;
+    }
+    if rng.random_bool(art.frame_cut) {
+        // Move the person down so that part of it is below the frame, cut at the edge.
+        let shift = h + rng.random_range(FRAME_CUT_FRAC) * bh - y2;
+        if shift > 0.0 {
+            y1 += shift;
+            y2 = h;
+        }
+    }
+    if rng.random_bool(art.merged) {
+        let dz = rng.random_range(MERGE_DEPTH);
+        let dx = rng.random_range(MERGE_OFFSET_M) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let h2 = person.sample(rng);
+        if let (Ok(f2), Ok(t2)) = (
+            cam.project(DVec3::new(x + dx, 0.0, -z * dz)),
+            cam.project(DVec3::new(x + dx, h2, -z * dz)),
+        ) {
+            let w2 = PERSON_ASPECT * (f2.y - t2.y);
+            y1 = y1.min(t2.y);
+            y2 = y2.max(f2.y).min(h);
+            x1 = x1.min(f2.x - 0.5 * w2);
+            x2 = x2.max(f2.x + 0.5 * w2);
+        }
+    }
+    *b = [x1, y1, x2, y2];
+    Ok(())
+}
+
+/// A log-uniform draw in `[lo, hi)`.
+fn log_uniform(rng: &mut impl Rng, (lo, hi): (f64, f64)) -> f64 {
+    rng.random_range(lo.ln()..hi.ln()).exp()
+}
+
+/// The image box `[x1, y1, x2, y2]` of a car as a 3-D box (footprint centre at lateral `x`, depth
+/// `z`, bottom `base` m above the ground, height `height`, random footprint and yaw): the bounds
+/// of its eight projected corners. `None` when a corner is behind the camera.
+fn car_box(
+    rng: &mut impl Rng,
+    cam: &Camera,
+    (x, z): (f64, f64),
+    base: f64,
+    height: f64,
+) -> Option<[f64; 4]> {
+    let (len, wid) = (
+        rng.random_range(CAR_LENGTH_M),
+        rng.random_range(CAR_WIDTH_M),
+    );
+    let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+    let (s, c) = yaw.sin_cos();
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for (dl, dw) in [(0.5, 0.5), (0.5, -0.5), (-0.5, 0.5), (-0.5, -0.5)] {
+        let (ox, oz) = (dl * len * c - dw * wid * s, dl * len * s + dw * wid * c);
+        for y in [base, base + height] {
+            let p = cam.project(DVec3::new(x + ox, y, -(z + oz))).ok()?;
+            b = [b[0].min(p.x), b[1].min(p.y), b[2].max(p.x), b[3].max(p.y)];
+        }
+    }
+    Some(b)
+}
+
+/// [`sample_scene`] under [`Realism`] (see the module doc).
+fn sample_realistic(rng: &mut impl Rng, cfg: &SceneConfig, r: &Realism) -> Result<Scene> {
+    let person = normal(PERSON_HEIGHT_PRIOR.mean, PERSON_HEIGHT_PRIOR.sigma)?;
+    let car = normal(CAR_HEIGHT_PRIOR.mean, CAR_HEIGHT_PRIOR.sigma)?;
+    let unit = normal(0.0, 1.0)?;
+    let art = cfg.artefacts;
+    loop {
+        let h = log_uniform(rng, r.image_height_px).round();
+        let w = (h * log_uniform(rng, r.aspect)).round();
+        let h_cam = if rng.random_bool(r.street_share) {
+            rng.random_range(r.street_height_m.0..r.street_height_m.1)
+        } else {
+            log_uniform(rng, r.camera_height_m)
+        };
+        let pitch = rng.random_range(PITCH_RANGE_DEG).to_radians();
+        let vfov = rng.random_range(VFOV_RANGE_DEG).to_radians();
+        let f = camera::focal_from_vfov(vfov, h)?;
+        let off = r.principal_offset * h;
+        let pp = DVec2::new(
+            0.5 * w + rng.random_range(-off..=off),
+            0.5 * h + rng.random_range(-off..=off),
+        );
+        let cam = Camera::with_principal_point(w, h, f, pp, pitch, 0.0, h_cam)?;
+        if cam.horizon_row() > h - MIN_GROUND_PX {
+            continue; // almost no ground in view
+        }
+        let n = if rng.random_bool(r.few_objects_share) {
+            rng.random_range(FEW_OBJECTS)
+        } else {
+            rng.random_range(OBJECTS_PER_SCENE)
+        };
+        let car_share = rng.random_range(r.car_share.0..r.car_share.1);
+        let noise_frac = cfg.noise_frac * log_uniform(rng, r.noise_scale);
+        let outlier_rate = rng.random_range(OUTLIER_RATE);
+        let mut objects = Vec::new();
+        let mut true_heights = Vec::new();
+        let mut tries = 0;
+        while objects.len() < n && tries < PLACEMENT_TRIES {
+            tries += 1;
+            let is_car = rng.random_bool(car_share);
+            let mut height = if is_car {
+                car.sample(rng)
+            } else {
+                person.sample(rng)
+            };
+            let mut base = 0.0;
+            if rng.random_bool(outlier_rate) {
+                match rng.random_range(0..3) {
+                    0 => height *= rng.random_range(SITTING_SCALE),
+                    1 if !is_car => height = rng.random_range(CHILD_HEIGHT_M),
+                    _ => base = rng.random_range(OFF_GROUND_M),
+                }
+            }
+            let v0 = cam.horizon_row().max(0.0);
+            let v_foot = rng.random_range(v0 + 5.0..h);
+            let Ok(z) = cam.distance_of_bottom_row(v_foot) else {
+                continue;
+            };
+            let x = (rng.random_range(0.0..w) - pp.x) * z / f; // approximate lateral position
+            let mut b = if is_car {
+                let Some(b) = car_box(rng, &cam, (x, z), base, height) else {
+                    continue;
+                };
+                b
+            } else {
+                let (Ok(foot), Ok(head)) = (
+                    cam.project(DVec3::new(x, base, -z)),
+                    cam.project(DVec3::new(x, base + height, -z)),
+                ) else {
+                    continue;
+                };
+                let half = 0.5 * PERSON_ASPECT * (foot.y - head.y);
+                [foot.x - half, head.y, foot.x + half, foot.y]
+            };
+            let bh = b[3] - b[1];
+            if bh < MIN_BOX_PX {
+                continue;
+            }
+            let sigma = noise_frac * bh + r.noise_floor_px;
+            for e in &mut b {
+                *e += sigma * unit.sample(rng);
+            }
+            if !is_car && art != Artefacts::default() {
+                person_artefacts(rng, &cam, art, &person, (x, z, bh), &mut b)?;
+            }
+            if (b[0] < 0.0 || b[2] > w) && rng.random_bool(r.truncated) {
+                // Cut by the left/right edge of the frame (still detected).
+                b[0] = b[0].max(0.0);
+                b[2] = b[2].min(w);
+            }
+            if b[1] < 0.0 || b[3] > h || b[0] < 0.0 || b[2] > w || b[3] <= b[1] || b[2] <= b[0] {
+                continue;
+            }
+            let class = if is_car {
+                ObjectClass::Car
+            } else {
+                ObjectClass::Person
+            };
+            objects.push(Object::new(class, b));
             true_heights.push(height);
         }
         if !objects.is_empty() {

@@ -70,11 +70,22 @@ pub struct Batch {
     pub(super) tan_pitch: Tensor,
     /// True camera heights `[B]` (training only).
     pub(super) h_true: Option<Tensor>,
+    /// True object heights `[B, N]` (training only; padding 1 m, masked out).
+    pub(super) h_obj_true: Option<Tensor>,
 }
 
 impl Batch {
     /// Pad scenes to the largest object count; `h_true` are their true camera heights (training).
     pub fn new(scenes: &[SceneInput], h_true: Option<&[f64]>) -> Result<Batch> {
+        Batch::with_truth(scenes, h_true, None)
+    }
+
+    /// [`Batch::new`] with the true heights of each scene's objects too (training).
+    pub fn with_truth(
+        scenes: &[SceneInput],
+        h_true: Option<&[f64]>,
+        h_obj_true: Option<&[Vec<f64>]>,
+    ) -> Result<Batch> {
         let b = scenes.len();
         let n = scenes
             .iter()
@@ -129,6 +140,17 @@ impl Batch {
             }
             None => None,
         };
+        let h_obj_true = match h_obj_true {
+            Some(h) => {
+                let mut v = Vec::with_capacity(b * n);
+                for i in 0..b {
+                    let row = h.get(i).map(Vec::as_slice).unwrap_or(&[]);
+                    v.extend((0..n).map(|k| row.get(k).copied().unwrap_or(1.0) as f32));
+                }
+                Some(t(&v)?)
+            }
+            None => None,
+        };
         Ok(Batch {
             u_l: t(&cols[0])?,
             u_r: t(&cols[1])?,
@@ -141,6 +163,7 @@ impl Batch {
             focal: per_scene(&|s| s.focal)?,
             tan_pitch: per_scene(&|s| s.tan_pitch)?,
             h_true,
+            h_obj_true,
         })
     }
 

@@ -3,8 +3,8 @@
 //!
 //! A PointNet-style network: a shared per-object MLP, a symmetric pooling (max and mean over the
 //! objects, so any number of people and cars in any order), and heads. Layer 0 predicts the camera
-//! height as a distribution over [`CAM_BINS`] bins over 0.5–5 m (softmax-weighted sum of the bin
-//! centres). Each of the [`REFINE_LAYERS`] refinement layers sees every object's reprojection
+//! height as a distribution over [`CAM_BINS`] bins over 0.5–12 m, equally spaced in ln h
+//! (softmax-weighted sum of the bin centres in ln h). Each of the [`REFINE_LAYERS`] refinement layers sees every object's reprojection
 //! residual under the previous layer's camera and heights and predicts an update `Δ ln h_cam` (one
 //! per scene) and `Δh_obj` (one per object), again as bin distributions over ranges that narrow
 //! layer by layer. SN-L1 is layer 0 alone ([`Variant::L1`]); SN-L3 is layer 0 and two refinement
@@ -15,7 +15,11 @@
 //! prior on its object heights (paper Eq. 7; here the negative log of the estimator's robust
 //! inlier/outlier mixture, so that sitting people are not forced to 1.70 m), and — because the
 //! synthetic scenes have it, which COCO did not give the paper — the error of `ln h_cam` against the
-//! true camera height. The losses of all layers are summed (paper Eq. 5).
+//! true camera height and of the object heights against their true heights. The losses of all
+//! layers are summed (paper Eq. 5). The training scenes are [`super::synth`]'s with its
+//! [`super::synth::Realism`] draw (image sizes, principal points off centre, street and elevated
+//! cameras, few objects, cars as 3-D boxes, detector noise and truncation) and horizons/focals
+//! perturbed like a real calibration's.
 //!
 //! # Conventions
 //! As in [`crate::camera`]: pixels x right, y down; metres; pitch positive looking down. Boxes are
@@ -56,8 +60,8 @@ pub use model::{
     LayerOutput, ScaleNet, CAM_BINS, CAM_RANGE_M, DELTA_BINS, FORMAT, FORMAT_VERSION, REFINE_LAYERS,
 };
 pub use training::{
-    draw_batch, evaluate, provenance, scene_input, train, LayerLoss, TrainOptions, TrainReport,
-    LR_FLOOR,
+    draw_batch, evaluate, provenance, scene_input, train, training_config, Drawn, LayerLoss,
+    TrainOptions, TrainReport, LR_FLOOR,
 };
 
 use super::{
@@ -331,15 +335,15 @@ mod tests {
 
     use super::training::{W_CAMERA, W_PRIOR};
     use super::*;
+    use crate::estimate::synth::SceneConfig;
     use crate::estimate::synth::{held_out_rng, training_rng};
-    use crate::estimate::synth::{Artefacts, SceneConfig};
     use crate::estimate::CameraKnowledge;
     use crate::estimate::DETECTOR_NOISE_FRAC;
 
     fn held_out_batch(seed: u64, n: usize) -> Batch {
         let mut rng = held_out_rng(seed).unwrap();
-        let (inp, h) = draw_batch(&mut rng, &SceneConfig::default(), n, false).unwrap();
-        Batch::new(&inp, Some(&h)).unwrap()
+        let d = draw_batch(&mut rng, &SceneConfig::default(), n, false).unwrap();
+        Batch::new(&d.inputs, Some(&d.camera_heights)).unwrap()
     }
 
     fn total(l: &LayerLoss) -> f64 {
@@ -485,12 +489,8 @@ mod tests {
         let (trained, report) = train(&opts, |_| {}).unwrap();
         tch::manual_seed(9);
         let init = ScaleNet::new(); // the initialisation `train` started from
-        let cfg = SceneConfig {
-            artefacts: Artefacts::TRAINING,
-            ..Default::default()
-        };
-        let (inp, h) = draw_batch(&mut training_rng(777), &cfg, 256, false).unwrap();
-        let b = Batch::new(&inp, Some(&h)).unwrap();
+        let d = draw_batch(&mut training_rng(777), &training_config(), 256, false).unwrap();
+        let b = d.batch().unwrap();
         let before: f64 = evaluate(&init, &b).unwrap().iter().map(total).sum();
         let after: f64 = evaluate(&trained, &b).unwrap().iter().map(total).sum();
         assert!(after < 0.8 * before, "{before} → {after}");

@@ -19,11 +19,12 @@ use super::{torch, LearnedError, Result};
 /// The `format` field of the weights' header.
 pub const FORMAT: &str = "svm-insert/scalenet";
 /// Version of the network layout; bumped whenever the layout or the inputs change.
-pub const FORMAT_VERSION: u32 = 1;
-/// Camera-height bins of layer 0 (the paper's code uses 256).
+pub const FORMAT_VERSION: u32 = 2;
+/// Camera-height bins of layer 0 (the paper's code uses 256), equally spaced in ln h.
 pub const CAM_BINS: i64 = 256;
-/// Range of the camera-height bins (metres): the paper's 0.5–5 m.
-pub const CAM_RANGE_M: (f64, f64) = (0.5, 5.0);
+/// Range of the camera-height bins (metres; ours: the paper's 0.5–5 m cannot hold a camera on a
+/// first floor or a pole, which real photos have; 256 bins over it are 1.2 % of h apart).
+pub const CAM_RANGE_M: (f64, f64) = (0.5, 12.0);
 /// Refinement layers of SN-L3 (the paper's M = 2).
 pub const REFINE_LAYERS: usize = 2;
 /// Bins of each refinement head (ours: 64 bins over the narrowed ranges below give steps of
@@ -162,12 +163,14 @@ impl ScaleNet {
         let bh = b.box_height();
         let f0 = self.phi0.forward(&x0);
         let g0 = pool(&f0, &b.mask);
-        let (h_cam, h_std) = bin_expectation(
+        let (ln_h, ln_std) = bin_expectation(
             &self.head0.forward(&g0),
-            CAM_RANGE_M.0,
-            CAM_RANGE_M.1,
+            CAM_RANGE_M.0.ln(),
+            CAM_RANGE_M.1.ln(),
             CAM_BINS,
         );
+        let h_cam = ln_h.exp();
+        let h_std = &h_cam * ln_std;
         let h_obj = b.mu.shallow_clone();
         let v_t = reproject_top(&b.v_b, &h_obj, &h_cam.unsqueeze(1), &b.focal, &b.tan_pitch);
         let mut out = vec![LayerOutput {
@@ -362,6 +365,10 @@ fn expected_header() -> Vec<(&'static str, String)> {
         ("format", FORMAT.to_string()),
         ("version", FORMAT_VERSION.to_string()),
         ("cam_bins", CAM_BINS.to_string()),
+        (
+            "cam_range_m",
+            format!("{}-{}", CAM_RANGE_M.0, CAM_RANGE_M.1),
+        ),
         ("delta_bins", DELTA_BINS.to_string()),
         ("refine_layers", REFINE_LAYERS.to_string()),
         ("inputs", format!("{IN0}+{}", IN_REFINE - IN0)),

@@ -18,7 +18,7 @@ use tch::{Device, Kind, Tensor};
 use super::features::{Batch, ObjectInput, SceneInput};
 use super::model::{LayerOutput, ScaleNet, REFINE_LAYERS};
 use super::{torch, LearnedError, Result};
-use crate::estimate::synth::{self, Artefacts, Scene, SceneConfig};
+use crate::estimate::synth::{self, Artefacts, Realism, Scene, SceneConfig};
 use crate::estimate::{Priors, DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, OUTLIER_SPAN};
 use crate::objects::ObjectClass;
 
@@ -29,12 +29,20 @@ pub(super) const W_PRIOR: f64 = 1.0;
 /// Weight of the supervised `|ln h_cam − ln h_true|` term, divided by the detector noise so that a
 /// 2 % camera-height error costs as much as a 1σ box-top residual (ours).
 pub(super) const W_CAMERA: f64 = 1.0;
+/// Weight of the supervised object-height term `|h_obj − h_true| / (noise · μ)` (ours: the
+/// synthetic scenes have the true heights; in the same σ units as L_vt, so that the refinement
+/// learns how far a real box's top can be trusted instead of fitting every box top).
+pub(super) const W_OBJECT: f64 = 1.0;
 /// Training: share of scenes whose horizon and focal are perturbed, and by how much (std of the
 /// horizon in fractions of H; of ln f), so that the network tolerates the error of an estimated
-/// horizon/focal (ours: the estimator's median horizon error is ~1 % of H when it is unknown).
-const ANGLE_JITTER_SHARE: f64 = 0.5;
-const HORIZON_JITTER: f64 = 0.01;
-const LN_FOCAL_JITTER: f64 = 0.05;
+/// horizon/focal (ours: a real photo's calibration misses the horizon by ~10–30 px, 1–5 % of H,
+/// and the focal by ~15 %).
+const ANGLE_JITTER_SHARE: f64 = 0.7;
+const HORIZON_JITTER: f64 = 0.025;
+const LN_FOCAL_JITTER: f64 = 0.15;
+/// Training: share of scenes in which the network is told the principal point is the image centre
+/// (as a photo without calibration data is), whatever the drawn one.
+const CENTRED_PP_SHARE: f64 = 0.7;
 /// ln(2π)/2.
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
 
@@ -67,9 +75,14 @@ fn layer_losses(b: &Batch, outs: &[LayerOutput]) -> Vec<(Tensor, Tensor, Tensor,
                 Some(h) => (o.h_cam.log() - h.log()).abs().mean(Kind::Float),
                 None => Tensor::zeros([], (Kind::Float, Device::Cpu)),
             };
+            let obj = match &b.h_obj_true {
+                Some(h) => ((&o.h_obj - h).abs() / &b.mu * &b.mask).sum(Kind::Float) / &count,
+                None => Tensor::zeros([], (Kind::Float, Device::Cpu)),
+            };
             let total = &l_vt / DETECTOR_NOISE_FRAC
                 + &prior * W_PRIOR
-                + &cam * (W_CAMERA / DETECTOR_NOISE_FRAC);
+                + &cam * (W_CAMERA / DETECTOR_NOISE_FRAC)
+                + &obj * (W_OBJECT / DETECTOR_NOISE_FRAC);
             (total, l_vt, prior, cam)
         })
         .collect()
@@ -97,9 +110,24 @@ pub fn evaluate(net: &ScaleNet, b: &Batch) -> Result<Vec<LayerLoss>> {
 
 /// The network's view of a synthetic scene under its true camera (or a perturbed one).
 pub fn scene_input(scene: &Scene, horizon_shift: f64, focal_scale: f64) -> SceneInput {
+    scene_input_with_truth(scene, horizon_shift, focal_scale, false).0
+}
+
+/// [`scene_input`] and the true heights of the objects it takes; with `centred`, rows and columns
+/// are measured from the image centre instead of the true principal point (an uncalibrated photo).
+fn scene_input_with_truth(
+    scene: &Scene,
+    horizon_shift: f64,
+    focal_scale: f64,
+    centred: bool,
+) -> (SceneInput, Vec<f64>) {
     let cam = &scene.camera;
     let hgt = cam.height;
-    let pp = cam.principal_point;
+    let pp = if centred {
+        DVec2::new(0.5 * cam.width, 0.5 * hgt)
+    } else {
+        cam.principal_point
+    };
     let focal = cam.focal_px * focal_scale / hgt;
     // Keep the (shifted) horizon row when the focal is perturbed: v0 = −f·tan θ.
     let v0 = (cam.horizon_row() - pp.y) / hgt + horizon_shift;
@@ -108,7 +136,8 @@ pub fn scene_input(scene: &Scene, horizon_shift: f64, focal_scale: f64) -> Scene
         tan_pitch: -v0 / focal,
         objects: Vec::new(),
     };
-    for o in &scene.objects {
+    let mut truth = Vec::new();
+    for (o, &h_true) in scene.objects.iter().zip(&scene.true_heights) {
         if !o.usable {
             continue;
         }
@@ -126,38 +155,69 @@ pub fn scene_input(scene: &Scene, horizon_shift: f64, focal_scale: f64) -> Scene
             prior: Priors::default().of(o.class),
             is_car: o.class == ObjectClass::Car,
         });
+        truth.push(h_true);
     }
-    s
+    (s, truth)
+}
+
+/// Scenes drawn for training or evaluation: the network's inputs and the truths.
+pub struct Drawn {
+    pub inputs: Vec<SceneInput>,
+    /// True camera heights (metres).
+    pub camera_heights: Vec<f64>,
+    /// True heights of each scene's objects, in the order of its inputs (metres).
+    pub object_heights: Vec<Vec<f64>>,
+}
+
+impl Drawn {
+    /// The padded batch with both truths.
+    pub fn batch(&self) -> Result<Batch> {
+        Batch::with_truth(
+            &self.inputs,
+            Some(&self.camera_heights),
+            Some(&self.object_heights),
+        )
+    }
 }
 
 /// Draw `n` scenes with at least one object the network takes, with the angle jitter of training
-/// when `jitter` is set: (inputs, true camera heights).
-pub fn draw_batch(
-    rng: &mut impl Rng,
-    cfg: &SceneConfig,
-    n: usize,
-    jitter: bool,
-) -> Result<(Vec<SceneInput>, Vec<f64>)> {
+/// (and the centred principal point) when `jitter` is set.
+pub fn draw_batch(rng: &mut impl Rng, cfg: &SceneConfig, n: usize, jitter: bool) -> Result<Drawn> {
     let hz = Normal::new(0.0, HORIZON_JITTER).map_err(|e| LearnedError::Scenes(e.to_string()))?;
     let lf = Normal::new(0.0, LN_FOCAL_JITTER).map_err(|e| LearnedError::Scenes(e.to_string()))?;
-    let mut inputs = Vec::with_capacity(n);
-    let mut heights = Vec::with_capacity(n);
-    while inputs.len() < n {
+    let mut d = Drawn {
+        inputs: Vec::with_capacity(n),
+        camera_heights: Vec::with_capacity(n),
+        object_heights: Vec::with_capacity(n),
+    };
+    while d.inputs.len() < n {
         let s = synth::sample_scene(rng, cfg).map_err(|e| LearnedError::Scenes(e.to_string()))?;
         let (dh, sf) = if jitter && rng.random_bool(ANGLE_JITTER_SHARE) {
             (hz.sample(rng), lf.sample(rng).exp())
         } else {
             (0.0, 1.0)
         };
-        let mut inp = scene_input(&s, dh, sf);
+        let centred = jitter && cfg.realism.is_some() && rng.random_bool(CENTRED_PP_SHARE);
+        let (mut inp, mut truth) = scene_input_with_truth(&s, dh, sf, centred);
         inp.objects.truncate(MAX_OBJECTS);
+        truth.truncate(MAX_OBJECTS);
         if inp.objects.is_empty() {
             continue;
         }
-        inputs.push(inp);
-        heights.push(s.camera.height_m);
+        d.inputs.push(inp);
+        d.camera_heights.push(s.camera.height_m);
+        d.object_heights.push(truth);
     }
-    Ok((inputs, heights))
+    Ok(d)
+}
+
+/// The training draw: [`Realism::TRAINING`] and [`Artefacts::TRAINING`] on the default config.
+pub fn training_config() -> SceneConfig {
+    SceneConfig {
+        artefacts: Artefacts::TRAINING,
+        realism: Some(Realism::TRAINING),
+        ..Default::default()
+    }
 }
 
 /// Training options.
@@ -219,15 +279,11 @@ pub fn train(opts: &TrainOptions, mut log: impl FnMut(&str)) -> Result<(ScaleNet
     let mut adam = nn::Adam::default()
         .build(&net.vs, opts.lr)
         .map_err(torch("optimizer"))?;
-    let cfg = SceneConfig {
-        artefacts: Artefacts::TRAINING,
-        ..Default::default()
-    };
+    let cfg = training_config();
     let mut rng = synth::training_rng(opts.seed);
     // Validation scenes: the training seed space too (seed + 2^20), never a held-out seed.
     let mut vrng = synth::training_rng(opts.seed.wrapping_add(1 << 20));
-    let (vin, vh) = draw_batch(&mut vrng, &cfg, 512, true)?;
-    let vbatch = Batch::new(&vin, Some(&vh))?;
+    let vbatch = draw_batch(&mut vrng, &cfg, 512, true)?.batch()?;
     let window = opts.log_every.clamp(1, opts.steps);
     let (mut first, mut acc, mut acc_n, mut last) = (f64::NAN, 0.0, 0usize, f64::NAN);
     for step in 0..opts.steps {
@@ -235,8 +291,7 @@ pub fn train(opts: &TrainOptions, mut log: impl FnMut(&str)) -> Result<(ScaleNet
         let lr = opts.lr
             * (LR_FLOOR + (1.0 - LR_FLOOR) * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos()));
         adam.set_lr(lr);
-        let (inp, h) = draw_batch(&mut rng, &cfg, opts.batch, true)?;
-        let b = Batch::new(&inp, Some(&h))?;
+        let b = draw_batch(&mut rng, &cfg, opts.batch, true)?.batch()?;
         let outs = net.forward(&b, 1 + REFINE_LAYERS);
         let losses = layer_losses(&b, &outs);
         let total = losses
