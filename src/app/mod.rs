@@ -1,6 +1,6 @@
 //! The use cases: estimate a photo's camera ([`photo`]), insert props into a photo ([`insert`]),
 //! many photos ([`batch`]), and A/B study pairs ([`study`]). They take plain option structs
-//! ([`options`]) and return [`Error`]; the command line ([`crate::cli`]) parses into those
+//! ([`options`]) and return [`Error`](enum@Error); the command line (`crate::cli`) parses into those
 //! structs, prints, and maps errors to exit codes.
 //!
 //! # Conventions

@@ -1,10 +1,10 @@
 //! A/B user studies: the key and the blind study page ([`key`]), and the participants' answers
-//! scored into preferences with confidence intervals ([`score`], [`stats`]). Rendering the pairs is
-//! the use case [`crate::app::study`].
+//! scored into preferences with confidence intervals ([`score`](mod@score), [`stats`]). Rendering
+//! the pairs is a use case of the application layer (`app::study`).
 //!
 //! # Conventions
-//! Settings are [`crate::app::batch::settings`] `KEY=VALUE` lists applied over the shared options
-//! (e.g. `method=fixed-height`, `camera-height=x0.8`, `prop=crate.glb`). `--a`/`--b` may be given
+//! Settings are `KEY=VALUE` lists (`app::batch::settings`) applied over the shared options (e.g.
+//! `method=fixed-height`, `camera-height=x0.8`, `prop=crate.glb`). `--a`/`--b` may be given
 //! several times: the k-th `--a` and the k-th `--b` form comparison k. Left/right and the order of
 //! the pairs are drawn from `--seed` (ChaCha-based [`rand::rngs::StdRng`]), so the same command
 //! gives the same study. The key (`key.json`, `svm-insert/ab-key@1`) says which side is A; the page
