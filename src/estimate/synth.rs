@@ -227,20 +227,7 @@ pub fn sample_scene(rng: &mut impl Rng, cfg: &SceneConfig) -> Result<Scene> {
         let mut tries = 0;
         while objects.len() < n && tries < PLACEMENT_TRIES {
             tries += 1;
-            let is_car = rng.random_bool(CAR_SHARE);
-            let mut height = if is_car {
-                car.sample(rng)
-            } else {
-                person.sample(rng)
-            };
-            let mut base = 0.0;
-            if rng.random_bool(outlier_rate) {
-                match rng.random_range(0..3) {
-                    0 => height *= rng.random_range(SITTING_SCALE),
-                    1 if !is_car => height = rng.random_range(CHILD_HEIGHT_M),
-                    _ => base = rng.random_range(OFF_GROUND_M),
-                }
-            }
+            let (is_car, height, base) = draw_object(rng, CAR_SHARE, outlier_rate, &person, &car);
             // A foot point somewhere in the lower part of the view.
             let v0 = cam.horizon_row().max(0.0);
             let v_foot = rng.random_range(v0 + 5.0..h);
@@ -294,6 +281,33 @@ pub fn sample_scene(rng: &mut impl Rng, cfg: &SceneConfig) -> Result<Scene> {
             });
         }
     }
+}
+
+/// One object's class, true height and height above the ground: a car with probability
+/// `car_share`, else a person, each from its class prior; with probability `outlier_rate` an
+/// outlier (sitting, a child, or standing on something).
+fn draw_object(
+    rng: &mut impl Rng,
+    car_share: f64,
+    outlier_rate: f64,
+    person: &Normal<f64>,
+    car: &Normal<f64>,
+) -> (bool, f64, f64) {
+    let is_car = rng.random_bool(car_share);
+    let mut height = if is_car {
+        car.sample(rng)
+    } else {
+        person.sample(rng)
+    };
+    let mut base = 0.0;
+    if rng.random_bool(outlier_rate) {
+        match rng.random_range(0..3) {
+            0 => height *= rng.random_range(SITTING_SCALE),
+            1 if !is_car => height = rng.random_range(CHILD_HEIGHT_M),
+            _ => base = rng.random_range(OFF_GROUND_M),
+        }
+    }
+    (is_car, height, base)
 }
 
 /// The person artefacts of [`Artefacts`] applied to box `b` (`[x1, y1, x2, y2]`) of a person at
@@ -414,20 +428,7 @@ fn sample_realistic(rng: &mut impl Rng, cfg: &SceneConfig, r: &Realism) -> Resul
         let mut tries = 0;
         while objects.len() < n && tries < PLACEMENT_TRIES {
             tries += 1;
-            let is_car = rng.random_bool(car_share);
-            let mut height = if is_car {
-                car.sample(rng)
-            } else {
-                person.sample(rng)
-            };
-            let mut base = 0.0;
-            if rng.random_bool(outlier_rate) {
-                match rng.random_range(0..3) {
-                    0 => height *= rng.random_range(SITTING_SCALE),
-                    1 if !is_car => height = rng.random_range(CHILD_HEIGHT_M),
-                    _ => base = rng.random_range(OFF_GROUND_M),
-                }
-            }
+            let (is_car, height, base) = draw_object(rng, car_share, outlier_rate, &person, &car);
             let v0 = cam.horizon_row().max(0.0);
             let v_foot = rng.random_range(v0 + 5.0..h);
             let Ok(z) = cam.distance_of_bottom_row(v_foot) else {
