@@ -3,24 +3,39 @@ use clap::error::ErrorKind;
 use clap::Parser;
 
 fn main() {
+    // Before any thread starts (it sets an environment variable): give the Vulkan stack a
+    // private runtime directory when the environment has none, so that it prints nothing of its
+    // own on standard error (`svm_insert::render::runtime_dir` explains why). Failing to make one
+    // costs only that noise, so the run goes on.
+    let runtime_dir = svm_insert::render::ensure_runtime_dir().unwrap_or(None);
+    let code = run();
+    drop(runtime_dir);
+    std::process::exit(code);
+}
+
+/// Parse and run; the process exit code.
+fn run() -> i32 {
     let cli = match svm_insert::cli::Cli::try_parse() {
         Ok(c) => c,
         Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
-            e.exit()
+            // Prints the help or version; exit code 0.
+            let _ = e.print();
+            return 0;
         }
         Err(e) => {
             // One line, like every other error; `--help` has the details.
-            let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("invalid arguments");
             eprintln!(
                 "svm-insert: {} (see --help)",
-                first.trim_start_matches("error: ")
+                svm_insert::cli::one_line_clap_error(&e.render().to_string())
             );
-            std::process::exit(2);
+            return 2;
         }
     };
-    if let Err(e) = svm_insert::cli::run(cli) {
-        eprintln!("svm-insert: error: {e}");
-        std::process::exit(e.exit_code());
+    match svm_insert::cli::run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("svm-insert: error: {e}");
+            e.exit_code()
+        }
     }
 }

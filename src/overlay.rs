@@ -24,6 +24,7 @@ const BLUE: Rgb<u8> = Rgb([40, 120, 255]);
 const HORIZON: Rgb<u8> = Rgb([255, 220, 40]);
 const GRID: Rgb<u8> = Rgb([230, 230, 230]);
 const RED: Rgb<u8> = Rgb([255, 60, 60]);
+const TEXT: Rgb<u8> = Rgb([255, 255, 255]);
 /// Dash and gap length of the horizon line (pixels).
 const DASH_PX: f64 = 14.0;
 
@@ -72,9 +73,72 @@ pub fn draw(photo: &RgbImage, estimate: &Estimate, objects: &[Object]) -> RgbIma
         cam.pitch.to_degrees(),
         cam.roll.to_degrees()
     );
-    let scale = ((img.width() as f64) / 900.0).ceil().max(1.0) as u32;
+    let scale = text_scale(&img);
     draw_banner(&mut img, &text, scale);
     img
+}
+
+/// [`draw`], with the reason a command refused written on a red band across the bottom (wrapped
+/// to the image's width), so that the overlay of a refused run shows why.
+pub fn draw_refusal(
+    photo: &RgbImage,
+    estimate: &Estimate,
+    objects: &[Object],
+    reason: &str,
+) -> RgbImage {
+    let mut img = draw(photo, estimate, objects);
+    let scale = text_scale(&img);
+    let per_line = ((img.width().saturating_sub(6 * scale)) / (GLYPH_PX * scale)).max(1) as usize;
+    let lines = wrap(&format!("refused: {reason}"), per_line);
+    let line_h = (GLYPH_PX + 4) * scale;
+    let band = (lines.len() as u32 * line_h + 4 * scale).min(img.height());
+    let top = img.height() - band;
+    for y in top..img.height() {
+        for x in 0..img.width() {
+            let p = img.get_pixel_mut(x, y);
+            // Darkened, and tinted red.
+            p.0 = [p.0[0] / 3 + 90, p.0[1] / 4, p.0[2] / 4];
+        }
+    }
+    for (i, l) in lines.iter().enumerate() {
+        draw_text(
+            &mut img,
+            l,
+            3 * scale,
+            top + 2 * scale + i as u32 * line_h,
+            scale,
+            TEXT,
+        );
+    }
+    img
+}
+
+/// Greedy word wrap to at most `width` characters per line (longer words are cut).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut cur = String::new();
+    for word in text.split_whitespace() {
+        let mut word: Vec<char> = word.chars().collect();
+        while word.len() > width {
+            if !cur.is_empty() {
+                lines.push(std::mem::take(&mut cur));
+            }
+            lines.push(word.drain(..width).collect());
+        }
+        let word: String = word.into_iter().collect();
+        let n = cur.chars().count();
+        if n > 0 && n + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut cur));
+        }
+        if !cur.is_empty() {
+            cur.push(' ');
+        }
+        cur.push_str(&word);
+    }
+    if !cur.is_empty() {
+        lines.push(cur);
+    }
+    lines
 }
 
 fn draw_grid(img: &mut RgbImage, cam: &Camera, thick: i64) {
@@ -167,10 +231,17 @@ pub fn draw_line(img: &mut RgbImage, a: DVec2, b: DVec2, c: Rgb<u8>, thick: i64)
     }
 }
 
+/// Side of a glyph of the bitmap font (pixels, before scaling).
+const GLYPH_PX: u32 = 8;
+
+/// Text scale for an image: one font pixel per 900 image columns, rounded up.
+fn text_scale(img: &RgbImage) -> u32 {
+    ((img.width() as f64) / 900.0).ceil().max(1.0) as u32
+}
+
 /// Text on a dark band across the top of the image (8×8 bitmap font, scaled).
 fn draw_banner(img: &mut RgbImage, text: &str, scale: u32) {
-    use font8x8::UnicodeFonts;
-    let band = (8 * scale + 6 * scale).min(img.height());
+    let band = (GLYPH_PX * scale + 6 * scale).min(img.height());
     for y in 0..band {
         for x in 0..img.width() {
             let p = img.get_pixel_mut(x, y);
@@ -179,25 +250,30 @@ fn draw_banner(img: &mut RgbImage, text: &str, scale: u32) {
             }
         }
     }
-    let mut x0 = 3 * scale;
-    let y0 = 3 * scale;
+    draw_text(img, text, 3 * scale, 3 * scale, scale, TEXT);
+}
+
+/// Text in the 8×8 bitmap font, scaled, its top-left corner at (x0, y0); clipped to the image.
+fn draw_text(img: &mut RgbImage, text: &str, x0: u32, y0: u32, scale: u32, c: Rgb<u8>) {
+    use font8x8::UnicodeFonts;
+    let mut x0 = x0;
     for ch in text.chars() {
         let glyph = font8x8::BASIC_FONTS.get(ch).unwrap_or([0; 8]);
         for (gy, row) in glyph.iter().enumerate() {
-            for gx in 0..8 {
+            for gx in 0..GLYPH_PX {
                 if row & (1 << gx) != 0 {
                     for sy in 0..scale {
                         for sx in 0..scale {
                             let (x, y) = (x0 + gx * scale + sx, y0 + gy as u32 * scale + sy);
                             if x < img.width() && y < img.height() {
-                                img.put_pixel(x, y, Rgb([255, 255, 255]));
+                                img.put_pixel(x, y, c);
                             }
                         }
                     }
                 }
             }
         }
-        x0 += 8 * scale;
+        x0 += GLYPH_PX * scale;
     }
 }
 

@@ -93,7 +93,10 @@ fn jsonl_manifest_failures_resume_and_force() {
     let st = run(&[]);
     let err = String::from_utf8_lossy(&st.stderr);
     assert_eq!(st.status.code(), Some(2), "{err}");
-    assert!(err.contains("5 failed"), "{err}");
+    // The summary is on standard output, the failed rows and the error on standard error.
+    let summary = String::from_utf8_lossy(&st.stdout);
+    assert!(summary.contains("5 failed"), "{summary}");
+    assert!(err.contains("failed: row"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     let rows = report(&out.join("report.jsonl"));
     assert_eq!(
@@ -247,7 +250,9 @@ fn csv_glob_shards_and_merge() {
         .output()
         .unwrap();
     assert_ne!(st.status.code(), Some(0));
-    assert!(String::from_utf8_lossy(&st.stderr).contains("3 missing"));
+    // The summary (standard output) counts them; the error (standard error) says so too.
+    assert!(String::from_utf8_lossy(&st.stdout).contains("3 missing"));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("3 are missing"));
     // Bad shard specs and a glob that matches nothing are input errors.
     for args in [vec!["--shard", "2/2"], vec!["--shard", "x"]] {
         let st = bin()

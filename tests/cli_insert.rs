@@ -34,8 +34,9 @@ fn demo_composite_changes_only_pixels_near_people() {
         .output()
         .unwrap();
     assert_ok(&st);
-    let stderr = String::from_utf8_lossy(&st.stderr);
-    assert!(stderr.contains("placed"), "{stderr}");
+    // The summary is a result: standard output, like `estimate` and `detect`.
+    let stdout = String::from_utf8_lossy(&st.stdout);
+    assert!(stdout.contains("placed"), "{stdout}");
     let input = image::open(&photo).unwrap().to_rgb8();
     let result = image::open(&out).unwrap().to_rgb8();
     assert_eq!(input.dimensions(), result.dimensions());
@@ -135,7 +136,7 @@ fn bad_inputs_fail_cleanly() {
     let mut cases: Vec<(Vec<String>, &str)> = vec![
         (base(&broken_prop, &objects), "broken.glb"),
         (base(&dir.join("missing.obj"), &objects), "missing.obj"),
-        (base(&chair, &nobody), "--camera-height"),
+        (base(&chair, &nobody), "no usable person"),
     ];
     let mut c = base(&chair, &objects);
     c.extend(["--height".into(), "-1".into()]);
@@ -149,7 +150,7 @@ fn bad_inputs_fail_cleanly() {
     let mut c = base(&chair, &objects);
     c.extend(["--sun-elevation".into(), "120".into()]);
     cases.push((c, "sun-elevation"));
-    // No usable person, but a camera height: the message says to pass --at.
+    // No usable person, but a camera height: the same message, naming --at.
     let mut c = base(&chair, &nobody);
     c.extend([
         "--camera-height".into(),
@@ -274,7 +275,7 @@ fn outlier_people_still_anchor_props() {
         assert_eq!(p["inlier"], false, "{p}");
         assert!(p["height_m"].as_f64().unwrap() < 1.0, "{p}");
     }
-    let err = String::from_utf8_lossy(&st.stderr);
+    let err = String::from_utf8_lossy(&st.stdout);
     let placed: usize = err
         .split("placed ")
         .nth(1)
@@ -287,4 +288,121 @@ fn outlier_people_still_anchor_props() {
         image::open(&out).unwrap().to_rgb8(),
     );
     assert!(a.pixels().zip(b.pixels()).any(|(p, q)| p != q));
+}
+
+/// Issue 19: a normal run prints nothing of the Vulkan stack's on standard error, even without
+/// `XDG_RUNTIME_DIR` (servers, containers): only our own `note:`/`warning:` lines.
+#[test]
+fn a_demo_run_prints_no_third_party_lines() {
+    let dir = scratch("quiet-stack");
+    let (photo, objects) = demo();
+    for runtime_dir in [None, Some("relative/not-a-dir")] {
+        let mut cmd = bin();
+        cmd.arg(&photo)
+            .arg("--objects")
+            .arg(&objects)
+            .arg("--prop")
+            .arg(root().join("assets/props/chair.glb"))
+            .args(["--height", "1.0", "--force", "-o"])
+            .arg(dir.join("out.png"));
+        match runtime_dir {
+            None => cmd.env_remove("XDG_RUNTIME_DIR"),
+            Some(v) => cmd.env("XDG_RUNTIME_DIR", v),
+        };
+        let st = cmd.output().unwrap();
+        assert_ok(&st);
+        let err = String::from_utf8_lossy(&st.stderr);
+        for line in err.lines() {
+            assert!(
+                line.starts_with("note: ") || line.starts_with("warning: "),
+                "a line that is not ours on stderr: {line:?}\n{err}"
+            );
+        }
+        assert!(String::from_utf8_lossy(&st.stdout).contains("placed"));
+        // `--quiet`: nothing at all on either stream.
+        let st = cmd.arg("--quiet").output().unwrap();
+        assert_ok(&st);
+        assert!(
+            st.stdout.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&st.stdout)
+        );
+        assert!(
+            st.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+    }
+}
+
+/// Issue 19: when the main command refuses (nothing to stand beside), `--overlay` is written all
+/// the same, showing the camera and why; the composite is not.
+#[test]
+fn the_overlay_is_written_when_the_command_refuses() {
+    let dir = scratch("refused-overlay");
+    let (photo, _) = demo();
+    let nobody = dir.join("nobody.json");
+    std::fs::write(&nobody, "[]").unwrap();
+    let (out, overlay) = (dir.join("out.png"), dir.join("overlay.png"));
+    let st = bin()
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&nobody)
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .arg("-o")
+        .arg(&out)
+        .arg("--overlay")
+        .arg(&overlay)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert_eq!(st.status.code(), Some(2), "{err}");
+    // One line: the refusal names both ways out; the prior-height warning is not repeated.
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("no usable person"), "{err}");
+    assert!(
+        err.contains("--camera-height") && err.contains("--at"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let img = image::open(&overlay).unwrap().to_rgb8();
+    let input = image::open(&photo).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), input.dimensions());
+    // The reason is written on a red band across the bottom.
+    let bottom = img.height() - 3;
+    let reddish = (0..img.width())
+        .filter(|&x| {
+            let p = img.get_pixel(x, bottom).0;
+            p[0] > 80 && p[0] > 2 * p[1] && p[0] > 2 * p[2]
+        })
+        .count();
+    assert!(reddish > img.width() as usize / 2, "{reddish}");
+}
+
+/// Issue 19: every clap error names the argument, on one line.
+#[test]
+fn argument_errors_name_the_argument() {
+    let (photo, _) = demo();
+    let cases: Vec<(Vec<std::ffi::OsString>, &str)> = vec![
+        (vec![photo.clone().into()], "--prop"),
+        (vec!["--prop".into(), "x.glb".into()], "PHOTO"),
+        (vec!["ab-report".into(), "answers.csv".into()], "--key"),
+        (
+            vec![
+                "estimate".into(),
+                photo.clone().into(),
+                "--vfov".into(),
+                "x".into(),
+            ],
+            "--vfov",
+        ),
+    ];
+    for (args, needle) in cases {
+        let st = bin().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert_eq!(st.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
 }

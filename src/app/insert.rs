@@ -96,7 +96,7 @@ pub struct JobOptions {
     /// Check the outputs before working (refuse existing files without `--force`). Batch runs
     /// decide about existing outputs themselves and turn this off.
     pub check_outputs: bool,
-    /// Print notes and the summary on standard error (the single command does).
+    /// Print warnings and notes on standard error (the single command does, unless `--quiet`).
     pub verbose: bool,
 }
 
@@ -268,20 +268,47 @@ impl PropCache {
             est.json.camera.height_sigma_m *= s;
         }
         let extra_yaw = args.yaw.to_radians();
-        let layout: Layout = if args.at.is_empty() {
+        let placed: Result<Layout> = if args.at.is_empty() {
             // Anchors are people standing in view, not only the height model's inliers: a
             // child, or a person a forced camera height makes 1.1 m tall, still stands there.
             let usable: Vec<bool> = est.objects.iter().map(|o| o.feet_visible).collect();
             scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
-                .map_err(Error::Scene)?
+                .map_err(Error::Scene)
         } else {
             let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-            scene::place_at_points(&cam, &pts, size, extra_yaw).map_err(|source| {
-                Error::PlaceAt {
-                    path: photo_path.to_owned(),
-                    source,
+            scene::place_at_points(&cam, &pts, size, extra_yaw).map_err(|source| Error::PlaceAt {
+                path: photo_path.to_owned(),
+                source,
+            })
+        };
+        let placed = placed.and_then(|layout| {
+            if layout.placements.is_empty() {
+                if options.verbose {
+                    // Why each person was passed over.
+                    for n in &layout.notes {
+                        eprintln!("note: {n}");
+                    }
                 }
-            })?
+                Err(Error::NothingToStandBeside {
+                    path: photo_path.to_owned(),
+                })
+            } else {
+                Ok(layout)
+            }
+        });
+        let layout = match placed {
+            Ok(layout) => layout,
+            Err(refusal) => {
+                // The overlay is what shows why: write it, with the reason, before refusing.
+                if let Some(path) = &args.overlay {
+                    let why = refusal.to_string();
+                    let img =
+                        crate::overlay::draw_refusal(&photo, &est.estimate, &est.objects, &why);
+                    io::save_image(path, &img)?;
+                }
+                // The refusal names both options; the prior-height warning would repeat them.
+                return Err(refusal);
+            }
         };
         if options.verbose {
             for w in &est.warnings {
@@ -290,11 +317,6 @@ impl PropCache {
             for n in &layout.notes {
                 eprintln!("note: {n}");
             }
-        }
-        if layout.placements.is_empty() {
-            return Err(Error::NothingToStandBeside {
-                path: photo_path.to_owned(),
-            });
         }
         let light = lighting(args, &photo)?;
         Ok(Prepared {
@@ -440,9 +462,8 @@ pub struct InsertOutcome {
 /// The main job on one photo: the options are checked and the camera estimated while the GPU
 /// device opens on another thread (bad input fails fast, and the driver compiles its shaders
 /// meanwhile); then render, composite and write.
-pub fn insert_photo(args: &InsertOptions) -> Result<InsertOutcome> {
+pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertOutcome> {
     let t0 = Instant::now();
-    let options = JobOptions::default();
     let gpu = std::thread::spawn(|| -> std::result::Result<Renderer, RenderError> {
         let r = Renderer::new(&RendererOptions::default())?;
         r.warm_up()?;

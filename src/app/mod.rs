@@ -31,6 +31,13 @@ use crate::study::StudyError;
 pub use batch::BatchError;
 pub use options::OptionsError;
 
+/// The one hint for a photo without a usable person or car, in the warning (the camera height is
+/// the prior's) and in the refusal (nothing to stand a prop beside) alike: the two options that
+/// make such a photo work.
+pub const NO_REFERENCE_HINT: &str =
+    "pass --camera-height M to set the camera height, and --at X,Y \
+     to stand a prop at an image point on the ground";
+
 /// Errors of the use cases: each stage's error with the file it concerns.
 #[derive(Debug, Error)]
 pub enum Error {
@@ -75,7 +82,7 @@ pub enum Error {
     PlaceAt { path: PathBuf, source: SceneError },
     /// Nothing to stand a prop beside.
     #[error(
-        "{}: no usable person to stand the prop beside; pass --at X,Y (an image point on the ground)",
+        "{}: no usable person to stand the prop beside; {NO_REFERENCE_HINT}",
         path.display()
     )]
     NothingToStandBeside { path: PathBuf },

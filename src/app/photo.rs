@@ -10,7 +10,7 @@ use std::path::Path;
 use glam::DVec2;
 
 use super::options::{check_threads, CameraOptions};
-use super::{Error, Result};
+use super::{Error, Result, NO_REFERENCE_HINT};
 use crate::calibrate;
 use crate::detect::{Detection, Detector, DetectorOptions};
 use crate::estimate::{self, Knowledge, Source};
@@ -168,8 +168,8 @@ pub fn estimate_photo_with(
             "none of the people or cars is usable"
         };
         warnings.push(format!(
-            "{}: no usable scale reference ({why}); the camera height {:.2} m (± {:.2}) is the \
-             eye-level prior: pass --camera-height M to set it",
+            "{}: no usable person or car as a scale reference ({why}); the camera height \
+             {:.2} m (± {:.2}) is the eye-level prior; {NO_REFERENCE_HINT}",
             path.display(),
             est.camera.camera.height_m,
             est.camera.height_sigma_m

@@ -3,14 +3,15 @@
 //!
 //! # Conventions
 //! Shared options are text, checked per row by [`crate::app::options`]'s parsers; `--set KEY=VALUE`
-//! takes any other main-command option. The summary and the first failed rows go to standard
-//! error; exit 2 when rows failed, 1 when the GPU was missing or lost.
+//! takes any other main-command option. The summary goes to standard output, progress and the
+//! first failed and warned rows to standard error ([`Output`]); exit 2 when rows failed, 1 when
+//! the GPU was missing or lost.
 
 use std::path::PathBuf;
 
 use clap::Args;
 
-use super::CliError;
+use super::{CliError, Output};
 use crate::app::batch::settings::Settings;
 use crate::app::batch::{self, BatchError, BatchOptions, OutputFormat, ProgressMode, Status};
 
@@ -169,20 +170,24 @@ impl BatchArgs {
 }
 
 /// Run `svm-insert batch`.
-pub fn run_batch(args: &BatchArgs) -> Result<(), CliError> {
-    let done = batch::run(&args.to_options()?)?;
+pub fn run_batch(args: &BatchArgs, out: Output) -> Result<(), CliError> {
+    let mut options = args.to_options()?;
+    if out.quiet {
+        options.progress = ProgressMode::None;
+    }
+    let done = batch::run(&options)?;
     let failed: Vec<_> = done
         .rows
         .iter()
         .filter(|r| r.status == Status::Failed)
         .collect();
     for r in failed.iter().take(FAILED_ROWS_SHOWN) {
-        eprintln!(
+        out.diag(&format!(
             "failed: row {} ({}): {}",
             r.row,
             r.source,
             r.error.as_deref().unwrap_or("?")
-        );
+        ));
     }
     let warned: Vec<_> = done
         .rows
@@ -191,18 +196,18 @@ pub fn run_batch(args: &BatchArgs) -> Result<(), CliError> {
         .collect();
     for r in warned.iter().take(FAILED_ROWS_SHOWN) {
         for w in &r.warnings {
-            eprintln!("warning: row {} ({}): {w}", r.row, r.source);
+            out.diag(&format!("warning: row {} ({}): {w}", r.row, r.source));
         }
     }
     if warned.len() > FAILED_ROWS_SHOWN {
-        eprintln!(
+        out.diag(&format!(
             "warning: {} more rows have warnings (see the report)",
             warned.len() - FAILED_ROWS_SHOWN
-        );
+        ));
     }
     let ok = done.count(Status::Ok);
     let secs = done.seconds;
-    eprintln!(
+    out.result_line(&format!(
         "batch: {} rows{}: {ok} done, {} skipped, {} failed in {secs:.1} s ({:.2} images/s, {} jobs, {}); report {}",
         done.rows.len(),
         if done.shard.1 > 1 {
@@ -216,24 +221,24 @@ pub fn run_batch(args: &BatchArgs) -> Result<(), CliError> {
         done.jobs,
         done.adapter,
         done.report.display()
-    );
+    ));
     done.result()?;
     Ok(())
 }
 
 /// Run `svm-insert merge-reports`.
-pub fn run_merge(args: &MergeReportsArgs) -> Result<(), CliError> {
+pub fn run_merge(args: &MergeReportsArgs, out: Output) -> Result<(), CliError> {
     let (rows, missing) = batch::merge(&args.reports, &args.output)?;
     let count = |s: Status| rows.iter().filter(|r| r.status == s).count();
     let failed = count(Status::Failed);
-    eprintln!(
+    out.result_line(&format!(
         "merged {} reports: {} rows: {} done, {} skipped, {failed} failed, {missing} missing; wrote {}",
         args.reports.len(),
         rows.len(),
         count(Status::Ok),
         count(Status::Skipped),
         args.output.display()
-    );
+    ));
     if failed > 0 || missing > 0 {
         return Err(BatchError::Incomplete { failed, missing }.into());
     }

@@ -2,25 +2,36 @@
 //! each turns its arguments into options, runs the use case, and prints the result.
 //!
 //! # Conventions
-//! Results (summaries, JSON to `-`) go to standard output; notes to standard error.
+//! Printed through [`Output`]: results (summaries, JSON to `-`) on standard output, warnings and
+//! notes on standard error. With `--json -` standard output holds the JSON alone.
 
 use std::path::Path;
 
 use super::args::{DetectArgs, EstimateArgs, InsertArgs, TrainScaleArgs};
-use super::CliError;
-use crate::app::insert::insert_photo;
+use super::{CliError, Output};
+use crate::app::insert::{insert_photo, JobOptions};
 use crate::app::options::check_threads;
 use crate::app::photo::{estimate_photo, make_detector};
 use crate::estimate::learned::{self, TrainOptions};
 use crate::io;
 
 /// Run the main command.
-pub fn run_insert(a: &InsertArgs) -> Result<(), CliError> {
+pub fn run_insert(a: &InsertArgs, out: Output) -> Result<(), CliError> {
     let opts = a.to_options()?;
-    let done = insert_photo(&opts)?;
+    let done = insert_photo(
+        &opts,
+        JobOptions {
+            verbose: !out.quiet,
+            ..JobOptions::default()
+        },
+    )?;
+    if a.json.as_deref() == Some(Path::new("-")) {
+        // Standard output holds the JSON alone (printed when it was written).
+        return Ok(());
+    }
     let f = &done.finished;
-    eprint!("{}", f.camera.summary());
-    eprintln!(
+    out.result(&f.camera.summary());
+    out.result_line(&format!(
         "placed {} prop(s) of {:.2} m; wrote {} (estimate {:.0} ms, render+composite {:.0} ms on {}, total {:.0} ms)",
         f.placed,
         f.prop_height_m,
@@ -29,14 +40,14 @@ pub fn run_insert(a: &InsertArgs) -> Result<(), CliError> {
         f.render_ms + f.finish_ms,
         done.adapter,
         done.total_ms
-    );
+    ));
     Ok(())
 }
 
 /// Minimum keypoint score drawn in the detect overlay.
 const OVERLAY_KEYPOINT_SCORE: f64 = 0.3;
 
-pub fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
+pub fn run_detect(a: &DetectArgs, out: Output) -> Result<(), CliError> {
     for out in [&a.json, &a.overlay].into_iter().flatten() {
         if out != Path::new("-") {
             io::check_output(out, &a.photo, a.force)?;
@@ -69,15 +80,15 @@ pub fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
         None => {}
     }
     if a.json.as_deref() != Some(Path::new("-")) {
-        println!(
+        out.result_line(&format!(
             "{} ({}×{}): {} objects",
             a.photo.display(),
             img.width(),
             img.height(),
             dets.len()
-        );
+        ));
         for (i, d) in dets.iter().enumerate() {
-            println!(
+            out.result_line(&format!(
                 "  #{i:<2} {:<6} [{:.0}, {:.0}, {:.0}, {:.0}] score {:.2}  {}",
                 format!("{:?}", d.class).to_lowercase(),
                 d.bbox_px[0],
@@ -90,13 +101,13 @@ pub fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
                 } else {
                     format!("not usable: {}", d.reason)
                 }
-            );
+            ));
         }
     }
     Ok(())
 }
 
-pub fn run_train_scale(a: &TrainScaleArgs) -> Result<(), CliError> {
+pub fn run_train_scale(a: &TrainScaleArgs, out: Output) -> Result<(), CliError> {
     if a.output.exists() && !a.force {
         return Err(CliError::Input(format!(
             "{}: exists (pass --force to overwrite)",
@@ -112,7 +123,7 @@ pub fn run_train_scale(a: &TrainScaleArgs) -> Result<(), CliError> {
         lr: a.lr,
         ..TrainOptions::default()
     };
-    let (net, report) = learned::train(&opts, |line| eprintln!("train-scale: {line}"))
+    let (net, report) = learned::train(&opts, |line| out.diag(&format!("train-scale: {line}")))
         .map_err(crate::app::Error::from)?;
     let command = format!(
         "svm-insert train-scale --seed {} --steps {} --batch {} --lr {} --threads {}",
@@ -122,7 +133,7 @@ pub fn run_train_scale(a: &TrainScaleArgs) -> Result<(), CliError> {
         .to_bytes(&learned::provenance(&opts, &report, &command))
         .map_err(crate::app::Error::from)?;
     io::write_atomic(&a.output, &bytes)?;
-    println!(
+    out.result_line(&format!(
         "{}: {} parameters, {} steps in {:.0} s, loss {:.3} → {:.3}",
         a.output.display(),
         report.parameters,
@@ -130,18 +141,18 @@ pub fn run_train_scale(a: &TrainScaleArgs) -> Result<(), CliError> {
         report.seconds,
         report.first_loss,
         report.last_loss
-    );
+    ));
     for (j, l) in report.validation.iter().enumerate() {
-        println!(
+        out.result_line(&format!(
             "  layer {j}: L_vt {:.4}, prior NLL {:.3}, |ln h_cam − ln h| {:.4} (validation, training seed space)",
             l.l_vt, l.prior, l.ln_cam_err
-        );
+        ));
     }
-    println!("  command: {command}");
+    out.result_line(&format!("  command: {command}"));
     Ok(())
 }
 
-pub fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
+pub fn run_estimate(a: &EstimateArgs, out: Output) -> Result<(), CliError> {
     for out in [&a.json, &a.overlay].into_iter().flatten() {
         if out != Path::new("-") {
             io::check_output(out, &a.photo, a.force)?;
@@ -149,7 +160,7 @@ pub fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
     }
     let r = estimate_photo(&a.photo, &a.camera.to_options())?;
     for w in &r.warnings {
-        eprintln!("warning: {w}");
+        out.diag(&format!("warning: {w}"));
     }
     if let Some(path) = &a.overlay {
         let (photo, _) = io::load_photo(&a.photo, a.camera.input.max_pixels)?;
@@ -161,9 +172,9 @@ pub fn run_estimate(a: &EstimateArgs) -> Result<(), CliError> {
         Some(p) if p == Path::new("-") => println!("{text}"),
         Some(p) => {
             io::write_atomic(p, format!("{text}\n").as_bytes())?;
-            print!("{}", r.json.summary());
+            out.result(&r.json.summary());
         }
-        None => print!("{}", r.json.summary()),
+        None => out.result(&r.json.summary()),
     }
     Ok(())
 }

@@ -5,7 +5,9 @@
 //! # Conventions
 //! Degrees and metres on the command line; see [`crate::camera`] for the signs. Exit codes: 0 on
 //! success, 2 for bad input (the message names the file and the problem), 1 for internal errors.
-//! Results go to standard output, notes and progress to standard error.
+//! Every command prints the same way ([`Output`]): results (summaries, tables, JSON to `-`) go to
+//! standard output; warnings, notes, progress and errors to standard error. `--quiet` keeps only
+//! errors and what was asked for by name (`--json -`, `ab-report`'s table or JSON).
 
 pub mod args;
 pub mod batch;
@@ -103,6 +105,31 @@ impl From<crate::study::StudyError> for CliError {
     }
 }
 
+/// A clap error as one line naming the argument: clap's first line, and when that line ends in a
+/// colon (the "required arguments were not provided:" kind), the indented lines after it joined,
+/// e.g. `the following required arguments were not provided: --prop <FILE>`.
+pub fn one_line_clap_error(rendered: &str) -> String {
+    let mut lines = rendered.lines();
+    let first = lines
+        .next()
+        .unwrap_or("invalid arguments")
+        .trim_start_matches("error: ")
+        .trim_end()
+        .to_owned();
+    if !first.ends_with(':') {
+        return first;
+    }
+    let named: Vec<&str> = lines
+        .take_while(|l| l.starts_with(char::is_whitespace) && !l.trim().is_empty())
+        .map(str::trim)
+        .collect();
+    if named.is_empty() {
+        first
+    } else {
+        format!("{first} {}", named.join(", "))
+    }
+}
+
 /// svm-insert: measure the world in a single photo and put things into it at their true size.
 #[derive(Debug, Parser)]
 #[command(
@@ -117,6 +144,40 @@ pub struct Cli {
     pub command: Option<Command>,
     #[command(flatten)]
     pub insert: InsertArgs,
+    /// Print only errors (and what `--json -` or `ab-report` was asked for): no summary,
+    /// warnings, notes or progress.
+    #[arg(short = 'q', long, global = true)]
+    pub quiet: bool,
+}
+
+/// Where a command's lines go: results on standard output, diagnostics (warnings, notes,
+/// progress) on standard error, both silenced by `--quiet`. Errors are printed by `main`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Output {
+    pub quiet: bool,
+}
+
+impl Output {
+    /// A result (text with its own line ends) on standard output.
+    pub fn result(&self, text: &str) {
+        if !self.quiet {
+            print!("{text}");
+        }
+    }
+
+    /// A result line on standard output.
+    pub fn result_line(&self, line: &str) {
+        if !self.quiet {
+            println!("{line}");
+        }
+    }
+
+    /// A diagnostic line (`warning: …`, `note: …`, progress) on standard error.
+    pub fn diag(&self, line: &str) {
+        if !self.quiet {
+            eprintln!("{line}");
+        }
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -141,14 +202,15 @@ pub enum Command {
 
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> Result<(), CliError> {
+    let out = Output { quiet: cli.quiet };
     match cli.command {
-        Some(Command::Estimate(a)) => commands::run_estimate(&a),
-        Some(Command::Detect(a)) => commands::run_detect(&a),
-        Some(Command::TrainScale(a)) => commands::run_train_scale(&a),
-        Some(Command::Batch(a)) => batch::run_batch(&a),
-        Some(Command::MergeReports(a)) => batch::run_merge(&a),
-        Some(Command::AbPairs(a)) => study::run_pairs(&a),
+        Some(Command::Estimate(a)) => commands::run_estimate(&a, out),
+        Some(Command::Detect(a)) => commands::run_detect(&a, out),
+        Some(Command::TrainScale(a)) => commands::run_train_scale(&a, out),
+        Some(Command::Batch(a)) => batch::run_batch(&a, out),
+        Some(Command::MergeReports(a)) => batch::run_merge(&a, out),
+        Some(Command::AbPairs(a)) => study::run_pairs(&a, out),
         Some(Command::AbReport(a)) => study::run_report(&a),
-        None => commands::run_insert(&cli.insert),
+        None => commands::run_insert(&cli.insert, out),
     }
 }

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::batch::SharedOptions;
-use super::CliError;
+use super::{CliError, Output};
 use crate::app::study::{make_pairs, score_answers, PairsOptions};
 use crate::study::{format_table, StudyError};
 
@@ -56,7 +56,7 @@ pub struct AbReportArgs {
 }
 
 /// Run `svm-insert ab-pairs`.
-pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
+pub fn run_pairs(args: &AbPairsArgs, out: Output) -> Result<(), CliError> {
     let shared = args
         .shared
         .settings()
@@ -72,19 +72,19 @@ pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
         shared,
     })?;
     for w in &done.warnings {
-        eprintln!("warning: {w}");
+        out.diag(&format!("warning: {w}"));
     }
     for f in &done.failures {
-        eprintln!("failed: {f}");
+        out.diag(&format!("failed: {f}"));
     }
-    eprintln!(
+    out.result_line(&format!(
         "ab-pairs: {} pairs from {} photos ({} failed); open {} in a browser; key {}",
         done.key.pairs.len(),
         done.photos,
         done.failures.len(),
         done.page_path.display(),
         done.key_path.display()
-    );
+    ));
     done.result()?;
     Ok(())
 }

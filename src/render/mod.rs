@@ -48,6 +48,7 @@ pub mod fault;
 pub mod forward;
 pub mod ground;
 pub mod mesh;
+pub mod runtime_dir;
 pub mod shaders;
 pub mod shadow;
 pub mod view;
@@ -69,6 +70,7 @@ pub use lighting::{
 };
 pub use mesh::GpuProp;
 pub use renderer::Renderer;
+pub use runtime_dir::{ensure_runtime_dir, PrivateRuntimeDir, RuntimeDirError};
 pub use view::PixelRect;
 
 use crate::camera::CameraError;
