@@ -25,11 +25,17 @@ pub struct HorizonJson {
     pub y_at_right_px: f64,
 }
 
+/// What decided each camera value: `user`, `vanishing-points`, `exif`, `objects` (the estimation
+/// method, from the people and cars), `prior`.
 #[derive(Debug, Clone, Serialize)]
 pub struct SourcesJson {
+    /// The horizon and the pitch.
     pub horizon: &'static str,
     pub focal: &'static str,
     pub height: &'static str,
+    /// The roll (from the calibration; absent where no calibration ran).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roll: Option<&'static str>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -46,6 +52,7 @@ pub struct CameraJson {
     pub pitch_sigma_deg: f64,
     pub focal_sigma_px: f64,
     pub focal_35mm: f64,
+    /// The estimation method that ran; it decided the values whose source is `objects`.
     pub method: Method,
 }
 
@@ -96,6 +103,7 @@ impl EstimateJson {
                 horizon: e.camera.horizon_source.name(),
                 focal: e.camera.focal_source.name(),
                 height: e.camera.height_source.name(),
+                roll: None,
             },
             pitch_sigma_deg: e.camera.pitch_sigma.to_degrees(),
             focal_sigma_px: e.camera.focal_sigma_px,
@@ -134,29 +142,42 @@ impl EstimateJson {
         serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
 
-    /// A short human-readable summary.
+    /// A short human-readable summary. Each value is followed by what decided it in brackets;
+    /// the estimation method is named only beside the values it decided (source `objects`), so a
+    /// camera the user, the photo's lines or the priors fixed names no method.
     pub fn summary(&self) -> String {
         let c = &self.camera;
+        let src = |s: &str| {
+            if s == "objects" {
+                format!("[objects, method {}]", c.method.name())
+            } else {
+                format!("[{s}]")
+            }
+        };
+        let roll = c
+            .sources
+            .roll
+            .map(|r| format!(" {}", src(r)))
+            .unwrap_or_default();
         let mut s = format!(
-            "{} ({}×{})\ncamera: height {:.2} ± {:.2} m [{}], pitch {:+.1}° ± {:.1}° [{}], roll {:+.1}°, \
-             vfov {:.1}° (f = {:.0} px, {:.0} mm equiv.) [{}], horizon y {:.0}…{:.0} px  (method {})\n",
+            "{} ({}×{})\ncamera: height {:.2} ± {:.2} m {}, pitch {:+.1}° ± {:.1}° {}, roll {:+.1}°{roll}, \
+             vfov {:.1}° (f = {:.0} px, {:.0} mm equiv.) {}, horizon y {:.0}…{:.0} px\n",
             self.image.path,
             self.image.width,
             self.image.height,
             c.height_m,
             c.height_sigma_m,
-            c.sources.height,
+            src(c.sources.height),
             c.pitch_deg,
             c.pitch_sigma_deg,
-            c.sources.horizon,
+            src(c.sources.horizon),
             c.roll_deg,
             c.vfov_deg,
             c.focal_px,
             c.focal_35mm,
-            c.sources.focal,
+            src(c.sources.focal),
             c.horizon.y_at_left_px,
             c.horizon.y_at_right_px,
-            c.method.name(),
         );
         for (i, o) in self.objects.iter().enumerate() {
             let status = if !o.usable {
@@ -187,5 +208,65 @@ fn fmt_opt(v: f64, digits: usize) -> String {
         format!("{v:.digits$}")
     } else {
         "—".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+    use crate::estimate::{estimate, CameraKnowledge, EstimateOptions, Knowledge, Source};
+    use crate::objects::ObjectClass;
+    use glam::DVec3;
+
+    fn summary_for(height: Knowledge) -> String {
+        let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
+        let cam = Camera::new(640.0, 480.0, f, 0.05, 0.0, 1.6).unwrap();
+        let objs: Vec<Object> = [-5.0, -8.0]
+            .iter()
+            .map(|&z| {
+                let foot = cam.project(DVec3::new(0.5, 0.0, z)).unwrap();
+                let head = cam.project(DVec3::new(0.5, 1.7, z)).unwrap();
+                Object::new(
+                    ObjectClass::Person,
+                    [foot.x - 20.0, head.y, foot.x + 20.0, foot.y],
+                )
+            })
+            .collect();
+        let fixed = |v| Knowledge::Fixed {
+            value: v,
+            source: Source::User,
+        };
+        let known = CameraKnowledge {
+            pitch: fixed(0.05),
+            focal_px: fixed(f),
+            height_m: height,
+            ..Default::default()
+        };
+        let e = estimate(640.0, 480.0, &objs, &known, &EstimateOptions::default()).unwrap();
+        let image = ImageInfo {
+            path: "p.jpg".into(),
+            width: 640,
+            height: 480,
+        };
+        let mut j = EstimateJson::new(image, &objs, &e);
+        j.camera.sources.roll = Some("user");
+        j.summary()
+    }
+
+    /// Issue 19.3: every value says what decided it; the method only beside what it decided.
+    #[test]
+    fn the_summary_names_each_source_and_the_method_only_where_it_decided() {
+        let measured = summary_for(Knowledge::Unknown);
+        assert!(measured.contains("m [objects, method map]"), "{measured}");
+        assert!(measured.contains("[user]"), "{measured}");
+        assert!(measured.contains("roll +0.0° [user]"), "{measured}");
+        let given = summary_for(Knowledge::Fixed {
+            value: 1.6,
+            source: Source::User,
+        });
+        assert!(!given.contains("method"), "{given}");
+        let first_line = given.lines().nth(1).unwrap();
+        assert_eq!(first_line.matches("[user]").count(), 4, "{given}");
     }
 }

@@ -175,7 +175,7 @@ pub fn estimate_photo_with(
             est.camera.height_sigma_m
         ));
     }
-    let json = EstimateJson::new(
+    let mut json = EstimateJson::new(
         ImageInfo {
             path: path.display().to_string(),
             width: w,
@@ -184,6 +184,7 @@ pub fn estimate_photo_with(
         &objects,
         &est,
     );
+    json.camera.sources.roll = Some(source_of(cal.roll.source).name());
     Ok(PhotoEstimate {
         width: w,
         height: h,
