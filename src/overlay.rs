@@ -1,5 +1,7 @@
-//! Diagnostic overlay in the style of the paper's figures: detected boxes in green, boxes with the
-//! reprojected top in blue, the horizon dashed, a 1 m ground grid, and the camera printed at the top.
+//! Diagnostic overlay in the style of the paper's figures: usable references' boxes in green, the
+//! unusable and the outliers in red, boxes with the reprojected top in blue, the horizon dashed in
+//! yellow, a 1 m ground grid in light grey that fades with distance and stops before its lines
+//! merge, the camera printed at the top and a legend of the colours below it.
 //!
 //! # Conventions
 //! Drawn over an sRGB photo in pixel coordinates (x right, y down); the ground grid lies on the
@@ -75,6 +77,7 @@ pub fn draw(photo: &RgbImage, estimate: &Estimate, objects: &[Object]) -> RgbIma
     );
     let scale = text_scale(&img);
     draw_banner(&mut img, &text, scale);
+    draw_legend(&mut img, scale);
     img
 }
 
@@ -141,6 +144,30 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
     lines
 }
 
+/// Below this on-screen spacing between neighbouring grid lines (pixels) a grid piece is not
+/// drawn: closer lines merge into a solid band towards the horizon. Two line widths plus a gap
+/// of a few pixels keeps every drawn line distinguishable.
+const GRID_MIN_SPACING_PX: f64 = 6.0;
+/// At and above this spacing (pixels) a grid line is drawn at full strength; between the two it
+/// fades linearly, so the grid thins out with distance instead of stopping at an edge.
+const GRID_FULL_SPACING_PX: f64 = 40.0;
+/// Pieces each grid line is cut into: the part behind the camera is skipped, and each piece gets
+/// its own fade.
+const GRID_PIECES: usize = 80;
+
+/// Strength (0…1) of the grid at a ground point, from the on-screen spacing of the neighbouring
+/// line along `across` (the direction to the next parallel line, one grid step long).
+fn grid_strength(cam: &Camera, p: DVec3, across: DVec3) -> f64 {
+    let (Ok(a), Ok(b)) = (cam.project(p), cam.project(p + across * GRID_STEP_M)) else {
+        return 0.0;
+    };
+    let spacing = (b - a).length();
+    if !spacing.is_finite() || spacing < GRID_MIN_SPACING_PX {
+        return 0.0;
+    }
+    ((spacing - GRID_MIN_SPACING_PX) / (GRID_FULL_SPACING_PX - GRID_MIN_SPACING_PX)).clamp(0.0, 1.0)
+}
+
 fn draw_grid(img: &mut RgbImage, cam: &Camera, thick: i64) {
     let steps = (GRID_HALF_WIDTH_M / GRID_STEP_M) as i64;
     let depth_steps = (GRID_DEPTH_M / GRID_STEP_M) as i64;
@@ -150,20 +177,28 @@ fn draw_grid(img: &mut RgbImage, cam: &Camera, thick: i64) {
         DVec3::new(f.x, 0.0, f.z).normalize_or(DVec3::NEG_Z)
     };
     let right = DVec3::new(-fwd.z, 0.0, fwd.x);
-    let seg = |img: &mut RgbImage, p: DVec3, q: DVec3| {
-        // Draw in short pieces so that the part behind the camera is simply skipped.
-        const PIECES: usize = 40;
-        for k in 0..PIECES {
-            let a = p + (q - p) * (k as f64 / PIECES as f64);
-            let b = p + (q - p) * ((k + 1) as f64 / PIECES as f64);
+    let seg = |img: &mut RgbImage, p: DVec3, q: DVec3, across: DVec3| {
+        for k in 0..GRID_PIECES {
+            let a = p + (q - p) * (k as f64 / GRID_PIECES as f64);
+            let b = p + (q - p) * ((k + 1) as f64 / GRID_PIECES as f64);
+            // The fade of the piece's far end: the spacing shrinks with distance.
+            let strength = grid_strength(cam, a, across).min(grid_strength(cam, b, across));
+            if strength <= 0.0 {
+                continue;
+            }
             if let (Ok(pa), Ok(pb)) = (cam.project(a), cam.project(b)) {
-                draw_line(img, pa, pb, GRID, thick);
+                draw_line_blend(img, pa, pb, GRID, thick, strength);
             }
         }
     };
     for i in -steps..=steps {
         let x = i as f64 * GRID_STEP_M;
-        seg(img, right * x + fwd * 0.5, right * x + fwd * GRID_DEPTH_M);
+        seg(
+            img,
+            right * x + fwd * 0.5,
+            right * x + fwd * GRID_DEPTH_M,
+            right,
+        );
     }
     for j in 1..=depth_steps {
         let z = j as f64 * GRID_STEP_M;
@@ -171,7 +206,49 @@ fn draw_grid(img: &mut RgbImage, cam: &Camera, thick: i64) {
             img,
             fwd * z - right * GRID_HALF_WIDTH_M,
             fwd * z + right * GRID_HALF_WIDTH_M,
+            fwd,
         );
+    }
+}
+
+/// The legend of the colours, on a dark box below the banner at the left.
+fn draw_legend(img: &mut RgbImage, scale: u32) {
+    let entries: [(Rgb<u8>, &str); 5] = [
+        (GREEN, "person/car: a usable reference"),
+        (RED, "not usable, or an outlier"),
+        (BLUE, "top reprojected by the camera"),
+        (HORIZON, "horizon (dashed)"),
+        (GRID, "1 m ground grid"),
+    ];
+    let line_h = (GLYPH_PX + 3) * scale;
+    let swatch = GLYPH_PX * scale;
+    let widest = entries
+        .iter()
+        .map(|(_, t)| t.len() as u32)
+        .max()
+        .unwrap_or(0);
+    let (x0, y0) = (2 * scale, (GLYPH_PX + 8) * scale);
+    let w = (swatch + 3 * scale + widest * GLYPH_PX * scale + 4 * scale).min(img.width());
+    let h = entries.len() as u32 * line_h + 3 * scale;
+    for y in y0..(y0 + h).min(img.height()) {
+        for x in x0..(x0 + w).min(img.width()) {
+            let p = img.get_pixel_mut(x, y);
+            for ch in p.0.iter_mut() {
+                *ch /= 3;
+            }
+        }
+    }
+    for (i, (c, text)) in entries.iter().enumerate() {
+        let y = y0 + 2 * scale + i as u32 * line_h;
+        for sy in 0..swatch {
+            for sx in 0..swatch {
+                let (x, yy) = (x0 + 2 * scale + sx, y + sy);
+                if x < img.width() && yy < img.height() {
+                    img.put_pixel(x, yy, *c);
+                }
+            }
+        }
+        draw_text(img, text, x0 + 5 * scale + swatch, y, scale, TEXT);
     }
 }
 
@@ -186,6 +263,19 @@ fn draw_box(img: &mut RgbImage, b: [f64; 4], c: Rgb<u8>, thick: i64) {
 
 /// A line of the given thickness (square pen), clipped to the image.
 pub fn draw_line(img: &mut RgbImage, a: DVec2, b: DVec2, c: Rgb<u8>, thick: i64) {
+    draw_line_blend(img, a, b, c, thick, 1.0);
+}
+
+/// [`draw_line`] mixed over the image with the given strength (0 = invisible, 1 = opaque).
+pub fn draw_line_blend(
+    img: &mut RgbImage,
+    a: DVec2,
+    b: DVec2,
+    c: Rgb<u8>,
+    thick: i64,
+    strength: f64,
+) {
+    let mix = strength.clamp(0.0, 1.0);
     if !(a.is_finite() && b.is_finite()) {
         return;
     }
@@ -224,7 +314,11 @@ pub fn draw_line(img: &mut RgbImage, a: DVec2, b: DVec2, c: Rgb<u8>, thick: i64)
             for dx in r0..r0 + thick {
                 let (x, y) = (p.x.floor() as i64 + dx, p.y.floor() as i64 + dy);
                 if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-                    img.put_pixel(x as u32, y as u32, c);
+                    let p = img.get_pixel_mut(x as u32, y as u32);
+                    for (ch, &target) in p.0.iter_mut().zip(&c.0) {
+                        let v = f64::from(*ch) + (f64::from(target) - f64::from(*ch)) * mix;
+                        *ch = v.round().clamp(0.0, 255.0) as u8;
+                    }
                 }
             }
         }
@@ -315,5 +409,65 @@ mod tests {
         assert!((0..640).any(|x| *img.get_pixel(x, v0) == HORIZON));
         // Banner text is white.
         assert!((0..20).any(|y| (0..640).any(|x| *img.get_pixel(x, y) == Rgb([255, 255, 255]))));
+    }
+
+    /// Issue 19.4: the grid thins out with distance and stops before its lines merge into a band
+    /// under the horizon; near the camera it is drawn at full strength.
+    #[test]
+    fn the_grid_fades_and_leaves_the_horizon_clear() {
+        let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
+        let cam = Camera::new(640.0, 480.0, f, 0.05, 0.0, 1.6).unwrap();
+        let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
+        let mut img = photo.clone();
+        draw_grid(&mut img, &cam, 1);
+        let lit = |y: u32| (0..640).filter(|&x| img.get_pixel(x, y).0[0] > 0).count();
+        let v0 = cam.horizon_row().round() as u32;
+        // Just under the horizon (the far end of the 40 m grid): nothing, not a band.
+        for y in v0..v0 + 6 {
+            assert_eq!(lit(y), 0, "row {y} (horizon {v0})");
+        }
+        // The bottom rows (ground a few metres away) carry full-strength lines.
+        let full = (400..480)
+            .flat_map(|y| (0..640).map(move |x| (x, y)))
+            .filter(|&(x, y)| *img.get_pixel(x, y) == GRID)
+            .count();
+        assert!(full > 200, "{full}");
+        // And in between the lines are fainter than the grid colour.
+        let faint = (v0..400)
+            .flat_map(|y| (0..640).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let p = img.get_pixel(x, y).0[0];
+                p > 0 && p < GRID.0[0]
+            })
+            .count();
+        assert!(faint > 100, "{faint}");
+    }
+
+    #[test]
+    fn a_refused_overlay_carries_the_reason_in_red() {
+        let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
+        let known = CameraKnowledge {
+            pitch: Knowledge::Fixed {
+                value: 0.05,
+                source: Source::User,
+            },
+            focal_px: Knowledge::Fixed {
+                value: f,
+                source: Source::User,
+            },
+            ..Default::default()
+        };
+        let e = estimate(640.0, 480.0, &[], &known, &EstimateOptions::default()).unwrap();
+        let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
+        let img = draw_refusal(&photo, &e, &[], "a reason long enough to be wrapped onto a second line of the band at the bottom of the image");
+        let red_rows = (400..480)
+            .filter(|&y| {
+                let p = img.get_pixel(639, y).0;
+                p[0] >= 90 && p[1] < 40
+            })
+            .count();
+        assert!(red_rows > 20, "{red_rows}");
+        assert_eq!(wrap("aa bb cc", 5), ["aa bb", "cc"]);
+        assert_eq!(wrap("abcdefg", 3), ["abc", "def", "g"]);
     }
 }

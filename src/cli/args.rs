@@ -60,7 +60,8 @@ pub struct DetectArgs {
     /// Write the `svm-insert/detect@1` JSON to FILE (`-` for standard output).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-    /// Write an image with the boxes (green usable, red not) and skeletons.
+    /// Write an image with the boxes (green usable; not usable: red people, orange cars), the
+    /// amodal person boxes (cyan) and the keypoints and skeletons (yellow).
     #[arg(long, value_name = "FILE")]
     pub overlay: Option<PathBuf>,
     /// Overwrite existing output files.
@@ -145,7 +146,8 @@ pub struct EstimateArgs {
     /// Write the `svm-insert/estimate@1` JSON to FILE (`-` for standard output).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-    /// Write a diagnostic image: boxes (green), reprojected tops (blue), horizon, 1 m ground grid.
+    /// Write a diagnostic image: boxes (green usable, red not or outliers), reprojected tops
+    /// (blue), horizon (yellow), 1 m ground grid, a legend; written even when the command refuses.
     #[arg(long, value_name = "FILE")]
     pub overlay: Option<PathBuf>,
     /// Overwrite existing output files.
@@ -205,7 +207,8 @@ pub struct InsertArgs {
     /// Also write the prop layer (RGBA), the shadow matte and the camera JSON into DIR.
     #[arg(long, value_name = "DIR")]
     pub layers: Option<PathBuf>,
-    /// Write a diagnostic image: boxes (green), reprojected tops (blue), horizon, 1 m ground grid.
+    /// Write a diagnostic image: boxes (green usable, red not or outliers), reprojected tops
+    /// (blue), horizon (yellow), 1 m ground grid, a legend; written even when the command refuses.
     #[arg(long, value_name = "FILE")]
     pub overlay: Option<PathBuf>,
     /// Write the `svm-insert/estimate@1` JSON of the camera to FILE (`-` for standard output).
