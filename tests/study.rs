@@ -203,3 +203,84 @@ fn a_bad_photo_does_not_lose_the_others() {
     assert!(String::from_utf8_lossy(&st.stderr).contains("colour"));
     assert!(!dir.join("y").exists());
 }
+
+/// Issue 19.5: `tie` answers ("can't tell", `ab-pairs --allow-tie`) are counted apart, and the
+/// preferences and the binomial test are over the answers that chose a side.
+#[test]
+fn ab_report_counts_ties_apart() {
+    let dir = scratch("study-ties");
+    let side = |img: &str| serde_json::json!({"settings": "", "image": img, "camera": null});
+    let pairs: Vec<Value> = (1..=8)
+        .map(|i| {
+            serde_json::json!({
+                "pair": format!("p{i:03}"), "photo": "x.jpg", "comparison": 0,
+                "left": if i % 2 == 0 { "A" } else { "B" },
+                "a": side("a.jpg"), "b": side("b.jpg"),
+            })
+        })
+        .collect();
+    let key = serde_json::json!({
+        "schema": "svm-insert/ab-key@1", "study": "s", "seed": 0, "question": "q",
+        "allow_tie": true,
+        "comparisons": [{"id": 0, "a": "method=map", "b": "method=fixed-height"}],
+        "pairs": pairs,
+    });
+    let key_path = dir.join("key.json");
+    std::fs::write(&key_path, key.to_string()).unwrap();
+    // 6 answers choose A (A is left on even pairs), 2 are ties.
+    let mut csv = String::from("participant,pair,choice,response_ms,answered_at\n");
+    for i in 1..=8 {
+        let choice = match i {
+            7 | 8 => "tie",
+            _ if i % 2 == 0 => "left",
+            _ => "right",
+        };
+        csv.push_str(&format!("ann,p{i:03},{choice},900,2025-01-01T00:00:00Z\n"));
+    }
+    let answers = dir.join("answers.csv");
+    std::fs::write(&answers, csv).unwrap();
+    let st = bin()
+        .arg("ab-report")
+        .arg(&answers)
+        .arg("--key")
+        .arg(&key_path)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let r: Value = serde_json::from_slice(&st.stdout).unwrap();
+    assert_eq!(r["answers"], 8);
+    let o = &r["comparisons"][0]["overall"];
+    assert_eq!(
+        (o["n"].as_u64(), o["a"].as_u64(), o["ties"].as_u64()),
+        (Some(6), Some(6), Some(2))
+    );
+    // 6 of 6: two-sided p = 2 / 64.
+    assert!(
+        (o["p_value"].as_f64().unwrap() - 2.0 / 64.0).abs() < 1e-12,
+        "{o}"
+    );
+    assert!((o["a_frac"].as_f64().unwrap() - 1.0).abs() < 1e-12, "{o}");
+    let st = bin()
+        .arg("ab-report")
+        .arg(&answers)
+        .arg("--key")
+        .arg(&key_path)
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let t = String::from_utf8_lossy(&st.stdout);
+    assert!(t.contains("ties"), "{t}");
+    // A key without `allow_tie` (older studies) still reads.
+    let mut old = key.clone();
+    old.as_object_mut().unwrap().remove("allow_tie");
+    std::fs::write(&key_path, old.to_string()).unwrap();
+    let st = bin()
+        .arg("ab-report")
+        .arg(&answers)
+        .arg("--key")
+        .arg(&key_path)
+        .output()
+        .unwrap();
+    assert_ok(&st);
+}

@@ -180,10 +180,12 @@ impl Browser {
         let (code, vk, text) = match key {
             "ArrowLeft" => ("ArrowLeft", 37, ""),
             "ArrowRight" => ("ArrowRight", 39, ""),
+            "ArrowDown" => ("ArrowDown", 40, ""),
             "Enter" => ("Enter", 13, "\r"),
             "Backspace" => ("Backspace", 8, ""),
             "1" => ("Digit1", 49, "1"),
             "2" => ("Digit2", 50, "2"),
+            "3" => ("Digit3", 51, "3"),
             "e" => ("KeyE", 69, "e"),
             other => panic!("no key code for {other}"),
         };
@@ -221,9 +223,9 @@ fn wait_for_file(dir: &Path, ext: &str) -> PathBuf {
     }
 }
 
-#[test]
-fn study_page_answers_export_and_report() {
-    let dir = scratch("study-browser");
+/// Three copies of the demo photo and a study of one comparison over them (`extra`: more
+/// `ab-pairs` arguments); the key's pairs.
+fn make_study(dir: &Path, extra: &[&str]) -> (PathBuf, Vec<Value>) {
     let photos = dir.join("photos");
     std::fs::create_dir_all(&photos).unwrap();
     for i in 1..=3 {
@@ -248,6 +250,7 @@ fn study_page_answers_export_and_report() {
         .args(["--a", "method=map", "--b", "camera-height=x0.6"])
         .args(["--seed", "7", "-o"])
         .arg(&study)
+        .args(extra)
         .output()
         .unwrap();
     assert_ok(&st);
@@ -258,10 +261,15 @@ fn study_page_answers_export_and_report() {
     // The page has no A/B information.
     let page = std::fs::read_to_string(study.join("index.html")).unwrap();
     assert!(!page.contains("camera-height"));
+    (study, pairs)
+}
 
+/// Chromium on the study page with downloads into `DIR/downloads`, participant `who` started,
+/// the first pair shown.
+fn open_page(dir: &Path, study: &Path, who: &str) -> (Browser, PathBuf) {
     let downloads = dir.join("downloads");
     std::fs::create_dir_all(&downloads).unwrap();
-    let mut b = Browser::launch(&dir);
+    let mut b = Browser::launch(dir);
     b.browser_call(
         "Browser.setDownloadBehavior",
         json!({"behavior": "allow", "downloadPath": downloads.to_str().unwrap()}),
@@ -293,13 +301,30 @@ fn study_page_answers_export_and_report() {
         "document.getElementById('intro').classList.contains('hidden')",
         json!(false),
     );
-    b.call("Input.insertText", json!({"text": "ann"}));
+    b.call("Input.insertText", json!({"text": who}));
     b.key("Enter");
     b.wait_for("document.body.dataset.pair", json!("p001"));
     b.wait_for(
         "(() => { const i = document.getElementById('left'); return i.complete && i.naturalWidth; })()",
         json!(768),
     );
+    (b, downloads)
+}
+
+/// Whether an element is shown (it and no ancestor hidden).
+const SHOWN: &str = "((id) => { for (let e = document.getElementById(id); e; e = e.parentElement) { if (e.classList.contains('hidden')) return false; } return true; })";
+
+#[test]
+fn study_page_answers_export_and_report() {
+    let dir = scratch("study-browser");
+    let (study, pairs) = make_study(&dir, &[]);
+    let (mut b, downloads) = open_page(&dir, &study, "ann");
+    // The key hints are on every pair; without --allow-tie there is no "can't tell", and its
+    // key does nothing.
+    b.wait_for(&format!("{SHOWN}('keys')"), json!(true));
+    b.wait_for(&format!("{SHOWN}('tie')"), json!(false));
+    b.key("3");
+    b.wait_for("document.body.dataset.pair", json!("p001"));
 
     // Answer: p001 left (arrow), p002 right (arrow) then undo and answer left with "1",
     // reload (answers are kept in local storage), p003 right with "2".
@@ -372,5 +397,63 @@ fn study_page_answers_export_and_report() {
     assert!(
         table.contains("camera-height=x0.6") && table.contains("ann"),
         "{table}"
+    );
+}
+
+/// Issue 19.5: `ab-pairs --allow-tie` pages offer "can't tell" (key and button), with the key
+/// hints on every pair; `tie` answers reach the CSV, and `ab-report` counts them apart and tests
+/// the rest.
+#[test]
+fn allow_tie_pages_offer_cant_tell() {
+    let dir = scratch("study-browser-tie");
+    let (study, pairs) = make_study(&dir, &["--allow-tie"]);
+    let (mut b, downloads) = open_page(&dir, &study, "bea");
+    b.wait_for(&format!("{SHOWN}('tie')"), json!(true));
+    b.wait_for(
+        "document.getElementById('keys').textContent.includes(\"can't tell\")",
+        json!(true),
+    );
+    // p001 can't tell with "3", p002 with the button, p003 left with the arrow; the hints stay.
+    b.key("3");
+    b.wait_for("document.body.dataset.pair", json!("p002"));
+    b.wait_for(&format!("{SHOWN}('keys') && {SHOWN}('tie')"), json!(true));
+    b.eval("document.getElementById('tie').click()");
+    b.wait_for("document.body.dataset.pair", json!("p003"));
+    b.key("ArrowDown");
+    b.wait_for("document.body.dataset.answered", json!("3"));
+    // Undo the last tie and answer left instead.
+    b.key("Backspace");
+    b.wait_for("document.body.dataset.pair", json!("p003"));
+    b.key("ArrowLeft");
+    b.wait_for("document.body.dataset.answered", json!("3"));
+    b.key("e");
+    let csv = wait_for_file(&downloads, "csv");
+    drop(b);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "{text}");
+    assert!(lines[1].starts_with("bea,p001,tie,"), "{text}");
+    assert!(lines[2].starts_with("bea,p002,tie,"), "{text}");
+    assert!(lines[3].starts_with("bea,p003,left,"), "{text}");
+    let p3 = pairs.iter().find(|p| p["pair"] == "p003").unwrap();
+    let want_a = u64::from(p3["left"] == "A");
+    let st = bin()
+        .arg("ab-report")
+        .arg(&csv)
+        .arg("--key")
+        .arg(study.join("key.json"))
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let rep: Value = serde_json::from_slice(&st.stdout).unwrap();
+    let c = &rep["comparisons"][0]["overall"];
+    assert_eq!(c["ties"], 2, "{rep}");
+    assert_eq!(c["n"], 1, "{rep}");
+    assert_eq!(c["a"], want_a, "{rep}");
+    // One answer that chose: p = 1 whichever side.
+    assert!(
+        (c["p_value"].as_f64().unwrap() - 1.0).abs() < 1e-12,
+        "{rep}"
     );
 }

@@ -38,6 +38,8 @@ pub struct PairsOptions {
     pub per_image: Option<usize>,
     /// Overwrite an existing study in the folder.
     pub force: bool,
+    /// Offer a "can't tell" answer on the page (`choice` = `tie` in the answers).
+    pub allow_tie: bool,
     /// Settings shared by every side (a side's own values win).
     pub shared: Settings,
 }
@@ -195,6 +197,7 @@ pub fn make_pairs(args: &PairsOptions) -> Result<PairsOutcome> {
         question: QUESTION.into(),
         comparisons,
         pairs,
+        allow_tie: args.allow_tie,
     };
     let key_text =
         serde_json::to_string_pretty(&key).map_err(|e| Error::Internal(e.to_string()))?;

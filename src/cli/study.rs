@@ -37,6 +37,9 @@ pub struct AbPairsArgs {
     /// Overwrite an existing study in the folder.
     #[arg(long)]
     pub force: bool,
+    /// Offer a "can't tell" answer (a button and the ↓ / 3 key; `tie` in the answers CSV).
+    #[arg(long)]
+    pub allow_tie: bool,
     #[command(flatten)]
     pub shared: SharedOptions,
 }
@@ -69,6 +72,7 @@ pub fn run_pairs(args: &AbPairsArgs, out: Output) -> Result<(), CliError> {
         seed: args.seed,
         per_image: args.per_image,
         force: args.force,
+        allow_tie: args.allow_tie,
         shared,
     })?;
     for w in &done.warnings {

@@ -59,6 +59,9 @@ pub struct Key {
     pub question: String,
     pub comparisons: Vec<Comparison>,
     pub pairs: Vec<KeyPair>,
+    /// The page offers a "can't tell" answer (`ab-pairs --allow-tie`); absent in older keys.
+    #[serde(default)]
+    pub allow_tie: bool,
 }
 
 #[derive(Serialize)]
@@ -72,6 +75,7 @@ struct PagePair<'a> {
 struct PageData<'a> {
     study: &'a str,
     question: &'a str,
+    allow_tie: bool,
     pairs: Vec<PagePair<'a>>,
 }
 
@@ -102,6 +106,7 @@ pub fn page_html(key: &Key) -> Result<String, StudyError> {
     let data = PageData {
         study: &key.study,
         question: &key.question,
+        allow_tie: key.allow_tie,
         pairs,
     };
     let json = serde_json::to_string(&data)

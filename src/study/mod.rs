@@ -9,9 +9,10 @@
 //! the pairs are drawn from `--seed` (ChaCha-based [`rand::rngs::StdRng`]), so the same command
 //! gives the same study. The key (`key.json`, `svm-insert/ab-key@1`) says which side is A; the page
 //! (`index.html`) only knows pair ids and image files. Answers are CSV
-//! `participant,pair,choice,response_ms,answered_at` with `choice` `left` or `right`.
-//! Preferences are reported with Wilson 95 % intervals and a two-sided exact binomial p-value
-//! against no preference.
+//! `participant,pair,choice,response_ms,answered_at` with `choice` `left`, `right` or `tie`
+//! (`--allow-tie`'s "can't tell"). Preferences are reported with Wilson 95 % intervals and a
+//! two-sided exact binomial p-value against no preference, over the answers that chose a side;
+//! ties are counted apart.
 
 pub mod key;
 pub mod score;
@@ -23,7 +24,7 @@ use thiserror::Error;
 
 pub use key::{page_html, study_id, Comparison, Key, KeyPair, KeySide, KEY_SCHEMA, QUESTION};
 pub use score::{
-    format_table, read_answers, score, Answer, ComparisonReport, Preference, StudyReport,
+    format_table, read_answers, score, Answer, Choice, ComparisonReport, Preference, StudyReport,
     REPORT_SCHEMA,
 };
 

@@ -2,8 +2,10 @@
 //! Wilson 95 % intervals and two-sided exact binomial p-values, overall and per participant.
 //!
 //! # Conventions
-//! Answers are CSV `participant,pair,choice,response_ms,answered_at` with `choice` `left` or
-//! `right`; a later answer to the same pair by the same participant wins.
+//! Answers are CSV `participant,pair,choice,response_ms,answered_at` with `choice` `left`,
+//! `right` or `tie` ("can't tell", offered by `ab-pairs --allow-tie`); a later answer to the same
+//! pair by the same participant wins. Ties are counted apart: the preferences, their intervals
+//! and the binomial test are over the answers that chose a side.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
@@ -16,13 +18,33 @@ use super::{stats, StudyError};
 /// Schema tag of the JSON report.
 pub const REPORT_SCHEMA: &str = "svm-insert/ab-report@1";
 
+/// What a participant answered for a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Choice {
+    Left,
+    Right,
+    /// "Can't tell".
+    Tie,
+}
+
+impl Choice {
+    /// The CSV value: `left`, `right`, `tie` (also `l`, `r`, `t`, and `can't tell`/`none`).
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "left" | "l" => Some(Choice::Left),
+            "right" | "r" => Some(Choice::Right),
+            "tie" | "t" | "can't tell" | "cant-tell" | "none" => Some(Choice::Tie),
+            _ => None,
+        }
+    }
+}
+
 /// One answer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Answer {
     pub participant: String,
     pub pair: String,
-    /// The participant chose the left image.
-    pub left: bool,
+    pub choice: Choice,
 }
 
 /// Read answer CSV files (later answers to the same pair by the same participant win).
@@ -50,19 +72,13 @@ pub fn read_answers(paths: &[PathBuf]) -> Result<Vec<Answer>, StudyError> {
             let rec = rec.map_err(|e| bad(e.to_string()))?;
             let line = rec.position().map_or(0, |p| p.line());
             let get = |i: usize| rec.get(i).unwrap_or("").to_owned();
-            let left = match get(cc).to_ascii_lowercase().as_str() {
-                "left" | "l" => true,
-                "right" | "r" => false,
-                other => {
-                    return Err(bad(format!(
-                        "line {line}: choice {other:?} is not left/right"
-                    )))
-                }
-            };
+            let raw = get(cc);
+            let choice = Choice::parse(&raw)
+                .ok_or_else(|| bad(format!("line {line}: choice {raw:?} is not left/right/tie")))?;
             let a = Answer {
                 participant: get(cp),
                 pair: get(cq),
-                left,
+                choice,
             };
             let k = (a.participant.clone(), a.pair.clone());
             match seen.get(&k) {
@@ -77,12 +93,15 @@ pub fn read_answers(paths: &[PathBuf]) -> Result<Vec<Answer>, StudyError> {
     Ok(out)
 }
 
-/// Preference counts and statistics of one group.
+/// Preference counts and statistics of one group: `n` answers chose a side (`a` + `b`), `ties`
+/// answered "can't tell"; fractions, intervals and the p-value are over the `n`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Preference {
     pub n: u64,
     pub a: u64,
     pub b: u64,
+    #[serde(default)]
+    pub ties: u64,
     pub a_frac: f64,
     pub a_ci95: [f64; 2],
     pub b_frac: f64,
@@ -91,6 +110,15 @@ pub struct Preference {
 }
 
 impl Preference {
+    /// Statistics of `a` preferences for A out of `n` answers that chose a side, and `ties`
+    /// "can't tell" answers besides.
+    pub fn with_ties(a: u64, n: u64, ties: u64) -> Self {
+        Self {
+            ties,
+            ..Self::new(a, n)
+        }
+    }
+
     /// Statistics of `a` preferences for A out of `n`.
     pub fn new(a: u64, n: u64) -> Self {
         let b = n - a.min(n);
@@ -101,6 +129,7 @@ impl Preference {
             n,
             a,
             b,
+            ties: 0,
             a_frac: frac(a),
             a_ci95: [al, ah],
             b_frac: frac(b),
@@ -135,8 +164,8 @@ pub struct StudyReport {
 /// Score answers against the key.
 pub fn score(key: &Key, answers: &[Answer]) -> StudyReport {
     let pairs: HashMap<&str, &KeyPair> = key.pairs.iter().map(|p| (p.pair.as_str(), p)).collect();
-    // comparison → participant → (A count, n)
-    let mut counts: Vec<BTreeMap<String, (u64, u64)>> =
+    // comparison → participant → (A count, n choosing a side, ties)
+    let mut counts: Vec<BTreeMap<String, (u64, u64, u64)>> =
         vec![BTreeMap::new(); key.comparisons.len()];
     let mut unknown = 0;
     let mut used = 0;
@@ -150,10 +179,15 @@ pub fn score(key: &Key, answers: &[Answer]) -> StudyReport {
             unknown += 1;
             continue;
         };
-        let chose_a = ans.left == (p.left == "A");
-        let e = c.entry(ans.participant.clone()).or_insert((0, 0));
-        e.0 += u64::from(chose_a);
-        e.1 += 1;
+        let e = c.entry(ans.participant.clone()).or_insert((0, 0, 0));
+        let a_left = p.left == "A";
+        match ans.choice {
+            Choice::Tie => e.2 += 1,
+            side => {
+                e.0 += u64::from((side == Choice::Left) == a_left);
+                e.1 += 1;
+            }
+        }
         used += 1;
         people.insert(ans.participant.clone());
     }
@@ -162,15 +196,17 @@ pub fn score(key: &Key, answers: &[Answer]) -> StudyReport {
         .iter()
         .zip(counts)
         .map(|(c, per)| {
-            let (a, n) = per.values().fold((0, 0), |(a, n), &(x, y)| (a + x, n + y));
+            let (a, n, t) = per
+                .values()
+                .fold((0, 0, 0), |(a, n, t), &(x, y, z)| (a + x, n + y, t + z));
             ComparisonReport {
                 id: c.id,
                 a: c.a.clone(),
                 b: c.b.clone(),
-                overall: Preference::new(a, n),
+                overall: Preference::with_ties(a, n, t),
                 participants: per
                     .into_iter()
-                    .map(|(who, (a, n))| (who, Preference::new(a, n)))
+                    .map(|(who, (a, n, t))| (who, Preference::with_ties(a, n, t)))
                     .collect(),
             }
         })
@@ -200,7 +236,7 @@ fn pct(frac: f64, ci: [f64; 2]) -> String {
 
 /// The table: per comparison, the preference for each side with its Wilson 95 % interval and
 /// the two-sided binomial p-value, overall and per participant (the layout of Table 2 of
-/// Zhu et al. 2020).
+/// Zhu et al. 2020); `n` counts the answers that chose a side, `ties` the "can't tell" ones.
 pub fn format_table(r: &StudyReport) -> String {
     let mut s = format!(
         "A/B study {}: {} answers from {} participants{}\n",
@@ -219,14 +255,15 @@ pub fn format_table(r: &StudyReport) -> String {
             c.id, c.a, c.b
         ));
         s.push_str(&format!(
-            "  {:<20} {:>5}  {:<24} {:<24} {:>9}\n",
-            "participant", "n", "prefer A [95% CI]", "prefer B [95% CI]", "p"
+            "  {:<20} {:>5} {:>5}  {:<24} {:<24} {:>9}\n",
+            "participant", "n", "ties", "prefer A [95% CI]", "prefer B [95% CI]", "p"
         ));
         let mut line = |who: &str, p: &Preference| {
             s.push_str(&format!(
-                "  {:<20} {:>5}  {:<24} {:<24} {:>9.4}\n",
+                "  {:<20} {:>5} {:>5}  {:<24} {:<24} {:>9.4}\n",
                 who,
                 p.n,
+                p.ties,
                 pct(p.a_frac, p.a_ci95),
                 pct(p.b_frac, p.b_ci95),
                 p.p_value
@@ -283,11 +320,17 @@ mod tests {
                     b: side(),
                 },
             ],
+            allow_tie: true,
         };
         let ans = |who: &str, pair: &str, left: bool| Answer {
             participant: who.into(),
             pair: pair.into(),
-            left,
+            choice: if left { Choice::Left } else { Choice::Right },
+        };
+        let tie = |who: &str, pair: &str| Answer {
+            participant: who.into(),
+            pair: pair.into(),
+            choice: Choice::Tie,
         };
         let r = score(
             &key,
@@ -296,12 +339,27 @@ mod tests {
                 ans("ann", "p002", false), // A (B is on the left)
                 ans("bob", "p001", false), // B
                 ans("bob", "p009", true),  // unknown
+                tie("cat", "p001"),
+                tie("cat", "p002"),
             ],
         );
-        assert_eq!(r.answers, 3);
+        assert_eq!(r.answers, 5);
+        assert_eq!(r.participants, 3);
         assert_eq!(r.unknown_pairs, 1);
         let c = &r.comparisons[0];
-        assert_eq!((c.overall.a, c.overall.b, c.overall.n), (2, 1, 3));
+        // Ties are counted apart; the test and the fractions are over the 3 that chose.
+        assert_eq!(
+            (c.overall.a, c.overall.b, c.overall.n, c.overall.ties),
+            (2, 1, 3, 2)
+        );
+        assert_eq!(c.overall, Preference::with_ties(2, 3, 2));
+        assert!((c.overall.a_frac - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(
+            (c.participants["cat"].n, c.participants["cat"].ties),
+            (0, 2)
+        );
+        assert_eq!(Choice::parse("TIE"), Some(Choice::Tie));
+        assert_eq!(Choice::parse("up"), None);
         assert_eq!(c.participants["ann"].a, 2);
         assert_eq!(c.participants["bob"].b, 1);
         let t = format_table(&r);
@@ -312,5 +370,6 @@ mod tests {
         // The page carries no side information.
         let page = page_html(&key).unwrap();
         assert!(page.contains("\"p002\"") && !page.contains("method=map"));
+        assert!(page.contains("\"allow_tie\":true"));
     }
 }
