@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::batch::SharedOptions;
-use super::CliError;
+use super::{CliError, Output};
 use crate::app::study::{make_pairs, score_answers, PairsOptions};
 use crate::study::{format_table, StudyError};
 
@@ -37,6 +37,9 @@ pub struct AbPairsArgs {
     /// Overwrite an existing study in the folder.
     #[arg(long)]
     pub force: bool,
+    /// Offer a "can't tell" answer (a button and the ↓ / 3 key; `tie` in the answers CSV).
+    #[arg(long)]
+    pub allow_tie: bool,
     #[command(flatten)]
     pub shared: SharedOptions,
 }
@@ -56,7 +59,7 @@ pub struct AbReportArgs {
 }
 
 /// Run `svm-insert ab-pairs`.
-pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
+pub fn run_pairs(args: &AbPairsArgs, out: Output) -> Result<(), CliError> {
     let shared = args
         .shared
         .settings()
@@ -69,22 +72,23 @@ pub fn run_pairs(args: &AbPairsArgs) -> Result<(), CliError> {
         seed: args.seed,
         per_image: args.per_image,
         force: args.force,
+        allow_tie: args.allow_tie,
         shared,
     })?;
     for w in &done.warnings {
-        eprintln!("warning: {w}");
+        out.diag(&format!("warning: {w}"));
     }
     for f in &done.failures {
-        eprintln!("failed: {f}");
+        out.diag(&format!("failed: {f}"));
     }
-    eprintln!(
+    out.result_line(&format!(
         "ab-pairs: {} pairs from {} photos ({} failed); open {} in a browser; key {}",
         done.key.pairs.len(),
         done.photos,
         done.failures.len(),
         done.page_path.display(),
         done.key_path.display()
-    );
+    ));
     done.result()?;
     Ok(())
 }
