@@ -61,10 +61,27 @@ const MANHATTAN_SIN: f64 = 0.087_155_742_747_658_17;
 /// Score factor of a hypothesis whose horizontal VPs include a Manhattan pair: 1.05, a small
 /// preference for the hypothesis that also explains orthogonality.
 const MANHATTAN_BONUS: f64 = 1.05;
-/// Weight of the prior in the hypothesis score, in units of the larger image side of segment
-/// length per squared sigma: 0.01, small enough that only near-ties between hypotheses that
-/// explain the same segments are decided by it (typical photos have 20–60 sides of segments).
+/// Weight of the focal prior in the hypothesis score, in units of the larger image side of
+/// segment length per squared sigma: 0.01, small enough that only near-ties between hypotheses
+/// that explain the same segments are decided by it (typical photos have 20–60 sides of segments).
 const PRIOR_TIE_WEIGHT: f64 = 0.01;
+/// Weight of the camera-orientation plausibility prior in the hypothesis score, in units of the
+/// larger image side of segment length: 0.3 per unit of `ln(1 + z²)` for pitch and roll (`z` in
+/// sigmas; a Cauchy prior). Segments of one structure (a parked car, a fence, a car's side) are
+/// not independent evidence, so a bundle or two that imply an implausible camera are more likely
+/// clutter than a steeply tilted photo: a camera pitched −30° and rolled −18° must explain about
+/// 1.3 sides of segments (two typical bundles) more than a level one. The prior's cost grows only
+/// logarithmically, so a strongly tilted camera that the lines clearly show (a building photo
+/// has 20–60 sides of segments) still wins.
+const PLAUSIBILITY_WEIGHT: f64 = 0.3;
+/// Sigma of the roll in the plausibility prior: 5°, so |roll| beyond ~10° (2σ) is uncommon. A
+/// judgement, not a fit: photographers level their shots (phone camera apps show a level guide),
+/// vehicle, dash and surveillance cameras are mounted level, and a strongly tilted horizon is
+/// usually deliberate and then clearly shown by the lines. The refinement keeps the wider
+/// [`super::PRIOR_ROLL_SIGMA`] so that a roll the lines show is not pulled back; this sigma only
+/// ranks the discrete interpretations. The pitch uses its prior sigma
+/// ([`super::PRIOR_PITCH_SIGMA`], 15°).
+const PLAUSIBLE_ROLL_SIGMA: f64 = 5.0 * std::f64::consts::PI / 180.0;
 /// Assignment gate of the refinement on the sphere: |n·d| < sin 2°.
 const ASSIGN_SIN: f64 = 0.035;
 /// Cauchy scale of the robust refinement, in units of the robust residual spread.
@@ -472,18 +489,28 @@ fn consensus(lines: &[Line], fr: &Frame, vps: &[[f64; 3]]) -> (f64, f64) {
 /// and the prior itself. Each is scored by the total length of the segments that pass through one
 /// of its VPs: the zenith it implies and the detected VPs that lie on its horizon. A wrong zenith
 /// (for example ground lines steep in the image, mistaken for verticals) then loses to the
-/// hypothesis that explains those lines as horizontal.
+/// hypothesis that explains those lines as horizontal. The score is charged a heavy-tailed
+/// plausibility cost of the camera's pitch and roll ([`PLAUSIBILITY_WEIGHT`]), so that a pair of
+/// clutter VPs implying a steeply tilted camera loses to a level reading of fewer segments.
 pub fn initialise(segs: &[Segment], det: &Detection, fr: &Frame, priors: &[Prior; 3]) -> Init {
     let (pp, scale) = (fr.pp, fr.scale);
     let (pitch0, roll0, focal_prior) = (priors[0].mean, priors[1].mean, priors[2].mean.exp());
-    // Squared prior deviation of a hypothesis (a parameter with sigma 0 is the user's: every
+    // Prior cost of a hypothesis: the Cauchy plausibility cost of pitch and roll and the
+    // quadratic tie-breaking cost of ln f (a parameter with sigma 0 is the user's: every
     // hypothesis takes its value, so it costs nothing).
     let prior_cost = |x: [f64; 3]| -> f64 {
-        x.iter()
-            .zip(priors)
-            .filter(|(_, p)| p.sigma > 0.0)
-            .map(|(v, p)| ((v - p.mean) / p.sigma).powi(2))
-            .sum()
+        let z = |i: usize, s: f64| ((x[i] - priors[i].mean) / s).powi(2);
+        let mut c = 0.0;
+        if priors[0].sigma > 0.0 {
+            c += PLAUSIBILITY_WEIGHT * z(0, priors[0].sigma).ln_1p();
+        }
+        if priors[1].sigma > 0.0 {
+            c += PLAUSIBILITY_WEIGHT * z(1, PLAUSIBLE_ROLL_SIGMA.min(priors[1].sigma)).ln_1p();
+        }
+        if priors[2].sigma > 0.0 {
+            c += PRIOR_TIE_WEIGHT * z(2, priors[2].sigma);
+        }
+        c
     };
     let lines = lines_of(segs, fr);
     let (fmin, fmax) = (FOCAL_RANGE.0 * scale, FOCAL_RANGE.1 * scale);
@@ -599,8 +626,8 @@ pub fn initialise(segs: &[Segment], det: &Detection, fr: &Frame, priors: &[Prior
                 // Orthogonality is a constraint the hypothesis explains: small bonus.
                 score *= MANHATTAN_BONUS;
             }
-            // Ties (hypotheses that explain the same segments) go to the more probable camera.
-            score -= PRIOR_TIE_WEIGHT * prior_cost([pitch, roll, f.ln()]);
+            // An implausible camera must explain clearly more segments than a plausible one.
+            score -= prior_cost([pitch, roll, f.ln()]);
             let cand = Init {
                 pitch,
                 roll,
