@@ -6,7 +6,7 @@
 //! - [`cli`]: clap definitions, printing, exit codes (the only place `CliError` and clap exist);
 //! - [`app`]: the use cases (estimate a photo, insert, batch, A/B study) on plain option structs;
 //! - domain: [`detect`], [`calibrate`], [`estimate`], [`scene`], [`render`], [`composite`],
-//!   [`overlay`], [`report`], [`study`];
+//!   [`overlay`], [`report`], [`scene_export`], [`study`];
 //! - foundations: [`camera`], [`color`], [`objects`], [`io`], [`prop`].
 //!
 //! The conventions (pixels x right, y down, origin top-left; metres; pitch positive looking down;
@@ -27,6 +27,7 @@ pub mod overlay;
 pub mod render;
 pub mod report;
 pub mod scene;
+pub mod scene_export;
 pub mod study;
 
 // Layer 1: the foundations.

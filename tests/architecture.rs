@@ -20,6 +20,7 @@ const LAYERS: &[(&str, u8)] = &[
     ("render", 2),
     ("report", 2),
     ("scene", 2),
+    ("scene_export", 2),
     ("study", 2),
     ("camera", 1),
     ("color", 1),

@@ -5,7 +5,7 @@
 //! command, `batch` and `ab-pairs` share one pipeline. A job runs in three stages:
 //! [`Inserter::prepare`] (CPU: estimate, decode, load the prop, place, light; thread-safe),
 //! [`Inserter::render`] (GPU; call it from one thread) and [`Inserter::finish`] (CPU: composite,
-//! encode, write atomically).
+//! encode, write atomically; the `--export-scene` glTF too).
 //!
 //! # Conventions
 //! As in [`crate::camera`]; `--yaw` is the turn away from facing the camera, counter-clockwise seen
@@ -29,6 +29,7 @@ use crate::io;
 use crate::prop::{Prop, PropScale};
 use crate::render::{Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions};
 use crate::scene::{self, Layout, PropSize};
+use crate::scene_export::{self, SceneInputs};
 
 /// Default output name: `PHOTO.svm.png` beside the photo.
 pub fn default_output(photo: &Path) -> PathBuf {
@@ -129,6 +130,26 @@ pub struct Prepared {
     pub prepare_ms: f64,
 }
 
+impl Prepared {
+    /// The model matrix (prop frame → world) of each placement, as the renderer and the scene
+    /// export use them.
+    pub fn model_matrices(&self) -> Result<Vec<glam::Mat4>> {
+        self.layout
+            .placements
+            .iter()
+            .map(|pl| {
+                self.prop
+                    .model_matrix(
+                        self.args.height,
+                        pl.yaw as f32,
+                        Vec2::new(pl.position.x as f32, pl.position.z as f32),
+                    )
+                    .map_err(|e| Error::Prop(e.to_string()))
+            })
+            .collect()
+    }
+}
+
 /// What a finished job wrote and measured.
 #[derive(Debug, Clone)]
 pub struct Finished {
@@ -223,7 +244,10 @@ impl PropCache {
             .unwrap_or_else(|| default_output(photo_path));
         if options.check_outputs {
             io::check_output(&output, photo_path, args.force)?;
-            for p in [&args.overlay, &args.json].into_iter().flatten() {
+            for p in [&args.overlay, &args.json, &args.export_scene]
+                .into_iter()
+                .flatten()
+            {
                 if p != Path::new("-") {
                     io::check_output(p, photo_path, args.force)?;
                 }
@@ -231,6 +255,9 @@ impl PropCache {
         } else {
             // Never the input photo, whatever else was decided about existing files.
             io::check_output(&output, photo_path, true)?;
+        }
+        if let Some(path) = &args.export_scene {
+            scene_export::check_destination(path)?;
         }
         if !args.yaw.is_finite() {
             return Err(OptionsError::Invalid("--yaw must be a finite angle".into()).into());
@@ -388,18 +415,11 @@ impl Inserter {
     pub fn render(&self, p: &Prepared) -> Result<(Frame, f64)> {
         let t0 = Instant::now();
         let gpu = self.gpu_prop(&p.prop_path, &p.prop)?;
-        let mut instances = Vec::with_capacity(p.layout.placements.len());
-        for pl in &p.layout.placements {
-            let model = p
-                .prop
-                .model_matrix(
-                    p.args.height,
-                    pl.yaw as f32,
-                    Vec2::new(pl.position.x as f32, pl.position.z as f32),
-                )
-                .map_err(|e| Error::Prop(e.to_string()))?;
-            instances.push(Instance { prop: &gpu, model });
-        }
+        let instances: Vec<Instance<'_>> = p
+            .model_matrices()?
+            .into_iter()
+            .map(|model| Instance { prop: &gpu, model })
+            .collect();
         let frame = self.renderer.render(&p.camera, &instances, &p.lighting)?;
         Ok((frame, ms(t0)))
     }
@@ -418,6 +438,20 @@ impl Inserter {
             })?;
             composite::write_layers(dir, frame)?;
             io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
+        }
+        if let Some(path) = &args.export_scene {
+            let models = p.model_matrices()?;
+            scene_export::write_scene(
+                path,
+                &SceneInputs {
+                    camera: &p.camera,
+                    lighting: &p.lighting,
+                    prop: &p.prop,
+                    models: &models,
+                    photo: &args.photo,
+                    prop_file: &p.prop_path,
+                },
+            )?;
         }
         if let Some(path) = &args.overlay {
             let img = crate::overlay::draw(&out, &est.estimate, &est.objects);

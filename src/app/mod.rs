@@ -26,6 +26,7 @@ use crate::estimate::EstimateError;
 use crate::io::IoError;
 use crate::render::RenderError;
 use crate::scene::SceneError;
+use crate::scene_export::SceneExportError;
 use crate::study::StudyError;
 
 pub use batch::BatchError;
@@ -98,6 +99,9 @@ pub enum Error {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// The `--export-scene` file could not be made or written.
+    #[error(transparent)]
+    SceneExport(#[from] SceneExportError),
     /// Batch bookkeeping.
     #[error(transparent)]
     Batch(#[from] BatchError),

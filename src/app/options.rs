@@ -383,6 +383,8 @@ pub struct InsertOptions {
     pub output: Option<PathBuf>,
     /// Folder for the prop layer, shadow matte and camera JSON.
     pub layers: Option<PathBuf>,
+    /// glTF scene (camera, ground, sun, props) for a 3D package.
+    pub export_scene: Option<PathBuf>,
     /// Diagnostic image.
     pub overlay: Option<PathBuf>,
     /// Camera JSON (`-` for standard output).
@@ -407,6 +409,7 @@ impl InsertOptions {
             shadow_softness: DEFAULT_SHADOW_SOFTNESS,
             output: None,
             layers: None,
+            export_scene: None,
             overlay: None,
             json: None,
             force: false,
@@ -430,6 +433,7 @@ impl InsertOptions {
             "sun-azimuth" => self.sun_azimuth = num(v)?,
             "shadow-softness" => self.shadow_softness = parse_number(key, v)?,
             "layers" => self.layers = Some(PathBuf::from(v)),
+            "export-scene" => self.export_scene = Some(PathBuf::from(v)),
             "objects" => c.objects = Some(PathBuf::from(v)),
             "horizon-y" => c.horizon_y = Some(num(v)?),
             "pitch" => c.pitch = Some(num(v)?),

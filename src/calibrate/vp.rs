@@ -490,7 +490,7 @@ fn consensus(lines: &[Line], fr: &Frame, vps: &[[f64; 3]]) -> (f64, f64) {
 /// of its VPs: the zenith it implies and the detected VPs that lie on its horizon. A wrong zenith
 /// (for example ground lines steep in the image, mistaken for verticals) then loses to the
 /// hypothesis that explains those lines as horizontal. The score is charged a heavy-tailed
-/// plausibility cost of the camera's pitch and roll ([`PLAUSIBILITY_WEIGHT`]), so that a pair of
+/// plausibility cost of the camera's pitch and roll (`PLAUSIBILITY_WEIGHT`), so that a pair of
 /// clutter VPs implying a steeply tilted camera loses to a level reading of fewer segments.
 pub fn initialise(segs: &[Segment], det: &Detection, fr: &Frame, priors: &[Prior; 3]) -> Init {
     let (pp, scale) = (fr.pp, fr.scale);

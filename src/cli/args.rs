@@ -207,6 +207,11 @@ pub struct InsertArgs {
     /// Also write the prop layer (RGBA), the shadow matte and the camera JSON into DIR.
     #[arg(long, value_name = "DIR")]
     pub layers: Option<PathBuf>,
+    /// Also write the scene as glTF 2.0 (FILE.gltf): the matched camera with the photo as its
+    /// background, the ground as a shadow catcher, the sun and the props; open it in Blender
+    /// with `tools/blender_import.py`.
+    #[arg(long, value_name = "FILE")]
+    pub export_scene: Option<PathBuf>,
     /// Write a diagnostic image: boxes (green usable, red not or outliers), reprojected tops
     /// (blue), horizon (yellow), 1 m ground grid, a legend; written even when the command refuses.
     #[arg(long, value_name = "FILE")]
@@ -275,6 +280,7 @@ impl InsertArgs {
             shadow_softness: self.shadow_softness,
             output: self.output.clone(),
             layers: self.layers.clone(),
+            export_scene: self.export_scene.clone(),
             overlay: self.overlay.clone(),
             json: self.json.clone(),
             force: self.force,

@@ -22,6 +22,7 @@ use crate::estimate::learned::LearnedError;
 use crate::estimate::EstimateError;
 use crate::io::IoError;
 use crate::render::RenderError;
+use crate::scene_export::SceneExportError;
 
 pub use args::{CameraArgs, DetectArgs, EstimateArgs, InputArgs, InsertArgs, TrainScaleArgs};
 
@@ -73,6 +74,11 @@ fn is_input_error(e: &app::Error) -> bool {
         ),
         E::Batch(b) => !matches!(b, BatchError::Gpu { .. } | BatchError::ReportWrite { .. }),
         E::Learned(l) => matches!(l, LearnedError::Options(_)),
+        E::SceneExport(x) => match x {
+            SceneExportError::Io(io) => !io.is_internal(),
+            SceneExportError::NotGltf(_) | SceneExportError::NoFolder(_) => true,
+            SceneExportError::NotFinite(_) | SceneExportError::Texture(_) => false,
+        },
         E::Composite(_) | E::Internal(_) => false,
     }
 }

@@ -14,7 +14,7 @@ use crate::app::insert::JobOptions;
 use crate::app::options::InsertOptions;
 
 /// Keys accepted in manifests, `--set` and study settings.
-pub const KEYS: [&str; 21] = [
+pub const KEYS: [&str; 22] = [
     "prop",
     "height",
     "yaw",
@@ -36,13 +36,14 @@ pub const KEYS: [&str; 21] = [
     "prior",
     "max-pixels",
     "layers",
+    "export-scene",
 ];
 
 /// Keys that may be given more than once.
 const MULTI_KEYS: [&str; 2] = ["at", "prior"];
 
 /// Keys whose values are paths (resolved against a manifest's folder).
-pub const PATH_KEYS: [&str; 3] = ["prop", "objects", "layers"];
+pub const PATH_KEYS: [&str; 4] = ["prop", "objects", "layers", "export-scene"];
 
 /// An ordered list of `KEY=VALUE` settings.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
