@@ -5,6 +5,17 @@
 //! decoding, NMS, matching, usability) on a 1080p and a 12 MP photo (the committed kite.jpg scaled
 //! up), at 1 and 2 libtorch threads; (2) how many keypoints the pose modes find on the people of the
 //! committed test photos (whole image vs crops around the person boxes).
+//!
+//! `--labels DIR [--threads N]` instead measures detection against labelled frames: `DIR/gt.json`
+//! in the development-set format (a list of frames with `file`, `objects` of `class`, `bbox_px`
+//! `[x1, y1, x2, y2]`, `usable_reference`; e.g. `../shared/data/dev/kitti`) and, where present,
+//! KITTI `DIR/label_2/<stem>.txt` for the `DontCare` regions. Prints the recall of the usable
+//! references by class and height band (found: a detection of the same class at IoU ≥ 0.5; found
+//! and usable: that detection also judged usable), the precision against every labelled object
+//! (a detection matches one labelled object of a compatible class one-to-one at IoU ≥ 0.5; one
+//! lying mostly in a `DontCare` region counts neither way; any other counts against), the frames
+//! with at least one correct usable detection and the time per frame (`Detector::detect`).
+use std::path::Path;
 use std::time::Instant;
 
 use svm_insert::detect::{movenet, nanodet, Detector, DetectorOptions, PoseMode};
@@ -25,6 +36,12 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
+    if let Some(dir) = arg_value(&args, "--labels") {
+        let threads = arg_value(&args, "--threads")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(2);
+        return labels::run(Path::new(&dir), threads);
+    }
     let iters: usize = args
         .iter()
         .position(|a| a == "--iters")
@@ -196,6 +213,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
+fn arg_value(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
 fn load_nano() -> Result<tch::CModule, Box<dyn std::error::Error>> {
     load("nanodet-416.pt")
 }
@@ -212,4 +236,275 @@ fn load(name: &str) -> Result<tch::CModule, Box<dyn std::error::Error>> {
     m.to(tch::Device::Cpu, Kind::Float, false);
     m.set_eval();
     Ok(m)
+}
+
+/// `--labels DIR`: recall, precision and time per frame against labelled frames.
+mod labels {
+    use std::collections::BTreeMap;
+    use std::path::Path;
+    use std::time::Instant;
+
+    use serde::Deserialize;
+    use svm_insert::detect::{iou, Detection, Detector, DetectorOptions, ObjectClass};
+
+    /// The usual detection criterion (PASCAL VOC, KITTI's 2D benchmark for pedestrians).
+    const MATCH_IOU: f64 = 0.5;
+    /// A detection lies in a `DontCare` region when this fraction of its area is inside one.
+    const DONT_CARE_FRACTION: f64 = 0.5;
+    /// Smallest usable references the targets count (the issue's bands): cars 25 px, people 40 px.
+    const MIN_CAR_PX: f64 = 25.0;
+    /// See [`MIN_CAR_PX`].
+    const MIN_PERSON_PX: f64 = 40.0;
+
+    #[derive(Deserialize)]
+    struct GtObject {
+        class: String,
+        bbox_px: [f64; 4],
+        #[serde(default)]
+        usable_reference: bool,
+    }
+
+    #[derive(Deserialize)]
+    struct Frame {
+        file: String,
+        #[serde(default)]
+        objects: Vec<GtObject>,
+    }
+
+    /// The detector class a labelled reference is (Car, Pedestrian).
+    fn reference_class(label: &str) -> Option<ObjectClass> {
+        match label.to_ascii_lowercase().as_str() {
+            "car" => Some(ObjectClass::Car),
+            "pedestrian" | "person" => Some(ObjectClass::Person),
+            _ => None,
+        }
+    }
+
+    /// Whether a detection of `class` on a labelled object of class `label` is a correct box: a
+    /// person box on a pedestrian, a sitting person or a cyclist; a car box on a car or a van
+    /// (KITTI's vans are minivans and MPVs, COCO's "car"). A person or car box on a truck, tram or
+    /// anything else is a class confusion and counts against.
+    fn compatible(class: ObjectClass, label: &str) -> bool {
+        let l = label.to_ascii_lowercase();
+        match class {
+            ObjectClass::Person => matches!(
+                l.as_str(),
+                "pedestrian" | "person" | "person_sitting" | "cyclist"
+            ),
+            ObjectClass::Car => matches!(l.as_str(), "car" | "van"),
+        }
+    }
+
+    fn band(class: ObjectClass, h: f64) -> &'static str {
+        match class {
+            ObjectClass::Car if h < MIN_CAR_PX => "car < 25 px",
+            ObjectClass::Car if h < 50.0 => "car 25–50 px",
+            ObjectClass::Car => "car ≥ 50 px",
+            ObjectClass::Person if h < MIN_PERSON_PX => "person < 40 px",
+            ObjectClass::Person if h < 80.0 => "person 40–80 px",
+            ObjectClass::Person => "person ≥ 80 px",
+        }
+    }
+
+    fn in_target(class: ObjectClass, h: f64) -> bool {
+        match class {
+            ObjectClass::Car => h >= MIN_CAR_PX,
+            ObjectClass::Person => h >= MIN_PERSON_PX,
+        }
+    }
+
+    /// KITTI `DontCare` boxes of a frame's `label_2/<stem>.txt` (none when absent).
+    fn dont_care(dir: &Path, file: &str) -> Vec<[f64; 4]> {
+        let stem = Path::new(file)
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or_default();
+        let text = std::fs::read_to_string(dir.join("label_2").join(format!("{stem}.txt")))
+            .unwrap_or_default();
+        text.lines()
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                if f.first() != Some(&"DontCare") || f.len() < 8 {
+                    return None;
+                }
+                let v: Vec<f64> = f[4..8].iter().filter_map(|x| x.parse().ok()).collect();
+                (v.len() == 4).then(|| [v[0], v[1], v[2], v[3]])
+            })
+            .collect()
+    }
+
+    #[derive(Default)]
+    struct Counts {
+        refs: usize,
+        found: usize,
+        usable: usize,
+    }
+
+    pub fn run(dir: &Path, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
+        let frames: Vec<Frame> =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
+        let det = Detector::new(&DetectorOptions {
+            threads,
+            ..DetectorOptions::default()
+        })?;
+        let mut bands: BTreeMap<&str, Counts> = BTreeMap::new();
+        let (mut target, mut all) = (Counts::default(), Counts::default());
+        let (mut tp, mut fp, mut ignored) = (0usize, 0usize, 0usize);
+        let (mut usable_tp, mut usable_fp) = (0usize, 0usize);
+        let (mut frames_ref, mut frames_any) = (0usize, 0usize);
+        let mut times = Vec::new();
+        let mut lines = Vec::new();
+        for f in &frames {
+            let img = image::open(dir.join(&f.file))?.to_rgb8();
+            // one untimed call per frame size would hide the first call's cost; the detector is warm
+            // after the first frame, and every frame has the same size class
+            let t = Instant::now();
+            let dets = det.detect(&img)?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            let dc = dont_care(dir, &f.file);
+            // precision: one-to-one greedy matching, best score first
+            let mut order: Vec<usize> = (0..dets.len()).collect();
+            order.sort_by(|&a, &b| dets[b].score.total_cmp(&dets[a].score));
+            let mut taken = vec![false; f.objects.len()];
+            let mut correct = vec![false; dets.len()];
+            for &di in &order {
+                let d: &Detection = &dets[di];
+                let best = f
+                    .objects
+                    .iter()
+                    .enumerate()
+                    .filter(|(oi, o)| !taken[*oi] && compatible(d.class, &o.class))
+                    .map(|(oi, o)| (oi, iou(&d.bbox_px, &o.bbox_px)))
+                    .filter(|&(_, v)| v >= MATCH_IOU)
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((oi, _)) = best {
+                    taken[oi] = true;
+                    correct[di] = true;
+                    tp += 1;
+                    usable_tp += usize::from(d.usable);
+                } else if dc.iter().any(|c| {
+                    svm_insert::detect::intersection(&d.bbox_px, c)
+                        >= DONT_CARE_FRACTION * svm_insert::detect::area(&d.bbox_px)
+                }) {
+                    ignored += 1;
+                } else {
+                    fp += 1;
+                    usable_fp += usize::from(d.usable);
+                    lines.push(format!(
+                        "  {}: unmatched {:?} {:?} score {:.2} ({})",
+                        f.file,
+                        d.class,
+                        d.bbox_px.map(|v| v.round()),
+                        d.score,
+                        d.reason
+                    ));
+                }
+            }
+            frames_any += usize::from(dets.iter().any(|d| d.usable));
+            frames_ref += usize::from(dets.iter().zip(&correct).any(|(d, &c)| c && d.usable));
+            // recall of the usable references
+            for o in f.objects.iter().filter(|o| o.usable_reference) {
+                let Some(class) = reference_class(&o.class) else {
+                    continue;
+                };
+                let h = o.bbox_px[3] - o.bbox_px[1];
+                let hit = dets
+                    .iter()
+                    .filter(|d| d.class == class)
+                    .map(|d| (d, iou(&d.bbox_px, &o.bbox_px)))
+                    .filter(|&(_, v)| v >= MATCH_IOU)
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                let usable = hit.is_some_and(|(d, _)| d.usable);
+                if hit.is_none() {
+                    lines.push(format!(
+                        "  {}: missed {:?} {:?} ({h:.0} px)",
+                        f.file,
+                        class,
+                        o.bbox_px.map(|v| v.round())
+                    ));
+                } else if !usable {
+                    lines.push(format!(
+                        "  {}: found, not usable {:?} {:?} ({h:.0} px): {}",
+                        f.file,
+                        class,
+                        o.bbox_px.map(|v| v.round()),
+                        hit.map(|(d, _)| d.reason.as_str()).unwrap_or_default()
+                    ));
+                }
+                let add = |c: &mut Counts| {
+                    c.refs += 1;
+                    c.found += usize::from(hit.is_some());
+                    c.usable += usize::from(usable);
+                };
+                add(bands.entry(band(class, h)).or_default());
+                add(&mut all);
+                if in_target(class, h) {
+                    add(&mut target);
+                }
+            }
+        }
+        let pct = |a: usize, b: usize| {
+            if b == 0 {
+                "—".to_string()
+            } else {
+                format!("{:.1} %", 100.0 * a as f64 / b as f64)
+            }
+        };
+        let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+        println!(
+            "# bench_detect --labels {} ({} frames, {threads} threads; loadavg {})",
+            dir.display(),
+            frames.len(),
+            load.trim()
+        );
+        println!("| usable references | count | found (IoU ≥ 0.5) | found and judged usable |");
+        println!("| --- | --- | --- | --- |");
+        for (name, c) in &bands {
+            println!(
+                "| {name} | {} | {} ({}) | {} ({}) |",
+                c.refs,
+                c.found,
+                pct(c.found, c.refs),
+                c.usable,
+                pct(c.usable, c.refs)
+            );
+        }
+        for (name, c) in [
+            ("**target bands** (cars ≥ 25 px, people ≥ 40 px)", &target),
+            ("all", &all),
+        ] {
+            println!(
+                "| {name} | {} | {} ({}) | {} ({}) |",
+                c.refs,
+                c.found,
+                pct(c.found, c.refs),
+                c.usable,
+                pct(c.usable, c.refs)
+            );
+        }
+        println!();
+        println!("| detections | correct | wrong | in DontCare | precision |");
+        println!("| --- | --- | --- | --- | --- |");
+        println!("| all | {tp} | {fp} | {ignored} | {} |", pct(tp, tp + fp));
+        println!(
+            "| judged usable | {usable_tp} | {usable_fp} | | {} |",
+            pct(usable_tp, usable_tp + usable_fp)
+        );
+        println!();
+        times.sort_by(f64::total_cmp);
+        let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
+        println!(
+            "frames with a correct usable detection: {frames_ref} of {} (with any usable detection: {frames_any}); \
+             detect time per frame: median {:.0} ms, mean {mean:.0} ms, max {:.0} ms (first frame included)",
+            frames.len(),
+            times.get(times.len() / 2).copied().unwrap_or(0.0),
+            times.last().copied().unwrap_or(0.0),
+        );
+        println!();
+        println!("misses and wrong boxes:");
+        for l in lines {
+            println!("{l}");
+        }
+        Ok(())
+    }
 }
