@@ -378,6 +378,16 @@ mod labels {
                     .filter(|&(_, v)| v >= MATCH_IOU)
                     .max_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((oi, _)) = best {
+                    if std::env::var_os("BENCH_DETECT_VERBOSE").is_some() {
+                        lines.push(format!(
+                            "  {}: correct {:?} {:?} score {:.2} ({})",
+                            f.file,
+                            d.class,
+                            d.bbox_px.map(|v| v.round()),
+                            d.score,
+                            d.reason
+                        ));
+                    }
                     taken[oi] = true;
                     correct[di] = true;
                     tp += 1;

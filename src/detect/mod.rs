@@ -41,6 +41,7 @@ pub mod keypoints;
 pub mod movenet;
 pub mod nanodet;
 pub mod overlay;
+pub mod tiling;
 pub mod torchvision;
 pub mod usability;
 
@@ -192,6 +193,13 @@ pub struct DetectorOptions {
     pub pose_all_people: bool,
     /// Usability thresholds.
     pub usability: usability::UsabilityOptions,
+    /// Built-in detector: boxes less tall than this (image pixels) are not reported. They can be
+    /// no reference (below [`usability::DEFAULT_MIN_HEIGHT_PX`], "too small") and are NanoDet-m's
+    /// least reliable: 2–3 cells of its finest (stride-8) grid even in a tile.
+    pub min_box_height_px: f64,
+    /// Tiled inference of the built-in box detector ([`tiling`]; the custom model runs on the
+    /// whole image only).
+    pub tiling: tiling::Tiling,
 }
 
 /// Default minimum score: NanoDet's scores are GFL quality scores (IoU-calibrated, lower than
@@ -200,6 +208,10 @@ pub struct DetectorOptions {
 pub const DEFAULT_SCORE_THRESHOLD: f64 = 0.4;
 /// NanoDet's own NMS IoU threshold (nanodet-m.yml, `nms: iou_threshold: 0.6`).
 pub const DEFAULT_NMS_IOU: f64 = 0.6;
+/// Default least reported box height: the usability minimum,
+/// [`usability::DEFAULT_MIN_HEIGHT_PX`] (20 px). On the KITTI dev frames 7 of the 10 boxes below it
+/// were on nothing labelled (examples/bench_detect.rs `--labels`).
+pub const DEFAULT_MIN_BOX_HEIGHT_PX: f64 = usability::DEFAULT_MIN_HEIGHT_PX;
 /// Default crop budget: at most two MoveNet passes (2 × 3 crops), bounding the detect step's cost
 /// on crowded photos; candidate references and the largest people (the best scale references) go
 /// first.
@@ -217,6 +229,8 @@ impl Default for DetectorOptions {
             crops_per_pass: movenet::DEFAULT_CROPS_PER_PASS,
             pose_all_people: false,
             usability: usability::UsabilityOptions::default(),
+            tiling: tiling::Tiling::default(),
+            min_box_height_px: DEFAULT_MIN_BOX_HEIGHT_PX,
         }
     }
 }
@@ -306,9 +320,22 @@ impl Detector {
     fn boxes_of_tensor(&self, full: &Tensor, img: &image::RgbImage) -> Result<Vec<RawBox>> {
         let (w, h) = (img.width(), img.height());
         match &self.boxes {
-            BoxModel::NanoDet(n) => {
-                n.detect_tensor(full, w, h, self.opts.score_threshold, self.opts.nms_iou)
-            }
+            BoxModel::NanoDet(n) => n.detect_tiled(
+                full,
+                w,
+                h,
+                &tiling::plan_tiles(w, h, &self.opts.tiling),
+                nanodet::Thresholds {
+                    score: self.opts.score_threshold,
+                    tile_score: self
+                        .opts
+                        .tiling
+                        .score_threshold
+                        .max(self.opts.score_threshold),
+                    min_height_px: self.opts.min_box_height_px,
+                },
+                self.opts.nms_iou,
+            ),
             BoxModel::Custom(c) => c.detect_tensor(full, w, h, self.opts.score_threshold),
         }
     }

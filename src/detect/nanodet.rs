@@ -16,7 +16,7 @@
 
 use tch::{CModule, Kind, Tensor};
 
-use super::{iou, to_vec_f32, torch_err, DetectError, ObjectClass, RawBox, Result};
+use super::{iou, tiling, to_vec_f32, torch_err, DetectError, ObjectClass, RawBox, Result};
 
 /// Network input side (the TFJS model's fixed input, `nanodet.json` signature).
 pub const INPUT_SIZE: i64 = 416;
@@ -30,6 +30,49 @@ pub const BINS: usize = 11;
 pub const COCO_PERSON: usize = 0;
 /// COCO-80 index of "car".
 pub const COCO_CAR: usize = 2;
+/// COCO-80 index of "bus".
+pub const COCO_BUS: usize = 5;
+/// COCO-80 index of "train" (KITTI's trams).
+pub const COCO_TRAIN: usize = 6;
+/// COCO-80 index of "truck".
+pub const COCO_TRUCK: usize = 7;
+/// The classes kept as references: person (0) and car (2) — people and passenger cars have the
+/// narrow height distributions the estimator's priors describe (`crate::estimate`). COCO's
+/// "motorcycle" and "bicycle" are ridden or parked at any height, "bus", "truck" and "train" span
+/// 2–4.5 m: none is a reference. Bus, train and truck are still decoded ([`CONFUSERS`]) so that a
+/// box the network also reads, more confidently, as one of them is not reported as a
+/// person ([`suppress_confusions`]): on the KITTI dev frames a truck's side was read as a person.
+pub const CONFUSERS: [usize; 3] = [COCO_BUS, COCO_TRAIN, COCO_TRUCK];
+/// A person or car box is the same box as a confuser's (bus, train, truck) when their IoU is at
+/// least this (NanoDet's NMS threshold, [`super::DEFAULT_NMS_IOU`], would merge them were they
+/// one class).
+pub const CONFUSION_IOU: f64 = 0.6;
+/// A person box wider than this times its height is not a standing, walking or sitting person
+/// (a lying one at best, no reference and no place to stand a prop): it is dropped. On the KITTI
+/// dev frames both such boxes were cars read as people.
+pub const PERSON_MAX_ASPECT: f64 = 1.0;
+
+/// Drops the class confusions among `boxes`: a person box that a more confident bus, train or truck
+/// box (`confusers`, `(box, score)`) matches at IoU ≥ [`CONFUSION_IOU`], and a person box wider than
+/// [`PERSON_MAX_ASPECT`] × its height. Car boxes are kept where a truck box
+/// is more confident: COCO's "truck" takes in pickups and SUV-like vans that are cars to KITTI
+/// (on the KITTI dev frames suppressing them lost a usable 55 px car and removed no wrong box).
+pub fn suppress_confusions(boxes: Vec<RawBox>, confusers: &[([f64; 4], f64)]) -> Vec<RawBox> {
+    boxes
+        .into_iter()
+        .filter(|b| {
+            let confused = b.class == ObjectClass::Person
+                && confusers
+                    .iter()
+                    .any(|(c, s)| *s > b.score && iou(c, &b.bbox) >= CONFUSION_IOU);
+            let [x1, y1, x2, y2] = b.bbox;
+            let wide_person =
+                b.class == ObjectClass::Person && x2 - x1 > PERSON_MAX_ASPECT * (y2 - y1);
+            !confused && !wide_person
+        })
+        .collect()
+}
+
 /// NanoDet's input normalisation, BGR order, 0..255 scale (nanodet-m.yml `normalize:
 /// [[103.53, 116.28, 123.675], [57.375, 57.12, 58.395]]`). On the test photos it gives the true
 /// people clearly higher scores than RGB / 255 does (e.g. 0.54 vs 0.39) while false boxes stay put.
@@ -52,6 +95,15 @@ impl NanoDet {
     /// Raw forward pass on a `[1, 3, 416, 416]` f32 tensor ([`normalize`]d): `(scores, boxes)` flattened,
     /// `[3549 × 80]` and `[3549 × 44]`.
     pub fn forward_raw(&self, input: &Tensor) -> Result<(Vec<f32>, Vec<f32>)> {
+        self.forward_strip(input, 1)
+    }
+
+    /// Raw forward pass on a `[1, 3, 416, W]` strip of `views` inputs side by side
+    /// ([`strip_width`]): `(scores, boxes)` flattened over the strip's anchors
+    /// ([`strip_anchors`]). The network is fully convolutional; the traced graph's batch dimension
+    /// is fixed at 1 (its channel shuffles reshape with batch 1: a `[B, 3, 416, 416]` batch gives
+    /// wrong scores), so views go side by side in one tensor instead.
+    pub fn forward_strip(&self, input: &Tensor, views: usize) -> Result<(Vec<f32>, Vec<f32>)> {
         let out = self
             .module
             .forward_is(&[tch::IValue::Tensor(input.shallow_clone())])
@@ -66,7 +118,7 @@ impl NanoDet {
             }
             other => return Err(bad(format!("tuple expected, got {other:?}"))),
         };
-        let n = num_anchors() as i64;
+        let n = strip_anchors(views) as i64;
         if s.size() != [1, n, NUM_CLASSES as i64] || b.size() != [1, n, 4 * BINS as i64] {
             return Err(bad(format!("shapes {:?} {:?}", s.size(), b.size())));
         }
@@ -87,7 +139,7 @@ impl NanoDet {
         self.detect_tensor(&full, img.width(), img.height(), score_threshold, nms_iou)
     }
 
-    /// As [`NanoDet::detect`] on an [`image_tensor`].
+    /// As [`NanoDet::detect`] on an [`image_tensor`], the whole image only.
     pub fn detect_tensor(
         &self,
         full: &Tensor,
@@ -96,18 +148,116 @@ impl NanoDet {
         score_threshold: f64,
         nms_iou: f64,
     ) -> Result<Vec<RawBox>> {
-        let input = normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?;
-        let (scores, boxes) = self.forward_raw(&input)?;
-        let dets = decode(
-            &scores,
-            NUM_CLASSES,
-            &boxes,
-            f64::from(w),
-            f64::from(h),
-            score_threshold,
-        )?;
-        Ok(nms(dets, nms_iou))
+        self.detect_tiled(
+            full,
+            w,
+            h,
+            &[],
+            Thresholds {
+                score: score_threshold,
+                tile_score: score_threshold,
+                min_height_px: 0.0,
+            },
+            nms_iou,
+        )
     }
+
+    /// The whole image plus `tiles` (`[x0, y0, x1, y1]` pixel rectangles, [`tiling::plan_tiles`]),
+    /// each stretched to 416×416, side by side in one strip tensor ([`strip_width`]) and one forward
+    /// pass; boxes merged by [`tiling::merge`].
+    pub fn detect_tiled(
+        &self,
+        full: &Tensor,
+        w: u32,
+        h: u32,
+        tiles: &[[i64; 4]],
+        thresholds: Thresholds,
+        nms_iou: f64,
+    ) -> Result<Vec<RawBox>> {
+        let whole = [0, 0, i64::from(w), i64::from(h)];
+        let views: Vec<[i64; 4]> = std::iter::once(whole)
+            .chain(tiles.iter().copied())
+            .collect();
+        let e = torch_err("NanoDet tiles");
+        let input = if views.len() == 1 {
+            normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?
+        } else {
+            let strip = Tensor::f_zeros(
+                [1, 3, INPUT_SIZE, strip_width(views.len()) as i64],
+                (Kind::Float, tch::Device::Cpu),
+            )
+            .map_err(e)?;
+            for (k, v) in views.iter().enumerate() {
+                let region = full
+                    .f_narrow(2, v[1], v[3] - v[1])
+                    .and_then(|t| t.f_narrow(3, v[0], v[2] - v[0]))
+                    .map_err(torch_err("NanoDet tile"))?;
+                let x = normalize(&resize(&region, INPUT_SIZE, INPUT_SIZE)?)?;
+                let off = (k * (INPUT_SIZE as usize + STRIP_GAP)) as i64;
+                strip
+                    .f_narrow(3, off, INPUT_SIZE)
+                    .and_then(|mut d| d.f_copy_(&x))
+                    .map_err(torch_err("NanoDet tiles"))?;
+            }
+            strip
+        };
+        let (scores, raw) = self.forward_strip(&input, views.len())?;
+        let regions: Vec<[f64; 4]> = views.iter().map(|v| v.map(|c| c as f64)).collect();
+        let wanted = [
+            (COCO_PERSON, Some(ObjectClass::Person)),
+            (COCO_CAR, Some(ObjectClass::Car)),
+            (COCO_BUS, None),
+            (COCO_TRAIN, None),
+            (COCO_TRUCK, None),
+        ];
+        let low = thresholds.score.min(thresholds.tile_score);
+        let decoded = decode_classes(&scores, NUM_CLASSES, &raw, &regions, low, &wanted)?;
+        let (mut boxes, mut confusers) = (Vec::new(), Vec::new());
+        for (k, class, bbox, score) in decoded {
+            let threshold = if k == 0 {
+                thresholds.score
+            } else {
+                thresholds.tile_score
+            };
+            if score < threshold {
+                continue;
+            }
+            match class {
+                None => confusers.push((bbox, score)),
+                Some(class) if bbox[3] - bbox[1] >= thresholds.min_height_px => {
+                    let raw = RawBox {
+                        class,
+                        bbox,
+                        score,
+                        keypoints: None,
+                    };
+                    boxes.push(match k {
+                        0 => tiling::ViewBox::whole(raw, w, h),
+                        _ => tiling::ViewBox::in_tile(raw, &views[k], w, h),
+                    });
+                }
+                Some(_) => {}
+            }
+        }
+        let merged = if tiles.is_empty() {
+            nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou)
+        } else {
+            tiling::merge(boxes, nms_iou)
+        };
+        Ok(suppress_confusions(merged, &confusers))
+    }
+}
+
+/// Score and size thresholds of [`NanoDet::detect_tiled`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thresholds {
+    /// Least score of a box of the whole-photo view.
+    pub score: f64,
+    /// Least score of a box of a tile ([`tiling::Tiling::score_threshold`]).
+    pub tile_score: f64,
+    /// Boxes less tall than this (image pixels) are not reported
+    /// ([`super::DetectorOptions::min_box_height_px`]).
+    pub min_height_px: f64,
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {
@@ -117,12 +267,26 @@ fn bad(detail: impl Into<String>) -> DetectError {
     }
 }
 
+/// Zero columns between the views of a strip: one stride-32 cell, so every view starts on the
+/// coarsest grid (416 = 13 × 32) and sees a border like the network's own zero padding (0 after
+/// [`normalize`] is the mean colour) rather than its neighbour's pixels.
+pub const STRIP_GAP: usize = 32;
+
 /// Total anchors over the three levels at 416: 3549.
 pub fn num_anchors() -> usize {
-    STRIDES
-        .iter()
-        .map(|s| (INPUT_SIZE as usize / s).pow(2))
-        .sum()
+    strip_anchors(1)
+}
+
+/// Width in pixels of a strip of `views` 416×416 inputs separated by [`STRIP_GAP`].
+pub fn strip_width(views: usize) -> usize {
+    let side = INPUT_SIZE as usize;
+    views.max(1) * side + (views.max(1) - 1) * STRIP_GAP
+}
+
+/// Anchors over the three levels of a strip of `views` inputs.
+pub fn strip_anchors(views: usize) -> usize {
+    let (sw, sh) = (strip_width(views), INPUT_SIZE as usize);
+    STRIDES.iter().map(|s| (sw / s) * (sh / s)).sum()
 }
 
 /// `[1, 3, H, W]` uint8 tensor of an RGB image: a view of the pixels in channels-last layout (no
@@ -168,52 +332,118 @@ pub fn decode(
     img_h: f64,
     score_threshold: f64,
 ) -> Result<Vec<RawBox>> {
-    let n = num_anchors();
-    if scores.len() != n * classes || boxes.len() != n * 4 * BINS || classes <= COCO_CAR {
+    Ok(decode_views(
+        scores,
+        classes,
+        boxes,
+        &[[0.0, 0.0, img_w, img_h]],
+        score_threshold,
+    )?
+    .into_iter()
+    .map(|(_, d)| d)
+    .collect())
+}
+
+/// As [`decode`] for a strip of `regions.len()` inputs ([`strip_width`]), input `k` showing the
+/// image region `regions[k]` = `[x0, y0, x1, y1]` stretched to 416×416: `(k, box)` pairs, boxes in
+/// image pixels clamped to their region. Anchors in the gaps are skipped.
+pub fn decode_views(
+    scores: &[f32],
+    classes: usize,
+    boxes: &[f32],
+    regions: &[[f64; 4]],
+    score_threshold: f64,
+) -> Result<Vec<(usize, RawBox)>> {
+    let kept = [
+        (COCO_PERSON, Some(ObjectClass::Person)),
+        (COCO_CAR, Some(ObjectClass::Car)),
+    ];
+    Ok(
+        decode_classes(scores, classes, boxes, regions, score_threshold, &kept)?
+            .into_iter()
+            .filter_map(|(k, class, bbox, score)| {
+                class.map(|class| {
+                    (
+                        k,
+                        RawBox {
+                            class,
+                            bbox,
+                            score,
+                            keypoints: None,
+                        },
+                    )
+                })
+            })
+            .collect(),
+    )
+}
+
+/// One decoded box of [`decode_classes`]: view index, the class (`None` for a confuser class),
+/// box in image pixels, score.
+type Decoded = (usize, Option<ObjectClass>, [f64; 4], f64);
+
+/// The decoder of [`decode_views`] for the COCO indices of `wanted`, each with the class it is
+/// reported as (`None`: a class kept only to rule out confusions, [`CONFUSERS`]).
+fn decode_classes(
+    scores: &[f32],
+    classes: usize,
+    boxes: &[f32],
+    regions: &[[f64; 4]],
+    score_threshold: f64,
+    wanted: &[(usize, Option<ObjectClass>)],
+) -> Result<Vec<Decoded>> {
+    let n = strip_anchors(regions.len());
+    if scores.len() != n * classes || boxes.len() != n * 4 * BINS || classes <= COCO_TRUCK {
         return Err(bad(format!(
             "decode: {} scores, {} box values for {n} anchors",
             scores.len(),
             boxes.len()
         )));
     }
-    let sx = img_w / INPUT_SIZE as f64;
-    let sy = img_h / INPUT_SIZE as f64;
+    let side = INPUT_SIZE as f64;
+    let pitch = side + STRIP_GAP as f64;
+    let (sw, sh) = (strip_width(regions.len()), INPUT_SIZE as usize);
     let mut out = Vec::new();
     let mut anchor = 0usize;
     for &stride in &STRIDES {
-        let grid = INPUT_SIZE as usize / stride;
-        for cell in 0..grid * grid {
+        let (gw, gh) = (sw / stride, sh / stride);
+        for cell in 0..gw * gh {
             let i = anchor + cell;
-            for (cls, class) in [
-                (COCO_PERSON, ObjectClass::Person),
-                (COCO_CAR, ObjectClass::Car),
-            ] {
-                let score = f64::from(scores[i * classes + cls]);
+            let cx_strip = ((cell % gw) as f64 + 0.5) * stride as f64;
+            let k = (cx_strip / pitch).floor() as usize;
+            let cx = cx_strip - k as f64 * pitch;
+            let Some(&[rx, ry, rx1, ry1]) = regions.get(k) else {
+                continue;
+            };
+            if cx >= side {
+                continue;
+            }
+            let cy = ((cell / gw) as f64 + 0.5) * stride as f64;
+            let (rw, rh) = (rx1 - rx, ry1 - ry);
+            let (sx, sy) = (rw / side, rh / side);
+            for &(cls, class) in wanted {
+                let Some(&score) = scores.get(i * classes + cls) else {
+                    continue;
+                };
+                let score = f64::from(score);
                 if score < score_threshold {
                     continue;
                 }
-                let cx = ((cell % grid) as f64 + 0.5) * stride as f64;
-                let cy = ((cell / grid) as f64 + 0.5) * stride as f64;
                 let d = &boxes[i * 4 * BINS..(i + 1) * 4 * BINS];
-                let side = |k: usize| dfl_expectation(&d[k * BINS..(k + 1) * BINS]) * stride as f64;
-                let (l, t, r, b) = (side(0), side(1), side(2), side(3));
+                let dist = |k: usize| dfl_expectation(&d[k * BINS..(k + 1) * BINS]) * stride as f64;
+                let (l, t, r, b) = (dist(0), dist(1), dist(2), dist(3));
                 let bbox = [
-                    ((cx - l) * sx).clamp(0.0, img_w),
-                    ((cy - t) * sy).clamp(0.0, img_h),
-                    ((cx + r) * sx).clamp(0.0, img_w),
-                    ((cy + b) * sy).clamp(0.0, img_h),
+                    rx + ((cx - l) * sx).clamp(0.0, rw),
+                    ry + ((cy - t) * sy).clamp(0.0, rh),
+                    rx + ((cx + r) * sx).clamp(0.0, rw),
+                    ry + ((cy + b) * sy).clamp(0.0, rh),
                 ];
                 if bbox[2] > bbox[0] && bbox[3] > bbox[1] {
-                    out.push(RawBox {
-                        class,
-                        bbox,
-                        score,
-                        keypoints: None,
-                    });
+                    out.push((k, class, bbox, score));
                 }
             }
         }
-        anchor += grid * grid;
+        anchor += gw * gh;
     }
     Ok(out)
 }

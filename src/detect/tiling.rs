@@ -1,0 +1,491 @@
+//! Tiled, multi-scale box detection (the SAHI idea: Akyon et al. 2022, "Slicing Aided Hyper
+//! Inference"): the whole photo at the network's input size, plus overlapping square tiles at
+//! (near) native resolution where the whole-photo pass shrinks the photo too much, all in one
+//! batch; the boxes of every view are merged into one box per object.
+//!
+//! NanoDet-m sees a 1242×375 dash-cam frame stretched into 416×416: a car 60 px tall in the frame
+//! is 20 px wide there and its features are gone. Four 375-px tiles of the same frame show it at
+//! 1.1× instead (examples/bench_detect.rs `--labels`, README "Detection").
+//!
+//! # Choosing the tiles ([`plan_tiles`])
+//! No tiles when the photo's long side is at most [`MIN_DOWNSCALE`] × 416 (a 640×480 or 768×576
+//! photo: the whole-photo pass already sees it at ≥ half resolution). Otherwise the grid of at most
+//! [`Tiling::max_tiles`] square tiles whose side is smallest, with neighbours overlapping by at
+//! least [`Tiling::min_overlap`] of the side, the side at least 416 / [`MAX_UPSCALE`] and at most
+//! the photo's short side; and only when the tiles show the photo at least [`MIN_GAIN`] × larger
+//! than the whole-photo pass does along its long side. A 1242×375 frame gets 1 × 4 tiles of
+//! 375 px (1.11× into the network), a 1920×1080 photo 2 × 3 tiles of 739 px (0.56×, against the
+//! whole pass's 0.22× across), a 4000×3000 photo 2 × 3 tiles of 1667 px (0.25×, against 0.10×).
+//!
+//! # Merging ([`merge`])
+//! 1. A tile's box that touches one of the tile's edges inside the photo (not a photo border) is
+//!    *cut*: it shows a part of an object. Cut boxes of one class on either side of a seam
+//!    (one cut at its right edge, the other at its left, or bottom/top), overlapping and aligned
+//!    across the seam, are fused into their union.
+//! 2. A box still cut is dropped: the tiles overlap, so an object cut by one tile's edge is whole
+//!    in the neighbouring tile (narrower than the overlap), or cut there too and fused in step 1,
+//!    or whole in the whole-photo pass (too large for a tile); a part of an object is no reference.
+//! 3. Class-aware greedy NMS over the rest, by IoU ([`super::DetectorOptions::nms_iou`]) or by the
+//!    intersection over the smaller box ([`CONTAINED`]): the whole-photo pass and a tile find the
+//!    same object with slightly different boxes. The kept box has the best score and the extent
+//!    of the finest view among the boxes it suppresses ([`FINER_VIEW`]).
+//!
+//! Truncation is judged afterwards on the merged boxes against the photo's own borders only
+//! ([`super::usability::box_reasons`]): a tile edge never marks a box truncated.
+//!
+//! # Conventions
+//! Tiles are `[x0, y0, x1, y1]` integer pixel rectangles of the photo ([`super`] conventions).
+
+use super::{area, intersection, iou, RawBox};
+
+/// The network's input side (NanoDet-m: 416).
+pub const NET_SIDE: f64 = 416.0;
+/// No tiles when the photo's long side is at most this many network inputs: the whole-photo pass
+/// then shows it at half resolution or more, and NanoDet-m finds the people of the committed
+/// 640–773 px test photos there (tests/detect_photos.rs).
+pub const MIN_DOWNSCALE: f64 = 2.0;
+/// Tiles are upscaled at most this much into the network input: 1, no tile smaller than the input
+/// (416 px) unless the photo is (a 375 px tall frame: one row of 375 px tall tiles). Upscaling adds
+/// no detail, only tiles.
+pub const MAX_UPSCALE: f64 = 1.0;
+/// Tiles only when they show the photo at least this much larger than the whole-photo pass along
+/// its long side; less is not worth a batch several times as large.
+pub const MIN_GAIN: f64 = 1.5;
+/// Default most tiles per photo: six (2 × 3 at 1080p and 12 MP, 1 × 4 for a dash-cam frame), which
+/// with the whole photo makes a batch of seven NanoDet inputs (examples/bench_detect.rs: within the
+/// detect step's 250 ms at 1080p on 2 threads).
+pub const DEFAULT_MAX_TILES: usize = 6;
+/// Default overlap of neighbouring tiles, as a fraction of the side: 0.2, SAHI's default
+/// `overlap_ratio`; an object up to a fifth of a tile wide is whole in one of two neighbours.
+pub const DEFAULT_MIN_OVERLAP: f64 = 0.2;
+/// Default tile aspect (width / height).
+pub const DEFAULT_TILE_ASPECT: f64 = 1.0;
+/// Default least score of a tile's box: 0.45, above the whole-photo view's 0.4
+/// ([`super::DEFAULT_SCORE_THRESHOLD`]). A tile shows small objects and texture 2–5× larger than
+/// the whole-photo view, and NanoDet-m gives more false boxes there: on the KITTI dev frames
+/// (examples/bench_detect.rs `--labels`) the boxes scoring 0.40–0.45 were mostly on nothing
+/// labelled (small "people" on poles and tree trunks), the correct ones mostly above 0.45.
+pub const DEFAULT_TILE_SCORE_THRESHOLD: f64 = 0.45;
+/// A box edge within this many network pixels of a tile edge touches it (as
+/// [`super::usability::DEFAULT_BORDER_MARGIN_PX`] for the photo's border, in the tile's own input).
+pub const TILE_EDGE_MARGIN_NET_PX: f64 = 2.0;
+/// Two cut boxes on either side of a seam are one object when their extents across the seam's
+/// direction overlap by at least this IoU (1-D): the two halves of one car share its top and bottom.
+pub const SEAM_ALIGN_IOU: f64 = 0.6;
+/// A view is finer than another when it shows the photo at least this much larger (tiles of one
+/// photo have one scale; the whole-photo view is coarser by [`MIN_GAIN`] or more).
+pub const FINER_VIEW: f64 = 1.2;
+/// Same-class boxes whose intersection is at least this fraction of the smaller one are one object
+/// (a tile's box and the whole-photo pass's box of the same car differ by more than NMS's IoU).
+pub const CONTAINED: f64 = 0.8;
+
+/// How a photo is tiled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tiling {
+    /// Most tiles per photo (0: no tiling, the whole-photo pass only).
+    pub max_tiles: usize,
+    /// Least overlap of neighbouring tiles, as a fraction of the tile side.
+    pub min_overlap: f64,
+    /// Tile width over height; each tile is stretched to the square input like the whole photo.
+    pub aspect: f64,
+    /// Least score of a tile's box (the whole-photo view keeps
+    /// [`super::DetectorOptions::score_threshold`]).
+    pub score_threshold: f64,
+}
+
+impl Default for Tiling {
+    fn default() -> Self {
+        Self {
+            max_tiles: DEFAULT_MAX_TILES,
+            min_overlap: DEFAULT_MIN_OVERLAP,
+            score_threshold: DEFAULT_TILE_SCORE_THRESHOLD,
+            aspect: DEFAULT_TILE_ASPECT,
+        }
+    }
+}
+
+impl Tiling {
+    /// The whole-photo pass only.
+    pub fn off() -> Self {
+        Self {
+            max_tiles: 0,
+            ..Self::default()
+        }
+    }
+}
+
+/// Evenly spread starts of `n` windows of `side` over `len` (first at 0, last at `len - side`).
+fn starts(len: i64, side: i64, n: usize) -> Vec<i64> {
+    if n <= 1 {
+        return vec![0];
+    }
+    let span = (len - side).max(0) as f64;
+    (0..n)
+        .map(|i| (span * i as f64 / (n - 1) as f64).round() as i64)
+        .collect()
+}
+
+/// The tiles of a `w × h` photo (row-major), empty when the whole-photo pass suffices (see the
+/// module doc).
+pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    if t.max_tiles == 0 || wf.max(hf) <= MIN_DOWNSCALE * NET_SIDE || t.aspect <= 0.0 {
+        return Vec::new();
+    }
+    let a = t.aspect;
+    let o = t.min_overlap.clamp(0.0, 0.9);
+    let min_h = (NET_SIDE / MAX_UPSCALE).min(hf).min(wf / a);
+    // (tile height, tiles, rows, cols) of the best grid
+    let mut best: Option<(f64, usize, usize, usize)> = None;
+    for rows in 1..=t.max_tiles {
+        for cols in 1..=t.max_tiles / rows {
+            let need = |len: f64, n: usize| len / (n as f64 - (n as f64 - 1.0) * o);
+            let th = need(hf, rows).max(need(wf, cols) / a).max(min_h).ceil();
+            if th > hf || (a * th).round() > wf {
+                continue;
+            }
+            let better = match best {
+                None => true,
+                Some((s, n, _, _)) => th < s || (th == s && rows * cols < n),
+            };
+            if better {
+                best = Some((th, rows * cols, rows, cols));
+            }
+        }
+    }
+    let Some((th, _, rows, cols)) = best else {
+        return Vec::new();
+    };
+    let tw = (a * th).round();
+    if (wf / tw).max(hf / th) < MIN_GAIN {
+        return Vec::new();
+    }
+    let (tw, th) = (tw as i64, th as i64);
+    let mut tiles = Vec::with_capacity(rows * cols);
+    for y0 in starts(i64::from(h), th, rows) {
+        for x0 in starts(i64::from(w), tw, cols) {
+            tiles.push([x0, y0, x0 + tw, y0 + th]);
+        }
+    }
+    tiles
+}
+
+/// A box from one view, with the sides on which it is cut by a tile edge inside the photo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewBox {
+    /// The box in photo pixels.
+    pub raw: RawBox,
+    /// Cut at its left, top, right, bottom side by an edge of its tile that is not a photo border.
+    pub cut: [bool; 4],
+    /// Network input pixels per photo pixel of its view along the coarser axis (the view's
+    /// resolution).
+    pub scale: f64,
+}
+
+impl ViewBox {
+    /// A box of the whole-photo pass (never cut).
+    pub fn whole(raw: RawBox, w: u32, h: u32) -> Self {
+        Self {
+            raw,
+            cut: [false; 4],
+            scale: NET_SIDE / f64::from(w.max(h).max(1)),
+        }
+    }
+
+    /// A box found in `tile` of a `w × h` photo: cut where it touches a tile edge that is not a
+    /// photo border (within [`TILE_EDGE_MARGIN_NET_PX`] at the tile's input scale).
+    pub fn in_tile(raw: RawBox, tile: &[i64; 4], w: u32, h: u32) -> Self {
+        let [x0, y0, x1, y1] = tile.map(|v| v as f64);
+        let m = TILE_EDGE_MARGIN_NET_PX * (x1 - x0).max(y1 - y0) / NET_SIDE;
+        let b = raw.bbox;
+        let cut = [
+            x0 > 0.0 && b[0] <= x0 + m,
+            y0 > 0.0 && b[1] <= y0 + m,
+            x1 < f64::from(w) && b[2] >= x1 - m,
+            y1 < f64::from(h) && b[3] >= y1 - m,
+        ];
+        Self {
+            raw,
+            cut,
+            scale: NET_SIDE / (x1 - x0).max(y1 - y0).max(1.0),
+        }
+    }
+
+    fn is_cut(&self) -> bool {
+        self.cut.iter().any(|&c| c)
+    }
+}
+
+/// 1-D IoU of the intervals `[a0, a1]` and `[b0, b1]`.
+fn iou_1d(a0: f64, a1: f64, b0: f64, b1: f64) -> f64 {
+    let inter = (a1.min(b1) - a0.max(b0)).max(0.0);
+    let union = (a1.max(b1) - a0.min(b0)).max(1e-9);
+    inter / union
+}
+
+/// Whether `a` and `b` are the two parts of one object across a seam: same class, overlapping, one
+/// cut at its right (bottom) side and the other at its left (top), aligned across the seam.
+fn seam_pair(a: &ViewBox, b: &ViewBox) -> bool {
+    if a.raw.class != b.raw.class || intersection(&a.raw.bbox, &b.raw.bbox) <= 0.0 {
+        return false;
+    }
+    let (p, q) = (&a.raw.bbox, &b.raw.bbox);
+    let horizontal = ((a.cut[2] && b.cut[0]) || (b.cut[2] && a.cut[0]))
+        && iou_1d(p[1], p[3], q[1], q[3]) >= SEAM_ALIGN_IOU;
+    let vertical = ((a.cut[3] && b.cut[1]) || (b.cut[3] && a.cut[1]))
+        && iou_1d(p[0], p[2], q[0], q[2]) >= SEAM_ALIGN_IOU;
+    horizontal || vertical
+}
+
+/// Union of two seam parts, side by side: where one part is cut and the other is not, the uncut
+/// part's edge (the object's own); otherwise the outer edge, cut if the outer part's is. The
+/// higher score.
+fn fuse(a: &ViewBox, b: &ViewBox) -> ViewBox {
+    let (p, q) = (&a.raw.bbox, &b.raw.bbox);
+    let side = |k: usize, lo: bool| -> (f64, bool) {
+        match (a.cut[k], b.cut[k]) {
+            (true, false) => (q[k], false),
+            (false, true) => (p[k], false),
+            _ => {
+                let a_outer = if lo { p[k] <= q[k] } else { p[k] >= q[k] };
+                if a_outer {
+                    (p[k], a.cut[k])
+                } else {
+                    (q[k], b.cut[k])
+                }
+            }
+        }
+    };
+    let s = [side(0, true), side(1, true), side(2, false), side(3, false)];
+    ViewBox {
+        raw: RawBox {
+            class: a.raw.class,
+            bbox: s.map(|(v, _)| v),
+            score: a.raw.score.max(b.raw.score),
+            keypoints: None,
+        },
+        cut: s.map(|(_, c)| c),
+        scale: a.scale.min(b.scale),
+    }
+}
+
+/// Merges the boxes of every view into one box per object (see the module doc); sorted by
+/// descending score.
+pub fn merge(mut boxes: Vec<ViewBox>, nms_iou: f64) -> Vec<RawBox> {
+    // 1. fuse seam parts until none is left
+    'again: loop {
+        for i in 0..boxes.len() {
+            for j in i + 1..boxes.len() {
+                if seam_pair(&boxes[i], &boxes[j]) {
+                    let f = fuse(&boxes[i], &boxes[j]);
+                    boxes.swap_remove(j);
+                    boxes[i] = f;
+                    continue 'again;
+                }
+            }
+        }
+        break;
+    }
+    // 2. drop the parts still cut
+    // 3. class-aware NMS by IoU or containment; each kept box takes the extent seen by the finest
+    //    view among those it suppresses (the score stays the best one's)
+    let mut rest: Vec<ViewBox> = boxes.into_iter().filter(|b| !b.is_cut()).collect();
+    rest.sort_by(|a, b| b.raw.score.total_cmp(&a.raw.score));
+    let mut kept: Vec<ViewBox> = Vec::with_capacity(rest.len());
+    for d in rest {
+        match kept
+            .iter_mut()
+            .find(|k| same_object(&k.raw, &d.raw, nms_iou))
+        {
+            Some(k) => {
+                if d.scale > k.scale * FINER_VIEW {
+                    k.raw.bbox = d.raw.bbox;
+                    k.scale = d.scale;
+                }
+            }
+            None => kept.push(d),
+        }
+    }
+    kept.into_iter().map(|b| b.raw).collect()
+}
+
+/// Whether two boxes are one object for the merge's NMS: same class and IoU above `nms_iou` or the
+/// smaller box at least [`CONTAINED`] inside the other.
+pub fn same_object(a: &RawBox, b: &RawBox, nms_iou: f64) -> bool {
+    if a.class != b.class {
+        return false;
+    }
+    let small = area(&a.bbox).min(area(&b.bbox));
+    iou(&a.bbox, &b.bbox) > nms_iou
+        || (small > 0.0 && intersection(&a.bbox, &b.bbox) >= CONTAINED * small)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::ObjectClass;
+
+    fn rb(class: ObjectClass, bbox: [f64; 4], score: f64) -> RawBox {
+        RawBox {
+            class,
+            bbox,
+            score,
+            keypoints: None,
+        }
+    }
+
+    #[test]
+    fn tiles_follow_size_and_aspect() {
+        let t = Tiling::default();
+        // small photos: the whole-photo pass only
+        assert!(plan_tiles(640, 480, &t).is_empty());
+        assert!(plan_tiles(768, 576, &t).is_empty());
+        // a dash-cam frame: one row of 375 px tiles over the full width
+        let k = plan_tiles(1242, 375, &t);
+        assert_eq!(k.len(), 4, "{k:?}");
+        assert!(k
+            .iter()
+            .all(|r| r[1] == 0 && r[3] == 375 && r[2] - r[0] == 375));
+        assert_eq!((k[0][0], k[3][2]), (0, 1242));
+        // overlaps of at least the minimum
+        for p in k.windows(2) {
+            assert!(p[0][2] - p[1][0] >= (0.2 * 375.0) as i64, "{k:?}");
+        }
+        // 1080p and 12 MP: 2 × 3 grids covering the photo
+        for (w, h) in [(1920u32, 1080u32), (4000, 3000), (1080, 1920)] {
+            let g = plan_tiles(w, h, &t);
+            assert_eq!(g.len(), 6, "{w}×{h}: {g:?}");
+            assert_eq!(g.iter().map(|r| r[2]).max(), Some(i64::from(w)));
+            assert_eq!(g.iter().map(|r| r[3]).max(), Some(i64::from(h)));
+            assert!(g.iter().all(|r| r[0] >= 0 && r[1] >= 0));
+        }
+        assert!(plan_tiles(1242, 375, &Tiling::off()).is_empty());
+    }
+
+    #[test]
+    fn seam_parts_fuse_into_one_box() {
+        // a car from x = 250 to 420 across the seam of tiles [0, 375) and [289, 664): the left
+        // tile sees it up to its right edge, the right tile from its left edge, the whole pass
+        // sees nothing
+        let (w, h) = (1242, 375);
+        let left = [0, 0, 375, 375];
+        let right = [289, 0, 664, 375];
+        let a = ViewBox::in_tile(
+            rb(ObjectClass::Car, [250.0, 180.0, 374.5, 230.0], 0.6),
+            &left,
+            w,
+            h,
+        );
+        let b = ViewBox::in_tile(
+            rb(ObjectClass::Car, [289.5, 182.0, 420.0, 231.0], 0.5),
+            &right,
+            w,
+            h,
+        );
+        assert!(a.cut[2] && !a.cut[0] && b.cut[0] && !b.cut[2]);
+        let m = merge(vec![a, b], 0.6);
+        assert_eq!(m.len(), 1, "{m:?}");
+        assert_eq!(m[0].bbox, [250.0, 180.0, 420.0, 231.0]);
+    }
+
+    #[test]
+    fn one_box_per_object_across_views() {
+        let (w, h) = (1242, 375);
+        let left = [0, 0, 375, 375];
+        let right = [289, 0, 664, 375];
+        let whole = ViewBox::whole(
+            rb(ObjectClass::Car, [318.0, 180.0, 372.0, 222.0], 0.75),
+            w,
+            h,
+        );
+        // whole in the left tile, cut in the right one, found by the whole pass as well
+        let in_left = ViewBox::in_tile(
+            rb(ObjectClass::Car, [320.0, 181.0, 370.0, 220.0], 0.7),
+            &left,
+            w,
+            h,
+        );
+        let in_right = ViewBox::in_tile(
+            rb(ObjectClass::Car, [289.0, 181.0, 370.0, 220.0], 0.5),
+            &right,
+            w,
+            h,
+        );
+        assert!(in_right.cut[0] && !in_left.is_cut());
+        // a person next to it stays
+        let person = ViewBox::whole(
+            rb(ObjectClass::Person, [330.0, 150.0, 350.0, 220.0], 0.5),
+            w,
+            h,
+        );
+        let m = merge(vec![whole, in_left, in_right, person], 0.6);
+        assert_eq!(m.len(), 2, "{m:?}");
+        assert_eq!(m[0].bbox, [320.0, 181.0, 370.0, 220.0]);
+        assert_eq!(m[1].class, ObjectClass::Person);
+    }
+
+    #[test]
+    fn a_box_cut_by_a_tile_edge_is_not_truncated_by_the_frame() {
+        use crate::detect::usability::{judge, UsabilityOptions};
+        let (w, h) = (1242, 375);
+        // the left part of a car, cut by the right edge of tile [0, 375): alone in the merge it is
+        // dropped (a part is no reference), never reported as truncated
+        let part = ViewBox::in_tile(
+            rb(ObjectClass::Car, [300.0, 180.0, 375.0, 230.0], 0.6),
+            &[0, 0, 375, 375],
+            w,
+            h,
+        );
+        assert!(part.is_cut());
+        assert!(merge(vec![part.clone()], 0.6).is_empty());
+        // with its other part from the neighbouring tile: one box, judged on the photo's borders
+        let other = ViewBox::in_tile(
+            rb(ObjectClass::Car, [289.0, 181.0, 450.0, 231.0], 0.5),
+            &[289, 0, 664, 375],
+            w,
+            h,
+        );
+        let m = merge(vec![part, other], 0.6);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].bbox, [300.0, 180.0, 450.0, 231.0]);
+        let d = judge(&m, w, h, &UsabilityOptions::default());
+        assert!(d[0].usable, "{}", d[0].reason);
+        assert!(!d[0].reason.contains("truncated"));
+        // a box at the photo's own border still is
+        let edge = ViewBox::in_tile(
+            rb(ObjectClass::Car, [1150.0, 180.0, 1242.0, 230.0], 0.6),
+            &[867, 0, 1242, 375],
+            w,
+            h,
+        );
+        let d = judge(&merge(vec![edge], 0.6), w, h, &UsabilityOptions::default());
+        assert!(
+            d[0].reason.contains("truncated by the frame (right)"),
+            "{}",
+            d[0].reason
+        );
+    }
+
+    #[test]
+    fn photo_borders_are_not_tile_cuts() {
+        let tile = [0, 0, 375, 375];
+        let b = ViewBox::in_tile(
+            rb(ObjectClass::Car, [0.0, 300.0, 100.0, 375.0], 0.6),
+            &tile,
+            1242,
+            375,
+        );
+        assert_eq!(b.cut, [false; 4]);
+        let m = merge(vec![b], 0.6);
+        assert_eq!(m.len(), 1);
+    }
+
+    #[test]
+    fn containment_helpers() {
+        let big = rb(ObjectClass::Car, [0.0, 0.0, 100.0, 50.0], 0.5);
+        let part = rb(ObjectClass::Car, [60.0, 5.0, 100.0, 45.0], 0.6);
+        assert!(same_object(&big, &part, 0.6));
+        let person = rb(ObjectClass::Person, [60.0, 5.0, 100.0, 45.0], 0.6);
+        assert!(!same_object(&big, &person, 0.6));
+    }
+}
