@@ -2,8 +2,8 @@
 //!
 //! Prints (1) model load time, first call and steady-state (median) forward time of NanoDet@416 and
 //! MoveNet@256, and the whole detect step (`Detector::detect`: image → tensor, resize, both networks,
-//! decoding, NMS, matching, usability) on a 1080p and a 12 MP photo (the committed kite.jpg scaled
-//! up), at 1 and 2 libtorch threads; (2) how many keypoints the pose modes find on the people of the
+//! decoding, NMS, matching, usability) on a 1242×375 dash-cam-sized, a 1080p and a 12 MP photo (the
+//! committed kite.jpg scaled), tiled (the default) and not, at 1 and 2 libtorch threads; (2) how many keypoints the pose modes find on the people of the
 //! committed test photos (whole image vs crops around the person boxes).
 //!
 //! `--labels DIR [--threads N]` instead measures detection against labelled frames: `DIR/gt.json`
@@ -18,7 +18,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use svm_insert::detect::{movenet, nanodet, Detector, DetectorOptions, PoseMode};
+use svm_insert::detect::{movenet, nanodet, tiling, Detector, DetectorOptions, PoseMode};
 use tch::{Kind, Tensor};
 
 /// "median (min)" of timings in ms: the median is the steady state, the min shows what the machine
@@ -52,6 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let kite = image::open(dir.join("kite.jpg"))?.to_rgb8();
     let hd = image::imageops::resize(&kite, 1920, 1080, image::imageops::FilterType::Triangle);
     let mp12 = image::imageops::resize(&kite, 4000, 3000, image::imageops::FilterType::Triangle);
+    let dash = image::imageops::resize(&kite, 1242, 375, image::imageops::FilterType::Triangle);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!(
         "# bench_detect ({iters} iterations per steady-state median; loadavg {})",
@@ -79,7 +80,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (_, first) = time(|| mv.forward_raw(&x));
         let steady = median((0..iters).map(|_| time(|| mv.forward_raw(&x)).1).collect());
         println!("| {threads} | MoveNet@256 forward | | {first:.0} | {steady} |");
-        for (name, img) in [("1920×1080", &hd), ("4000×3000", &mp12)] {
+        for (name, img) in [
+            ("1242×375", &dash),
+            ("1920×1080", &hd),
+            ("4000×3000", &mp12),
+        ] {
             let pre = median(
                 (0..iters)
                     .map(|_| {
@@ -108,11 +113,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 &opts.usability,
             )
             .len();
+            let tiles = tiling::plan_tiles(img.width(), img.height(), &opts.tiling).len();
             println!(
-                "| {threads} | detect step {name} ({:?}, default: {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
+                "| {threads} | detect step {name} ({:?}, default: {tiles} tiles, {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
                 opts.pose,
                 crops.div_ceil(opts.crops_per_pass)
             );
+            if tiles > 0 {
+                let untiled = Detector::new(&DetectorOptions {
+                    threads,
+                    tiling: tiling::Tiling::off(),
+                    ..DetectorOptions::default()
+                })?;
+                let steady = median((0..iters).map(|_| time(|| untiled.detect(img)).1).collect());
+                println!("| {threads} | detect step {name} (no tiles) | | | {steady} |");
+            }
         }
         let whole = Detector::new(&DetectorOptions {
             threads,

@@ -4,7 +4,8 @@
 //! keypoints to keep sitting or bending people from spoiling the scale (SN-L3-kps-can). Here each
 //! object gets `usable` and a `reason` listing every failed check:
 //! - `truncated by the frame (top|bottom|left|right)`: the box touches the image border;
-//! - `too small`: box height below [`UsabilityOptions::min_height_px`];
+//! - `too small`: box height below [`UsabilityOptions::min_height_px`] (cars:
+//!   [`UsabilityOptions::min_car_height_px`]);
 //! - `no keypoints` (people without a matched skeleton, when keypoints are required);
 //! - `head not visible` / `feet not visible`: no confident nose/eye/ear, or no confident ankle;
 //! - `overlapping`: a large part of the box is covered by an object in front of it (whose box
@@ -35,6 +36,8 @@ pub struct UsabilityOptions {
     pub border_margin_px: f64,
     /// Minimum box height in pixels.
     pub min_height_px: f64,
+    /// Minimum box height of a car in pixels (at least [`UsabilityOptions::min_height_px`]).
+    pub min_car_height_px: f64,
     /// Minimum keypoint score of a visible keypoint.
     pub min_keypoint_score: f64,
     /// Fraction of a box's area covered by an object in front above which it is "overlapping".
@@ -49,6 +52,12 @@ pub const DEFAULT_BORDER_MARGIN_PX: f64 = 2.0;
 /// 20 px: below that a 1 px error at head or feet is over 5 % of the height, and MoveNet (whose
 /// input shrinks 1080p by 7.5×) no longer finds keypoints reliably.
 pub const DEFAULT_MIN_HEIGHT_PX: f64 = 20.0;
+/// 25 px for a car (issue 15's band of usable cars): a car's box has no keypoints to correct its
+/// top or bottom, and its bottom is the shadowed tyres' contact, blurred by a few pixels; on the KITTI
+/// dev frames the 20–25 px car boxes that passed the 20 px minimum were off by 4–8 px at the bottom
+/// or on unlabelled cars, and moved the camera height by over 1 m with the horizon 25 px off
+/// (`bench_real --no-labels --per-frame`).
+pub const DEFAULT_MIN_CAR_HEIGHT_PX: f64 = 25.0;
 /// 0.3: the keypoint threshold of the MoveNet demos (TF Hub `movenet` tutorial `keypoint_threshold`).
 pub const DEFAULT_MIN_KEYPOINT_SCORE: f64 = 0.3;
 /// 0.3: a third of the box hidden moves its top or bottom edge off the true extent in most layouts.
@@ -59,6 +68,7 @@ impl Default for UsabilityOptions {
         Self {
             border_margin_px: DEFAULT_BORDER_MARGIN_PX,
             min_height_px: DEFAULT_MIN_HEIGHT_PX,
+            min_car_height_px: DEFAULT_MIN_CAR_HEIGHT_PX,
             min_keypoint_score: DEFAULT_MIN_KEYPOINT_SCORE,
             max_covered_fraction: DEFAULT_MAX_COVERED_FRACTION,
             require_keypoints: true,
@@ -141,7 +151,11 @@ pub fn box_reasons(
     if !sides.is_empty() {
         reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
     }
-    if y2 - y1 < o.min_height_px {
+    let min_height = match b.class {
+        ObjectClass::Car => o.min_height_px.max(o.min_car_height_px),
+        ObjectClass::Person => o.min_height_px,
+    };
+    if y2 - y1 < min_height {
         reasons.push("too small".into());
     }
     if covered_fraction(i, boxes) > o.max_covered_fraction {
