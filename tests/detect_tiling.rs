@@ -112,6 +112,6 @@ fn small_photos_are_not_tiled_and_wide_ones_are() {
     let t = Tiling::default();
     assert!(plan_tiles(640, 480, &t).is_empty());
     assert_eq!(plan_tiles(1242, 375, &t).len(), 4);
-    assert_eq!(plan_tiles(1920, 1080, &t).len(), 6);
-    assert_eq!(plan_tiles(4000, 3000, &t).len(), 6);
+    assert_eq!(plan_tiles(1920, 1080, &t).len(), 2);
+    assert_eq!(plan_tiles(4000, 3000, &t).len(), 4);
 }

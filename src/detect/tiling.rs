@@ -9,13 +9,17 @@
 //!
 //! # Choosing the tiles ([`plan_tiles`])
 //! No tiles when the photo's long side is at most [`MIN_DOWNSCALE`] × 416 (a 640×480 or 768×576
-//! photo: the whole-photo pass already sees it at ≥ half resolution). Otherwise the grid of at most
-//! [`Tiling::max_tiles`] square tiles whose side is smallest, with neighbours overlapping by at
-//! least [`Tiling::min_overlap`] of the side, the side at least 416 / [`MAX_UPSCALE`] and at most
-//! the photo's short side; and only when the tiles show the photo at least [`MIN_GAIN`] × larger
-//! than the whole-photo pass does along its long side. A 1242×375 frame gets 1 × 4 tiles of
-//! 375 px (1.11× into the network), a 1920×1080 photo 2 × 3 tiles of 739 px (0.56×, against the
-//! whole pass's 0.22× across), a 4000×3000 photo 2 × 3 tiles of 1667 px (0.25×, against 0.10×).
+//! photo: the whole-photo pass already sees it at ≥ half resolution). Otherwise, among the grids of
+//! at most [`Tiling::max_tiles`] tiles of aspect [`Tiling::aspect`] (square by default) covering
+//! the photo with neighbours overlapping by at least [`Tiling::min_overlap`] of the side, each tile
+//! at least 416 / [`MAX_UPSCALE`] px tall unless the photo is less and inside the photo, the one
+//! with the fewest tiles among those whose tiles are within [`TILE_SIDE_TOLERANCE`] of the
+//! smallest; and only when the tiles show the photo at least [`MIN_GAIN`] × larger than the
+//! whole-photo pass along one axis. A 1242×375 frame gets 1 × 4 tiles of
+//! 375 px (1.11× into the network, against the whole pass's 0.33× across), a 1920×1080 photo 1 × 2
+//! tiles of 1080 px (0.39×, against 0.22× across), a 4000×3000 photo 2 × 2 tiles of 2222 px (0.19×,
+//! against 0.10× across). A photo too elongated for that many square tiles (a 4000×500 panorama)
+//! gets one row of them as tall as the photo and wider than tall.
 //!
 //! # Merging ([`merge`])
 //! 1. A tile's box that touches one of the tile's edges inside the photo (not a photo border) is
@@ -51,10 +55,15 @@ pub const MAX_UPSCALE: f64 = 1.0;
 /// Tiles only when they show the photo at least this much larger than the whole-photo pass along
 /// its long side; less is not worth a batch several times as large.
 pub const MIN_GAIN: f64 = 1.5;
-/// Default most tiles per photo: six (2 × 3 at 1080p and 12 MP, 1 × 4 for a dash-cam frame), which
-/// with the whole photo makes a batch of seven NanoDet inputs (examples/bench_detect.rs: within the
-/// detect step's 250 ms at 1080p on 2 threads).
-pub const DEFAULT_MAX_TILES: usize = 6;
+/// Default most tiles per photo: four (1 × 4 for a dash-cam frame, 1 × 2 at 1080p, 2 × 2 at 12 MP),
+/// with the whole photo a strip of at most five NanoDet inputs: the detect step's budget on 2
+/// threads (250 ms for 1242×375 and 1080p, 400 ms for 12 MP; examples/bench_detect.rs). Six
+/// (2 × 3 tiles at 1080p, 0.56× instead of 0.39×) took 370 ms at 1080p.
+pub const DEFAULT_MAX_TILES: usize = 4;
+/// Grids whose tiles are at most this much larger than the smallest feasible tiles count as as
+/// good; the one with the fewest tiles among them is taken (a 1080p photo: 1 × 2 tiles of 1080 px
+/// rather than 2 × 2 of 1067 px).
+pub const TILE_SIDE_TOLERANCE: f64 = 0.1;
 /// Default overlap of neighbouring tiles, as a fraction of the side: 0.2, SAHI's default
 /// `overlap_ratio`; an object up to a fifth of a tile wide is whole in one of two neighbours.
 pub const DEFAULT_MIN_OVERLAP: f64 = 0.2;
@@ -135,25 +144,26 @@ pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
     let a = t.aspect;
     let o = t.min_overlap.clamp(0.0, 0.9);
     let min_h = (NET_SIDE / MAX_UPSCALE).min(hf).min(wf / a);
-    // (tile height, tiles, rows, cols) of the best grid
-    let mut best: Option<(f64, usize, usize, usize)> = None;
+    // every feasible grid: (tile height, rows, cols)
+    let mut grids: Vec<(f64, usize, usize)> = Vec::new();
     for rows in 1..=t.max_tiles {
         for cols in 1..=t.max_tiles / rows {
             let need = |len: f64, n: usize| len / (n as f64 - (n as f64 - 1.0) * o);
             let th = need(hf, rows).max(need(wf, cols) / a).max(min_h).ceil();
-            if th > hf || (a * th).round() > wf {
-                continue;
-            }
-            let better = match best {
-                None => true,
-                Some((s, n, _, _)) => th < s || (th == s && rows * cols < n),
-            };
-            if better {
-                best = Some((th, rows * cols, rows, cols));
+            if th <= hf && (a * th).round() <= wf {
+                grids.push((th, rows, cols));
             }
         }
     }
-    let Some((th, _, rows, cols)) = best else {
+    // the fewest tiles among the grids within TILE_SIDE_TOLERANCE of the smallest tiles
+    let Some(smallest) = grids.iter().map(|g| g.0).reduce(f64::min) else {
+        return panorama_tiles(w, h, t);
+    };
+    let Some(&(th, rows, cols)) = grids
+        .iter()
+        .filter(|g| g.0 <= smallest * (1.0 + TILE_SIDE_TOLERANCE))
+        .min_by(|x, y| (x.1 * x.2).cmp(&(y.1 * y.2)).then(x.0.total_cmp(&y.0)))
+    else {
         return Vec::new();
     };
     let tw = (a * th).round();
@@ -168,6 +178,30 @@ pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
         }
     }
     tiles
+}
+
+/// Tiles of a photo too elongated for [`Tiling::max_tiles`] tiles of [`Tiling::aspect`]: one row
+/// (column) of `max_tiles` tiles as tall (wide) as the photo and as wide (tall) as the overlap
+/// needs, stretched into the input like the whole photo.
+fn panorama_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
+    let n = t.max_tiles;
+    if n < 2 {
+        return Vec::new();
+    }
+    let o = t.min_overlap.clamp(0.0, 0.9);
+    let (long, short) = (w.max(h), w.min(h));
+    let side = (f64::from(long) / (n as f64 - (n as f64 - 1.0) * o)).ceil() as i64;
+    let side = side.min(i64::from(long));
+    starts(i64::from(long), side, n)
+        .into_iter()
+        .map(|s0| {
+            if w >= h {
+                [s0, 0, s0 + side, i64::from(short)]
+            } else {
+                [0, s0, i64::from(short), s0 + side]
+            }
+        })
+        .collect()
 }
 
 /// A box from one view, with the sides on which it is cut by a tile edge inside the photo.
@@ -351,15 +385,22 @@ mod tests {
         for p in k.windows(2) {
             assert!(p[0][2] - p[1][0] >= (0.2 * 375.0) as i64, "{k:?}");
         }
-        // 1080p and 12 MP: 2 × 3 grids covering the photo
-        for (w, h) in [(1920u32, 1080u32), (4000, 3000), (1080, 1920)] {
+        // 1080p: 1 × 2 (or 2 × 1) tiles, 12 MP: 2 × 2, covering the photo
+        for (w, h, n) in [(1920u32, 1080u32, 2), (4000, 3000, 4), (1080, 1920, 2)] {
             let g = plan_tiles(w, h, &t);
-            assert_eq!(g.len(), 6, "{w}×{h}: {g:?}");
+            assert_eq!(g.len(), n, "{w}×{h}: {g:?}");
             assert_eq!(g.iter().map(|r| r[2]).max(), Some(i64::from(w)));
             assert_eq!(g.iter().map(|r| r[3]).max(), Some(i64::from(h)));
             assert!(g.iter().all(|r| r[0] >= 0 && r[1] >= 0));
         }
         assert!(plan_tiles(1242, 375, &Tiling::off()).is_empty());
+        // a panorama: one row of four tiles as tall as the photo, wider than tall
+        let p = plan_tiles(4000, 500, &t);
+        assert_eq!(p.len(), 4, "{p:?}");
+        assert!(p
+            .iter()
+            .all(|r| r[1] == 0 && r[3] == 500 && r[2] - r[0] > 500));
+        assert_eq!((p[0][0], p[3][2]), (0, 4000));
     }
 
     #[test]
