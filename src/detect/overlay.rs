@@ -124,6 +124,7 @@ mod tests {
             feet_visible: false,
             amodal_bbox_px: None,
             upright_ratio: None,
+            box_only: false,
         };
         let out = draw(&img, &[d], 0.3);
         assert_eq!(out.get_pixel(10, 40).0, RED);

@@ -6,7 +6,9 @@
 //! - `truncated by the frame (top|bottom|left|right)`: the box touches the image border;
 //! - `too small`: box height below [`UsabilityOptions::min_height_px`] (cars:
 //!   [`UsabilityOptions::min_car_height_px`]);
-//! - `no keypoints` (people without a matched skeleton, when keypoints are required);
+//! - `no keypoints` (people without a matched skeleton, when keypoints are required); a small
+//!   upright person whose box passes every other check is a box-only reference candidate
+//!   ([`Detection::box_only`], usable with [`UsabilityOptions::box_only_people`]);
 //! - `head not visible` / `feet not visible`: no confident nose/eye/ear, or no confident ankle;
 //! - `overlapping`: a large part of the box is covered by an object in front of it (whose box
 //!   reaches lower in the image, i.e. nearer the camera on a common ground plane).
@@ -44,7 +46,23 @@ pub struct UsabilityOptions {
     pub max_covered_fraction: f64,
     /// People without keypoints are not usable (the paper requires visible head and ankles).
     pub require_keypoints: bool,
+    /// Small, distant people without keypoints whose box alone passes every check
+    /// ([`Detection::box_only`]) are usable. Off by default: the estimator (`crate::estimate`)
+    /// does not yet give their boxes the larger noise term they need.
+    pub box_only_people: bool,
 }
+
+/// Smallest box-only person reference ([`Detection::box_only`]): 40 px, issue 15's smallest band of
+/// usable people.
+pub const BOX_ONLY_MIN_HEIGHT_PX: f64 = 40.0;
+/// Largest box-only person reference: 80 px. Above it MoveNet's crops find keypoints reliably (14 of
+/// 15 people of the test photos, examples/bench_detect.rs), so a taller person without them is
+/// more likely hidden in part or not standing.
+pub const BOX_ONLY_MAX_HEIGHT_PX: f64 = 80.0;
+/// Height over width of an upright person's box: 2–5. A standing adult's box is about 2.5–4 times
+/// as tall as wide (shoulder width ≈ 0.26 of stature, Drillis & Contini 1966, plus arms and a
+/// stride); a squatting or sitting person's is under 2, a pole's or a cut-out strip's over 5.
+pub const UPRIGHT_ASPECT: (f64, f64) = (2.0, 5.0);
 
 /// A box edge within 2 px of the border: JPEG/resize blur makes an edge-touching box end 1–2 px
 /// short of the border.
@@ -72,6 +90,7 @@ impl Default for UsabilityOptions {
             min_keypoint_score: DEFAULT_MIN_KEYPOINT_SCORE,
             max_covered_fraction: DEFAULT_MAX_COVERED_FRACTION,
             require_keypoints: true,
+            box_only_people: false,
         }
     }
 }
@@ -85,8 +104,16 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
         .map(|(i, b)| {
             let mut reasons = box_reasons(i, boxes, w, h, o);
             let mut feet_visible = b.bbox[3] < h - o.border_margin_px;
+            let box_only = b.class == ObjectClass::Person
+                && b.keypoints.is_none()
+                && reasons.is_empty()
+                && box_only_candidate(&b.bbox);
             if b.class == ObjectClass::Person {
                 match &b.keypoints {
+                    None if box_only && o.box_only_people => {}
+                    None if box_only && o.require_keypoints => {
+                        reasons.push("no keypoints (box-only candidate)".into())
+                    }
                     None if o.require_keypoints => reasons.push("no keypoints".into()),
                     None => {}
                     Some(k) => {
@@ -118,9 +145,19 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                 feet_visible,
                 amodal_bbox_px: amodal,
                 upright_ratio: upright,
+                box_only,
             }
         })
         .collect()
+}
+
+/// Whether a person box is sized and shaped as a small upright person ([`BOX_ONLY_MIN_HEIGHT_PX`]
+/// to [`BOX_ONLY_MAX_HEIGHT_PX`] tall, height over width within [`UPRIGHT_ASPECT`]).
+pub fn box_only_candidate(b: &[f64; 4]) -> bool {
+    let (bw, bh) = (b[2] - b[0], b[3] - b[1]);
+    (BOX_ONLY_MIN_HEIGHT_PX..=BOX_ONLY_MAX_HEIGHT_PX).contains(&bh)
+        && bw > 0.0
+        && (UPRIGHT_ASPECT.0..=UPRIGHT_ASPECT.1).contains(&(bh / bw))
 }
 
 /// The reasons box `i` fails as a reference that its box alone decides (truncated, too small,
@@ -399,5 +436,33 @@ mod tests {
         assert!(d[3].reason.contains("no keypoints") && d[3].reason.contains("right"));
         assert!(d[4].usable, "{}", d[4].reason);
         assert!(d[0].amodal_bbox_px.is_some() && d[4].amodal_bbox_px.is_none());
+    }
+
+    #[test]
+    fn small_upright_people_without_keypoints_are_box_only_references() {
+        let p = |bbox| RawBox {
+            class: ObjectClass::Person,
+            bbox,
+            score: 0.6,
+            keypoints: None,
+        };
+        let boxes = vec![
+            p([100.0, 100.0, 120.0, 160.0]), // 60 px, 3:1: a candidate
+            p([300.0, 100.0, 340.0, 160.0]), // 60 px, 1.5:1: not upright
+            p([500.0, 100.0, 530.0, 200.0]), // 100 px: MoveNet's job
+            p([0.0, 100.0, 20.0, 160.0]),    // truncated by the frame
+        ];
+        let o = UsabilityOptions::default();
+        let d = judge(&boxes, 640, 400, &o);
+        assert!(d[0].box_only && !d[0].usable, "{}", d[0].reason);
+        assert_eq!(d[0].reason, "no keypoints (box-only candidate)");
+        assert!(d[1..].iter().all(|d| !d.box_only && !d.usable));
+        let on = UsabilityOptions {
+            box_only_people: true,
+            ..UsabilityOptions::default()
+        };
+        let d = judge(&boxes, 640, 400, &on);
+        assert!(d[0].box_only && d[0].usable, "{}", d[0].reason);
+        assert!(d[1..].iter().all(|d| !d.usable));
     }
 }
