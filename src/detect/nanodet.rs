@@ -8,9 +8,15 @@
 //! distribution over 11 bins (0..=10, in units of the stride): the distance is the softmax
 //! expectation times the stride (Generalized Focal Loss, Li et al. 2020; here `reg_max = 10`).
 //!
+//! The network is fully convolutional: a `[1, 3, 416, W]` strip of several 416×416 views side by
+//! side ([`strip_width`], [`STRIP_GAP`] zero columns between them) gives each level's grid over the
+//! whole strip, row-major ([`strip_anchors`]). [`NanoDet::detect_tiled`] runs the whole photo and
+//! its tiles ([`super::tiling`]) that way, in one forward pass.
+//!
 //! # Conventions
-//! The image is stretched to 416×416 (no letterbox, as the source package's own consumer does), so
-//! boxes are scaled back by `width / 416` and `height / 416`. Anchor centres are at
+//! The image (and each tile) is stretched to 416×416 (no letterbox, as the source package's own
+//! consumer does), so boxes are scaled back by `width / 416` and `height / 416` of the view and
+//! offset by its origin. Anchor centres are at
 //! `((col + 0.5)·stride, (row + 0.5)·stride)` in network pixels. Output boxes are image pixels,
 //! `[x1, y1, x2, y2]`, clamped to the image.
 
