@@ -14,7 +14,8 @@
 //! and usable: that detection also judged usable), the precision against every labelled object
 //! (a detection matches one labelled object of a compatible class one-to-one at IoU ≥ 0.5; one
 //! lying mostly in a `DontCare` region counts neither way; any other counts against), the frames
-//! with at least one correct usable detection and the time per frame (`Detector::detect`).
+//! with at least one correct usable detection and the time per frame (`Detector::detect`), then
+//! every miss and wrong box (and, with `BENCH_DETECT_VERBOSE` set, every correct one).
 use std::path::Path;
 use std::time::Instant;
 
