@@ -147,7 +147,7 @@ pub struct EstimateArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Write a diagnostic image: boxes (green usable, red not or outliers), reprojected tops
-    /// (blue), horizon (yellow), 1 m ground grid, a legend; written even when the command refuses.
+    /// (blue), horizon (yellow), 1 m ground grid, a legend.
     #[arg(long, value_name = "FILE")]
     pub overlay: Option<PathBuf>,
     /// Overwrite existing output files.
