@@ -254,13 +254,15 @@ fn load(name: &str) -> Result<tch::CModule, Box<dyn std::error::Error>> {
     Ok(m)
 }
 
+#[path = "support/labelled.rs"]
+mod labelled;
+
 /// `--labels DIR`: recall, precision and time per frame against labelled frames.
 mod labels {
     use std::collections::BTreeMap;
     use std::path::Path;
     use std::time::Instant;
 
-    use serde::Deserialize;
     use svm_insert::detect::{iou, Detection, Detector, DetectorOptions, ObjectClass};
 
     /// The usual detection criterion (PASCAL VOC, KITTI's 2D benchmark for pedestrians).
@@ -272,28 +274,12 @@ mod labels {
     /// See [`MIN_CAR_PX`].
     const MIN_PERSON_PX: f64 = 40.0;
 
-    #[derive(Deserialize)]
-    struct GtObject {
-        class: String,
-        bbox_px: [f64; 4],
-        #[serde(default)]
-        usable_reference: bool,
-    }
-
-    #[derive(Deserialize)]
-    struct Frame {
-        file: String,
-        #[serde(default)]
-        objects: Vec<GtObject>,
-    }
-
-    /// The detector class a labelled reference is (Car, Pedestrian).
+    /// The detector class of a labelled reference (Car, Pedestrian).
     fn reference_class(label: &str) -> Option<ObjectClass> {
-        match label.to_ascii_lowercase().as_str() {
-            "car" => Some(ObjectClass::Car),
-            "pedestrian" | "person" => Some(ObjectClass::Person),
-            _ => None,
-        }
+        super::labelled::reference_class(label).map(|c| match c {
+            svm_insert::objects::ObjectClass::Car => ObjectClass::Car,
+            svm_insert::objects::ObjectClass::Person => ObjectClass::Person,
+        })
     }
 
     /// Whether a detection of `class` on a labelled object of class `label` is a correct box: a
@@ -357,8 +343,7 @@ mod labels {
     }
 
     pub fn run(dir: &Path, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
-        let frames: Vec<Frame> =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
+        let frames = super::labelled::read_frames(dir)?;
         let det = Detector::new(&DetectorOptions {
             threads,
             ..DetectorOptions::default()

@@ -18,55 +18,20 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use serde::Deserialize;
 use svm_insert::app::options::CameraOptions;
 use svm_insert::app::photo::{estimate_photo_with, make_detector, PhotoEstimate};
 use svm_insert::camera::vfov_from_focal;
 use svm_insert::detect::Detector;
 use svm_insert::estimate::{horizon_auc, horizon_error, Method, Source};
 use svm_insert::io;
-use svm_insert::objects::{Object, ObjectClass};
+use svm_insert::objects::Object;
+
+#[path = "support/labelled.rs"]
+mod labelled;
+use labelled::{reference_class, Frame};
 
 /// Matching of detections to labelled objects (the usual detection criterion).
 const MATCH_IOU: f64 = 0.5;
-
-#[derive(Deserialize)]
-struct Horizon {
-    y_at_left_px: f64,
-    y_at_right_px: f64,
-}
-
-#[derive(Deserialize)]
-struct GtObject {
-    class: String,
-    bbox_px: [f64; 4],
-    #[serde(default)]
-    height_m: Option<f64>,
-    #[serde(default)]
-    usable_reference: bool,
-}
-
-#[derive(Deserialize)]
-struct Frame {
-    file: String,
-    height: f64,
-    focal_px: f64,
-    #[serde(default)]
-    horizon: Option<Horizon>,
-    #[serde(default)]
-    camera_height_m: Option<f64>,
-    #[serde(default)]
-    objects: Vec<GtObject>,
-}
-
-/// The class of a labelled object as a reference class (vans, trucks, cyclists are not).
-fn reference_class(label: &str) -> Option<ObjectClass> {
-    match label.to_ascii_lowercase().as_str() {
-        "car" => Some(ObjectClass::Car),
-        "pedestrian" | "person" => Some(ObjectClass::Person),
-        _ => None,
-    }
-}
 
 fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
