@@ -23,6 +23,7 @@ pub mod calibrate;
 pub mod composite;
 pub mod detect;
 pub mod estimate;
+pub mod lighting;
 pub mod overlay;
 pub mod render;
 pub mod report;

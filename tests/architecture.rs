@@ -16,6 +16,7 @@ const LAYERS: &[(&str, u8)] = &[
     ("composite", 2),
     ("detect", 2),
     ("estimate", 2),
+    ("lighting", 2),
     ("overlay", 2),
     ("render", 2),
     ("report", 2),
