@@ -62,6 +62,16 @@ fn check(photo_w: u32, photo_h: u32, frame: &Frame) -> Result<(), CompositeError
 
 /// Composite the frame over the photo (see the module doc).
 pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeError> {
+    composite_tinted(photo, frame, [1.0; 3])
+}
+
+/// [`composite`] with the shadow matte weighted per channel (`photo_c · (1 − shadow · w_c)`): a
+/// tinted shadow (sky-lit shadows keep more blue than red). `[1, 1, 1]` is [`composite`].
+pub fn composite_tinted(
+    photo: &RgbImage,
+    frame: &Frame,
+    shadow_weights: [f32; 3],
+) -> Result<RgbImage, CompositeError> {
     check(photo.width(), photo.height(), frame)?;
     let lut = decode_lut();
     let enc = encode_lut();
@@ -79,8 +89,8 @@ pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeE
             if a <= 0.0 && m <= 0.0 {
                 continue;
             }
-            let keep = (1.0 - a) * (1.0 - m);
             for k in 0..3 {
+                let keep = (1.0 - a) * (1.0 - m * shadow_weights[k]).max(0.0);
                 px[k] = encode_fast(enc, p[k] + keep * lut[px[k] as usize]);
             }
         }

@@ -4,7 +4,7 @@
 //! JSON angles are in degrees (`_deg`), lengths in metres (`_m`), image quantities in pixels
 //! (`_px`); conventions as in [`crate::camera`]. Values that cannot be computed are `null`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::estimate::{Estimate, Method};
 use crate::objects::Object;
@@ -80,6 +80,71 @@ pub struct EstimateJson {
     pub image: ImageInfo,
     pub camera: CameraJson,
     pub objects: Vec<ObjectJson>,
+    /// The light the props were rendered with (main command only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lighting: Option<LightingJson>,
+    /// Where each prop stands (main command only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placements: Option<Vec<PlacementJson>>,
+}
+
+/// The sun's direction and strength (`lighting.sun`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SunJson {
+    /// Degrees: 0 behind the camera, 90 on its left (the renderer's convention).
+    pub azimuth_deg: f64,
+    /// Degrees above the ground plane.
+    pub elevation_deg: f64,
+    /// Linear sun irradiance on a surface facing it (the renderer's and Blender's sun strength).
+    pub irradiance: f32,
+}
+
+/// The light of a run (`lighting`): where it came from (`source`: `shadows` — measured from the
+/// photo's cast shadows, `user` — `--sun-*` options, `default` — no sun found, sky light only),
+/// the sun (`null` without one) and the shadows' look.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LightingJson {
+    pub source: String,
+    pub sun: Option<SunJson>,
+    /// Shadow edge hardness 0 (soft) … 1 (crisp); `softness` = 1 − hardness, the renderer's.
+    pub hardness: f32,
+    pub softness: f32,
+    /// Opacity of a full sun shadow on the ground.
+    pub shadow_density: f32,
+    /// The shadow's colour relative to its darkness (linear RGB; bluer for sky-lit shadows).
+    pub shadow_tint: [f32; 3],
+    /// Sky (ambient) light, linear RGB.
+    pub sky: [f32; 3],
+    /// Strength of the contact shadow under the props.
+    pub contact_strength: f32,
+    /// What decided the light, in words (e.g. why no sun was found).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub note: String,
+}
+
+/// One placed prop (`placements[]`): the world position of its footprint's centre (metres; x
+/// right, y up, +z behind the camera, ground y = 0), its turn about the vertical (degrees, as in
+/// `prop::model_matrix`: positive turns the prop's front, its +z, toward +x; 0 faces a camera
+/// straight ahead of it) and the uniform scale applied to the prop file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlacementJson {
+    pub position_m: [f64; 3],
+    pub yaw_deg: f64,
+    pub scale: f64,
+}
+
+/// What a run's JSON holds to reproduce it: the lighting and the placements.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct RunJson {
+    pub lighting: LightingJson,
+    pub placements: Vec<PlacementJson>,
+}
+
+impl RunJson {
+    /// Read the lighting and placements back from a run's JSON (`--json`, `camera.json`).
+    pub fn parse(text: &str) -> Result<Self, serde_json::Error> {
+        serde_json::from_str(text)
+    }
 }
 
 impl EstimateJson {
@@ -134,6 +199,8 @@ impl EstimateJson {
             image,
             camera,
             objects,
+            lighting: None,
+            placements: None,
         }
     }
 

@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use glam::{DVec2, Vec2};
 
+use super::light::{job_light, JobLight};
 use super::options::{InsertOptions, OptionsError};
 use super::photo::{estimate_photo_with, make_detector, PhotoEstimate};
 use super::{ms, Error, Result};
@@ -27,7 +28,7 @@ use crate::composite;
 use crate::detect::Detector;
 use crate::io;
 use crate::prop::{Prop, PropScale};
-use crate::render::{Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions};
+use crate::render::{Frame, GpuProp, Instance, RenderError, Renderer, RendererOptions};
 use crate::scene::{self, Layout, PropSize};
 use crate::scene_export::{self, SceneInputs};
 
@@ -38,38 +39,6 @@ pub fn default_output(photo: &Path) -> PathBuf {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "photo".into());
     photo.with_file_name(format!("{stem}.svm.png"))
-}
-
-/// Lighting from the options, with the ambient tinted from the photo.
-pub fn lighting(args: &InsertOptions, photo: &image::RgbImage) -> Result<Lighting> {
-    if !(args.sun_elevation > 0.0 && args.sun_elevation <= 90.0) {
-        return Err(OptionsError::Invalid(format!(
-            "--sun-elevation {}: must be in (0, 90] degrees",
-            args.sun_elevation
-        ))
-        .into());
-    }
-    if !(args.sun_azimuth.is_finite() && args.sun_azimuth.abs() <= 360.0) {
-        return Err(OptionsError::Invalid(format!(
-            "--sun-azimuth {}: must be in [−360, 360] degrees",
-            args.sun_azimuth
-        ))
-        .into());
-    }
-    if !(0.0..=1.0).contains(&args.shadow_softness) {
-        return Err(OptionsError::Invalid(format!(
-            "--shadow-softness {}: must be in [0, 1]",
-            args.shadow_softness
-        ))
-        .into());
-    }
-    Ok(Lighting {
-        sun_elevation: args.sun_elevation.to_radians(),
-        sun_azimuth: args.sun_azimuth.to_radians(),
-        softness: args.shadow_softness,
-        ambient: composite::ambient_from_photo(photo),
-        ..Lighting::default()
-    })
 }
 
 /// Bounding-cylinder size of a prop after scaling.
@@ -86,6 +55,30 @@ pub fn prop_size(prop: &Prop, scale: PropScale) -> Result<PropSize> {
         radius: s * 0.5 * f64::from(size.x).hypot(f64::from(size.z)),
         height: s * f64::from(size.y),
     })
+}
+
+/// The placements as the JSON records them (position, yaw, the prop file's scale).
+fn placements_json(
+    prop: &Prop,
+    scale: PropScale,
+    layout: &Layout,
+) -> Result<Vec<crate::report::PlacementJson>> {
+    let b = prop
+        .bounds()
+        .ok_or_else(|| Error::Prop("the prop has no geometry".into()))?;
+    let s = match scale {
+        PropScale::Native => 1.0,
+        PropScale::Height(h) => f64::from(h) / f64::from(b.size().y),
+    };
+    Ok(layout
+        .placements
+        .iter()
+        .map(|pl| crate::report::PlacementJson {
+            position_m: pl.position.to_array(),
+            yaw_deg: pl.yaw.to_degrees(),
+            scale: s,
+        })
+        .collect())
 }
 
 /// Options of a job beyond the command line.
@@ -124,7 +117,8 @@ pub struct Prepared {
     pub prop: Arc<Prop>,
     pub size: PropSize,
     pub layout: Layout,
-    pub lighting: Lighting,
+    /// The light: the user's sun, the photo's, or sky light only ([`super::light`]).
+    pub light: JobLight,
     /// Wall-clock time of the estimate alone and of the whole preparation (ms).
     pub estimate_ms: f64,
     pub prepare_ms: f64,
@@ -345,7 +339,12 @@ impl PropCache {
                 eprintln!("note: {n}");
             }
         }
-        let light = lighting(args, &photo)?;
+        let light = job_light(args, &photo, &cam, &est)?;
+        if options.verbose && light.source == super::light::LightSource::Default {
+            eprintln!("note: {}", light.note);
+        }
+        est.json.lighting = Some(light.to_json());
+        est.json.placements = Some(placements_json(&prop, args.height, &layout)?);
         Ok(Prepared {
             args: args.clone(),
             options,
@@ -357,7 +356,7 @@ impl PropCache {
             prop,
             size,
             layout,
-            lighting: light,
+            light,
             estimate_ms,
             prepare_ms: ms(t0),
         })
@@ -420,7 +419,9 @@ impl Inserter {
             .into_iter()
             .map(|model| Instance { prop: &gpu, model })
             .collect();
-        let frame = self.renderer.render(&p.camera, &instances, &p.lighting)?;
+        let frame = self
+            .renderer
+            .render(&p.camera, &instances, &p.light.lighting)?;
         Ok((frame, ms(t0)))
     }
 
@@ -429,7 +430,7 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let out = composite::composite(&p.photo, frame)?;
+        let out = composite::composite_tinted(&p.photo, frame, p.light.shadow_weights)?;
         io::save_image(&p.output, &out)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
@@ -445,7 +446,7 @@ impl Inserter {
                 path,
                 &SceneInputs {
                     camera: &p.camera,
-                    lighting: &p.lighting,
+                    lighting: &p.light.lighting,
                     prop: &p.prop,
                     models: &models,
                     photo: &args.photo,

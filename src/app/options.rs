@@ -34,11 +34,13 @@ const VFOV_RANGE_DEG: (f64, f64) = (1.0, 179.0);
 const FOCAL_PX_RANGE: (f64, f64) = (1.0, 1e6);
 /// Range of 35 mm-equivalent focal lengths accepted (mm).
 const FOCAL_35MM_RANGE: (f64, f64) = (1.0, 5000.0);
-/// Default sun elevation (degrees): a mid-morning sun.
+/// Sun elevation (degrees) where the user gives only the azimuth (`--sun-azimuth`,
+/// `--sun-from-shadow` without a height): a mid-morning sun.
 pub const DEFAULT_SUN_ELEVATION_DEG: f64 = 45.0;
-/// Default sun azimuth (degrees): behind the camera, from its upper left.
+/// Sun azimuth (degrees) where the user gives only the elevation: behind the camera, from its
+/// upper left.
 pub const DEFAULT_SUN_AZIMUTH_DEG: f64 = 45.0;
-/// Default shadow softness (0 hard … 1 soft).
+/// Shadow softness (0 hard … 1 soft) where neither the user nor the photo's shadows set it.
 pub const DEFAULT_SHADOW_SOFTNESS: f32 = 0.5;
 /// Default libtorch threads for detection.
 pub const DEFAULT_THREADS: usize = 1;
@@ -358,6 +360,45 @@ impl CameraOptions {
     }
 }
 
+/// `--sun-from-shadow FOOT_X,FOOT_Y,TIP_X,TIP_Y[,HEIGHT_M]`: the foot of a vertical object and the
+/// tip of its shadow (image pixels), and the object's height (metres; without it, the height of
+/// the person standing at the foot, or `--sun-elevation`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SunFromShadow {
+    pub foot: (f64, f64),
+    pub tip: (f64, f64),
+    pub height_m: Option<f64>,
+}
+
+/// Parse `FOOT_X,FOOT_Y,TIP_X,TIP_Y[,HEIGHT_M]`.
+pub fn parse_sun_from_shadow(s: &str) -> Result<SunFromShadow, String> {
+    let bad = || {
+        format!(
+            "--sun-from-shadow {s:?}: expected FOOT_X,FOOT_Y,TIP_X,TIP_Y (pixels) and optionally \
+             ,HEIGHT_M (the object's height in metres)"
+        )
+    };
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad())?;
+    if !(v.len() == 4 || v.len() == 5) || v.iter().any(|x| !x.is_finite()) {
+        return Err(bad());
+    }
+    let height_m = v.get(4).copied();
+    if height_m.is_some_and(|h| !(h > 0.0 && h <= 1000.0)) {
+        return Err(format!(
+            "--sun-from-shadow {s:?}: the height must be in (0, 1000] metres"
+        ));
+    }
+    Ok(SunFromShadow {
+        foot: (v[0], v[1]),
+        tip: (v[2], v[3]),
+        height_m,
+    })
+}
+
 /// The main job: props into one photo.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InsertOptions {
@@ -373,12 +414,14 @@ pub struct InsertOptions {
     pub place: PlaceMode,
     /// Image points on the ground to stand props at instead.
     pub at: Vec<(f64, f64)>,
-    /// Sun elevation, degrees above the ground.
-    pub sun_elevation: f64,
-    /// Sun azimuth, degrees: 0 behind the camera, 90 on its left.
-    pub sun_azimuth: f64,
-    /// Shadow edge softness, 0 … 1.
-    pub shadow_softness: f32,
+    /// Sun elevation, degrees above the ground (default: from the photo's cast shadows).
+    pub sun_elevation: Option<f64>,
+    /// Sun azimuth, degrees: 0 behind the camera, 90 on its left (default: from the photo).
+    pub sun_azimuth: Option<f64>,
+    /// The sun from one vertical object's foot and its shadow's tip (`--sun-from-shadow`).
+    pub sun_from_shadow: Option<SunFromShadow>,
+    /// Shadow edge softness, 0 … 1 (default: from the photo's shadows).
+    pub shadow_softness: Option<f32>,
     /// Output image (default `PHOTO.svm.png` beside the photo).
     pub output: Option<PathBuf>,
     /// Folder for the prop layer, shadow matte and camera JSON.
@@ -404,9 +447,10 @@ impl InsertOptions {
             yaw: scene::DEFAULT_THREE_QUARTER_DEG,
             place: PlaceMode::All,
             at: Vec::new(),
-            sun_elevation: DEFAULT_SUN_ELEVATION_DEG,
-            sun_azimuth: DEFAULT_SUN_AZIMUTH_DEG,
-            shadow_softness: DEFAULT_SHADOW_SOFTNESS,
+            sun_elevation: None,
+            sun_azimuth: None,
+            sun_from_shadow: None,
+            shadow_softness: None,
             output: None,
             layers: None,
             export_scene: None,
@@ -429,9 +473,10 @@ impl InsertOptions {
             "yaw" => self.yaw = num(v)?,
             "place" => self.place = parse_place(v)?,
             "at" => self.at.push(parse_pair(v)?),
-            "sun-elevation" => self.sun_elevation = num(v)?,
-            "sun-azimuth" => self.sun_azimuth = num(v)?,
-            "shadow-softness" => self.shadow_softness = parse_number(key, v)?,
+            "sun-elevation" => self.sun_elevation = Some(num(v)?),
+            "sun-azimuth" => self.sun_azimuth = Some(num(v)?),
+            "sun-from-shadow" => self.sun_from_shadow = Some(parse_sun_from_shadow(v)?),
+            "shadow-softness" => self.shadow_softness = Some(parse_number(key, v)?),
             "layers" => self.layers = Some(PathBuf::from(v)),
             "export-scene" => self.export_scene = Some(PathBuf::from(v)),
             "objects" => c.objects = Some(PathBuf::from(v)),

@@ -10,9 +10,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::app::options::{
-    parse_method, parse_pair, parse_place, parse_prior, parse_prop_height, CameraOptions,
-    InputOptions, InsertOptions, DEFAULT_SHADOW_SOFTNESS, DEFAULT_SUN_AZIMUTH_DEG,
-    DEFAULT_SUN_ELEVATION_DEG, DEFAULT_THREADS,
+    parse_method, parse_pair, parse_place, parse_prior, parse_prop_height, parse_sun_from_shadow,
+    CameraOptions, InputOptions, InsertOptions, SunFromShadow, DEFAULT_THREADS,
 };
 use crate::estimate::learned::TrainOptions;
 use crate::estimate::{HeightPrior, Method};
@@ -177,30 +176,27 @@ pub struct InsertArgs {
     /// Stand a prop at this image point on the ground instead (repeatable).
     #[arg(long = "at", value_name = "X,Y", value_parser = parse_pair)]
     pub at: Vec<(f64, f64)>,
-    /// Sun elevation above the ground, degrees.
+    /// Sun elevation above the ground, degrees (default: measured from the photo's cast
+    /// shadows; where none are found, sky light only).
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub sun_elevation: Option<f64>,
+    /// Sun azimuth, degrees: 0 behind the camera, 90 on its left, 180 in front, −90 on its right
+    /// (default: measured from the photo's cast shadows).
     #[arg(
         long,
-        default_value_t = DEFAULT_SUN_ELEVATION_DEG,
         value_name = "DEG",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        conflicts_with = "sun_from_shadow"
     )]
-    pub sun_elevation: f64,
-    /// Sun azimuth, degrees: 0 behind the camera, 90 on its left, 180 in front, −90 on its right.
-    #[arg(
-        long,
-        default_value_t = DEFAULT_SUN_AZIMUTH_DEG,
-        value_name = "DEG",
-        allow_negative_numbers = true
-    )]
-    pub sun_azimuth: f64,
-    /// Shadow edge softness, 0 (hard) … 1 (soft).
-    #[arg(
-        long,
-        default_value_t = DEFAULT_SHADOW_SOFTNESS,
-        value_name = "S",
-        allow_negative_numbers = true
-    )]
-    pub shadow_softness: f32,
+    pub sun_azimuth: Option<f64>,
+    /// The sun from the foot of any vertical object and the tip of its shadow (pixels); its
+    /// height in metres as a fifth value, else that of the person standing there (or give
+    /// --sun-elevation).
+    #[arg(long, value_name = "FOOT_X,FOOT_Y,TIP_X,TIP_Y[,HEIGHT_M]", value_parser = parse_sun_from_shadow, allow_negative_numbers = true)]
+    pub sun_from_shadow: Option<SunFromShadow>,
+    /// Shadow edge softness, 0 (hard) … 1 (soft) (default: from the photo's shadows, else 0.5).
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub shadow_softness: Option<f32>,
     /// Output image (.png or .jpg); default `PHOTO.svm.png` beside the photo.
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
@@ -277,6 +273,7 @@ impl InsertArgs {
             at: self.at.clone(),
             sun_elevation: self.sun_elevation,
             sun_azimuth: self.sun_azimuth,
+            sun_from_shadow: self.sun_from_shadow,
             shadow_softness: self.shadow_softness,
             output: self.output.clone(),
             layers: self.layers.clone(),

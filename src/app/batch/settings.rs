@@ -14,7 +14,7 @@ use crate::app::insert::JobOptions;
 use crate::app::options::InsertOptions;
 
 /// Keys accepted in manifests, `--set` and study settings.
-pub const KEYS: [&str; 22] = [
+pub const KEYS: [&str; 23] = [
     "prop",
     "height",
     "yaw",
@@ -22,6 +22,7 @@ pub const KEYS: [&str; 22] = [
     "at",
     "sun-elevation",
     "sun-azimuth",
+    "sun-from-shadow",
     "shadow-softness",
     "objects",
     "horizon-y",
@@ -218,7 +219,7 @@ mod tests {
             .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
             .unwrap();
         assert_eq!(a.camera.pitch, Some(-5.0));
-        assert_eq!(a.sun_azimuth, -90.0);
+        assert_eq!(a.sun_azimuth, Some(-90.0));
         assert!(Settings::parse("prop=x.glb camera-height=x0")
             .unwrap()
             .to_insert_options(Path::new("p.jpg"), Path::new("o.png"))
