@@ -15,10 +15,21 @@ larger image side, sensor fit Auto) and `background` (relative to the .gltf, or 
 """
 
 import json
+import math
 import os
 import sys
 
 import bpy
+
+try:
+    import numpy
+
+    # Debian's Blender 3.4.1 glTF importer still uses `np.bool`, removed in numpy 1.24 (Debian 12
+    # ships 1.24.2): give it back the builtin it was an alias of.
+    if not hasattr(numpy, "bool"):
+        numpy.bool = bool
+except ImportError:  # Blender's own builds bundle numpy; Debian's needs python3-numpy
+    pass
 
 # Sensor width (mm) the lens is expressed against; any value works with sensor fit "AUTO".
 SENSOR_WIDTH_MM = 36.0
@@ -27,11 +38,17 @@ CLIP_START_M = 0.05
 CLIP_END_M = 1000.0
 
 
-def main():
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
-    if len(argv) != 1:
-        sys.exit("usage: blender --python tools/blender_import.py -- scene.gltf")
-    path = os.path.abspath(argv[0])
+# Cycles' Sun of strength 1 lights a white diffuse surface facing it to a radiance of 1/pi (it is
+# an irradiance in W/m^2; measured with Blender 3.4), while the renderer's sun of intensity 1
+# lights it to 1: the strength is the intensity times pi. A world colour c gives radiance c in
+# both.
+SUN_STRENGTH_PER_INTENSITY = math.pi
+
+
+def setup_scene(path):
+    """Import the exported scene at `path` and set camera, film, shadow catcher and lights;
+    returns the glTF document (a dict) and the Blender scene."""
+    path = os.path.abspath(path)
     with open(path, encoding="utf-8") as f:
         doc = json.load(f)
     extras = doc["cameras"][0]["extras"]
@@ -80,13 +97,16 @@ def main():
                 obj.cycles.is_shadow_catcher = True
 
     # The renderer's sun irradiance and ambient (linear), instead of the importer's lux
-    # conversion: a Blender Sun of strength 1 lights a white diffuse surface facing it to 1.
+    # conversion (see SUN_STRENGTH_PER_INTENSITY).
     sun_node = next(n for n in doc["nodes"] if n.get("name") == "sun")
     light = doc["extensions"]["KHR_lights_punctual"]["lights"][0]
+    sun_extras = sun_node["extras"]
     for obj in scene.objects:
         if obj.type == "LIGHT" and obj.data.type == "SUN":
-            obj.data.energy = light["intensity"]
-    ambient = sun_node["extras"]["ambient"]
+            obj.data.energy = light["intensity"] * SUN_STRENGTH_PER_INTENSITY
+            if "sun_angle_deg" in sun_extras:  # the disc that makes the renderer's penumbra
+                obj.data.angle = math.radians(sun_extras["sun_angle_deg"])
+    ambient = sun_extras["ambient"]
     world = scene.world or bpy.data.worlds.new("World")
     scene.world = world
     world.use_nodes = True
@@ -94,6 +114,15 @@ def main():
     if world_bg is not None:
         world_bg.inputs["Color"].default_value = (*ambient, 1.0)
         world_bg.inputs["Strength"].default_value = 1.0
+    return doc, scene
 
 
-main()
+def main():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    if len(argv) != 1:
+        sys.exit("usage: blender --python tools/blender_import.py -- scene.gltf")
+    setup_scene(argv[0])
+
+
+if __name__ == "__main__":
+    main()

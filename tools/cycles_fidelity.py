@@ -1,0 +1,244 @@
+"""How close svm-insert's props and shadows are to Blender Cycles on the same scene.
+
+Usage (one run of svm-insert writes both inputs):
+
+    svm-insert photo.jpg --prop chair.glb --height 1.0 --export-scene run/scene.gltf --layers run/
+    blender -b --python tools/cycles_fidelity.py -- run/scene.gltf run/ [--samples 128] \
+        [--percent 100] [--threshold 0.1] [--out DIR]
+
+It imports the scene as `tools/blender_import.py` does (camera, sun, sky, ground shadow catcher,
+props), renders twice with Cycles over the rectangle the props and their shadows cover (from the
+layers, grown by a margin): once with the ground as a shadow catcher (its alpha is the shadow
+matte) and once with the ground hidden from the camera but still lighting the props (their alpha
+is the prop mask, their colour the reference). Then it compares them with the layers the run
+wrote, `prop.png` (straight-alpha sRGB) and `shadow.png` (the matte), and prints:
+
+- shadow-matte IoU: pixels with opacity >= threshold in each (outside both props);
+- mean shadow-opacity difference: mean |ours - Cycles| over the pixels where either is >= 0.02;
+- prop-mask IoU: pixels with alpha >= 0.5 in each;
+- mean colour difference on the prop: sum |ours - Cycles| / sum Cycles over the three linear
+  channels of the pixels both cover fully (alpha >= 0.99), and the brightness ratio.
+
+Both mattes are smoothed with a 3x3 box before comparing (Cycles' per-pixel sampling noise).
+`--percent` renders at a fraction of the photo's resolution (50 or 25; our layers are box-filtered
+to match). Not run in CI: Debian's Blender 3.4.1 (`apt-get install -y blender`), no numpy needed.
+Cycles is told to use two threads.
+"""
+
+import math
+import os
+import sys
+
+import bpy
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import blender_import  # noqa: E402  (Blender's Python finds it beside this script)
+
+# Pixels where either matte is at least this opaque make up the shadow region of the mean
+# difference (below it both renderers leave the photo visually untouched).
+SHADOW_REGION_OPACITY = 0.02
+# The render rectangle is the layers' nonzero area grown by this fraction of its size per side.
+MARGIN_FRACTION = 0.15
+# Prop pixels: alpha at least this for the mask, at least FULL_ALPHA for the colour comparison.
+MASK_ALPHA = 0.5
+FULL_ALPHA = 0.99
+# Pixels within this alpha of a prop (in either) are excluded from the shadow comparison.
+PROP_EXCLUDE_ALPHA = 0.01
+# Rec. 709 luminance.
+LUMA = (0.2126, 0.7152, 0.0722)
+
+
+def srgb_to_linear(c):
+    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+
+
+def parse_args():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    opts = {"samples": 128, "percent": 100, "threshold": 0.1, "out": None}
+    pos = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("--") and a[2:] in opts:
+            conv = str if a[2:] == "out" else (float if a[2:] == "threshold" else int)
+            opts[a[2:]] = conv(argv[i + 1])
+            i += 2
+        else:
+            pos.append(a)
+            i += 1
+    if len(pos) != 2 or opts["percent"] not in (25, 50, 100):
+        sys.exit("usage: blender -b --python tools/cycles_fidelity.py -- SCENE.gltf LAYERS_DIR "
+                 "[--samples N] [--percent 100|50|25] [--threshold T] [--out DIR]")
+    return pos[0], pos[1], opts
+
+
+def load_layer(path):
+    """A PNG as (width, height, flat float RGBA list, bottom row first), raw values 0..1."""
+    img = bpy.data.images.load(os.path.abspath(path), check_existing=False)
+    img.colorspace_settings.name = "Non-Color"
+    w, h = img.size
+    px = list(img.pixels[:])
+    bpy.data.images.remove(img)
+    return w, h, px
+
+
+def downsample(w, h, px, k):
+    """Box-filter a flat RGBA list by an integer factor k."""
+    if k == 1:
+        return w, h, px
+    ow, oh = w // k, h // k
+    out = [0.0] * (ow * oh * 4)
+    norm = 1.0 / (k * k)
+    for y in range(oh):
+        for x in range(ow):
+            o = (y * ow + x) * 4
+            for dy in range(k):
+                row = ((y * k + dy) * w + x * k) * 4
+                for dx in range(k):
+                    i = row + dx * 4
+                    for c in range(4):
+                        out[o + c] += px[i + c]
+            for c in range(4):
+                out[o + c] *= norm
+    return ow, oh, out
+
+
+def box3(w, h, v):
+    """3x3 box blur of a one-channel list (edges clamp)."""
+    tmp = [0.0] * (w * h)
+    for y in range(h):
+        r = y * w
+        for x in range(w):
+            a, b = max(x - 1, 0), min(x + 1, w - 1)
+            tmp[r + x] = (v[r + a] + v[r + x] + v[r + b]) / 3.0
+    out = [0.0] * (w * h)
+    for y in range(h):
+        a, b = max(y - 1, 0) * w, min(y + 1, h - 1) * w
+        r = y * w
+        for x in range(w):
+            out[r + x] = (tmp[a + x] + tmp[r + x] + tmp[b + x]) / 3.0
+    return out
+
+
+def render(scene, path):
+    scene.render.filepath = path
+    bpy.ops.render.render(write_still=True)
+    img = bpy.data.images.load(path, check_existing=False)
+    w, h = img.size
+    px = list(img.pixels[:])
+    bpy.data.images.remove(img)
+    return w, h, px
+
+
+def main():
+    scene_path, layers, opts = parse_args()
+    doc, scene = blender_import.setup_scene(scene_path)
+    k = 100 // opts["percent"]
+
+    pw, ph, prop = downsample(*load_layer(os.path.join(layers, "prop.png")), k)
+    sw, sh, shadow = downsample(*load_layer(os.path.join(layers, "shadow.png")), k)
+    assert (pw, ph) == (sw, sh), "prop.png and shadow.png differ in size"
+    w, h = pw, ph
+
+    # The rectangle the layers cover, grown by a margin (rows bottom-up, as Blender's border).
+    xs, ys = [], []
+    for y in range(h):
+        for x in range(w):
+            i = (y * w + x) * 4
+            if prop[i + 3] > 0.0 or shadow[i] > 0.0:
+                xs.append(x)
+                ys.append(y)
+    if not xs:
+        sys.exit("the layers are empty: nothing to compare")
+    mx = MARGIN_FRACTION * (max(xs) - min(xs) + 1)
+    my = MARGIN_FRACTION * (max(ys) - min(ys) + 1)
+    render_settings = scene.render
+    render_settings.resolution_percentage = opts["percent"]
+    render_settings.use_border = True
+    render_settings.use_crop_to_border = False
+    render_settings.border_min_x = max(0.0, (min(xs) - mx) / w)
+    render_settings.border_max_x = min(1.0, (max(xs) + 1 + mx) / w)
+    render_settings.border_min_y = max(0.0, (min(ys) - my) / h)
+    render_settings.border_max_y = min(1.0, (max(ys) + 1 + my) / h)
+    render_settings.threads_mode = "FIXED"
+    render_settings.threads = 2
+    render_settings.image_settings.file_format = "OPEN_EXR"
+    render_settings.image_settings.color_depth = "32"
+    scene.cycles.samples = opts["samples"]
+    scene.cycles.use_denoising = False
+    scene.view_settings.view_transform = "Standard"
+
+    ground = next(o for o in scene.objects if o.name.split(".")[0] == "ground")
+    out = opts["out"] or os.path.join(os.path.abspath(layers), "cycles")
+    os.makedirs(out, exist_ok=True)
+    ground.visible_camera = False
+    cw, ch, props_c = render(scene, os.path.join(out, "cycles-prop.exr"))
+    ground.visible_camera = True
+    cw2, ch2, catcher = render(scene, os.path.join(out, "cycles-shadow.exr"))
+    if (cw, ch) != (w, h) or (cw2, ch2) != (w, h):
+        sys.exit(f"Cycles rendered {cw}x{ch}, the layers are {w}x{h}")
+
+    # Prop mask and colour.
+    inter = union = 0
+    diff = ref = 0.0
+    lum_o = lum_c = 0.0
+    n_col = 0
+    exclude = [False] * (w * h)
+    for j in range(w * h):
+        i = j * 4
+        ao, ac = prop[i + 3], props_c[i + 3]
+        mo, mc = ao >= MASK_ALPHA, ac >= MASK_ALPHA
+        inter += mo and mc
+        union += mo or mc
+        if ao >= PROP_EXCLUDE_ALPHA or ac >= PROP_EXCLUDE_ALPHA:
+            exclude[j] = True
+        if ao >= FULL_ALPHA and ac >= FULL_ALPHA:
+            co = [srgb_to_linear(prop[i + c]) for c in range(3)]
+            cc = [props_c[i + c] / ac for c in range(3)]
+            diff += sum(abs(co[c] - cc[c]) for c in range(3))
+            ref += sum(cc)
+            lum_o += sum(LUMA[c] * co[c] for c in range(3))
+            lum_c += sum(LUMA[c] * cc[c] for c in range(3))
+            n_col += 1
+    # Grow the excluded prop area by one pixel (anti-aliased edges).
+    grown = exclude[:]
+    for y in range(h):
+        for x in range(w):
+            if exclude[y * w + x]:
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        yy, xx = y + dy, x + dx
+                        if 0 <= yy < h and 0 <= xx < w:
+                            grown[yy * w + xx] = True
+
+    s_o = box3(w, h, [shadow[j * 4] for j in range(w * h)])
+    s_c = box3(w, h, [catcher[j * 4 + 3] for j in range(w * h)])
+    t = opts["threshold"]
+    s_inter = s_union = 0
+    s_diff = 0.0
+    s_n = 0
+    for j in range(w * h):
+        if grown[j]:
+            continue
+        a, b = s_o[j], s_c[j]
+        s_inter += a >= t and b >= t
+        s_union += a >= t or b >= t
+        if a >= SHADOW_REGION_OPACITY or b >= SHADOW_REGION_OPACITY:
+            s_diff += abs(a - b)
+            s_n += 1
+
+    def ratio(a, b):
+        return a / b if b else float("nan")
+
+    print("")
+    print(f"cycles fidelity: {scene_path} ({w}x{h}, {opts['samples']} samples)")
+    print(f"| shadow-matte IoU (>= {t}) | mean shadow-opacity difference | prop-mask IoU | "
+          "mean colour difference on the prop | prop brightness ours/Cycles |")
+    print("|---:|---:|---:|---:|---:|")
+    print(f"| {ratio(s_inter, s_union):.3f} | {ratio(s_diff, s_n):.3f} | "
+          f"{ratio(inter, union):.3f} | {100 * ratio(diff, ref):.1f} % | "
+          f"{ratio(lum_o, lum_c):.3f} |")
+    print(f"(shadow pixels compared: {s_n}; prop pixels compared: {n_col}; renders in {out})")
+
+
+main()
