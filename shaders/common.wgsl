@@ -12,7 +12,9 @@ struct Footprint {
     centre_u: vec4<f32>,
     // axis v.x, axis v.z (unit), half-length along u, half-length along v (metres)
     v_half: vec4<f32>,
-    // x: contact-shadow radius (metres), yzw unused
+    // x: contact-shadow radius (metres), y: half side of its occlusion map (metres; 0 = the
+    // footprint's contact shadow instead), z: how far beyond the footprint the map is read
+    // (metres), w unused
     params: vec4<f32>,
 };
 
@@ -29,11 +31,15 @@ struct Globals {
     sun_dir: vec4<f32>,
     // linear ambient rgb, w: unused
     ambient: vec4<f32>,
-    // x: 1 / shadow-map size, y: receiver depth bias, z: PCF radius (shadow-map texels),
-    // w: shadow opacity of the sun on the ground
+    // x: 1 / shadow-map size, y: receiver depth bias, z: penumbra radius (texels) per unit of
+    // light depth behind the blocker (PCSS), w: the sun's share of the ground's light (the
+    // opacity of a full sun shadow)
     shadow: vec4<f32>,
-    // x: number of footprints, y: contact-shadow strength, zw unused
+    // x: number of footprints, y: contact-shadow strength, z: the share of the hidden sky's
+    // light the ground loses (the occluders reflect the rest back from the ground), w: unused
     counts: vec4<f32>,
+    // the sunlit ground's radiance (linear rgb, bounced onto the props), w: unused
+    ground: vec4<f32>,
     footprints: array<Footprint, 32>,
 };
 
@@ -59,7 +65,12 @@ fn instance_normal(i: InstanceIn) -> mat3x3<f32> {
     return mat3x3<f32>(i.normal_0.xyz, i.normal_1.xyz, i.normal_2.xyz);
 }
 
-// Fraction of sunlight reaching world point `p` (1 = lit), from the shadow map with PCF.
+// Widest penumbra and blocker search (shadow-map texels); MAX_PENUMBRA_TEXELS in encode.rs.
+const MAX_PENUMBRA_TEXELS: f32 = 48.0;
+
+// Fraction of sunlight reaching world point `p` (1 = lit), from the shadow map with PCSS: the
+// blockers' mean depth in the region that can shade `p` sets the penumbra, which widens with the
+// distance from the occluder as a sun disc of the lighting's angular size casts it.
 fn sun_visibility(p: vec3<f32>, bias: f32) -> f32 {
     let clip = globals.light_view_proj * vec4<f32>(p, 1.0);
     let ndc = clip.xyz / clip.w;
@@ -69,8 +80,29 @@ fn sun_visibility(p: vec3<f32>, bias: f32) -> f32 {
     }
     let depth = clamp(ndc.z - bias, 0.0, 1.0);
     let texel = globals.shadow.x;
-    let radius = globals.shadow.z;
-    // 5x5 grid of bilinear comparison taps spread over `radius` texels (PCF).
+    let per_depth = globals.shadow.z;
+    // Blocker search: 6x6 depth reads over the region an occluder of this receiver can be in.
+    let size = vec2<i32>(textureDimensions(shadow_map));
+    let centre = uv / texel;
+    let search = clamp(depth * per_depth, 1.0, MAX_PENUMBRA_TEXELS);
+    var blockers = 0.0;
+    var blocker_depth = 0.0;
+    for (var j = 0; j < 6; j = j + 1) {
+        for (var i = 0; i < 6; i = i + 1) {
+            let o = (vec2<f32>(f32(i), f32(j)) - 2.5) / 2.5 * search;
+            let c = clamp(vec2<i32>(centre + o), vec2<i32>(0), size - 1);
+            let d = textureLoad(shadow_map, c, 0);
+            if (d < depth) {
+                blockers = blockers + 1.0;
+                blocker_depth = blocker_depth + d;
+            }
+        }
+    }
+    if (blockers == 0.0) {
+        return 1.0;
+    }
+    let radius = clamp((depth - blocker_depth / blockers) * per_depth, 1.0, MAX_PENUMBRA_TEXELS);
+    // 5x5 grid of bilinear comparison taps spread over the penumbra (PCF).
     var sum = 0.0;
     for (var j = -2; j <= 2; j = j + 1) {
         for (var i = -2; i <= 2; i = i + 1) {
@@ -81,19 +113,27 @@ fn sun_visibility(p: vec3<f32>, bias: f32) -> f32 {
     return sum / 25.0;
 }
 
-// Contact shadow (ambient occlusion of the ground under the props) at ground point (x, z):
-// 0 = no occlusion. Falls off smoothly from each prop's footprint over its radius.
+// Strength of the footprint contact shadow (the props without an occlusion map) at contact
+// strength 1: a box's occlusion is strongest at its foot and fades over the radius.
+const FOOTPRINT_CONTACT_STRENGTH: f32 = 0.45;
+
+// Contact shadow of the props without an occlusion map (ambient occlusion of the ground under
+// them) at ground point (x, z): 0 = no occlusion. Falls off smoothly from each prop's footprint
+// over its radius.
 fn contact_occlusion(xz: vec2<f32>) -> f32 {
     var keep = 1.0;
     let n = u32(globals.counts.x);
     for (var k = 0u; k < min(n, MAX_FOOTPRINTS); k = k + 1u) {
         let fp = globals.footprints[k];
+        if (fp.params.y > 0.0) {
+            continue;
+        }
         let d = xz - fp.centre_u.xy;
         let a = abs(vec2<f32>(dot(d, fp.centre_u.zw), dot(d, fp.v_half.xy))) - fp.v_half.zw;
         let outside = length(max(a, vec2<f32>(0.0)));
         let r = max(fp.params.x, 1e-4);
         let occ = 1.0 - smoothstep(0.0, r, outside);
-        keep = keep * (1.0 - globals.counts.y * occ * occ);
+        keep = keep * (1.0 - FOOTPRINT_CONTACT_STRENGTH * globals.counts.y * occ * occ);
     }
     return 1.0 - keep;
 }

@@ -49,9 +49,11 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     if (ndl > 0.0) {
         vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y);
     }
-    // Hemisphere ambient: full from the sky above, a little less from the ground below.
-    let hemi = 0.75 + 0.25 * n.y;
-    let light = globals.ambient.rgb * hemi + vec3<f32>(globals.sun_dir.w * ndl * vis);
+    // Sky light from above and light bounced off the sunlit ground from below, each over the
+    // half of the surface's view it fills (a diffuse surface facing up sees only the sky).
+    let up = 0.5 + 0.5 * n.y;
+    let light = globals.ambient.rgb * up + globals.ground.rgb * (1.0 - up)
+        + vec3<f32>(globals.sun_dir.w * ndl * vis);
     let rgb = base.rgb * light;
     return vec4<f32>(rgb * base.a, base.a);
 }

@@ -1,6 +1,39 @@
 // Ground shadow catcher: a full-screen triangle; each pixel's ray is intersected with the ground
 // plane y = 0 and the shadow opacity there (sun shadow and contact occlusion) is written to a
 // one-channel matte. The ground itself is never drawn. Needs common.wgsl.
+//
+// The ground's light is the sun's share (globals.shadow.w) and the sky's (the rest): the matte
+// is what the props take away of it, the sun through the shadow map and the sky through the
+// occlusion map of the props' real geometry (src/render/occlusion.rs).
+
+@group(1) @binding(0) var occlusion_map: texture_2d<f32>;
+@group(1) @binding(1) var occlusion_sampler: sampler;
+
+// The sky the props hide from ground point (x, z), 0..1: the occlusion maps of the props that
+// have one (each in its footprint's frame), and the footprint contact shadow of the others.
+fn sky_occlusion(xz: vec2<f32>) -> f32 {
+    var keep = 1.0 - contact_occlusion(xz);
+    let n = u32(globals.counts.x);
+    for (var k = 0u; k < min(n, MAX_FOOTPRINTS); k = k + 1u) {
+        let fp = globals.footprints[k];
+        let half = fp.params.y;
+        if (half <= 0.0) {
+            continue;
+        }
+        let d = xz - fp.centre_u.xy;
+        let along = vec2<f32>(dot(d, fp.centre_u.zw), dot(d, fp.v_half.xy));
+        if (any(abs(along) > fp.v_half.zw + fp.params.z)) {
+            continue;
+        }
+        let local = along / half;
+        if (abs(local.x) >= 1.0 || abs(local.y) >= 1.0) {
+            continue;
+        }
+        let occ = textureSampleLevel(occlusion_map, occlusion_sampler, 0.5 * local + 0.5, 0.0).r;
+        keep = keep * (1.0 - globals.counts.y * globals.counts.z * occ);
+    }
+    return 1.0 - keep;
+}
 
 @vertex
 fn vs_ground(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -24,8 +57,9 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     }
     let t = origin.y / -ray.y;
     let p = origin + ray * t;
-    let sun_shadow = globals.shadow.w * (1.0 - sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y));
-    let occ = contact_occlusion(p.xz);
-    let opacity = 1.0 - (1.0 - sun_shadow) * (1.0 - occ);
+    let sun = globals.shadow.w;
+    let vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y);
+    let sky = 1.0 - sky_occlusion(p.xz);
+    let opacity = 1.0 - (sun * vis + (1.0 - sun) * sky);
     return vec4<f32>(opacity, 0.0, 0.0, 1.0);
 }

@@ -117,6 +117,8 @@ pub struct LightingJson {
     pub sky: [f32; 3],
     /// Strength of the contact shadow under the props.
     pub contact_strength: f32,
+    /// Albedo of the ground around the props (linear RGB; the light it bounces onto them).
+    pub ground_albedo: [f32; 3],
     /// What decided the light, in words (e.g. why no sun was found).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub note: String,

@@ -20,12 +20,14 @@
 //!   `background` (a `/`-separated path relative to the `.gltf`, absolute when no relative path
 //!   exists; not percent-encoded).
 //! * **Ground** (node and mesh `"ground"`): a square of side `2 ·` [`GROUND_HALF_SIZE_M`] on
-//!   `y = 0` centred under the camera, normal `+y`, `extras.shadow_catcher = true`.
+//!   `y = 0` centred under the camera, normal `+y`, `extras.shadow_catcher = true`; its base
+//!   colour is the renderer's ground albedo (the light it bounces onto the props).
 //! * **Sun** (node `"sun"`): a `KHR_lights_punctual` directional light, which shines along its
 //!   node's `−z`; the node's `+z` is the direction toward the sun of the renderer
 //!   ([`crate::render::view::sun_direction`]: azimuth 0 behind the camera, 90° on its left).
 //!   `intensity` is the renderer's linear sun irradiance (not lux); `extras` hold elevation and
-//!   azimuth (degrees), ambient (linear RGB), the shadow softness and opacity.
+//!   azimuth (degrees), ambient (linear RGB), the shadow softness and opacity, and `sun_angle_deg`,
+//!   the sun disc's angular diameter that gives the renderer's penumbra ([`crate::render::sun_angle`]).
 //! * **Props** (nodes `"prop 1"`, …): each with the renderer's model matrix
 //!   ([`crate::prop::model_matrix`]) and the prop's triangles in its own frame (positions,
 //!   normals, texture coordinates, base colour factor and base-colour texture as PNG), one mesh
@@ -41,6 +43,7 @@ use thiserror::Error;
 use crate::camera::Camera;
 use crate::io::{self, IoError};
 use crate::prop::Prop;
+use crate::render::sun_angle;
 use crate::render::view::{camera_to_world, sun_direction, NEAR_M};
 use crate::render::Lighting;
 
@@ -59,8 +62,6 @@ const TARGET_ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const COMPONENT_FLOAT: u32 = 5126;
 /// glTF `accessor.componentType` UNSIGNED_INT.
 const COMPONENT_UNSIGNED_INT: u32 = 5125;
-/// Linear grey of the ground material (it only catches shadows; the colour is for previews).
-const GROUND_GREY: f64 = 0.5;
 
 /// Errors of the scene export.
 #[derive(Debug, Error)]
@@ -236,10 +237,11 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
     // Ground: one quad, counter-clockwise seen from above.
     let s = GROUND_HALF_SIZE_M as f32;
     let ground_positions = [[-s, 0.0, -s], [-s, 0.0, s], [s, 0.0, s], [s, 0.0, -s]];
+    let g = inputs.lighting.ground_albedo;
     let ground_material = b.material(json!({
         "name": "ground",
         "pbrMetallicRoughness": {
-            "baseColorFactor": [GROUND_GREY, GROUND_GREY, GROUND_GREY, 1.0],
+            "baseColorFactor": [g[0], g[1], g[2], 1.0],
             "metallicFactor": 0.0,
             "roughnessFactor": 1.0
         }
@@ -315,6 +317,7 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
                 "azimuth_deg": l.sun_azimuth.to_degrees(),
                 "ambient": l.ambient,
                 "softness": l.softness,
+                "sun_angle_deg": sun_angle(l.softness).to_degrees(),
                 "shadow_opacity": l.shadow_opacity
             }
         }),

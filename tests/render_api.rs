@@ -55,7 +55,9 @@ fn large_photo_4000x3000_renders_a_cropped_rect() {
         frame.shadow_at(q.x as u32, q.y as u32)
     };
     assert!(shadow_at(0.3 + 0.32, -4.0 - 0.32) > 0.4);
-    assert_eq!(shadow_at(0.3 - 0.6, -4.0), 0.0);
+    // 0.38 m to its left only the faint sky occlusion of the seat and legs reaches (a path
+    // tracer has it too).
+    assert!(shadow_at(0.3 - 0.6, -4.0) < 0.05);
     assert_eq!(shadow_at(3.0, -4.0), 0.0);
 }
 

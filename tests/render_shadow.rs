@@ -139,3 +139,42 @@ fn chair_self_consistent_and_grounded() {
     let under = cam.project(DVec3::new(0.0, 0.0, -4.0)).unwrap();
     assert!(frame.shadow_at(under.x as u32, under.y as u32) > 0.2);
 }
+
+#[test]
+fn a_chairs_contact_shadow_leaves_the_space_between_its_legs_lighter() {
+    // Sky light only (no sun): the ground's matte is the sky the chair's real geometry hides.
+    // Right under each leg nothing of the sky is seen; between the legs only the seat hides
+    // the zenith; a metre away the sky is open.
+    let r = renderer();
+    let gpu = r.upload(&chair()).unwrap();
+    let cam = camera();
+    let z0 = -4.0;
+    let model = Mat4::from_translation(Vec3::new(0.0, 0.0, z0 as f32));
+    let sky_only = Lighting {
+        sun_intensity: 0.0,
+        shadow_opacity: 0.0,
+        ..Default::default()
+    };
+    let frame = r
+        .render(&cam, &[Instance { prop: &gpu, model }], &sky_only)
+        .unwrap();
+    let at = |x: f64, z: f64| {
+        let q = cam.project(DVec3::new(x, 0.0, z)).unwrap();
+        frame.shadow_at(q.x as u32, q.y as u32)
+    };
+    // The shipped chair's legs: 4 cm square, centred at x = ±0.2 m, z = ±0.19 m.
+    let legs = [(0.2, 0.19), (-0.2, 0.19), (0.2, -0.19), (-0.2, -0.19)].map(|(x, z)| at(x, z0 + z));
+    let between = at(0.0, z0);
+    let open = at(1.2, z0);
+    for (k, leg) in legs.iter().enumerate() {
+        assert!(
+            *leg > between + 0.15,
+            "leg {k}: {leg} is not darker than between the legs ({between})"
+        );
+    }
+    assert!(
+        between > 0.15 && between < 0.6,
+        "between the legs: {between}"
+    );
+    assert!(open < 0.02, "a metre away: {open}");
+}

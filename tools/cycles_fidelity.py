@@ -10,7 +10,8 @@ It imports the scene as `tools/blender_import.py` does (camera, sun, sky, ground
 props), renders twice with Cycles over the rectangle the props and their shadows cover (from the
 layers, grown by a margin): once with the ground as a shadow catcher (its alpha is the shadow
 matte) and once with the ground hidden from the camera but still lighting the props (their alpha
-is the prop mask, their colour the reference). Then it compares them with the layers the run
+is the prop mask, their colour the reference), writes `compare.png` there (the shadow mattes
+and props side by side, ours left) and compares them with the layers the run
 wrote, `prop.png` (straight-alpha sRGB) and `shadow.png` (the matte), and prints:
 
 - shadow-matte IoU: pixels with opacity >= threshold in each (outside both props);
@@ -130,6 +131,41 @@ def render(scene, path):
     return w, h, px
 
 
+def linear_to_srgb(c):
+    c = min(max(c, 0.0), 1.0)
+    return c * 12.92 if c <= 0.0031308 else 1.055 * c ** (1 / 2.4) - 0.055
+
+
+def write_comparison(path, w, h, rs, s_o, s_c, prop, props_c):
+    """A 2x2 image of the rendered rectangle: our shadow matte | Cycles' (top, white = opaque),
+    our prop | Cycles' (bottom, over grey)."""
+    x0, x1 = int(rs.border_min_x * w), int(rs.border_max_x * w)
+    y0, y1 = int(rs.border_min_y * h), int(rs.border_max_y * h)
+    cw, ch = max(x1 - x0, 1), max(y1 - y0, 1)
+    img = bpy.data.images.new("compare", 2 * cw, 2 * ch, alpha=True)
+    px = [0.0] * (4 * cw * ch * 4)
+
+    def put(tx, ty, x, y, rgb):
+        i = (((ty * ch + y) * 2 * cw) + tx * cw + x) * 4
+        px[i:i + 4] = [rgb[0], rgb[1], rgb[2], 1.0]
+
+    for y in range(ch):
+        for x in range(cw):
+            j = (y0 + y) * w + x0 + x
+            put(0, 1, x, y, [s_o[j]] * 3)
+            put(1, 1, x, y, [s_c[j]] * 3)
+            a = prop[j * 4 + 3]
+            ours = [srgb_to_linear(prop[j * 4 + c]) * a + 0.2 * (1 - a) for c in range(3)]
+            ac = props_c[j * 4 + 3]
+            theirs = [props_c[j * 4 + c] + 0.2 * (1 - ac) for c in range(3)]
+            put(0, 0, x, y, [linear_to_srgb(v) for v in ours])
+            put(1, 0, x, y, [linear_to_srgb(v) for v in theirs])
+    img.pixels[:] = px
+    img.filepath_raw = path
+    img.file_format = "PNG"
+    img.save()
+
+
 def main():
     scene_path, layers, opts = parse_args()
     doc, scene = blender_import.setup_scene(scene_path)
@@ -226,6 +262,9 @@ def main():
         if a >= SHADOW_REGION_OPACITY or b >= SHADOW_REGION_OPACITY:
             s_diff += abs(a - b)
             s_n += 1
+
+    write_comparison(os.path.join(out, "compare.png"), w, h, render_settings, s_o, s_c,
+                     prop, props_c)
 
     def ratio(a, b):
         return a / b if b else float("nan")

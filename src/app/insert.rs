@@ -339,7 +339,8 @@ impl PropCache {
                 eprintln!("note: {n}");
             }
         }
-        let light = job_light(args, &photo, &cam, &est)?;
+        let positions: Vec<glam::DVec3> = layout.placements.iter().map(|p| p.position).collect();
+        let light = job_light(args, &photo, &cam, &est, &positions)?;
         if options.verbose && light.source == super::light::LightSource::Default {
             eprintln!("note: {}", light.note);
         }

@@ -10,7 +10,7 @@
 //! measured density and tint ([`crate::lighting::sky`]); otherwise the density follows from the
 //! sun's height and the sky the photo's ambient sets.
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 
 use super::options::{
     InsertOptions, OptionsError, DEFAULT_SHADOW_SOFTNESS, DEFAULT_SUN_AZIMUTH_DEG,
@@ -22,7 +22,7 @@ use crate::camera::Camera;
 use crate::composite;
 use crate::lighting::{self, sky, Caster, SunEstimate, SunFinding};
 use crate::objects::ObjectClass;
-use crate::render::{Lighting, DEFAULT_SUN_INTENSITY};
+use crate::render::{Lighting, DEFAULT_GROUND_ALBEDO, DEFAULT_SUN_INTENSITY};
 use crate::report::{LightingJson, SunJson};
 
 /// People whose estimated height is outside this range (metres) cast shadows of the class
@@ -39,6 +39,12 @@ const OVERCAST_SKY_GAIN: f32 = 2.8;
 const MAX_SUN_IRRADIANCE: f32 = 3.0;
 /// A photo's shadow tint is trusted to this far from grey per channel.
 const TINT_RANGE: (f32, f32) = (0.7, 1.4);
+/// The ground albedo is measured over this radius around each prop (metres), on a grid of
+/// `ALBEDO_GRID`² ground points.
+const ALBEDO_RADIUS_M: f64 = 1.5;
+const ALBEDO_GRID: usize = 9;
+/// Measured ground albedos are kept in this range (fresh snow and coal are not pavements).
+const ALBEDO_RANGE: (f32, f32) = (0.03, 0.8);
 
 /// Where the light came from (`lighting.source`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -93,6 +99,7 @@ impl JobLight {
             shadow_tint: self.tint,
             sky: l.ambient,
             contact_strength: l.contact_strength,
+            ground_albedo: l.ground_albedo,
             note: self.note.clone(),
         }
     }
@@ -113,6 +120,7 @@ pub fn lighting_from_json(j: &LightingJson) -> Lighting {
         sun_intensity: sun.irradiance,
         shadow_opacity: j.shadow_density,
         contact_strength: j.contact_strength,
+        ground_albedo: j.ground_albedo,
     }
 }
 
@@ -190,12 +198,58 @@ fn foot_height(foot: DVec2, given: Option<f64>, casters: &[Caster]) -> Option<f6
     })
 }
 
-/// Decide the light of a job (see the module doc).
+/// The ground's albedo around the props: the photo's mean linear colour on a grid of ground points
+/// around each prop (outside every object's box) over the light the ground receives
+/// (`direct`, the sun's `irradiance · sin e`, plus the sky per channel); `None` without ground.
+fn ground_albedo(
+    photo: &image::RgbImage,
+    cam: &Camera,
+    positions: &[DVec3],
+    boxes: &[[f64; 4]],
+    direct: f32,
+    sky: [f32; 3],
+) -> Option<[f32; 3]> {
+    let lut = crate::color::decode_lut();
+    let mut sum = [0.0f64; 3];
+    let mut n = 0usize;
+    for p in positions {
+        for j in 0..ALBEDO_GRID {
+            for i in 0..ALBEDO_GRID {
+                let t =
+                    |k: usize| (2.0 * k as f64 / (ALBEDO_GRID - 1) as f64 - 1.0) * ALBEDO_RADIUS_M;
+                let g = DVec3::new(p.x + t(i), 0.0, p.z + t(j));
+                let Ok(q) = cam.project(g) else { continue };
+                let inside = q.x >= 0.0 && q.y >= 0.0 && q.x < cam.width && q.y < cam.height;
+                let hidden = boxes
+                    .iter()
+                    .any(|b| q.x >= b[0] && q.x <= b[2] && q.y >= b[1] && q.y <= b[3]);
+                if !inside || hidden || q.y <= cam.horizon_row() {
+                    continue;
+                }
+                let px = photo.get_pixel(q.x as u32, q.y as u32);
+                for c in 0..3 {
+                    sum[c] += f64::from(lut[px.0[c] as usize]);
+                }
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| {
+        [0, 1, 2].map(|c| {
+            let e = (direct + sky[c]).max(1e-3);
+            ((sum[c] / n as f64) as f32 / e).clamp(ALBEDO_RANGE.0, ALBEDO_RANGE.1)
+        })
+    })
+}
+
+/// Decide the light of a job (see the module doc); `positions` are where the props stand (world,
+/// for the ground albedo around them).
 pub fn job_light(
     args: &InsertOptions,
     photo: &image::RgbImage,
     cam: &Camera,
     est: &PhotoEstimate,
+    positions: &[DVec3],
 ) -> Result<JobLight> {
     check(args)?;
     let ambient = composite::ambient_from_photo(photo);
@@ -256,13 +310,17 @@ pub fn job_light(
             SunFinding::NoSun(why) => why.clone(),
             SunFinding::Found(_) => String::new(),
         };
+        let sky = ambient.map(|a| a * OVERCAST_SKY_GAIN);
+        let all_boxes: Vec<[f64; 4]> = est.objects.iter().map(|o| o.bbox).collect();
         let l = Lighting {
             sun_elevation: std::f64::consts::FRAC_PI_2,
             sun_azimuth: 0.0,
             softness: args.shadow_softness.unwrap_or(1.0),
-            ambient: ambient.map(|a| a * OVERCAST_SKY_GAIN),
+            ambient: sky,
             sun_intensity: 0.0,
             shadow_opacity: 0.0,
+            ground_albedo: ground_albedo(photo, cam, positions, &all_boxes, 0.0, sky)
+                .unwrap_or([DEFAULT_GROUND_ALBEDO; 3]),
             ..Lighting::default()
         };
         return Ok(JobLight {
@@ -308,6 +366,10 @@ pub fn job_light(
     } else {
         [1.0; 3]
     };
+    let all_boxes: Vec<[f64; 4]> = est.objects.iter().map(|o| o.bbox).collect();
+    let direct = sun_intensity * elevation.sin() as f32;
+    let albedo = ground_albedo(photo, cam, positions, &all_boxes, direct, ambient)
+        .unwrap_or([DEFAULT_GROUND_ALBEDO; 3]);
     Ok(JobLight {
         lighting: Lighting {
             sun_elevation: elevation,
@@ -316,6 +378,7 @@ pub fn job_light(
             ambient,
             sun_intensity,
             shadow_opacity: density,
+            ground_albedo: albedo,
             ..Lighting::default()
         },
         shadow_weights,

@@ -17,16 +17,16 @@ use super::instance::{footprint, instance_raw, DrawItem, FootprintRaw};
 use super::lighting::check_lighting;
 use super::renderer::pop_scopes;
 use super::{
-    forward, view, Instance, Lighting, RenderError, Renderer, COLOR_FORMAT, DEPTH_FORMAT,
-    MATTE_FORMAT, MAX_CONTACT_SHADOWS,
+    forward, sun_angle, view, Instance, Lighting, RenderError, Renderer, COLOR_FORMAT,
+    DEPTH_FORMAT, MATTE_FORMAT, MAX_CONTACT_SHADOWS,
 };
 use crate::camera::{Camera, CameraError};
 
 /// Row pitch alignment of texture → buffer copies (WebGPU `COPY_BYTES_PER_ROW_ALIGNMENT`).
 const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-/// Largest PCF filter radius (metres on the light's image plane) at `softness = 1`; about the
-/// penumbra of a chair-sized object in sunlight.
-const MAX_PCF_RADIUS_M: f64 = 0.08;
+/// Largest penumbra radius and blocker-search radius, in shadow-map texels: the WGSL constant
+/// `MAX_PENUMBRA_TEXELS` in `shaders/common.wgsl`.
+const MAX_PENUMBRA_TEXELS: f64 = 48.0;
 /// Receiver depth bias (metres along the sun direction) against shadow acne.
 const RECEIVER_BIAS_M: f64 = 0.01;
 
@@ -43,6 +43,7 @@ pub(super) struct GlobalsRaw {
     ambient: [f32; 4],
     shadow: [f32; 4],
     counts: [f32; 4],
+    ground: [f32; 4],
     footprints: [FootprintRaw; MAX_CONTACT_SHADOWS],
 }
 
@@ -91,6 +92,9 @@ impl Renderer {
         let mut raws = Vec::with_capacity(instances.len());
         let mut footprints = [FootprintRaw::zeroed(); MAX_CONTACT_SHADOWS];
         let mut cover = Vec::with_capacity(instances.len() * 24);
+        // The ground pass binds one occlusion map: the first prop's; instances of other props
+        // fall back to their footprint's contact shadow.
+        let mapped = instances[0].prop;
         for (k, inst) in instances.iter().enumerate() {
             raws.push(instance_raw(&inst.model)?);
             let corners =
@@ -100,7 +104,7 @@ impl Renderer {
                 hi = hi.max(c);
                 cover.push(c);
             }
-            let fp = footprint(&inst.model, inst.prop);
+            let fp = footprint(&inst.model, inst.prop, std::ptr::eq(inst.prop, mapped));
             if k < MAX_CONTACT_SHADOWS {
                 footprints[k] = fp.raw;
             }
@@ -108,9 +112,12 @@ impl Renderer {
         }
         lo.y = lo.y.min(0.0);
         let fit = view::fit_light(lo, hi, to_sun, self.shadow.size);
-        let pcf_radius_m = f64::from(lighting.softness) * MAX_PCF_RADIUS_M;
-        // Ground shadow of each caster corner (along −to_sun), grown by the PCF radius.
-        let grow = pcf_radius_m + fit.texel_m * 2.0;
+        // PCSS: the penumbra radius in texels is the receiver's depth behind its blocker (light
+        // depth units) times this.
+        let half_angle_tan = (0.5 * sun_angle(lighting.softness)).tan();
+        let penumbra_per_depth = fit.depth_range_m * half_angle_tan / fit.texel_m;
+        // Ground shadow of each caster corner (along −to_sun), grown by the widest penumbra.
+        let grow = penumbra_per_depth.min(MAX_PENUMBRA_TEXELS) * fit.texel_m + fit.texel_m * 2.0;
         let casters: Vec<DVec3> = cover.iter().take(instances.len() * 8).copied().collect();
         for c in casters {
             let g = c - to_sun * (c.y.max(0.0) / to_sun.y);
@@ -123,6 +130,7 @@ impl Renderer {
             return Ok(Frame::empty(width, height));
         }
 
+        let ground = ground_radiance(lighting, to_sun.y);
         let globals = GlobalsRaw {
             view_proj: view::view_projection(camera, &rect).to_cols_array_2d(),
             light_view_proj: fit.view_proj.to_cols_array_2d(),
@@ -154,15 +162,20 @@ impl Renderer {
             shadow: [
                 1.0 / self.shadow.size as f32,
                 (RECEIVER_BIAS_M / fit.depth_range_m) as f32,
-                (pcf_radius_m / fit.texel_m).max(1.0) as f32,
+                penumbra_per_depth as f32,
                 lighting.shadow_opacity,
             ],
             counts: [
                 instances.len().min(MAX_CONTACT_SHADOWS) as f32,
                 lighting.contact_strength,
-                0.0,
+                occluder_keep(
+                    lighting,
+                    &ground,
+                    mapped.occlusion.as_ref().map_or(0.0, |o| o.albedo),
+                ),
                 0.0,
             ],
+            ground,
             footprints,
         };
         let device = &self.ctx.device;
@@ -215,8 +228,12 @@ impl Renderer {
             &instance_buf,
             &items,
         );
+        let occlusion = mapped
+            .occlusion
+            .as_ref()
+            .map_or(&self.ground.no_occlusion, |o| &o.bind_group);
         self.ground
-            .encode(&mut encoder, &t.matte_view, &self.globals_bg);
+            .encode(&mut encoder, &t.matte_view, &self.globals_bg, occlusion);
         for (tex, buf, pitch, w, h) in [
             (
                 &t.resolve,
@@ -403,6 +420,31 @@ impl Renderer {
             matte_pitch,
         }
     }
+}
+
+/// The sunlit ground's radiance (linear RGB), the light it bounces onto the props' undersides:
+/// its albedo times the sun (`sun_y` = sin of its elevation) and the sky it receives.
+fn ground_radiance(l: &Lighting, sun_y: f64) -> [f32; 4] {
+    let direct = l.sun_intensity * sun_y.max(0.0) as f32;
+    let g = l.ground_albedo;
+    [
+        g[0] * (direct + l.ambient[0]),
+        g[1] * (direct + l.ambient[1]),
+        g[2] * (direct + l.ambient[2]),
+        0.0,
+    ]
+}
+
+/// The share of the hidden sky's light that the ground really loses: the surfaces that hide the
+/// sky send back what they reflect of the sunlit ground's light (their undersides face it),
+/// `1 − albedo · ground / sky` in luminance.
+fn occluder_keep(l: &Lighting, ground: &[f32; 4], albedo: f32) -> f32 {
+    let lum = crate::lighting::sky::luminance;
+    let sky = lum(l.ambient);
+    if sky <= 1e-6 {
+        return 1.0;
+    }
+    (1.0 - albedo * lum([ground[0], ground[1], ground[2]]) / sky).clamp(0.0, 1.0)
 }
 
 /// `v` rounded up to a multiple of `a`.

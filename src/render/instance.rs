@@ -9,6 +9,7 @@
 use bytemuck::{Pod, Zeroable};
 use glam::{DVec3, Mat3, Mat4};
 
+use super::occlusion::MARGIN_FRACTION;
 use super::{GpuProp, RenderError};
 
 /// Contact-shadow radius as a fraction of the prop footprint's smaller half-size (its width).
@@ -89,8 +90,10 @@ pub(super) struct Footprint {
     pub(super) corners: [DVec3; 4],
 }
 
-/// The prop's footprint on the ground: its local x/z bounds mapped by `model`.
-pub(super) fn footprint(model: &Mat4, prop: &GpuProp) -> Footprint {
+/// The prop's footprint on the ground: its local x/z bounds mapped by `model`; with `mapped`, its
+/// occlusion map ([`super::occlusion`]) is the one the ground pass binds, and the corners cover
+/// the map's square too.
+pub(super) fn footprint(model: &Mat4, prop: &GpuProp, mapped: bool) -> Footprint {
     let m = model.as_dmat4();
     let (lo, hi) = (prop.bounds_min.as_dvec3(), prop.bounds_max.as_dvec3());
     let mid = 0.5 * (lo + hi);
@@ -104,14 +107,30 @@ pub(super) fn footprint(model: &Mat4, prop: &GpuProp) -> Footprint {
     let radius =
         (CONTACT_RADIUS_FRACTION * hu.min(hv)).clamp(CONTACT_RADIUS_MIN_M, CONTACT_RADIUS_MAX_M);
     let c2 = flat(centre);
-    let eu = u * (hu + radius);
-    let ev = v * (hv + radius);
+    // The occlusion map's half side in world metres (the model's scale along x).
+    let scale = if hi.x > lo.x {
+        hu / (0.5 * (hi.x - lo.x))
+    } else {
+        0.0
+    };
+    let map_half = match (&prop.occlusion, mapped) {
+        (Some(o), true) => f64::from(o.half_side) * scale,
+        _ => 0.0,
+    };
+    // The map is read out to this far beyond the footprint (the occlusion's reach).
+    let reach = if map_half > 0.0 {
+        f64::from(MARGIN_FRACTION) * scale * f64::from(prop.bounds_max.y - prop.bounds_min.y)
+    } else {
+        0.0
+    };
+    let eu = u * (hu + radius.max(reach));
+    let ev = v * (hv + radius.max(reach));
     let corner = |p: glam::DVec2| DVec3::new(p.x, 0.0, p.y);
     Footprint {
         raw: FootprintRaw {
             centre_u: [c2.x as f32, c2.y as f32, u.x as f32, u.y as f32],
             v_half: [v.x as f32, v.y as f32, hu as f32, hv as f32],
-            params: [radius as f32, 0.0, 0.0, 0.0],
+            params: [radius as f32, map_half as f32, reach as f32, 0.0],
         },
         corners: [
             corner(c2 + eu + ev),

@@ -4,7 +4,9 @@
 //! # Conventions
 //! As in [`super`]: the sun's elevation is above the ground plane and its azimuth is measured from
 //! the camera's backward direction toward its left (radians); light levels are linear RGB; the
-//! softness and the shadow strengths are fractions in [0, 1].
+//! softness and the shadow strengths are fractions in [0, 1]. The softness is the sun's angular
+//! size ([`sun_angle`]): the renderer's penumbra is that of a disc of that size (PCSS), so the
+//! same angle given to a path tracer casts the same shadow.
 
 use super::RenderError;
 
@@ -24,8 +26,12 @@ pub struct Lighting {
     /// Fraction of the ground's light that the sun provides, in [0, 1]: the opacity of a full
     /// sun shadow on the ground.
     pub shadow_opacity: f32,
-    /// Darkening of the ground right under a prop (contact shadow), in [0, 1].
+    /// Strength of the contact shadow, in [0, 1]: the fraction of the sky that the props'
+    /// geometry hides from the ground is taken away from the sky's share of the ground's light
+    /// (1 = physically, as a path tracer has it).
     pub contact_strength: f32,
+    /// Linear albedo of the ground around the props: the light it bounces onto their undersides.
+    pub ground_albedo: [f32; 3],
 }
 
 /// Default sun elevation: 45°.
@@ -40,8 +46,22 @@ pub const DEFAULT_SUN_INTENSITY: f32 = 0.9;
 /// Default opacity of a full sun shadow on the ground (sunlit ground is ~2.5× brighter than
 /// shade on a clear day).
 pub const DEFAULT_SHADOW_OPACITY: f32 = 0.6;
-/// Default contact-shadow strength.
-pub const DEFAULT_CONTACT_STRENGTH: f32 = 0.45;
+/// Default contact-shadow strength: the full sky occlusion of the props' geometry.
+pub const DEFAULT_CONTACT_STRENGTH: f32 = 1.0;
+/// Default ground albedo: pavement or grass (asphalt ~0.1, concrete ~0.3).
+pub const DEFAULT_GROUND_ALBEDO: f32 = 0.2;
+/// Angular diameter of the real sun's disc (degrees): the penumbra at softness 0.
+pub const SUN_DISC_DEG: f64 = 0.53;
+/// Angular diameter of the light at softness 1 (degrees): a hazy sun, ~5 cm of penumbra half-width
+/// half a metre from the occluder.
+pub const MAX_SUN_ANGLE_DEG: f64 = 12.0;
+
+/// The sun's angular diameter (radians) that gives the penumbra of `softness` (0..1): it grows
+/// with the distance from the occluder, as a path tracer's sun of that size casts it.
+pub fn sun_angle(softness: f32) -> f64 {
+    let s = f64::from(softness.clamp(0.0, 1.0));
+    (SUN_DISC_DEG + s * (MAX_SUN_ANGLE_DEG - SUN_DISC_DEG)).to_radians()
+}
 
 impl Default for Lighting {
     fn default() -> Self {
@@ -53,6 +73,7 @@ impl Default for Lighting {
             sun_intensity: DEFAULT_SUN_INTENSITY,
             shadow_opacity: DEFAULT_SHADOW_OPACITY,
             contact_strength: DEFAULT_CONTACT_STRENGTH,
+            ground_albedo: [DEFAULT_GROUND_ALBEDO; 3],
         }
     }
 }
@@ -84,9 +105,10 @@ pub(super) fn check_lighting(l: &Lighting) -> Result<(), RenderError> {
     }
     if !(l.sun_intensity.is_finite() && l.sun_intensity >= 0.0)
         || l.ambient.iter().any(|a| !a.is_finite() || *a < 0.0)
+        || l.ground_albedo.iter().any(|a| !(0.0..=1.0).contains(a))
     {
         return Err(RenderError::InvalidLighting(
-            "sun intensity and ambient must be finite and ≥ 0".into(),
+            "sun intensity and ambient must be finite and ≥ 0, the ground albedo in [0, 1]".into(),
         ));
     }
     Ok(())

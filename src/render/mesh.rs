@@ -59,6 +59,8 @@ pub struct GpuProp {
     /// Axis-aligned bounds of all positions in the prop's own frame.
     pub bounds_min: Vec3,
     pub bounds_max: Vec3,
+    /// The sky-occlusion map of the ground around it (set by [`super::Renderer::upload`]).
+    pub occlusion: Option<super::ground::GpuOcclusion>,
 }
 
 /// Bind group layout of a material (group 1 of the forward pass).
@@ -209,6 +211,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
         primitives,
         bounds_min,
         bounds_max,
+        occlusion: None,
     })
 }
 

@@ -48,6 +48,7 @@ pub mod fault;
 pub mod forward;
 pub mod ground;
 pub mod mesh;
+pub mod occlusion;
 pub mod runtime_dir;
 pub mod shaders;
 pub mod shadow;
@@ -65,8 +66,8 @@ pub use context::{AdapterPreference, GpuContext};
 pub use frame::Frame;
 pub use instance::{instance_layout, DrawItem, Instance};
 pub use lighting::{
-    Lighting, DEFAULT_AMBIENT, DEFAULT_CONTACT_STRENGTH, DEFAULT_SHADOW_OPACITY,
-    DEFAULT_SUN_AZIMUTH, DEFAULT_SUN_ELEVATION, DEFAULT_SUN_INTENSITY,
+    sun_angle, Lighting, DEFAULT_AMBIENT, DEFAULT_CONTACT_STRENGTH, DEFAULT_GROUND_ALBEDO,
+    DEFAULT_SHADOW_OPACITY, DEFAULT_SUN_AZIMUTH, DEFAULT_SUN_ELEVATION, DEFAULT_SUN_INTENSITY,
 };
 pub use mesh::GpuProp;
 pub use renderer::Renderer;

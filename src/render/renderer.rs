@@ -17,8 +17,8 @@ use wgpu::util::DeviceExt;
 use super::encode::{GlobalsRaw, Targets};
 use super::frame::{half_to_f32, Frame};
 use super::{
-    fault, forward, ground, mesh, shadow, GpuContext, GpuProp, Instance, Lighting, RenderError,
-    RendererOptions,
+    fault, forward, ground, mesh, occlusion, shadow, GpuContext, GpuProp, Instance, Lighting,
+    RenderError, RendererOptions,
 };
 use crate::camera::Camera;
 use crate::prop::Prop;
@@ -334,7 +334,12 @@ impl Renderer {
                 max_texture_dimension: self.ctx.max_texture_dimension,
             },
             prop,
-        );
+        )
+        .map(|mut g| {
+            g.occlusion = occlusion::occlusion_map(prop)
+                .map(|m| self.ground.upload_occlusion(device, &self.ctx.queue, &m));
+            g
+        });
         pop_scopes(validation_scope, oom_scope).map_err(|e| self.lost_or(e))?;
         gpu.map_err(|e| self.lost_or(e))
     }

@@ -1,0 +1,299 @@
+//! The sky occlusion of the ground around a prop, from its real geometry: how much of the sky a
+//! point on the ground cannot see because the prop is in the way (cosine-weighted, 0 = open
+//! sky, 1 = none), computed once per prop on the CPU ([`occlusion_map`]) in the prop's own frame,
+//! uploaded with it and sampled by the ground pass for every instance.
+//!
+//! # The method
+//! The prop's surface is sampled into voxels: a grid over its x/z extent with 32 height slices
+//! per cell (a bit mask). For a ground point, 16 directions are marched outwards; a run of
+//! occupied slices at distance `r` between heights `lo` and `hi` hides the elevations whose
+//! `sin²` lies between `lo²/(lo² + r²)` and `hi²/(hi² + r²)` (a surface seen edge-on hides what
+//! lies between its near and far edges, as a closed mesh does): equal steps of
+//! `sin² e` are equal shares of a horizontal surface's sky light, so 32 such bins per direction,
+//! set as a bit mask, make the union of everything hidden exact up to the bins. Between a chair's
+//! legs only the seat hides the zenith; right under a leg everything is hidden.
+//!
+//! # Conventions
+//! Prop frame, y up; heights are measured from the prop's lowest point (its contact with the
+//! ground, as [`super::instance`]'s footprints); the lowest slice counts as standing on it. The map is square, centred on the prop's x/z
+//! bounds, rows along +z, columns along +x, [`MAP_SIZE`] texels per side, values 0..1.
+
+use glam::{Vec2, Vec3};
+
+use crate::prop::Prop;
+
+/// Texels per side of the occlusion map (a 1 m chair: ~1.5 cm texels).
+pub const MAP_SIZE: usize = 96;
+/// The map reaches this far beyond the prop's footprint, as a fraction of its height: an
+/// occluder of height h hides little sky beyond ~h/2 from its foot (at r = h/2 it still hides
+/// sin² up to 0.8, but only across a narrow range of directions).
+pub const MARGIN_FRACTION: f32 = 0.5;
+/// Directions marched from each ground point.
+const DIRECTIONS: usize = 16;
+/// Bins of sin²(elevation) per direction (bits of a u32).
+const BINS: u32 = 32;
+
+/// A prop's ground occlusion map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OcclusionMap {
+    /// Texels, row-major (rows along +z), 0..1.
+    pub data: Vec<f32>,
+    /// Centre of the covered square (prop frame x, z).
+    pub centre: Vec2,
+    /// Half its side (prop frame units).
+    pub half_side: f32,
+    /// The prop's mean albedo (linear luminance, area-weighted): what the occluding surfaces
+    /// reflect back onto the ground of the light the ground sends up to them.
+    pub albedo: f32,
+}
+
+/// Area-weighted mean luminance of the prop's base colour (times its texture's mean).
+pub fn mean_albedo(prop: &Prop) -> f32 {
+    let lut = crate::color::decode_lut();
+    let (mut sum, mut area) = (0.0f64, 0.0f64);
+    for prim in &prop.primitives {
+        let tex = prim.texture.as_ref().map_or([1.0f32; 3], |t| {
+            let mut m = [0.0f64; 3];
+            let px = t.rgba8.chunks_exact(4);
+            let n = px.len().max(1) as f64;
+            for p in px {
+                for c in 0..3 {
+                    m[c] += f64::from(lut[p[c] as usize]);
+                }
+            }
+            m.map(|v| (v / n) as f32)
+        });
+        let c = [0, 1, 2].map(|k| prim.base_color[k] * tex[k]);
+        let lum = f64::from(crate::lighting::sky::luminance(c));
+        let mut a = 0.0f64;
+        for t in prim.indices.chunks_exact(3) {
+            let v = |i: u32| Vec3::from(prim.positions[i as usize]);
+            a += f64::from((v(t[1]) - v(t[0])).cross(v(t[2]) - v(t[0])).length()) * 0.5;
+        }
+        sum += lum * a;
+        area += a;
+    }
+    if area > 0.0 {
+        (sum / area) as f32
+    } else {
+        0.0
+    }
+}
+
+/// Height slices of the voxel grid (bits of a u32 per cell), over the prop's height.
+const SLICES: u32 = 32;
+
+/// The prop as voxels: per cell of the x/z grid, a bit mask of the occupied height slices.
+struct Voxels {
+    n: usize,
+    origin: Vec2,
+    cell: f32,
+    /// Height of one slice.
+    dz: f32,
+    mask: Vec<u32>,
+}
+
+impl Voxels {
+    fn cell_of(&self, x: f32, z: f32) -> Option<usize> {
+        let i = ((x - self.origin.x) / self.cell).floor();
+        let j = ((z - self.origin.y) / self.cell).floor();
+        let n = self.n as f32;
+        (i >= 0.0 && j >= 0.0 && i < n && j < n).then(|| j as usize * self.n + i as usize)
+    }
+
+    /// Mark the surface of a triangle: points on it at most half a cell (and half a slice)
+    /// apart, so that horizontal, slanted and vertical faces all fill their voxels.
+    fn triangle(&mut self, a: Vec3, b: Vec3, c: Vec3) {
+        let step = 0.5 * self.cell.min(self.dz);
+        let longest = (b - a).length().max((c - b).length()).max((a - c).length());
+        let k = ((longest / step).ceil() as usize).clamp(1, MAX_TRIANGLE_SPLITS);
+        for i in 0..=k {
+            for j in 0..=(k - i) {
+                let (u, v) = (i as f32 / k as f32, j as f32 / k as f32);
+                let p = a + (b - a) * u + (c - a) * v;
+                if let Some(cell) = self.cell_of(p.x, p.z) {
+                    let s = ((p.y / self.dz).floor().max(0.0) as u32).min(SLICES - 1);
+                    self.mask[cell] |= 1 << s;
+                }
+            }
+        }
+    }
+}
+
+/// A triangle is sampled at most this many steps along each edge (a prop's huge ground plate
+/// would otherwise take millions of samples; its cells are filled at this density).
+const MAX_TRIANGLE_SPLITS: usize = 512;
+
+/// The sky bins (of [`BINS`]) hidden by a column from `lo` to `hi` at horizontal distance `r`.
+fn hidden_bits(lo: f32, hi: f32, r: f32) -> u32 {
+    let s2 = |h: f32| h * h / (h * h + r * r);
+    let b = BINS as f32;
+    let first = ((s2(lo.max(0.0)) * b).floor() as u32).min(BINS - 1);
+    let last = (((s2(hi.max(0.0)) * b).ceil() as u32).saturating_sub(1)).clamp(first, BINS - 1);
+    let width = last - first + 1;
+    let ones = if width >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << width) - 1
+    };
+    ones << first
+}
+
+/// The ground occlusion map of `prop` (see the module doc); `None` for a prop without triangles
+/// or without height.
+pub fn occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
+    let b = prop.bounds()?;
+    let height = b.size().y;
+    if !(height.is_finite() && height > 0.0) {
+        return None;
+    }
+    let margin = MARGIN_FRACTION * height;
+    let centre = Vec2::new(0.5 * (b.min.x + b.max.x), 0.5 * (b.min.z + b.max.z));
+    let half_side = 0.5 * b.size().x.max(b.size().z) + margin;
+    let n = MAP_SIZE;
+    let cell = 2.0 * half_side / n as f32;
+    let dz = height / SLICES as f32;
+    let mut vox = Voxels {
+        n,
+        origin: centre - Vec2::splat(half_side),
+        cell,
+        dz,
+        mask: vec![0; n * n],
+    };
+    let base = b.min.y;
+    for prim in &prop.primitives {
+        let p = |i: u32| {
+            let v = prim.positions[i as usize];
+            Vec3::new(v[0], v[1] - base, v[2])
+        };
+        for t in prim.indices.chunks_exact(3) {
+            vox.triangle(p(t[0]), p(t[1]), p(t[2]));
+        }
+    }
+    let dirs: Vec<Vec2> = (0..DIRECTIONS)
+        .map(|k| {
+            let a = std::f32::consts::TAU * (k as f32 + 0.5) / DIRECTIONS as f32;
+            Vec2::new(a.cos(), a.sin())
+        })
+        .collect();
+    let max_steps = (2.0 * half_side / cell).ceil() as usize;
+    let mut data = vec![0.0f32; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            let k = j * n + i;
+            // Inside something that stands on the ground (a leg): nothing of the sky is seen.
+            if vox.mask[k] & 1 != 0 {
+                data[k] = 1.0;
+                continue;
+            }
+            let p = vox.origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * cell;
+            let mut hidden = 0u32;
+            for d in &dirs {
+                let mut bits = 0u32;
+                for s in 0..max_steps {
+                    let r = (s as f32 + 0.5) * cell;
+                    let q = p + *d * r;
+                    let Some(c) = vox.cell_of(q.x, q.y) else {
+                        break;
+                    };
+                    // Each run of occupied slices hides the elevations between its ends.
+                    let mut m = vox.mask[c];
+                    while m != 0 {
+                        let start = m.trailing_zeros();
+                        let len = (!(m >> start)).trailing_zeros();
+                        let (lo, hi) = (start as f32 * dz, (start + len) as f32 * dz);
+                        bits |= hidden_bits(lo, hi, r);
+                        m &= if start + len >= 32 {
+                            0
+                        } else {
+                            u32::MAX << (start + len)
+                        };
+                    }
+                    if bits == u32::MAX {
+                        break;
+                    }
+                }
+                hidden += bits.count_ones();
+            }
+            data[k] = hidden as f32 / (DIRECTIONS as u32 * BINS) as f32;
+        }
+    }
+    Some(OcclusionMap {
+        data,
+        centre,
+        half_side,
+        albedo: mean_albedo(prop),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::prop::Primitive;
+
+    /// A box from `lo` to `hi` (12 triangles).
+    fn cuboid(lo: Vec3, hi: Vec3) -> Primitive {
+        let c = |i: usize| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+            .to_array()
+        };
+        let positions: Vec<[f32; 3]> = (0..8).map(c).collect();
+        let indices = vec![
+            0, 1, 3, 0, 3, 2, 4, 6, 7, 4, 7, 5, 0, 4, 5, 0, 5, 1, 2, 3, 7, 2, 7, 6, 0, 2, 6, 0, 6,
+            4, 1, 5, 7, 1, 7, 3,
+        ];
+        Primitive {
+            normals: vec![[0.0, 1.0, 0.0]; 8],
+            uvs: vec![[0.0; 2]; 8],
+            positions,
+            indices,
+            base_color: [1.0; 4],
+            texture: None,
+        }
+    }
+
+    fn at(m: &OcclusionMap, x: f32, z: f32) -> f32 {
+        let n = MAP_SIZE as f32;
+        let i = ((x - m.centre.x + m.half_side) / (2.0 * m.half_side) * n) as usize;
+        let j = ((z - m.centre.y + m.half_side) / (2.0 * m.half_side) * n) as usize;
+        m.data[j * MAP_SIZE + i]
+    }
+
+    #[test]
+    fn a_table_hides_more_sky_under_its_legs_than_between_them() {
+        // A 0.5 m table: a 0.8 m square top 4 cm thick on four 4 cm legs.
+        let mut prims = vec![cuboid(
+            Vec3::new(-0.4, 0.46, -0.4),
+            Vec3::new(0.4, 0.5, 0.4),
+        )];
+        for (x, z) in [(-0.36, -0.36), (0.36, -0.36), (-0.36, 0.36), (0.36, 0.36)] {
+            prims.push(cuboid(
+                Vec3::new(x - 0.02, 0.0, z - 0.02),
+                Vec3::new(x + 0.02, 0.46, z + 0.02),
+            ));
+        }
+        let m = occlusion_map(&Prop { primitives: prims }).unwrap();
+        let centre = at(&m, 0.0, 0.0);
+        let leg = at(&m, 0.36, 0.36);
+        let open = at(&m, 0.0, 0.62);
+        assert_eq!(leg, 1.0);
+        // Under the top: its 0.8 m square at 0.46 m hides sin² e ≥ 0.57 in every direction.
+        assert!(centre > 0.3 && centre < 0.6, "{centre}");
+        // 0.22 m out from the top's edge: it still hides part of the sky on that side.
+        assert!(open < 0.3 && open < centre, "{open}");
+        assert!(m.data.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn hidden_bits_cover_the_sin_squared_range() {
+        assert_eq!(hidden_bits(0.0, 1e6, 1.0), u32::MAX);
+        // A thin slab at the height of its distance hides the bin at sin² = 0.5.
+        let b = hidden_bits(1.0, 1.0, 1.0);
+        assert_eq!(b.count_ones(), 1);
+        assert_eq!(b.trailing_zeros(), 16);
+    }
+}
