@@ -3,6 +3,9 @@ use clap::error::ErrorKind;
 use clap::Parser;
 
 fn main() {
+    // `SVM_INSERT_TIMINGS=1`: stage timings on standard error (svm_insert::timing).
+    svm_insert::timing::record_main_entry();
+    let t0 = std::time::Instant::now();
     // Before any thread starts (it sets an environment variable): give the Vulkan stack a
     // private runtime directory when the environment has none, so that it prints nothing of its
     // own on standard error (`svm_insert::render::runtime_dir` explains why). Failing to make one
@@ -10,6 +13,7 @@ fn main() {
     let runtime_dir = svm_insert::render::ensure_runtime_dir().unwrap_or(None);
     let code = run();
     drop(runtime_dir);
+    svm_insert::timing::record("main-total", t0.elapsed().as_secs_f64() * 1e3);
     std::process::exit(code);
 }
 

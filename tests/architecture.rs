@@ -27,6 +27,7 @@ const LAYERS: &[(&str, u8)] = &[
     ("io", 1),
     ("objects", 1),
     ("prop", 1),
+    ("timing", 1),
 ];
 
 /// Names that only the command line may use.

@@ -30,6 +30,7 @@ use crate::prop::{Prop, PropScale};
 use crate::render::{Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions};
 use crate::scene::{self, Layout, PropSize};
 use crate::scene_export::{self, SceneInputs};
+use crate::timing;
 
 /// Default output name: `PHOTO.svm.png` beside the photo.
 pub fn default_output(photo: &Path) -> PathBuf {
@@ -273,10 +274,12 @@ impl PropCache {
         let (photo, exif) = io::load_photo(photo_path, args.camera.input.max_pixels)?;
         let detector = match args.camera.objects {
             Some(_) => None,
-            None => Some(self.detector(
-                args.camera.input.detector.as_deref(),
-                args.camera.input.threads,
-            )?),
+            None => Some(timing::time("detector-load", || {
+                self.detector(
+                    args.camera.input.detector.as_deref(),
+                    args.camera.input.threads,
+                )
+            })?),
         };
         let mut est = estimate_photo_with(
             photo_path,
@@ -286,7 +289,7 @@ impl PropCache {
             detector.as_deref(),
         )?;
         let estimate_ms = ms(t0);
-        let prop = self.load_prop(prop_path)?;
+        let prop = timing::time("prop-load", || self.load_prop(prop_path))?;
         let size = prop_size(&prop, args.height)?;
         let mut cam = est.estimate.camera.camera;
         if s != 1.0 {
@@ -429,7 +432,7 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let out = composite::composite(&p.photo, frame)?;
+        let out = timing::time("composite", || composite::composite(&p.photo, frame))?;
         io::save_image(&p.output, &out)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
@@ -499,18 +502,20 @@ pub struct InsertOutcome {
 pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertOutcome> {
     let t0 = Instant::now();
     let gpu = std::thread::spawn(|| -> std::result::Result<Renderer, RenderError> {
-        let r = Renderer::new(&RendererOptions::default())?;
-        r.warm_up()?;
-        Ok(r)
+        timing::time("gpu-start", || {
+            let r = Renderer::new(&RendererOptions::default())?;
+            r.warm_up()?;
+            Ok(r)
+        })
     });
     let cache = PropCache::default();
-    let prepared = cache.prepare(args, options);
-    let renderer = gpu
-        .join()
+    let prepared = timing::time("prepare", || cache.prepare(args, options));
+    let renderer = timing::time("gpu-wait", || gpu.join())
         .map_err(|_| Error::Internal("the GPU start-up thread panicked".into()))?;
     let p = prepared?;
     let inserter = Inserter::with_renderer(renderer?, cache);
     let (frame, render_ms) = inserter.render(&p)?;
+    timing::record("render", render_ms);
     let finished = inserter.finish(p, &frame, render_ms)?;
     Ok(InsertOutcome {
         finished,

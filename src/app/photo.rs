@@ -17,6 +17,7 @@ use crate::estimate::{self, Knowledge, Source};
 use crate::io;
 use crate::objects::Object;
 use crate::report::{EstimateJson, ImageInfo};
+use crate::timing;
 
 /// The result of estimating one photo.
 pub struct PhotoEstimate {
@@ -126,11 +127,13 @@ pub fn estimate_photo_with(
         focal_px: fixed(known.focal_px),
         principal_point: opts.principal_point.map(|(x, y)| DVec2::new(x, y)),
     };
-    let cal = calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
-        .map_err(|source| Error::Calibrate {
-            path: path.to_owned(),
-            source,
-        })?;
+    let cal = timing::time("calibrate", || {
+        calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
+    })
+    .map_err(|source| Error::Calibrate {
+        path: path.to_owned(),
+        source,
+    })?;
     if known.horizon_row.is_none() {
         known.pitch = measured(&cal.pitch);
     }
@@ -143,23 +146,27 @@ pub fn estimate_photo_with(
             let det = match detector {
                 Some(d) => d,
                 None => {
-                    owned = make_detector(opts.input.detector.as_deref(), opts.input.threads)?;
+                    owned = timing::time("detector-load", || {
+                        make_detector(opts.input.detector.as_deref(), opts.input.threads)
+                    })?;
                     &owned
                 }
             };
-            let dets = det.detect(photo).map_err(|source| Error::Detect {
-                path: path.to_owned(),
-                source,
-            })?;
+            let dets =
+                timing::time("detect", || det.detect(photo)).map_err(|source| Error::Detect {
+                    path: path.to_owned(),
+                    source,
+                })?;
             objects_from_detections(&dets, wf, hf)
         }
     };
-    let est = estimate::estimate(wf, hf, &objects, &known, &opts.estimate_options()).map_err(
-        |source| Error::Estimate {
-            path: path.to_owned(),
-            source,
-        },
-    )?;
+    let est = timing::time("estimate", || {
+        estimate::estimate(wf, hf, &objects, &known, &opts.estimate_options())
+    })
+    .map_err(|source| Error::Estimate {
+        path: path.to_owned(),
+        source,
+    })?;
     let mut warnings = Vec::new();
     if est.camera.height_source == Source::Prior {
         let why = if objects.is_empty() {

@@ -215,7 +215,8 @@ pub fn load_photo(
     path: &Path,
     max_pixels: u64,
 ) -> Result<(image::RgbImage, Option<exif::ExifInfo>), IoError> {
-    let bytes = read(path)?;
+    let bytes = crate::timing::time("read", || read(path))?;
+    let t0 = std::time::Instant::now();
     let mut img = image::DynamicImage::ImageRgb8(decode_rgb(path, &bytes, max_pixels)?);
     // A malformed EXIF block must not make the photo unreadable: treat it as absent.
     let exif = exif::read_exif(&bytes).unwrap_or(None);
@@ -225,7 +226,9 @@ pub fn load_photo(
     {
         img.apply_orientation(o);
     }
-    Ok((img.into_rgb8(), exif))
+    let img = img.into_rgb8();
+    crate::timing::record("decode", t0.elapsed().as_secs_f64() * 1e3);
+    Ok((img, exif))
 }
 
 /// Encode an image by the output's extension (PNG or JPEG) and write it atomically.
@@ -245,12 +248,14 @@ pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
         }
     };
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
-        .map_err(|e| IoError::Encode {
-            path: path.to_owned(),
-            why: e.to_string(),
-        })?;
-    write_atomic(path, &bytes)
+    crate::timing::time("encode", || {
+        img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
+    })
+    .map_err(|e| IoError::Encode {
+        path: path.to_owned(),
+        why: e.to_string(),
+    })?;
+    crate::timing::time("write", || write_atomic(path, &bytes))
 }
 
 /// [`load_rgb`] on bytes already read.

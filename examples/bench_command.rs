@@ -1,0 +1,380 @@
+//! Benchmark of the whole `svm-insert` process, as a user runs it, against the floor of the same
+//! photo's decode + encode.
+//!
+//! ```sh
+//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT]
+//! ```
+//!
+//! Generates a 1920×1080 and a 4000×3000 (12 MP) JPEG from the demo photo (`assets/demo/vtest.jpg`,
+//! cropped to the aspect ratio, resized, with seeded sensor-like noise so that the JPEG and PNG
+//! encoders work as hard as on a real photo; quality 90) and its objects file (the boxes moved
+//! with the pixels), then times the release `svm-insert` beside this example (`target/release/`)
+//! inserting `assets/props/chair.glb` at 1.0 m:
+//! - per photo, output JPEG and PNG, with detection and with `--objects … --method map`;
+//! - `svm-insert --version` (process start-up alone).
+//!
+//! Each configuration runs once to warm the file cache, then `--runs` times (default 5); the
+//! table shows the median and the range of the whole process's wall-clock time (spawn to exit).
+//! The floor is measured in this process on the same photo with the same `image` crate calls the
+//! command makes (`ImageReader::decode` + `to_rgb8`, then `write_to` with the output's format:
+//! JPEG quality 75, PNG default compression), median of the same number of runs; the ratio is
+//! command ÷ floor. The per-stage breakdown comes from the command's own stage lines
+//! (`SVM_INSERT_TIMINGS=1`, `svm_insert::timing`), medians over the runs: `start-up` is the time
+//! from the spawn to `main` (the dynamic loader and static initialisers), `exit` the time from
+//! the end of `main` to the parent seeing the exit.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use image::imageops::FilterType;
+use rand::{Rng, SeedableRng};
+
+/// Runs per configuration after the warm-up run.
+const DEFAULT_RUNS: usize = 5;
+/// The photo sizes of the issue: 1080p and a 12-megapixel camera's 4:3 frame.
+const SIZES: [(u32, u32); 2] = [(1920, 1080), (4000, 3000)];
+/// Quality of the generated input JPEGs: a camera's usual setting.
+const INPUT_JPEG_QUALITY: u8 = 90;
+/// Amplitude of the added noise (± grey levels): about the sensor noise of a phone photo at ISO
+/// 100–400, so that the encoders see real-photo entropy rather than smooth upscaled pixels.
+const NOISE: i16 = 6;
+/// Seed of the noise.
+const SEED: u64 = 18;
+/// Stages in pipeline order (the names of `svm_insert::timing`), the breakdown's columns.
+const STAGES: &[&str] = &[
+    "start-up",
+    "read",
+    "decode",
+    "detector-load",
+    "detect",
+    "calibrate",
+    "estimate",
+    "prop-load",
+    "gpu-wait",
+    "render",
+    "composite",
+    "encode",
+    "write",
+    "exit",
+];
+
+fn fail(msg: String) -> ! {
+    eprintln!("bench_command: {msg}");
+    std::process::exit(1);
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn unix_ms() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64() * 1e3)
+}
+
+/// The demo photo cropped to `w:h`, resized to `w×h`, with noise; and its boxes moved along.
+fn make_photo(root: &Path, w: u32, h: u32) -> (image::RgbImage, Vec<serde_json::Value>) {
+    let src = image::open(root.join("assets/demo/vtest.jpg"))
+        .unwrap_or_else(|e| fail(format!("demo photo: {e}")))
+        .into_rgb8();
+    let (sw, sh) = (f64::from(src.width()), f64::from(src.height()));
+    let aspect = f64::from(w) / f64::from(h);
+    // The largest centred crop of that aspect (the demo's people stand in the middle rows).
+    let (cw, ch) = if sw / sh > aspect {
+        (sh * aspect, sh)
+    } else {
+        (sw, sw / aspect)
+    };
+    let (cx, cy) = ((sw - cw) / 2.0, (sh - ch) / 2.0);
+    let crop = image::imageops::crop_imm(
+        &src,
+        cx.round() as u32,
+        cy.round() as u32,
+        cw.round() as u32,
+        ch.round() as u32,
+    )
+    .to_image();
+    let mut img = image::imageops::resize(&crop, w, h, FilterType::CatmullRom);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(SEED);
+    for p in img.pixels_mut() {
+        for c in p.0.iter_mut() {
+            let n: i16 = rng.random_range(-NOISE..=NOISE);
+            *c = (i16::from(*c) + n).clamp(0, 255) as u8;
+        }
+    }
+    let text = std::fs::read_to_string(root.join("assets/demo/vtest.objects.json"))
+        .unwrap_or_else(|e| fail(format!("demo objects: {e}")));
+    let objects: Vec<serde_json::Value> =
+        serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("demo objects: {e}")));
+    let s = f64::from(w) / cw;
+    let moved = objects
+        .into_iter()
+        .filter_map(|mut o| {
+            let b: Vec<f64> = o["bbox"]
+                .as_array()?
+                .iter()
+                .filter_map(serde_json::Value::as_f64)
+                .collect();
+            let bb = [
+                (b[0] - cx) * s,
+                (b[1] - cy) * s,
+                (b[2] - cx) * s,
+                (b[3] - cy) * s,
+            ];
+            let inside =
+                bb[0] >= 0.0 && bb[1] >= 0.0 && bb[2] <= f64::from(w) && bb[3] <= f64::from(h);
+            o["bbox"] = serde_json::json!(bb);
+            inside.then_some(o)
+        })
+        .collect();
+    (img, moved)
+}
+
+/// One timed run of the command: wall ms and the stage timings (summed per stage).
+fn run_once(exe: &Path, args: &[String]) -> (f64, BTreeMap<String, f64>) {
+    let spawn_unix = unix_ms();
+    let t0 = Instant::now();
+    let out = Command::new(exe)
+        .args(args)
+        .env(svm_insert::timing::ENV, "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap_or_else(|e| fail(format!("{}: {e}", exe.display())));
+    let wall = t0.elapsed().as_secs_f64() * 1e3;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() {
+        fail(format!("svm-insert {} failed: {stderr}", args.join(" ")));
+    }
+    let mut stages = BTreeMap::new();
+    for (stage, ms) in stderr.lines().filter_map(svm_insert::timing::parse_line) {
+        *stages.entry(stage.to_owned()).or_insert(0.0) += ms;
+    }
+    if let Some(entry) = stages.remove("main-entry") {
+        stages.insert("start-up".into(), (entry - spawn_unix).max(0.0));
+    }
+    if let (Some(total), Some(start)) = (stages.get("main-total"), stages.get("start-up")) {
+        stages.insert("exit".into(), (wall - start - total).max(0.0));
+    }
+    (wall, stages)
+}
+
+struct Row {
+    name: String,
+    wall: Vec<f64>,
+    stages: BTreeMap<String, Vec<f64>>,
+    floor_ms: Option<f64>,
+}
+
+fn bench(exe: &Path, name: String, args: &[String], runs: usize, floor_ms: Option<f64>) -> Row {
+    eprintln!("bench_command: {name}");
+    run_once(exe, args); // warm the file cache and the driver's shader cache
+    let mut row = Row {
+        name,
+        wall: Vec::new(),
+        stages: BTreeMap::new(),
+        floor_ms,
+    };
+    for _ in 0..runs {
+        let (wall, stages) = run_once(exe, args);
+        row.wall.push(wall);
+        for (k, v) in stages {
+            row.stages.entry(k).or_default().push(v);
+        }
+    }
+    row
+}
+
+/// Decode + encode of `input` into `format` as the command does it, median ms over `runs`.
+fn floor_ms(input: &Path, format: image::ImageFormat, runs: usize) -> (f64, usize) {
+    let bytes = std::fs::read(input).unwrap_or_else(|e| fail(e.to_string()));
+    let mut times = Vec::new();
+    let mut size = 0;
+    for _ in 0..runs + 1 {
+        let t0 = Instant::now();
+        let img = image::ImageReader::new(std::io::Cursor::new(&bytes))
+            .with_guessed_format()
+            .unwrap_or_else(|e| fail(e.to_string()))
+            .decode()
+            .unwrap_or_else(|e| fail(e.to_string()))
+            .to_rgb8();
+        let mut out = Vec::new();
+        img.write_to(&mut std::io::Cursor::new(&mut out), format)
+            .unwrap_or_else(|e| fail(e.to_string()));
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        size = out.len();
+    }
+    times.remove(0); // the warm-up
+    (median(&mut times), size)
+}
+
+fn main() {
+    let mut runs = DEFAULT_RUNS;
+    let mut only: Option<String> = None;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut value = || {
+            it.next()
+                .cloned()
+                .unwrap_or_else(|| fail(format!("{a} needs a value")))
+        };
+        match a.as_str() {
+            "--runs" => {
+                runs = value()
+                    .parse()
+                    .ok()
+                    .filter(|&n| n > 0)
+                    .unwrap_or_else(|| fail("--runs takes a positive number".into()))
+            }
+            "--only" => only = Some(value()),
+            s => fail(format!("unknown argument {s} (--runs N, --only TEXT)")),
+        }
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let exe = std::env::current_exe()
+        .ok()
+        .and_then(|e| Some(e.parent()?.parent()?.join("svm-insert")))
+        .filter(|e| e.is_file())
+        .unwrap_or_else(|| {
+            fail("no svm-insert beside this example: run `cargo build --release` first".into())
+        });
+    let dir = std::env::temp_dir().join(format!("svm-bench-command-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| fail(e.to_string()));
+    let prop = root.join("assets/props/chair.glb");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let wanted = |name: &str| only.as_deref().is_none_or(|o| name.contains(o));
+
+    let mut rows = Vec::new();
+    let mut sizes = Vec::new();
+    let name = "svm-insert --version".to_owned();
+    if wanted(&name) {
+        rows.push(bench(&exe, name, &["--version".into()], runs, None));
+    }
+    for (w, h) in SIZES {
+        let (img, objects) = make_photo(&root, w, h);
+        let photo = dir.join(format!("photo-{w}x{h}.jpg"));
+        let objects_file = dir.join(format!("photo-{w}x{h}.objects.json"));
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, INPUT_JPEG_QUALITY)
+            .encode_image(&img)
+            .unwrap_or_else(|e| fail(e.to_string()));
+        std::fs::write(&photo, &jpeg).unwrap_or_else(|e| fail(e.to_string()));
+        std::fs::write(
+            &objects_file,
+            serde_json::to_string(&objects).unwrap_or_else(|e| fail(e.to_string())),
+        )
+        .unwrap_or_else(|e| fail(e.to_string()));
+        for (ext, label, format) in [
+            ("jpg", "JPEG", image::ImageFormat::Jpeg),
+            ("png", "PNG", image::ImageFormat::Png),
+        ] {
+            let mut floor = None;
+            for objects_given in [false, true] {
+                let name = format!(
+                    "{w}×{h} JPEG → {label}, {}",
+                    if objects_given {
+                        "--objects --method map"
+                    } else {
+                        "detection"
+                    }
+                );
+                if !wanted(&name) {
+                    continue;
+                }
+                let (floor_ms, out_size) =
+                    *floor.get_or_insert_with(|| floor_ms(&photo, format, runs));
+                let output = dir.join(format!("out-{w}x{h}.{ext}"));
+                let mut args = vec![
+                    s(&photo),
+                    "--prop".into(),
+                    s(&prop),
+                    "--height".into(),
+                    "1.0".into(),
+                    "-o".into(),
+                    s(&output),
+                    "--force".into(),
+                ];
+                if objects_given {
+                    args.extend(["--objects".into(), s(&objects_file)]);
+                    args.extend(["--method".into(), "map".into()]);
+                }
+                rows.push(bench(&exe, name.clone(), &args, runs, Some(floor_ms)));
+                let command_size = std::fs::metadata(&output).map_or(0, |m| m.len());
+                sizes.push(format!(
+                    "{name}: input {} kB, the floor's encode {} kB, the command's output {} kB",
+                    jpeg.len() / 1000,
+                    out_size / 1000,
+                    command_size / 1000
+                ));
+            }
+        }
+    }
+
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!();
+    println!(
+        "svm-insert whole process, release, {} cores, load average {}; median of {runs} runs (range)",
+        std::thread::available_parallelism().map_or(1, |c| c.get()),
+        load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+    );
+    println!();
+    println!("| command | whole s: median (min–max) | floor s (decode + encode) | ratio |");
+    println!("|---|---|---:|---:|");
+    for r in &mut rows {
+        let (lo, hi) = r
+            .wall
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+        let med = median(&mut r.wall);
+        let (floor, ratio) = match r.floor_ms {
+            Some(f) => (format!("{:.3}", f / 1e3), format!("{:.1}×", med / f)),
+            None => ("—".into(), "—".into()),
+        };
+        println!(
+            "| {} | **{:.3}** ({:.3}–{:.3}) | {floor} | {ratio} |",
+            r.name,
+            med / 1e3,
+            lo / 1e3,
+            hi / 1e3
+        );
+    }
+    println!();
+    println!("Per-stage medians (ms; `gpu-wait`: the main thread waiting for the GPU start-up, which runs beside decode, detection and estimation):");
+    println!();
+    let mut header = "| command |".to_owned();
+    let mut rule = "|---|".to_owned();
+    for st in STAGES {
+        header.push_str(&format!(" {st} |"));
+        rule.push_str("---:|");
+    }
+    println!("{header}\n{rule}");
+    for r in &mut rows {
+        let mut line = format!("| {} |", r.name);
+        for st in STAGES {
+            match r.stages.get_mut(*st) {
+                Some(v) => line.push_str(&format!(" {:.0} |", median(v))),
+                None => line.push_str(" — |"),
+            }
+        }
+        println!("{line}");
+    }
+    println!();
+    for s in &sizes {
+        println!("- {s}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
