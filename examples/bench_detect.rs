@@ -19,7 +19,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use svm_insert::detect::{movenet, nanodet, tiling, Detector, DetectorOptions, PoseMode};
+use svm_insert_torch::detect::{movenet, nanodet, tiling, Detector, DetectorOptions, PoseMode};
 use tch::{Kind, Tensor};
 
 /// "median (min)" of timings in ms: the median is the steady state, the min shows what the machine
@@ -89,7 +89,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let pre = median(
                 (0..iters)
                     .map(|_| {
-                        time(|| -> Result<(), svm_insert::detect::DetectError> {
+                        time(|| -> Result<(), svm_insert_torch::detect::DetectError> {
                             let t = nanodet::image_tensor(img)?;
                             let _a = nanodet::normalize(&nanodet::resize(&t, 416, 416)?)?;
                             let _b = nanodet::resize(&t, 144, 256)?;
@@ -191,7 +191,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let found = det.detect(img)?;
             let persons = found
                 .iter()
-                .filter(|d| d.class == svm_insert::detect::ObjectClass::Person);
+                .filter(|d| d.class == svm_insert_torch::detect::ObjectClass::Person);
             // MoveNet passes: the crop plan of the raw boxes (for WholeThenCrops an upper bound:
             // its crops are planned after the whole-image pass)
             let plan = movenet::CropPlan {
@@ -263,7 +263,7 @@ mod labels {
     use std::path::Path;
     use std::time::Instant;
 
-    use svm_insert::detect::{iou, Detection, Detector, DetectorOptions, ObjectClass};
+    use svm_insert_torch::detect::{iou, Detection, Detector, DetectorOptions, ObjectClass};
 
     /// The usual detection criterion (PASCAL VOC, KITTI's 2D benchmark for pedestrians).
     const MATCH_IOU: f64 = 0.5;
@@ -394,8 +394,8 @@ mod labels {
                     tp += 1;
                     usable_tp += usize::from(d.usable);
                 } else if dc.iter().any(|c| {
-                    svm_insert::detect::intersection(&d.bbox_px, c)
-                        >= DONT_CARE_FRACTION * svm_insert::detect::area(&d.bbox_px)
+                    svm_insert_torch::detect::intersection(&d.bbox_px, c)
+                        >= DONT_CARE_FRACTION * svm_insert_torch::detect::area(&d.bbox_px)
                 }) {
                     ignored += 1;
                 } else {

@@ -7,7 +7,8 @@
 //! - [`app`]: the use cases (estimate a photo, insert, batch, A/B study) on plain option structs;
 //! - domain: [`detect`], [`calibrate`], [`estimate`], [`scene`], [`render`], [`composite`],
 //!   [`overlay`], [`report`], [`scene_export`], [`study`];
-//! - foundations: [`camera`], [`color`], [`objects`], [`io`], [`prop`], [`timing`].
+//! - foundations: [`camera`], [`color`], [`objects`], [`io`], [`prop`], [`timing`], [`torch`] (the libtorch plugin's
+//!   ABI and loader).
 //!
 //! The conventions (pixels x right, y down, origin top-left; metres; pitch positive looking down;
 //! roll positive when the horizon's right end is higher) are stated once, in [`camera`].
@@ -37,3 +38,4 @@ pub mod io;
 pub mod objects;
 pub mod prop;
 pub mod timing;
+pub mod torch;

@@ -28,6 +28,7 @@ const LAYERS: &[(&str, u8)] = &[
     ("objects", 1),
     ("prop", 1),
     ("timing", 1),
+    ("torch", 1),
 ];
 
 /// Names that only the command line may use.

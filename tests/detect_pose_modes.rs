@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use svm_insert::detect::{nanodet, Detector, DetectorOptions, ObjectClass, PoseMode};
+use svm_insert_torch::detect::{nanodet, Detector, DetectorOptions, ObjectClass, PoseMode};
 
 fn photo(name: &str) -> image::RgbImage {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -27,13 +27,13 @@ fn person(det: &Detector, img: &image::RgbImage) -> Vec<[f64; 3]> {
 const AGREE_PX: f64 = 8.0;
 
 /// The shipped MoveNet model through the public API (for single-crop reference runs).
-fn movenet() -> svm_insert::detect::movenet::MoveNet {
+fn movenet() -> svm_insert_torch::detect::movenet::MoveNet {
     let mut m = tch::CModule::load(
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/movenet-multipose-256.pt"),
     )
     .unwrap();
     m.to(tch::Device::Cpu, tch::Kind::Float, false);
-    svm_insert::detect::movenet::MoveNet::new(m)
+    svm_insert_torch::detect::movenet::MoveNet::new(m)
 }
 
 #[test]
@@ -87,7 +87,7 @@ fn single_crop_matches_mosaic() {
             &full,
             img.width(),
             img.height(),
-            Some(svm_insert::detect::movenet::crop_around(&b.bbox)),
+            Some(svm_insert_torch::detect::movenet::crop_around(&b.bbox)),
         )
         .unwrap();
     let single = &poses
@@ -128,10 +128,10 @@ fn grid_mosaic_cells_map_back_to_the_image() {
         .iter()
         .find(|b| b.class == ObjectClass::Person)
         .unwrap();
-    let crop = svm_insert::detect::movenet::crop_around(&b.bbox);
+    let crop = svm_insert_torch::detect::movenet::crop_around(&b.bbox);
     let (w, h) = (crop[2] - crop[0], crop[3] - crop[1]);
     assert_eq!(
-        svm_insert::detect::movenet::mosaic_grid(&[(w, h); 6]),
+        svm_insert_torch::detect::movenet::mosaic_grid(&[(w, h); 6]),
         Some((2, 3)),
         "a person crop tiles 2 × 3"
     );

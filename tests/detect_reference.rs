@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use svm_insert::detect::{movenet, nanodet};
+use svm_insert_torch::detect::{movenet, nanodet};
 use tch::{Kind, Tensor};
 
 fn asset(p: &str) -> PathBuf {

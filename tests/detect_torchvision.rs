@@ -2,8 +2,8 @@
 //! here a tiny scripted module with torchvision's exact interface (assets/test/models, made by
 //! tools/make_tiny_detector.py) that returns fixed boxes, labels, scores and keypoints.
 
-use svm_insert::detect::torchvision::{parse_output, TorchvisionDetector};
-use svm_insert::detect::{Detector, DetectorOptions, ObjectClass, PoseMode};
+use svm_insert_torch::detect::torchvision::{parse_output, TorchvisionDetector};
+use svm_insert_torch::detect::{Detector, DetectorOptions, ObjectClass, PoseMode};
 use tch::{CModule, IValue, Kind, Tensor};
 
 fn tiny_path() -> std::path::PathBuf {

@@ -115,8 +115,8 @@ pub fn run_train_scale(a: &TrainScaleArgs, out: Output) -> Result<(), CliError> 
         )));
     }
     check_threads(a.threads).map_err(crate::app::Error::from)?;
-    tch::set_num_threads(i32::try_from(a.threads).unwrap_or(1));
     let opts = TrainOptions {
+        threads: a.threads,
         seed: a.seed,
         steps: a.steps,
         batch: a.batch,

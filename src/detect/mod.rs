@@ -46,37 +46,46 @@ pub mod keypoints;
 pub mod movenet;
 pub mod nanodet;
 pub mod overlay;
+pub mod remote;
 pub mod tiling;
+#[cfg(svm_torch)]
 pub mod torchvision;
 pub mod usability;
 
 use std::path::PathBuf;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+#[cfg(svm_torch)]
 use tch::{CModule, Device, Kind, TchError, Tensor};
+
+#[cfg(not(svm_torch))]
+pub use remote::Detector;
 
 /// Errors of the detection module.
 #[derive(Debug, thiserror::Error)]
 pub enum DetectError {
     /// A TorchScript model could not be loaded (missing/mismatched libtorch or a bad file).
     #[error(
-        "could not load the {what} TorchScript model: {source}. svm-insert needs libtorch 2.13.0: \
+        "could not load the {what} TorchScript model: {detail}. svm-insert needs libtorch 2.13.0: \
          run `export LIBTORCH=\"$(tools/install-libtorch.sh | tail -n1)\"` and rebuild (tools/README.md)"
     )]
     Load {
         /// Which model.
         what: String,
         /// The libtorch error.
-        source: TchError,
+        detail: String,
     },
     /// A forward pass or tensor operation failed.
-    #[error("{what}: libtorch error: {source}")]
+    #[error("{what}: libtorch error: {detail}")]
     Torch {
         /// Which step.
         what: &'static str,
         /// The libtorch error.
-        source: TchError,
+        detail: String,
     },
+    /// The libtorch plugin could not be loaded, or an operation in it failed (its message).
+    #[error(transparent)]
+    Plugin(#[from] crate::torch::TorchError),
     /// A model's output did not have the expected shape or type.
     #[error("{what}: unexpected model output: {detail}")]
     BadOutput {
@@ -93,12 +102,16 @@ pub enum DetectError {
 /// Result alias of this module.
 pub type Result<T> = std::result::Result<T, DetectError>;
 
+#[cfg(svm_torch)]
 pub(crate) fn torch_err(what: &'static str) -> impl FnOnce(TchError) -> DetectError {
-    move |source| DetectError::Torch { what, source }
+    move |source| DetectError::Torch {
+        what,
+        detail: source.to_string(),
+    }
 }
 
 /// Object classes used as scale references.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ObjectClass {
     /// A person (COCO class 0 in NanoDet's 80-class order, label 1 in torchvision's).
@@ -165,7 +178,7 @@ impl Detection {
 }
 
 /// How person skeletons are found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PoseMode {
     /// No keypoints.
     Off,
@@ -183,7 +196,7 @@ pub enum PoseMode {
 }
 
 /// Options of [`Detector::new`].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DetectorOptions {
     /// libtorch intra-op threads (`tch::set_num_threads`, process-wide). 0 leaves libtorch's default.
     pub threads: usize,
@@ -247,23 +260,28 @@ impl Default for DetectorOptions {
 }
 
 /// NanoDet-m 416×416, fp16-stored TorchScript (assets/models/PROVENANCE.md).
+#[cfg(svm_torch)]
 static NANODET_PT: &[u8] = include_bytes!("../../assets/models/nanodet-416.pt");
 /// MoveNet MultiPose Lightning 256×256, fp16-stored TorchScript (assets/models/PROVENANCE.md).
+#[cfg(svm_torch)]
 static MOVENET_PT: &[u8] = include_bytes!("../../assets/models/movenet-multipose-256.pt");
 
 /// Loads a fp16-stored TorchScript module from memory and upcasts it to f32 on the CPU.
+#[cfg(svm_torch)]
 pub(crate) fn load_module(what: &str, bytes: &[u8]) -> Result<CModule> {
     let mut m = CModule::load_data_on_device(&mut std::io::Cursor::new(bytes), Device::Cpu)
         .map_err(|source| DetectError::Load {
             what: what.to_string(),
-            source,
+            detail: source.to_string(),
         })?;
     m.to(Device::Cpu, Kind::Float, false);
     m.set_eval();
     Ok(m)
 }
 
-/// The detector: models are loaded once by [`Detector::new`].
+/// The detector: models are loaded once by [`Detector::new`] (in the libtorch plugin; `svm-insert`
+/// itself holds a handle to it, [`remote::Detector`], with the same methods).
+#[cfg(svm_torch)]
 #[derive(Debug)]
 pub struct Detector {
     boxes: BoxModel,
@@ -271,6 +289,7 @@ pub struct Detector {
     opts: DetectorOptions,
 }
 
+#[cfg(svm_torch)]
 #[derive(Debug)]
 enum BoxModel {
     NanoDet(nanodet::NanoDet),
@@ -278,7 +297,7 @@ enum BoxModel {
 }
 
 /// A raw box before usability analysis.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RawBox {
     /// Class.
     pub class: ObjectClass,
@@ -290,6 +309,7 @@ pub struct RawBox {
     pub keypoints: Option<Vec<[f64; 3]>>,
 }
 
+#[cfg(svm_torch)]
 impl Detector {
     /// Loads the models (NanoDet or the custom model, and MoveNet unless `pose` is `Off`).
     pub fn new(opts: &DetectorOptions) -> Result<Self> {
@@ -363,6 +383,17 @@ impl Detector {
 
     /// Detects people and cars, attaches skeletons to people and judges each object's usability.
     pub fn detect(&self, img: &image::RgbImage) -> Result<Vec<Detection>> {
+        let boxes = self.detect_raw(img)?;
+        Ok(usability::judge(
+            &boxes,
+            img.width(),
+            img.height(),
+            &self.opts.usability,
+        ))
+    }
+
+    /// The boxes of [`Detector::detect`] with their skeletons, before the usability verdict.
+    pub fn detect_raw(&self, img: &image::RgbImage) -> Result<Vec<RawBox>> {
         check_image(img)?;
         let _guard = tch::no_grad_guard();
         let full = nanodet::image_tensor(img)?;
@@ -384,12 +415,7 @@ impl Detector {
                 &self.opts.usability,
             )?;
         }
-        Ok(usability::judge(
-            &boxes,
-            img.width(),
-            img.height(),
-            &self.opts.usability,
-        ))
+        Ok(boxes)
     }
 }
 
@@ -418,6 +444,7 @@ fn check_image(img: &image::RgbImage) -> Result<()> {
 }
 
 /// Copies a tensor's values (any shape) into a flat `Vec<f32>`.
+#[cfg(svm_torch)]
 pub(crate) fn to_vec_f32(t: &Tensor, what: &'static str) -> Result<Vec<f32>> {
     let flat = t
         .f_to_kind(Kind::Float)

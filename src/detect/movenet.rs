@@ -9,11 +9,15 @@
 //! `256 / max(w, h)` (antialiased bilinear), placed at the top-left, zero padding right/bottom.
 //! Keypoints and boxes are returned in image pixels ([`super`] conventions).
 
+#[cfg(svm_torch)]
 use tch::{CModule, Kind, Tensor};
 
 pub use super::keypoints::NUM_KEYPOINTS;
+#[cfg(svm_torch)]
 use super::nanodet::{image_tensor, resize};
-use super::{iou, to_vec_f32, torch_err, DetectError, ObjectClass, PoseMode, RawBox, Result};
+use super::{iou, ObjectClass, RawBox};
+#[cfg(svm_torch)]
+use super::{to_vec_f32, torch_err, DetectError, PoseMode, Result};
 
 /// Network input side of the converted module (one `.pt` per size; see tools/README.md).
 pub const INPUT_SIZE: i64 = 256;
@@ -74,7 +78,7 @@ pub fn mosaic_grid(sizes: &[(f64, f64)]) -> Option<(usize, usize)> {
 }
 
 /// One skeleton in image pixels.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Pose {
     /// 17 × `[x, y, score]`, COCO order.
     pub keypoints: Vec<[f64; 3]>,
@@ -85,11 +89,13 @@ pub struct Pose {
 }
 
 /// MoveNet wrapper.
+#[cfg(svm_torch)]
 #[derive(Debug)]
 pub struct MoveNet {
     module: CModule,
 }
 
+#[cfg(svm_torch)]
 impl MoveNet {
     /// Wraps a loaded module.
     pub fn new(module: CModule) -> Self {
@@ -162,6 +168,7 @@ impl MoveNet {
     }
 }
 
+#[cfg(svm_torch)]
 impl MoveNet {
     /// Skeletons inside each of `crops` (`[x1, y1, x2, y2]` image pixels), `per_pass` crops per
     /// MoveNet pass (clamped to `1..=`[`MAX_POSES`]), each pass laid out by [`mosaic_grid`];
@@ -279,6 +286,7 @@ impl MoveNet {
 }
 
 /// `[1, 3, 256, 256]` f32 0..255 → MoveNet's `[1, 256, 256, 3]` int32.
+#[cfg(svm_torch)]
 fn to_network_input(t: &Tensor) -> Result<Tensor> {
     t.f_round()
         .and_then(|t| t.f_clamp(0.0, 255.0))
@@ -358,6 +366,7 @@ pub struct CropPlan {
 
 /// Attaches keypoints to the person boxes that have none, following `mode`; crops are chosen by
 /// `plan`, references (by `usability`) and larger boxes first.
+#[cfg(svm_torch)]
 #[allow(clippy::too_many_arguments)]
 pub fn attach_keypoints(
     m: &MoveNet,

@@ -20,9 +20,12 @@
 //! `((col + 0.5)·stride, (row + 0.5)·stride)` in network pixels. Output boxes are image pixels,
 //! `[x1, y1, x2, y2]`, clamped to the image.
 
+#[cfg(svm_torch)]
 use tch::{CModule, Kind, Tensor};
 
-use super::{iou, tiling, to_vec_f32, torch_err, DetectError, ObjectClass, RawBox, Result};
+use super::{iou, DetectError, ObjectClass, RawBox, Result};
+#[cfg(svm_torch)]
+use super::{tiling, to_vec_f32, torch_err};
 
 /// Network input side (the TFJS model's fixed input, `nanodet.json` signature).
 pub const INPUT_SIZE: i64 = 416;
@@ -87,11 +90,13 @@ pub const MEAN_BGR: [f64; 3] = [103.53, 116.28, 123.675];
 pub const STD_BGR: [f64; 3] = [57.375, 57.12, 58.395];
 
 /// NanoDet-m wrapper.
+#[cfg(svm_torch)]
 #[derive(Debug)]
 pub struct NanoDet {
     module: CModule,
 }
 
+#[cfg(svm_torch)]
 impl NanoDet {
     /// Wraps a loaded module.
     pub fn new(module: CModule) -> Self {
@@ -298,6 +303,7 @@ pub fn strip_anchors(views: usize) -> usize {
 /// `[1, 3, H, W]` uint8 tensor of an RGB image: a view of the pixels in channels-last layout (no
 /// copy of the image data beyond one into libtorch), which libtorch's antialiased uint8 resize reads
 /// directly.
+#[cfg(svm_torch)]
 pub fn image_tensor(img: &image::RgbImage) -> Result<Tensor> {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     Tensor::f_from_slice(img.as_raw())
@@ -308,6 +314,7 @@ pub fn image_tensor(img: &image::RgbImage) -> Result<Tensor> {
 
 /// NanoDet input from a `[1, 3, H, W]` f32 RGB 0..255 tensor: BGR order, minus [`MEAN_BGR`], over
 /// [`STD_BGR`].
+#[cfg(svm_torch)]
 pub fn normalize(rgb: &Tensor) -> Result<Tensor> {
     let mean = Tensor::f_from_slice(&MEAN_BGR).and_then(|t| t.f_view([1, 3, 1, 1]));
     let std = Tensor::f_from_slice(&STD_BGR).and_then(|t| t.f_view([1, 3, 1, 1]));
@@ -322,6 +329,7 @@ pub fn normalize(rgb: &Tensor) -> Result<Tensor> {
 
 /// Antialiased bilinear resize (torch's `antialias=True`) of a `[1, C, H, W]` tensor (uint8 or f32),
 /// returned as f32 (values 0..255 for uint8 input).
+#[cfg(svm_torch)]
 pub fn resize(t: &Tensor, out_h: i64, out_w: i64) -> Result<Tensor> {
     t.f_internal_upsample_bilinear2d_aa([out_h, out_w], false, None, None)
         .and_then(|r| r.f_to_kind(Kind::Float))

@@ -89,7 +89,7 @@ pub const FINER_VIEW: f64 = 1.2;
 pub const CONTAINED: f64 = 0.8;
 
 /// How a photo is tiled.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tiling {
     /// Most tiles per photo (0: no tiling, the whole-photo pass only).
     pub max_tiles: usize,

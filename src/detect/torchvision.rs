@@ -53,7 +53,7 @@ impl TorchvisionDetector {
         let mut module =
             CModule::load_on_device(path, Device::Cpu).map_err(|source| DetectError::Load {
                 what: format!("custom detector {}", path.display()),
-                source,
+                detail: source.to_string(),
             })?;
         module.to(Device::Cpu, Kind::Float, false);
         module.set_eval();

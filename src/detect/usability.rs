@@ -32,7 +32,7 @@ pub const HEAD_TOP_OVER_EYE_SHOULDER: f64 = (1.0 - 0.936) / (0.936 - 0.818);
 pub const SOLE_OVER_KNEE_ANKLE: f64 = 0.039 / (0.285 - 0.039);
 
 /// Thresholds of the usability checks.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UsabilityOptions {
     /// Boxes within this many pixels of a border are truncated.
     pub border_margin_px: f64,

@@ -32,7 +32,7 @@ pub const DETECTOR_NOISE_FRAC: f64 = 0.02;
 pub const OUTLIER_PRIOR: f64 = 0.15;
 
 /// A Gaussian height prior of a class.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct HeightPrior {
     pub mean: f64,
     pub sigma: f64,

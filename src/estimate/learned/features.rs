@@ -8,23 +8,29 @@
 //! by the image height `H`; `v0 = −f·tan θ` is the horizon row in the same units. Tensors are f32
 //! on the CPU, `[B, N]` per object (scenes × objects, padded, with a mask) and `[B, 1]` per scene.
 
+#[cfg(svm_torch)]
 use tch::Tensor;
 
+#[cfg(svm_torch)]
 use super::{torch, Result};
-use crate::estimate::{HeightPrior, PERSON_HEIGHT_PRIOR};
+use crate::estimate::HeightPrior;
+#[cfg(svm_torch)]
+use crate::estimate::PERSON_HEIGHT_PRIOR;
 
 /// Range of the implied ln camera height fed to the network (ln metres: 5 cm to 150 m).
+#[cfg(svm_torch)]
 const IMPLIED_LN_RANGE: (f64, f64) = (-3.0, 5.0);
 /// Smallest `v_b − v0` (fraction of H) of an object the network takes: its foot must be below the
 /// horizon, as for the estimator.
 const MIN_BELOW_HORIZON: f64 = 1e-3;
 /// Guard on the denominator of the reprojection, `1 + tan α_t · tan θ` (a top ray ~90° above the
 /// optical axis).
+#[cfg(svm_torch)]
 const REPROJECT_EPS: f64 = 1e-3;
 
 /// One object as the network sees it: roll-rectified rows and columns measured from the principal
 /// point, divided by the image height; its class prior.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ObjectInput {
     pub u_l: f64,
     pub u_r: f64,
@@ -35,7 +41,7 @@ pub struct ObjectInput {
 }
 
 /// One scene as the network sees it: focal over image height, tan of the pitch, its objects.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SceneInput {
     pub focal: f64,
     pub tan_pitch: f64,
@@ -57,6 +63,7 @@ impl SceneInput {
 }
 
 /// A padded batch of scenes (`[B, N]` per-object tensors, `[B, 1]` per-scene ones).
+#[cfg(svm_torch)]
 pub struct Batch {
     pub(super) u_l: Tensor,
     pub(super) u_r: Tensor,
@@ -74,6 +81,7 @@ pub struct Batch {
     pub(super) h_obj_true: Option<Tensor>,
 }
 
+#[cfg(svm_torch)]
 impl Batch {
     /// Pad scenes to the largest object count; `h_true` are their true camera heights (training).
     pub fn new(scenes: &[SceneInput], h_true: Option<&[f64]>) -> Result<Batch> {
@@ -218,6 +226,7 @@ impl Batch {
 /// foot is on row `v_b`, for a camera of height `h_cam`, focal `f` and pitch `tan θ`: the camera
 /// model's `v = cy + f·tan(α − θ)` in tensor ops. `tan α_b = tan(θ + atan(v_b/f))`,
 /// `tan α_t = (1 − h_obj/h_cam)·tan α_b`, `v_t = f·tan(α_t − θ)`.
+#[cfg(svm_torch)]
 pub fn reproject_top(
     v_b: &Tensor,
     h_obj: &Tensor,

@@ -46,23 +46,35 @@
 //! `model.rs`, training in `training.rs`; inference ([`estimate_learned`]) here.
 
 mod features;
+#[cfg(svm_torch)]
 mod model;
+pub mod remote;
 mod training;
 
+#[cfg(svm_torch)]
 use std::cell::RefCell;
 
 use glam::DVec2;
+#[cfg(svm_torch)]
 use tch::TchError;
 use thiserror::Error;
 
-pub use features::{reproject_top, Batch, ObjectInput, SceneInput};
-pub use model::{
-    LayerOutput, ScaleNet, CAM_BINS, CAM_RANGE_M, DELTA_BINS, FORMAT, FORMAT_VERSION, REFINE_LAYERS,
-};
+#[cfg(svm_torch)]
+pub use features::{reproject_top, Batch};
+pub use features::{ObjectInput, SceneInput};
+#[cfg(svm_torch)]
+pub use model::{LayerOutput, ScaleNet, CAM_BINS, CAM_RANGE_M, DELTA_BINS, FORMAT, FORMAT_VERSION};
+#[cfg(not(svm_torch))]
+pub use remote::{train, with_embedded, ScaleNet};
 pub use training::{
-    draw_batch, evaluate, provenance, scene_input, train, training_config, Drawn, LayerLoss,
+    check_options, draw_batch, provenance, scene_input, training_config, Drawn, LayerLoss,
     TrainOptions, TrainReport, LR_FLOOR,
 };
+#[cfg(svm_torch)]
+pub use training::{evaluate, train};
+
+/// Refinement layers of SN-L3 (the paper's M = 2).
+pub const REFINE_LAYERS: usize = 2;
 
 use super::{
     CameraEstimate, CameraKnowledge, Estimate, EstimateOptions, HeightPrior, Knowledge, Method,
@@ -79,11 +91,11 @@ const INLIER_THRESHOLD: f64 = 0.5;
 #[derive(Debug, Error)]
 pub enum LearnedError {
     /// A libtorch operation failed.
-    #[error("learned estimator: libtorch error in {what}: {source}")]
-    Torch {
-        what: &'static str,
-        source: TchError,
-    },
+    #[error("learned estimator: libtorch error in {what}: {detail}")]
+    Torch { what: &'static str, detail: String },
+    /// The libtorch plugin could not be loaded, or an operation in it failed (its message).
+    #[error(transparent)]
+    Plugin(#[from] crate::torch::TorchError),
     /// The weights file is not a safetensors file.
     #[error("{origin}: not a ScaleNet weights file: {why}")]
     Format { origin: String, why: String },
@@ -122,8 +134,12 @@ pub enum LearnedError {
 /// Result alias of this module.
 pub type Result<T> = std::result::Result<T, LearnedError>;
 
+#[cfg(svm_torch)]
 fn torch(what: &'static str) -> impl FnOnce(TchError) -> LearnedError {
-    move |source| LearnedError::Torch { what, source }
+    move |source| LearnedError::Torch {
+        what,
+        detail: source.to_string(),
+    }
 }
 
 /// Which layers of the cascade are used.
@@ -145,12 +161,14 @@ impl Variant {
     }
 }
 
+#[cfg(svm_torch)]
 thread_local! {
     /// The embedded network, loaded once per thread on first use.
     static EMBEDDED: RefCell<Option<ScaleNet>> = const { RefCell::new(None) };
 }
 
 /// Run `f` with the embedded network (loaded on first use in this thread).
+#[cfg(svm_torch)]
 pub fn with_embedded<R>(f: impl FnOnce(&ScaleNet) -> R) -> Result<R> {
     EMBEDDED.with(|cell| {
         let mut slot = cell.borrow_mut();
@@ -235,26 +253,7 @@ pub fn estimate_learned(
         // Nothing the network can take under these angles: the MAP estimate (from the prior).
         return Ok(map);
     }
-    let run = || -> Result<(f64, f64, Vec<f64>)> {
-        let _guard = tch::no_grad_guard();
-        let b = Batch::new(std::slice::from_ref(&input), None)?;
-        let outs = net.forward(&b, variant.layers());
-        let last = outs
-            .last()
-            .ok_or(LearnedError::Options("no layer".into()))?;
-        let h = last
-            .h_cam
-            .f_double_value(&[0])
-            .map_err(torch("inference"))?;
-        let s = last
-            .h_cam_std
-            .f_double_value(&[0])
-            .map_err(torch("inference"))?;
-        let flat = last.h_obj.f_view([-1]).map_err(torch("inference"))?;
-        let objs = Vec::<f32>::try_from(&flat).map_err(torch("inference"))?;
-        Ok((h, s, objs.into_iter().map(f64::from).collect()))
-    };
-    let (h_cam, h_sigma, h_obj) = run()?;
+    let (h_cam, h_sigma, h_obj) = net.predict(&input, variant.layers())?;
     let camera =
         Camera::with_principal_point(width, height, cam.focal_px, pp, cam.pitch, cam.roll, h_cam)?;
     let mut out = Vec::with_capacity(objects.len());
@@ -311,6 +310,31 @@ pub fn estimate_learned(
     })
 }
 
+#[cfg(svm_torch)]
+impl ScaleNet {
+    /// The camera height, its standard deviation and the object heights the first `layers`
+    /// layers give for one scene.
+    pub fn predict(&self, input: &SceneInput, layers: usize) -> Result<(f64, f64, Vec<f64>)> {
+        let _guard = tch::no_grad_guard();
+        let b = Batch::new(std::slice::from_ref(input), None)?;
+        let outs = self.forward(&b, layers);
+        let last = outs
+            .last()
+            .ok_or(LearnedError::Options("no layer".into()))?;
+        let h = last
+            .h_cam
+            .f_double_value(&[0])
+            .map_err(torch("inference"))?;
+        let s = last
+            .h_cam_std
+            .f_double_value(&[0])
+            .map_err(torch("inference"))?;
+        let flat = last.h_obj.f_view([-1]).map_err(torch("inference"))?;
+        let objs = Vec::<f32>::try_from(&flat).map_err(torch("inference"))?;
+        Ok((h, s, objs.into_iter().map(f64::from).collect()))
+    }
+}
+
 /// Posterior inlier probability of an object height under the class prior and the outlier model.
 fn inlier_probability(h: f64, p: HeightPrior, eps: f64) -> f64 {
     let z = (h - p.mean) / p.sigma;
@@ -327,7 +351,7 @@ fn inlier_probability(h: f64, p: HeightPrior, eps: f64) -> f64 {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, svm_torch))]
 mod tests {
     use std::collections::{BTreeMap, HashMap};
 
@@ -485,6 +509,7 @@ mod tests {
             batch: 32,
             lr: 2e-3,
             log_every: 0,
+            threads: 0,
         };
         let (trained, report) = train(&opts, |_| {}).unwrap();
         tch::manual_seed(9);

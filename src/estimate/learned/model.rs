@@ -14,7 +14,7 @@ use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 use super::features::{reproject_top, Batch};
-use super::{torch, LearnedError, Result};
+use super::{torch, LearnedError, Result, REFINE_LAYERS};
 
 /// The `format` field of the weights' header.
 pub const FORMAT: &str = "svm-insert/scalenet";
@@ -25,8 +25,6 @@ pub const CAM_BINS: i64 = 256;
 /// Range of the camera-height bins (metres; ours: the paper's 0.5–5 m cannot hold a camera on a
 /// first floor or a pole, which real photos have; 256 bins over it are 1.2 % of h apart).
 pub const CAM_RANGE_M: (f64, f64) = (0.5, 12.0);
-/// Refinement layers of SN-L3 (the paper's M = 2).
-pub const REFINE_LAYERS: usize = 2;
 /// Bins of each refinement head (ours: 64 bins over the narrowed ranges below give steps of
 /// 0.4–1.3 % of the camera height, under the layer's expected error).
 pub const DELTA_BINS: i64 = 64;

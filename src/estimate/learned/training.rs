@@ -7,31 +7,44 @@
 //! `|ln h_cam − ln h_true|` as in the module doc of [`super`]; learning rates are Adam's.
 
 use std::collections::BTreeMap;
+#[cfg(svm_torch)]
 use std::time::Instant;
 
 use glam::DVec2;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
+#[cfg(svm_torch)]
 use tch::nn::{self, OptimizerConfig};
+#[cfg(svm_torch)]
 use tch::{Device, Kind, Tensor};
 
-use super::features::{Batch, ObjectInput, SceneInput};
-use super::model::{LayerOutput, ScaleNet, REFINE_LAYERS};
-use super::{torch, LearnedError, Result};
+#[cfg(svm_torch)]
+use super::features::Batch;
+use super::features::{ObjectInput, SceneInput};
+#[cfg(svm_torch)]
+use super::model::{LayerOutput, ScaleNet};
+#[cfg(svm_torch)]
+use super::{torch, REFINE_LAYERS};
+use super::{LearnedError, Result};
 use crate::estimate::synth::{self, Artefacts, Realism, Scene, SceneConfig};
-use crate::estimate::{Priors, DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, OUTLIER_SPAN};
+use crate::estimate::Priors;
+#[cfg(svm_torch)]
+use crate::estimate::{DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, OUTLIER_SPAN};
 use crate::objects::ObjectClass;
 
 /// Objects per training scene are padded to this (the sampler draws at most 12).
 const MAX_OBJECTS: usize = 16;
 /// Weight of the height-prior term (ours: prior NLL and L_vt/noise are both in σ units).
+#[cfg(svm_torch)]
 pub(super) const W_PRIOR: f64 = 1.0;
 /// Weight of the supervised `|ln h_cam − ln h_true|` term, divided by the detector noise so that a
 /// 2 % camera-height error costs as much as a 1σ box-top residual (ours).
+#[cfg(svm_torch)]
 pub(super) const W_CAMERA: f64 = 1.0;
 /// Weight of the supervised object-height term `|h_obj − h_true| / (noise · μ)` (ours: the
 /// synthetic scenes have the true heights; in the same σ units as L_vt, so that the refinement
 /// learns how far a real box's top can be trusted instead of fitting every box top).
+#[cfg(svm_torch)]
 pub(super) const W_OBJECT: f64 = 1.0;
 /// Training: share of scenes whose horizon and focal are perturbed, and by how much (std of the
 /// horizon in fractions of H; of ln f), so that the network tolerates the error of an estimated
@@ -44,10 +57,11 @@ const LN_FOCAL_JITTER: f64 = 0.15;
 /// (as a photo without calibration data is), whatever the drawn one.
 const CENTRED_PP_SHARE: f64 = 0.7;
 /// ln(2π)/2.
+#[cfg(svm_torch)]
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
 
 /// Per-layer losses of a batch (means over the batch).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LayerLoss {
     /// The paper's L_vt: mean |v_t − v_t,det| / box height.
     pub l_vt: f64,
@@ -58,6 +72,7 @@ pub struct LayerLoss {
 }
 
 /// Loss tensors of each layer: `(total, L_vt, prior, |Δ ln h|)`.
+#[cfg(svm_torch)]
 fn layer_losses(b: &Batch, outs: &[LayerOutput]) -> Vec<(Tensor, Tensor, Tensor, Tensor)> {
     let count = b.mask.sum(Kind::Float).clamp_min(1.0);
     let bh = b.box_height();
@@ -89,6 +104,7 @@ fn layer_losses(b: &Batch, outs: &[LayerOutput]) -> Vec<(Tensor, Tensor, Tensor,
 }
 
 /// Per-layer losses of a batch, without gradients.
+#[cfg(svm_torch)]
 pub fn evaluate(net: &ScaleNet, b: &Batch) -> Result<Vec<LayerLoss>> {
     let _guard = tch::no_grad_guard();
     let outs = net.forward(b, 1 + REFINE_LAYERS);
@@ -169,6 +185,7 @@ pub struct Drawn {
     pub object_heights: Vec<Vec<f64>>,
 }
 
+#[cfg(svm_torch)]
 impl Drawn {
     /// The padded batch with both truths.
     pub fn batch(&self) -> Result<Batch> {
@@ -221,7 +238,7 @@ pub fn training_config() -> SceneConfig {
 }
 
 /// Training options.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrainOptions {
     /// Training seed (network initialisation and scene stream [`synth::training_rng`]).
     pub seed: u64,
@@ -232,11 +249,15 @@ pub struct TrainOptions {
     pub lr: f64,
     /// Log a line every this many steps (0: never).
     pub log_every: usize,
+    /// libtorch intra-op threads (`tch::set_num_threads`, process-wide); 0 leaves libtorch's
+    /// default.
+    pub threads: usize,
 }
 
 /// Final learning rate as a fraction of the peak (ours).
 pub const LR_FLOOR: f64 = 0.05;
 /// Gradient-norm clip (ours: keeps the first steps stable).
+#[cfg(svm_torch)]
 const GRAD_CLIP: f64 = 5.0;
 
 impl Default for TrainOptions {
@@ -248,12 +269,13 @@ impl Default for TrainOptions {
             batch: 64,
             lr: 2e-3,
             log_every: 250,
+            threads: 0,
         }
     }
 }
 
 /// What a training run did.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrainReport {
     pub steps: usize,
     pub seconds: f64,
@@ -266,12 +288,11 @@ pub struct TrainReport {
 }
 
 /// Train a cascade from scratch. `log` receives progress lines.
+#[cfg(svm_torch)]
 pub fn train(opts: &TrainOptions, mut log: impl FnMut(&str)) -> Result<(ScaleNet, TrainReport)> {
-    if opts.steps == 0 || opts.batch == 0 || !(opts.lr.is_finite() && opts.lr > 0.0) {
-        return Err(LearnedError::Options(format!(
-            "steps {}, batch {}, lr {} must be positive",
-            opts.steps, opts.batch, opts.lr
-        )));
+    check_options(opts)?;
+    if opts.threads > 0 {
+        tch::set_num_threads(i32::try_from(opts.threads).unwrap_or(i32::MAX));
     }
     let t0 = Instant::now();
     tch::manual_seed(opts.seed as i64);
@@ -331,6 +352,17 @@ pub fn train(opts: &TrainOptions, mut log: impl FnMut(&str)) -> Result<(ScaleNet
     };
     net.provenance = provenance(opts, &report, "");
     Ok((net, report))
+}
+
+/// The training options' checks (before any work, on either side of the plugin).
+pub fn check_options(opts: &TrainOptions) -> Result<()> {
+    if opts.steps == 0 || opts.batch == 0 || !(opts.lr.is_finite() && opts.lr > 0.0) {
+        return Err(LearnedError::Options(format!(
+            "steps {}, batch {}, lr {} must be positive",
+            opts.steps, opts.batch, opts.lr
+        )));
+    }
+    Ok(())
 }
 
 /// Header fields recording a training run.

@@ -1,0 +1,109 @@
+//! libtorch stays off the critical path: `svm-insert` does not link it, and loads the plugin (and
+//! with it libtorch) only when a model runs (`src/torch/`). Observed with the dynamic loader's own
+//! log (`LD_DEBUG=files` lists every shared object a process loads, `dlopen` included), with a
+//! positive control, and the one-line error when the plugin cannot be loaded.
+
+mod common;
+
+use common::{assert_ok, bin, root, scratch};
+
+/// Shared objects the process loaded, as the dynamic loader logs them on standard error.
+fn loaded_objects(args: &[&str], dir: &std::path::Path) -> (std::process::Output, String) {
+    let out = bin()
+        .args(args)
+        .current_dir(dir)
+        .env("LD_DEBUG", "files")
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out, log)
+}
+
+fn demo() -> (String, String, String) {
+    let s = |p: &str| root().join(p).to_string_lossy().into_owned();
+    (
+        s("assets/demo/vtest.jpg"),
+        s("assets/demo/vtest.objects.json"),
+        s("assets/props/chair.glb"),
+    )
+}
+
+#[test]
+fn version_and_objects_with_map_do_not_load_libtorch_but_models_do() {
+    let dir = scratch("libtorch-lazy");
+    let (photo, objects, prop) = demo();
+    let (out, log) = loaded_objects(&["--version"], &dir);
+    assert_ok(&out);
+    assert!(
+        log.contains("file=") && !log.contains("libtorch"),
+        "--version loaded libtorch:\n{log}"
+    );
+    let output = dir.join("out.png");
+    let output = output.to_str().unwrap();
+    let (out, log) = loaded_objects(
+        &[
+            &photo,
+            "--prop",
+            &prop,
+            "--height",
+            "1.0",
+            "--objects",
+            &objects,
+            "--method",
+            "map",
+            "-o",
+            output,
+        ],
+        &dir,
+    );
+    assert_ok(&out);
+    assert!(
+        !log.contains("libtorch") && !log.contains("svm_insert_torch"),
+        "--objects --method map loaded libtorch or the plugin"
+    );
+    // The control: the learned method needs the network, so the plugin and libtorch load.
+    let (out, log) = loaded_objects(
+        &[
+            "estimate",
+            &photo,
+            "--objects",
+            &objects,
+            "--method",
+            "learned",
+        ],
+        &dir,
+    );
+    assert_ok(&out);
+    assert!(
+        log.contains("libsvm_insert_torch") && log.contains("libtorch_cpu"),
+        "the learned method did not load the plugin and libtorch"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_missing_plugin_is_one_clear_line_and_a_failure() {
+    let dir = scratch("libtorch-missing");
+    let (photo, _, prop) = demo();
+    let output = dir.join("out.png");
+    let out = bin()
+        .args([&photo, "--prop", &prop, "--height", "1.0", "-o"])
+        .arg(&output)
+        .env(
+            svm_insert::torch::PLUGIN_ENV,
+            dir.join("libsvm_insert_torch.so"),
+        )
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("svm-insert: error: could not load the libtorch plugin: no plugin at ")
+            && err.contains("tools/setup.sh")
+            && err.contains("libtorch 2.13.0"),
+        "{err}"
+    );
+    assert!(!output.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
