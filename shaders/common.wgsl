@@ -66,12 +66,30 @@ fn instance_normal(i: InstanceIn) -> mat3x3<f32> {
 }
 
 // Widest penumbra and blocker search (shadow-map texels); MAX_PENUMBRA_TEXELS in encode.rs.
-const MAX_PENUMBRA_TEXELS: f32 = 48.0;
+const MAX_PENUMBRA_TEXELS: f32 = 256.0;
+// Samples of the blocker search and of the filter, on a Vogel (golden-angle) disc.
+const BLOCKER_SAMPLES: i32 = 16;
+const FILTER_SAMPLES: i32 = 32;
+const GOLDEN_ANGLE: f32 = 2.39996323;
+
+// Sample k of n on a unit Vogel disc turned by `phi`: evenly spread at any n, and a different
+// turn per pixel trades the regular pattern of a fixed kernel for fine noise.
+fn vogel(k: i32, n: i32, phi: f32) -> vec2<f32> {
+    let r = sqrt((f32(k) + 0.5) / f32(n));
+    let a = f32(k) * GOLDEN_ANGLE + phi;
+    return r * vec2<f32>(cos(a), sin(a));
+}
+
+// Interleaved gradient noise (Jimenez 2014) of a pixel position, in [0, 1).
+fn pixel_noise(p: vec2<f32>) -> f32 {
+    return fract(52.9829189 * fract(dot(p, vec2<f32>(0.06711056, 0.00583715))));
+}
 
 // Fraction of sunlight reaching world point `p` (1 = lit), from the shadow map with PCSS: the
 // blockers' mean depth in the region that can shade `p` sets the penumbra, which widens with the
-// distance from the occluder as a sun disc of the lighting's angular size casts it.
-fn sun_visibility(p: vec3<f32>, bias: f32) -> f32 {
+// distance from the occluder as a sun disc of the lighting's angular size casts it. `pixel` turns
+// the sampling discs.
+fn sun_visibility(p: vec3<f32>, bias: f32, pixel: vec2<f32>) -> f32 {
     let clip = globals.light_view_proj * vec4<f32>(p, 1.0);
     let ndc = clip.xyz / clip.w;
     let uv = vec2<f32>(0.5 * ndc.x + 0.5, 0.5 - 0.5 * ndc.y);
@@ -81,36 +99,33 @@ fn sun_visibility(p: vec3<f32>, bias: f32) -> f32 {
     let depth = clamp(ndc.z - bias, 0.0, 1.0);
     let texel = globals.shadow.x;
     let per_depth = globals.shadow.z;
-    // Blocker search: 6x6 depth reads over the region an occluder of this receiver can be in.
+    let phi = 6.2831853 * pixel_noise(pixel);
+    // Blocker search over the region an occluder of this receiver can be in.
     let size = vec2<i32>(textureDimensions(shadow_map));
     let centre = uv / texel;
     let search = clamp(depth * per_depth, 1.0, MAX_PENUMBRA_TEXELS);
     var blockers = 0.0;
     var blocker_depth = 0.0;
-    for (var j = 0; j < 6; j = j + 1) {
-        for (var i = 0; i < 6; i = i + 1) {
-            let o = (vec2<f32>(f32(i), f32(j)) - 2.5) / 2.5 * search;
-            let c = clamp(vec2<i32>(centre + o), vec2<i32>(0), size - 1);
-            let d = textureLoad(shadow_map, c, 0);
-            if (d < depth) {
-                blockers = blockers + 1.0;
-                blocker_depth = blocker_depth + d;
-            }
+    for (var k = 0; k < BLOCKER_SAMPLES; k = k + 1) {
+        let o = vogel(k, BLOCKER_SAMPLES, phi) * search;
+        let c = clamp(vec2<i32>(centre + o), vec2<i32>(0), size - 1);
+        let d = textureLoad(shadow_map, c, 0);
+        if (d < depth) {
+            blockers = blockers + 1.0;
+            blocker_depth = blocker_depth + d;
         }
     }
     if (blockers == 0.0) {
         return 1.0;
     }
     let radius = clamp((depth - blocker_depth / blockers) * per_depth, 1.0, MAX_PENUMBRA_TEXELS);
-    // 5x5 grid of bilinear comparison taps spread over the penumbra (PCF).
+    // Bilinear comparison taps over the penumbra disc (PCF).
     var sum = 0.0;
-    for (var j = -2; j <= 2; j = j + 1) {
-        for (var i = -2; i <= 2; i = i + 1) {
-            let o = vec2<f32>(f32(i), f32(j)) * (0.5 * radius * texel);
-            sum = sum + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, depth);
-        }
+    for (var k = 0; k < FILTER_SAMPLES; k = k + 1) {
+        let o = vogel(k, FILTER_SAMPLES, phi + 1.0) * (radius * texel);
+        sum = sum + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, depth);
     }
-    return sum / 25.0;
+    return sum / f32(FILTER_SAMPLES);
 }
 
 // Strength of the footprint contact shadow (the props without an occlusion map) at contact

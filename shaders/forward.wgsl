@@ -47,7 +47,7 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     let ndl = max(dot(n, l), 0.0);
     var vis = 1.0;
     if (ndl > 0.0) {
-        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y);
+        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y, in.clip.xy);
     }
     // Sky light from above and light bounced off the sunlit ground from below, each over the
     // half of the surface's view it fills (a diffuse surface facing up sees only the sky).

@@ -58,7 +58,7 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let t = origin.y / -ray.y;
     let p = origin + ray * t;
     let sun = globals.shadow.w;
-    let vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y);
+    let vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y, frag.xy);
     let sky = 1.0 - sky_occlusion(p.xz);
     let opacity = 1.0 - (sun * vis + (1.0 - sun) * sky);
     return vec4<f32>(opacity, 0.0, 0.0, 1.0);

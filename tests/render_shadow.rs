@@ -178,3 +178,54 @@ fn a_chairs_contact_shadow_leaves_the_space_between_its_legs_lighter() {
     );
     assert!(open < 0.02, "a metre away: {open}");
 }
+
+#[test]
+fn the_penumbra_widens_with_the_distance_from_the_occluder() {
+    // A 4 cm × 4 cm × 1.5 m pole, the sun behind the camera at 30°: its shadow runs away from the
+    // camera (−z), and the matte across it (along x) is seen at full image resolution. Near
+    // its foot the shadow is as dark as the sun's share and narrow; 1.4 m out (1.6 m from the
+    // occluding part along the sun's ray) a sun disc of 6.3° (softness 0.5) spreads it over
+    // ~18 cm, so it is much fainter and wider.
+    let r = renderer();
+    let pole = r
+        .upload(&box_prop(
+            Vec3::new(-0.02, 0.0, -0.02),
+            Vec3::new(0.02, 1.5, 0.02),
+            [0.5, 0.5, 0.5, 1.0],
+        ))
+        .unwrap();
+    let lighting = Lighting {
+        sun_elevation: 30f64.to_radians(),
+        sun_azimuth: 0.0,
+        softness: 0.5,
+        contact_strength: 0.0,
+        ..Default::default()
+    };
+    let z0 = -4.0;
+    let model = Mat4::from_translation(Vec3::new(0.0, 0.0, z0 as f32));
+    let cam = camera();
+    let f = r
+        .render(&cam, &[Instance { prop: &pole, model }], &lighting)
+        .unwrap();
+    // The matte across the shadow (along x) at distance d behind the pole.
+    let profile = |d: f64| -> Vec<f32> {
+        (-30..=30)
+            .map(|k| shadow_at_ground(&f, 0.01 * f64::from(k), z0 - d))
+            .collect()
+    };
+    let width = |p: &[f32], level: f32| p.iter().filter(|&&v| v >= level).count();
+    let near = profile(0.2);
+    let far = profile(1.4);
+    let peak = |p: &[f32]| p.iter().copied().fold(0.0f32, f32::max);
+    let (pn, pf) = (peak(&near), peak(&far));
+    assert!(pn > 0.8 * lighting.shadow_opacity, "near peak {pn}");
+    assert!(
+        pf < 0.6 * pn,
+        "far peak {pf} vs near {pn}\nnear {near:?}\nfar {far:?}"
+    );
+    // Wider: the far shadow is above a tenth of the near peak over more of the line.
+    assert!(
+        width(&far, 0.1 * pn) > width(&near, 0.1 * pn) + 4,
+        "near {near:?}\nfar {far:?}"
+    );
+}

@@ -26,7 +26,7 @@ use crate::camera::{Camera, CameraError};
 const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
 /// Largest penumbra radius and blocker-search radius, in shadow-map texels: the WGSL constant
 /// `MAX_PENUMBRA_TEXELS` in `shaders/common.wgsl`.
-const MAX_PENUMBRA_TEXELS: f64 = 48.0;
+const MAX_PENUMBRA_TEXELS: f64 = 256.0;
 /// Receiver depth bias (metres along the sun direction) against shadow acne.
 const RECEIVER_BIAS_M: f64 = 0.01;
 
@@ -111,16 +111,22 @@ impl Renderer {
             cover.extend_from_slice(&fp.corners);
         }
         lo.y = lo.y.min(0.0);
-        let fit = view::fit_light(lo, hi, to_sun, self.shadow.size);
+        // Where each caster corner's shadow lands on the ground (along −to_sun).
+        let landing: Vec<DVec3> = instances
+            .iter()
+            .flat_map(|inst| {
+                view::transformed_corners(&inst.model, inst.prop.bounds_min, inst.prop.bounds_max)
+            })
+            .map(|c| c - to_sun * (c.y.max(0.0) / to_sun.y))
+            .collect();
+        let fit = view::fit_light_reaching(lo, hi, to_sun, self.shadow.size, &landing);
         // PCSS: the penumbra radius in texels is the receiver's depth behind its blocker (light
         // depth units) times this.
         let half_angle_tan = (0.5 * sun_angle(lighting.softness)).tan();
         let penumbra_per_depth = fit.depth_range_m * half_angle_tan / fit.texel_m;
         // Ground shadow of each caster corner (along −to_sun), grown by the widest penumbra.
         let grow = penumbra_per_depth.min(MAX_PENUMBRA_TEXELS) * fit.texel_m + fit.texel_m * 2.0;
-        let casters: Vec<DVec3> = cover.iter().take(instances.len() * 8).copied().collect();
-        for c in casters {
-            let g = c - to_sun * (c.y.max(0.0) / to_sun.y);
+        for g in landing {
             for (dx, dz) in [(-grow, -grow), (-grow, grow), (grow, -grow), (grow, grow)] {
                 cover.push(DVec3::new(g.x + dx, 0.0, g.z + dz));
             }

@@ -109,6 +109,19 @@ const LIGHT_MARGIN_M: f64 = 0.05;
 
 /// Fit an orthographic projection looking along `−to_sun` around the box `[lo, hi]`.
 pub fn fit_light(lo: DVec3, hi: DVec3, to_sun: DVec3, map_size: u32) -> LightFit {
+    fit_light_reaching(lo, hi, to_sun, map_size, &[])
+}
+
+/// [`fit_light`] whose depth range also reaches the `receivers` (e.g. where the casters'
+/// shadows land on the ground, beyond the box along the light), so that their depth behind a
+/// blocker is measured rather than clamped; the image plane is the box's alone.
+pub fn fit_light_reaching(
+    lo: DVec3,
+    hi: DVec3,
+    to_sun: DVec3,
+    map_size: u32,
+    receivers: &[DVec3],
+) -> LightFit {
     let centre = 0.5 * (lo + hi);
     let fwd = -to_sun.normalize();
     let up = if fwd.y.abs() > 0.99 {
@@ -127,9 +140,18 @@ pub fn fit_light(lo: DVec3, hi: DVec3, to_sun: DVec3, map_size: u32) -> LightFit
         max = max.max(q);
     }
     let ext = (max - min).truncate();
+    for p in receivers {
+        let depth = (*p - centre).dot(fwd);
+        min.z = min.z.min(depth);
+        max.z = max.z.max(depth);
+    }
     let pad = DVec2::splat(LIGHT_MARGIN_M) + ext * LIGHT_MARGIN_FRACTION;
     let (l, r) = (min.x - pad.x, max.x + pad.x);
     let (b, t) = (min.y - pad.y, max.y + pad.y);
+    // Square texels: the filters' offsets are the same distance on both axes.
+    let half = 0.5 * (r - l).max(t - b);
+    let (cx, cy) = (0.5 * (l + r), 0.5 * (b + t));
+    let (l, r, b, t) = (cx - half, cx + half, cy - half, cy + half);
     let (n, f) = (min.z - LIGHT_MARGIN_M, max.z + LIGHT_MARGIN_M);
     // Rows of the world → light-clip transform.
     let sx = 2.0 / (r - l);
