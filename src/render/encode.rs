@@ -442,15 +442,16 @@ fn ground_radiance(l: &Lighting, sun_y: f64) -> [f32; 4] {
 }
 
 /// The share of the hidden sky's light that the ground really loses: the surfaces that hide the
-/// sky send back what they reflect of the sunlit ground's light (their undersides face it),
-/// `1 − albedo · ground / sky` in luminance.
+/// sky send back what they reflect, and they face every way — on average half toward the sky and
+/// half toward the sunlit ground — so `1 − albedo · (sky + ground) / (2 · sky)` in luminance.
 fn occluder_keep(l: &Lighting, ground: &[f32; 4], albedo: f32) -> f32 {
     let lum = crate::lighting::sky::luminance;
     let sky = lum(l.ambient);
     if sky <= 1e-6 {
         return 1.0;
     }
-    (1.0 - albedo * lum([ground[0], ground[1], ground[2]]) / sky).clamp(0.0, 1.0)
+    let g = lum([ground[0], ground[1], ground[2]]);
+    (1.0 - albedo * (sky + g) / (2.0 * sky)).clamp(0.0, 1.0)
 }
 
 /// `v` rounded up to a multiple of `a`.
