@@ -2,8 +2,10 @@
 //! photo's decode + encode.
 //!
 //! ```sh
-//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT]
+//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]…
 //! ```
+//! `--only TEXT` keeps the configurations whose name contains TEXT; each `--extra ARG` is appended
+//! to every photo command (e.g. `--extra --threads --extra 2` to compare a setting).
 //!
 //! Generates a 1920×1080 and a 4000×3000 (12 MP) JPEG from the demo photo (`assets/demo/vtest.jpg`,
 //! cropped to the aspect ratio, resized, with seeded sensor-like noise so that the JPEG and PNG
@@ -224,6 +226,7 @@ fn floor_ms(input: &Path, format: image::ImageFormat, runs: usize) -> (f64, usiz
 fn main() {
     let mut runs = DEFAULT_RUNS;
     let mut only: Option<String> = None;
+    let mut extra: Vec<String> = Vec::new();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -241,7 +244,10 @@ fn main() {
                     .unwrap_or_else(|| fail("--runs takes a positive number".into()))
             }
             "--only" => only = Some(value()),
-            s => fail(format!("unknown argument {s} (--runs N, --only TEXT)")),
+            "--extra" => extra.push(value()),
+            s => fail(format!(
+                "unknown argument {s} (--runs N, --only TEXT, --extra ARG)"
+            )),
         }
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -312,6 +318,7 @@ fn main() {
                     args.extend(["--objects".into(), s(&objects_file)]);
                     args.extend(["--method".into(), "map".into()]);
                 }
+                args.extend(extra.iter().cloned());
                 rows.push(bench(&exe, name.clone(), &args, runs, Some(floor_ms)));
                 let command_size = std::fs::metadata(&output).map_or(0, |m| m.len());
                 sizes.push(format!(

@@ -14,7 +14,8 @@ fn main() {
     let code = run();
     drop(runtime_dir);
     svm_insert::timing::record("main-total", t0.elapsed().as_secs_f64() * 1e3);
-    std::process::exit(code);
+    // Skips libtorch's teardown when a model ran (svm_insert::torch::exit).
+    svm_insert::torch::exit(code);
 }
 
 /// Parse and run; the process exit code.

@@ -271,16 +271,30 @@ impl PropCache {
             .into());
         }
 
-        let (photo, exif) = io::load_photo(photo_path, args.camera.input.max_pixels)?;
-        let detector = match args.camera.objects {
-            Some(_) => None,
-            None => Some(timing::time("detector-load", || {
-                self.detector(
-                    args.camera.input.detector.as_deref(),
-                    args.camera.input.threads,
-                )
-            })?),
-        };
+        // The detector (libtorch and two models: the slowest start-up step) loads on a second
+        // thread while the photo decodes.
+        let (loaded, detector) = std::thread::scope(|s| {
+            let detector = args.camera.objects.is_none().then(|| {
+                s.spawn(|| {
+                    timing::time("detector-load", || {
+                        self.detector(
+                            args.camera.input.detector.as_deref(),
+                            args.camera.input.threads,
+                        )
+                    })
+                })
+            });
+            let loaded = io::load_photo(photo_path, args.camera.input.max_pixels);
+            (loaded, detector.map(|h| h.join()))
+        });
+        let (photo, exif) = loaded?;
+        let detector =
+            match detector {
+                None => None,
+                Some(joined) => Some(joined.map_err(|_| {
+                    Error::Internal("the detector start-up thread panicked".into())
+                })??),
+            };
         let mut est = estimate_photo_with(
             photo_path,
             &photo,

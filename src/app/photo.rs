@@ -104,6 +104,35 @@ fn measured(m: &calibrate::Measured) -> Knowledge {
     }
 }
 
+/// The objects of a photo: from the objects file, or detected (with `detector`, or one loaded now).
+fn objects_of(
+    path: &Path,
+    photo: &image::RgbImage,
+    opts: &CameraOptions,
+    detector: Option<&Detector>,
+    wf: f64,
+    hf: f64,
+) -> Result<Vec<Object>> {
+    if let Some(o) = opts.read_objects(wf, hf)? {
+        return Ok(o);
+    }
+    let owned;
+    let det = match detector {
+        Some(d) => d,
+        None => {
+            owned = timing::time("detector-load", || {
+                make_detector(opts.input.detector.as_deref(), opts.input.threads)
+            })?;
+            &owned
+        }
+    };
+    let dets = timing::time("detect", || det.detect(photo)).map_err(|source| Error::Detect {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(objects_from_detections(&dets, wf, hf))
+}
+
 /// Estimate the camera of a decoded (upright) photo, with an already loaded detector if any
 /// (otherwise one is loaded when the options give no objects file).
 pub fn estimate_photo_with(
@@ -127,39 +156,30 @@ pub fn estimate_photo_with(
         focal_px: fixed(known.focal_px),
         principal_point: opts.principal_point.map(|(x, y)| DVec2::new(x, y)),
     };
-    let cal = timing::time("calibrate", || {
-        calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
-    })
-    .map_err(|source| Error::Calibrate {
-        path: path.to_owned(),
-        source,
-    })?;
+    // The calibration (the photo's lines) and the objects (detection, or the objects file) are
+    // independent: the calibration runs on a second thread meanwhile (the detector's libtorch
+    // calls use one thread, `DetectorOptions::threads`).
+    let (cal, objects) = std::thread::scope(|s| {
+        let cal = s.spawn(|| {
+            timing::time("calibrate", || {
+                calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
+            })
+        });
+        let objects = objects_of(path, photo, opts, detector, wf, hf);
+        (cal.join(), objects)
+    });
+    let cal = cal
+        .map_err(|_| Error::Internal("the calibration thread panicked".into()))?
+        .map_err(|source| Error::Calibrate {
+            path: path.to_owned(),
+            source,
+        })?;
+    let objects = objects?;
     if known.horizon_row.is_none() {
         known.pitch = measured(&cal.pitch);
     }
     known.roll = measured(&cal.roll);
     known.focal_px = measured(&cal.focal_px);
-    let objects = match opts.read_objects(wf, hf)? {
-        Some(o) => o,
-        None => {
-            let owned;
-            let det = match detector {
-                Some(d) => d,
-                None => {
-                    owned = timing::time("detector-load", || {
-                        make_detector(opts.input.detector.as_deref(), opts.input.threads)
-                    })?;
-                    &owned
-                }
-            };
-            let dets =
-                timing::time("detect", || det.detect(photo)).map_err(|source| Error::Detect {
-                    path: path.to_owned(),
-                    source,
-                })?;
-            objects_from_detections(&dets, wf, hf)
-        }
-    };
     let est = timing::time("estimate", || {
         estimate::estimate(wf, hf, &objects, &known, &opts.estimate_options())
     })

@@ -23,6 +23,26 @@ pub fn is_loaded() -> bool {
     PLUGIN.get().is_some_and(|p| p.is_ok())
 }
 
+extern "C" {
+    /// POSIX `_exit(2)`: ends the process without running `atexit` handlers.
+    fn _exit(status: std::ffi::c_int) -> !;
+}
+
+/// Ends the process with `code`. When the plugin was loaded, without running the C++ static
+/// destructors libtorch registered (~0.1 s of teardown at every exit, measured by
+/// `examples/bench_command.rs`): call it only when every output is written (they are synced and
+/// renamed by then, `crate::io`); standard output and error are flushed first.
+pub fn exit(code: i32) -> ! {
+    use std::io::Write;
+    if !is_loaded() {
+        std::process::exit(code);
+    }
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    // SAFETY: `_exit` only ends the process; nothing of this process is used after it.
+    unsafe { _exit(code) }
+}
+
 /// Where the plugin may be, in order.
 fn candidates() -> Vec<PathBuf> {
     if let Some(p) = std::env::var_os(PLUGIN_ENV) {

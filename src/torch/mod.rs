@@ -124,7 +124,7 @@ pub enum TorchError {
 #[cfg(not(svm_torch))]
 mod client;
 #[cfg(not(svm_torch))]
-pub use client::{call, call_json, is_loaded};
+pub use client::{call, call_json, exit, is_loaded};
 
 /// Decode a JSON reply.
 pub fn from_reply<T: serde::de::DeserializeOwned>(op: &str, reply: &[u8]) -> Result<T, TorchError> {
