@@ -17,10 +17,9 @@
 //!
 //! Each configuration runs once to warm the file cache, then `--runs` times (default 5); the
 //! table shows the median and the range of the whole process's wall-clock time (spawn to exit).
-//! The floor is measured in this process on the same photo with the same `image` crate calls the
-//! command makes (`ImageReader::decode` + `to_rgb8`, then `write_to` with the output's format:
-//! JPEG quality 75, PNG default compression), median of the same number of runs; the ratio is
-//! command ÷ floor. The per-stage breakdown comes from the command's own stage lines
+//! The floor is measured in this process on the same photo with the same decode and encode calls
+//! the command makes (`svm_insert::io::decode_rgb`, then `svm_insert::io::encode_image` with the
+//! output's format and settings), median of the same number of runs; the ratio is command ÷ floor. The per-stage breakdown comes from the command's own stage lines
 //! (`SVM_INSERT_TIMINGS=1`, `svm_insert::timing`), medians over the runs: `start-up` is the time
 //! from the spawn to `main` (the dynamic loader and static initialisers), `exit` the time from
 //! the end of `main` to the parent seeing the exit.
@@ -207,20 +206,63 @@ fn floor_ms(input: &Path, format: image::ImageFormat, runs: usize) -> (f64, usiz
     let mut size = 0;
     for _ in 0..runs + 1 {
         let t0 = Instant::now();
-        let img = image::ImageReader::new(std::io::Cursor::new(&bytes))
-            .with_guessed_format()
-            .unwrap_or_else(|e| fail(e.to_string()))
-            .decode()
-            .unwrap_or_else(|e| fail(e.to_string()))
-            .to_rgb8();
-        let mut out = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut out), format)
+        let img = svm_insert::io::decode_rgb(input, &bytes, svm_insert::io::DEFAULT_MAX_PIXELS)
             .unwrap_or_else(|e| fail(e.to_string()));
+        let out = svm_insert::io::encode_image(&img, format).unwrap_or_else(|e| fail(e));
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         size = out.len();
     }
     times.remove(0); // the warm-up
     (median(&mut times), size)
+}
+
+/// PSNR (dB) of `b` against `a`, over all channels.
+fn psnr(a: &image::RgbImage, b: &image::RgbImage) -> f64 {
+    let se: f64 = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
+        .sum();
+    let mse = se / a.as_raw().len() as f64;
+    10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
+}
+
+/// The output JPEG encoder against the `image` crate's, on `img`: median ms, size, PSNR.
+fn compare_jpeg_encoders(name: &str, img: &image::RgbImage, runs: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    type Encode = dyn Fn(&image::RgbImage) -> Vec<u8>;
+    let ours: &Encode =
+        &|i| svm_insert::io::encode_image(i, image::ImageFormat::Jpeg).unwrap_or_else(|e| fail(e));
+    let image_crate: &Encode = &|i| {
+        let mut v = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut v, svm_insert::io::JPEG_QUALITY)
+            .encode_image(i)
+            .unwrap_or_else(|e| fail(e.to_string()));
+        v
+    };
+    for (label, enc) in [
+        ("image crate JpegEncoder", image_crate),
+        ("svm_insert::io::encode_image (jpeg-encoder)", ours),
+    ] {
+        let mut times = Vec::new();
+        let mut bytes = Vec::new();
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            bytes = enc(img);
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        let back = image::load_from_memory(&bytes)
+            .unwrap_or_else(|e| fail(e.to_string()))
+            .to_rgb8();
+        lines.push(format!(
+            "| {name} | {label} | {:.1} | {} | {:.2} |",
+            median(&mut times),
+            bytes.len() / 1000,
+            psnr(img, &back)
+        ));
+    }
+    lines
 }
 
 fn main() {
@@ -266,6 +308,7 @@ fn main() {
 
     let mut rows = Vec::new();
     let mut sizes = Vec::new();
+    let mut encoders = Vec::new();
     let name = "svm-insert --version".to_owned();
     if wanted(&name) {
         rows.push(bench(&exe, name, &["--version".into()], runs, None));
@@ -284,6 +327,9 @@ fn main() {
             serde_json::to_string(&objects).unwrap_or_else(|e| fail(e.to_string())),
         )
         .unwrap_or_else(|e| fail(e.to_string()));
+        if wanted("encoders") {
+            encoders.extend(compare_jpeg_encoders(&format!("{w}×{h}"), &img, runs));
+        }
         for (ext, label, format) in [
             ("jpg", "JPEG", image::ImageFormat::Jpeg),
             ("png", "PNG", image::ImageFormat::Png),
@@ -382,6 +428,16 @@ fn main() {
     println!();
     for s in &sizes {
         println!("- {s}");
+    }
+    if !encoders.is_empty() {
+        println!();
+        println!("JPEG encoders at quality {} (4:4:4), median of {runs} (`--only encoders` for these alone):", svm_insert::io::JPEG_QUALITY);
+        println!();
+        println!("| photo | encoder | ms | kB | PSNR dB |");
+        println!("|---|---|---:|---:|---:|");
+        for l in &encoders {
+            println!("{l}");
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -238,3 +238,41 @@ fn the_guard_catches_upward_imports_circles_and_clap_below_the_cli() {
     assert!(e.iter().any(|e| e.contains("command line only")), "{e:?}");
     assert!(e.iter().any(|e| e.contains("no layer")), "{e:?}");
 }
+
+/// The dependency names of a `[dependencies]` table of a manifest.
+fn dependency_names(manifest: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    let mut inside = false;
+    for line in manifest.lines() {
+        let line = line.trim();
+        if line.starts_with('[') {
+            inside = line == "[dependencies]";
+            continue;
+        }
+        if inside && !line.starts_with('#') {
+            if let Some((name, _)) = line.split_once('=') {
+                out.insert(name.trim().to_owned());
+            }
+        }
+    }
+    out
+}
+
+/// The libtorch plugin (`torch/`) compiles the same sources, so it needs every dependency the
+/// library has (a dependency added to one manifest only breaks the other build).
+#[test]
+fn the_plugin_has_every_dependency_of_the_library() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |p: &str| std::fs::read_to_string(root.join(p)).unwrap();
+    let lib = dependency_names(&read("Cargo.toml"));
+    let plugin = dependency_names(&read("torch/Cargo.toml"));
+    assert!(
+        lib.contains("image") && plugin.contains("tch"),
+        "{lib:?} {plugin:?}"
+    );
+    let missing: Vec<&String> = lib
+        .iter()
+        .filter(|d| *d != "svm-insert-torch" && !plugin.contains(*d))
+        .collect();
+    assert!(missing.is_empty(), "torch/Cargo.toml lacks {missing:?}");
+}

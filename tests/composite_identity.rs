@@ -36,10 +36,16 @@ fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
         covered += usize::from(drawn);
         if px != output.get_pixel(x, y) {
             changed += 1;
-            assert!(drawn, "pixel ({x}, {y}) changed without prop or shadow there");
+            assert!(
+                drawn,
+                "pixel ({x}, {y}) changed without prop or shadow there"
+            );
         }
     }
     // The check is not vacuous: props and shadows were drawn and changed pixels.
-    assert!(covered > 1000 && changed > 1000, "covered {covered}, changed {changed}");
+    assert!(
+        covered > 1000 && changed > 1000,
+        "covered {covered}, changed {changed}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -231,7 +231,32 @@ pub fn load_photo(
     Ok((img, exif))
 }
 
-/// Encode an image by the output's extension (PNG or JPEG) and write it atomically.
+/// Quality of JPEG outputs: the `image` crate's default, which the outputs had before they were
+/// encoded by `jpeg-encoder` (the IJG scaling of the Annex K tables at 75).
+pub const JPEG_QUALITY: u8 = 75;
+
+/// Encode an image as `format` (PNG: the `image` crate's default compression; JPEG: baseline,
+/// [`JPEG_QUALITY`], no chroma subsampling — the settings of the `image` crate's encoder that
+/// wrote them before — by `jpeg-encoder`, several times faster).
+pub fn encode_image(img: &image::RgbImage, format: image::ImageFormat) -> Result<Vec<u8>, String> {
+    let mut bytes = Vec::new();
+    if format == image::ImageFormat::Jpeg {
+        let too_large = || format!("{}×{} exceeds JPEG's 65535 px", img.width(), img.height());
+        let w = u16::try_from(img.width()).map_err(|_| too_large())?;
+        let h = u16::try_from(img.height()).map_err(|_| too_large())?;
+        let mut enc = jpeg_encoder::Encoder::new(&mut bytes, JPEG_QUALITY);
+        enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_4_4);
+        enc.encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
+            .map_err(|e| e.to_string())?;
+    } else {
+        img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(bytes)
+}
+
+/// Encode an image by the output's extension (PNG or JPEG, [`encode_image`]) and write it
+/// atomically.
 pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
     let format = match path
         .extension()
@@ -247,13 +272,11 @@ pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
             })
         }
     };
-    let mut bytes = Vec::new();
-    crate::timing::time("encode", || {
-        img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
-    })
-    .map_err(|e| IoError::Encode {
-        path: path.to_owned(),
-        why: e.to_string(),
+    let bytes = crate::timing::time("encode", || encode_image(img, format)).map_err(|why| {
+        IoError::Encode {
+            path: path.to_owned(),
+            why,
+        }
     })?;
     crate::timing::time("write", || write_atomic(path, &bytes))
 }
@@ -303,6 +326,38 @@ mod tests {
         // A write into a missing folder fails cleanly.
         assert!(write_atomic(&dir.join("missing/b.txt"), b"x").is_err());
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn jpeg_output_decodes_at_the_image_crates_quality() {
+        // A gradient with a fine checker: both smooth areas and high frequencies.
+        let img = image::RgbImage::from_fn(97, 61, |x, y| {
+            let c = ((x * 2 + y) % 256) as u8 ^ if (x + y) % 2 == 0 { 24 } else { 0 };
+            image::Rgb([c, (y * 4 % 256) as u8, 255 - c])
+        });
+        let ours = encode_image(&img, image::ImageFormat::Jpeg).unwrap();
+        assert!(jpeg_is_complete(&ours));
+        let mut theirs = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut theirs, JPEG_QUALITY)
+            .encode_image(&img)
+            .unwrap();
+        let err = |bytes: &[u8]| {
+            let back = image::load_from_memory(bytes).unwrap().to_rgb8();
+            assert_eq!(back.dimensions(), img.dimensions());
+            let se: f64 = img
+                .as_raw()
+                .iter()
+                .zip(back.as_raw())
+                .map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2))
+                .sum();
+            se / img.as_raw().len() as f64
+        };
+        let (ours_mse, theirs_mse) = (err(&ours), err(&theirs));
+        assert!(
+            ours_mse <= 1.1 * theirs_mse,
+            "mse {ours_mse} vs the image crate's {theirs_mse}"
+        );
+        assert!(encode_image(&image::RgbImage::new(70_000, 1), image::ImageFormat::Jpeg).is_err());
     }
 
     #[test]
