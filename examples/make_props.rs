@@ -345,7 +345,7 @@ fn push_view(
     bytes: &[u8],
     target: Option<u32>,
 ) -> usize {
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut v = json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()});
@@ -454,7 +454,7 @@ fn write_glb(asset: &Asset, path: &Path) -> Result<(), Box<dyn Error>> {
             v
         })
         .collect();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut doc = json!({

@@ -394,7 +394,7 @@ struct Builder {
 impl Builder {
     /// Append bytes as a buffer view (4-byte aligned), returning its index.
     fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();

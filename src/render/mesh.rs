@@ -263,7 +263,7 @@ fn check_primitive(k: usize, p: &Primitive, max_dim: u32) -> Result<(), RenderEr
             p.uvs.len()
         )));
     }
-    if p.indices.len() % 3 != 0 {
+    if !p.indices.len().is_multiple_of(3) {
         return Err(RenderError::InvalidProp(format!(
             "primitive {k}: {} indices is not a multiple of 3",
             p.indices.len()
