@@ -297,7 +297,8 @@ pub fn decode_rgb(path: &Path, bytes: &[u8], max_pixels: u64) -> Result<image::R
         path: path.to_owned(),
         why: e.to_string(),
     })?;
-    Ok(img.to_rgb8())
+    // `into_rgb8` keeps an RGB8 decode's buffer (a 12 MP photo is 36 MB; `to_rgb8` copied it).
+    Ok(img.into_rgb8())
 }
 
 #[cfg(test)]
