@@ -166,7 +166,7 @@ fn coco_objects_are_read() {
 
 #[test]
 fn bad_inputs_exit_2_with_one_line() {
-    let dir = scratch("bad");
+    let dir = scratch("estimate-bad");
     let photo = write_photo(&dir, 640, 480);
     let good = dir.join("o.json");
     std::fs::write(&good, r#"[{"class":"person","bbox":[100,150,140,300]}]"#).unwrap();

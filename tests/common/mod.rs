@@ -19,9 +19,11 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A fresh, empty scratch folder for one test, private to this test process.
+/// A fresh, empty scratch folder for one test, under cargo's per-target scratch folder
+/// (`CARGO_TARGET_TMPDIR`). The name is fixed, so each run empties the previous run's folder
+/// instead of leaving one more behind (the names are unique across the test binaries).
 pub fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("svm-insert-test-{name}-{}", std::process::id()));
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("svm-insert-test-{name}"));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
