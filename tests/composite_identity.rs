@@ -18,8 +18,8 @@ fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
     opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
     opts.height = PropScale::Height(1.0);
     // Long, hard shadows from a low sun: more of the photo is touched, and faint matte edges too.
-    opts.sun_elevation = 25.0;
-    opts.shadow_softness = 0.0;
+    opts.sun_elevation = Some(25.0);
+    opts.shadow_softness = Some(0.0);
     let out = dir.join("out.png");
     opts.output = Some(out.clone());
     let inserter = Inserter::new().unwrap();
