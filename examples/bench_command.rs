@@ -53,6 +53,7 @@ const STAGES: &[&str] = &[
     "calibrate",
     "estimate",
     "prop-load",
+    "light",
     "gpu-wait",
     "render",
     "composite",

@@ -356,7 +356,7 @@ impl PropCache {
                 eprintln!("note: {n}");
             }
         }
-        let light = job_light(args, &photo, &cam, &est)?;
+        let light = timing::time("light", || job_light(args, &photo, &cam, &est))?;
         if options.verbose && light.source == super::light::LightSource::Default {
             eprintln!("note: {}", light.note);
         }

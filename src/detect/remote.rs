@@ -91,11 +91,11 @@ impl Detector {
 
     /// Detects people and cars, attaches skeletons to people and judges each object's usability.
     pub fn detect(&self, img: &image::RgbImage) -> Result<Vec<Detection>> {
-        let boxes = self.detect_raw(img)?;
+        let (w, h) = img.dimensions();
         Ok(usability::judge(
-            &boxes,
-            img.width(),
-            img.height(),
+            &self.detect_raw(img)?,
+            w,
+            h,
             &self.opts.usability,
         ))
     }

@@ -94,7 +94,7 @@ pub type CallFn = unsafe extern "C" fn(
 pub type FreeFn = unsafe extern "C" fn(buffer: Buffer);
 
 /// `svm_torch_abi_version`.
-pub type AbiFn = unsafe extern "C" fn() -> u32;
+pub type AbiFn = extern "C" fn() -> u32;
 
 /// Status of a call: success.
 pub const STATUS_OK: i32 = 0;

@@ -16,7 +16,14 @@ include!(concat!(env!("OUT_DIR"), "/modules.rs"));
 
 use std::ffi::c_void;
 
-use crate::torch::{Buffer, ProgressFn, ABI_VERSION, STATUS_ERROR, STATUS_OK, STATUS_PANIC};
+use crate::torch::{
+    AbiFn, Buffer, CallFn, FreeFn, ProgressFn, ABI_VERSION, STATUS_ERROR, STATUS_OK, STATUS_PANIC,
+};
+
+// The exported functions have the ABI's types (what svm-insert's loader casts the symbols to).
+const _: AbiFn = svm_torch_abi_version;
+const _: CallFn = svm_torch_call;
+const _: FreeFn = svm_torch_free;
 
 /// The ABI version (`svm-insert` refuses a plugin of another).
 #[no_mangle]
