@@ -320,13 +320,19 @@ impl Detector {
         // these traced CPU graphs and buy nothing measurable at steady state (examples/bench_detect.rs);
         // a one-photo run pays them in full, so they are off.
         tch::jit::f_set_graph_executor_optimize(false).map_err(torch_err("graph executor"))?;
-        let boxes = match &opts.custom_model {
-            Some(p) => BoxModel::Custom(torchvision::TorchvisionDetector::load(p)?),
-            None => BoxModel::NanoDet(nanodet::NanoDet::new(load_module("NanoDet", NANODET_PT)?)),
-        };
+        // One after the other: side by side on two threads measured no faster (2 shared cores,
+        // with the GPU start-up beside them; examples/bench_command.rs).
+        let boxes = crate::timing::time("load-boxes", || match &opts.custom_model {
+            Some(p) => torchvision::TorchvisionDetector::load(p).map(BoxModel::Custom),
+            None => load_module("NanoDet", NANODET_PT)
+                .map(|m| BoxModel::NanoDet(nanodet::NanoDet::new(m))),
+        })?;
         let movenet = match opts.pose {
             PoseMode::Off => None,
-            _ => Some(movenet::MoveNet::new(load_module("MoveNet", MOVENET_PT)?)),
+            _ => Some(movenet::MoveNet::new(crate::timing::time(
+                "load-movenet",
+                || load_module("MoveNet", MOVENET_PT),
+            )?)),
         };
         Ok(Self {
             boxes,
