@@ -8,6 +8,7 @@
 //! Generates N (default 50) synthetic 1920×1080 photos with 3–5 people each (boxes projected
 //! from a known camera; objects files beside the photos) under the system's temporary folder,
 //! inserts `assets/props/chair.glb` at 1.0 m beside every person, and prints a table.
+//! `BENCH_BATCH_KEEP=DIR` works in DIR and keeps the photos and outputs.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -128,7 +129,11 @@ fn main() {
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let prop = root.join("assets/props/chair.glb");
-    let dir = std::env::temp_dir().join(format!("svm-bench-batch-{}", std::process::id()));
+    // BENCH_BATCH_KEEP=DIR: work in DIR and keep the photos and outputs (to profile a batch).
+    let keep = std::env::var_os("BENCH_BATCH_KEEP").map(PathBuf::from);
+    let dir = keep.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("svm-bench-batch-{}", std::process::id()))
+    });
     let photos = dir.join("photos");
     std::fs::create_dir_all(&photos).unwrap_or_else(|e| fail(e.to_string()));
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
@@ -252,5 +257,7 @@ fn main() {
             loop_secs / secs
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    if keep.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
