@@ -357,7 +357,7 @@ impl PropCache {
             }
         }
         let positions: Vec<glam::DVec3> = layout.placements.iter().map(|p| p.position).collect();
-        let light = job_light(args, &photo, &cam, &est, &positions)?;
+        let light = timing::time("light", || job_light(args, &photo, &cam, &est, &positions))?;
         if options.verbose && light.source == super::light::LightSource::Default {
             eprintln!("note: {}", light.note);
         }
