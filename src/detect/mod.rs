@@ -46,6 +46,7 @@ pub mod keypoints;
 pub mod movenet;
 pub mod nanodet;
 pub mod overlay;
+pub mod segment;
 pub mod tiling;
 pub mod torchvision;
 pub mod usability;
