@@ -177,6 +177,8 @@ pub struct PropCache {
     props: Mutex<HashMap<PathBuf, PropResult>>,
     /// Detectors loaded once per (custom model, threads).
     detectors: Mutex<HashMap<DetectorKey, Arc<Detector>>>,
+    /// The person-segmentation network, loaded on first use ([`super::occlude`]).
+    pub(super) segmenter: Mutex<Option<Arc<crate::detect::segment::Segmenter>>>,
 }
 
 /// The reusable pipeline: one renderer, props loaded and uploaded once each.
@@ -429,14 +431,15 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let out = composite::composite(&p.photo, frame)?;
+        let occlusion = super::occlude::occlusion(&self.cache, &p, frame)?;
+        let out = composite::composite_occluded(&p.photo, frame, occlusion.as_ref())?;
         io::save_image(&p.output, &out)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
                 path: dir.clone(),
                 source,
             })?;
-            composite::write_layers(dir, frame)?;
+            composite::write_layers_occluded(dir, frame, occlusion.as_ref())?;
             io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
         }
         if let Some(path) = &args.export_scene {

@@ -10,6 +10,7 @@
 
 pub mod batch;
 pub mod insert;
+pub mod occlude;
 pub mod options;
 pub mod photo;
 pub mod study;

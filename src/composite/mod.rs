@@ -6,6 +6,12 @@
 //! premultiplied), and re-encodes with rounding to nearest. Pixels where the prop alpha and the
 //! shadow are both exactly 0 are copied unchanged, so the photo outside the prop and its shadow
 //! is bit-identical to the input.
+//!
+//! With an [`Occlusion`] (what in the photo stands in front of the props, [`occlusion`]), the prop
+//! is weighted by `1 − o_prop` and the shadow by `1 − o_shadow`: where the photo stands fully in
+//! front, the pixel is the photo's, bit for bit.
+
+pub mod occlusion;
 
 use std::path::{Path, PathBuf};
 
@@ -14,6 +20,8 @@ use thiserror::Error;
 
 use crate::color::{decode_lut, encode_fast, encode_lut, encode_u8};
 pub use crate::color::{linear_to_srgb, srgb_to_linear};
+pub use occlusion::{Occluder, Occlusion, PropExtent};
+
 use crate::render::{Frame, DEFAULT_AMBIENT};
 
 /// Errors of compositing and layer export.
@@ -62,7 +70,19 @@ fn check(photo_w: u32, photo_h: u32, frame: &Frame) -> Result<(), CompositeError
 
 /// Composite the frame over the photo (see the module doc).
 pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeError> {
+    composite_occluded(photo, frame, None)
+}
+
+/// Composite the frame over the photo with what stands in front of it (see the module doc).
+pub fn composite_occluded(
+    photo: &RgbImage,
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<RgbImage, CompositeError> {
     check(photo.width(), photo.height(), frame)?;
+    if occlusion.is_some_and(|o| !o.fits(frame)) {
+        return Err(CompositeError::BadFrame);
+    }
     let lut = decode_lut();
     let enc = encode_lut();
     let mut out = photo.clone();
@@ -73,15 +93,19 @@ pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeE
         let row = &mut buf[(r.y as usize + y) * stride + r.x as usize * 3..][..rw * 3];
         let props = &frame.prop[y * rw..][..rw];
         let shadows = &frame.shadow[y * rw..][..rw];
-        for ((px, p), m) in row.chunks_exact_mut(3).zip(props).zip(shadows) {
-            let m = m.clamp(0.0, 1.0);
-            let a = p[3].clamp(0.0, 1.0);
+        for (i, (px, p)) in row.chunks_exact_mut(3).zip(props).enumerate() {
+            // Weights of the prop and the shadow: 1 where nothing stands in front.
+            let (wp, ws) = occlusion.map_or((1.0, 1.0), |o| {
+                (1.0 - o.prop[y * rw + i], 1.0 - o.shadow[y * rw + i])
+            });
+            let m = shadows[i].clamp(0.0, 1.0) * ws;
+            let a = p[3].clamp(0.0, 1.0) * wp;
             if a <= 0.0 && m <= 0.0 {
                 continue;
             }
             let keep = (1.0 - a) * (1.0 - m);
             for k in 0..3 {
-                px[k] = encode_fast(enc, p[k] + keep * lut[px[k] as usize]);
+                px[k] = encode_fast(enc, p[k] * wp + keep * lut[px[k] as usize]);
             }
         }
     }
@@ -131,8 +155,12 @@ pub fn ambient_from_photo(photo: &RgbImage) -> [f32; 3] {
 pub struct LayerPaths {
     /// Prop colour, 8-bit sRGB RGBA with straight (unpremultiplied) alpha, full image size.
     pub prop: PathBuf,
-    /// Shadow matte, 8-bit grey: 0 = no shadow, 255 = black, full image size.
+    /// Shadow matte, 8-bit grey: 0 = no shadow, 255 = black, full image size; where something in
+    /// the photo stands in front of the shadowed ground, already taken out.
     pub shadow: PathBuf,
+    /// Occlusion matte of the props, 8-bit grey: 255 = the photo stands in front of the prop
+    /// (composite `prop · (1 − occlusion)`), 0 = the prop shows, full image size.
+    pub occlusion: PathBuf,
 }
 
 /// The prop as a straight-alpha sRGB RGBA image of the full frame size.
@@ -160,13 +188,49 @@ pub fn prop_layer(frame: &Frame) -> Result<RgbaImage, CompositeError> {
 
 /// The shadow matte as an 8-bit grey image of the full frame size.
 pub fn shadow_layer(frame: &Frame) -> Result<GrayImage, CompositeError> {
+    shadow_layer_occluded(frame, None)
+}
+
+/// The shadow matte with the occlusion of the shadow taken out.
+pub fn shadow_layer_occluded(
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<GrayImage, CompositeError> {
     check(frame.width, frame.height, frame)?;
+    if occlusion.is_some_and(|o| !o.fits(frame)) {
+        return Err(CompositeError::BadFrame);
+    }
     let mut img = GrayImage::new(frame.width, frame.height);
     let r = frame.rect;
     for y in 0..r.height {
         for x in 0..r.width {
-            let m = frame.shadow[(y * r.width + x) as usize].clamp(0.0, 1.0);
+            let i = (y * r.width + x) as usize;
+            let w = occlusion.map_or(1.0, |o| 1.0 - o.shadow[i]);
+            let m = frame.shadow[i].clamp(0.0, 1.0) * w;
             img.put_pixel(r.x + x, r.y + y, image::Luma([(m * 255.0).round() as u8]));
+        }
+    }
+    Ok(img)
+}
+
+/// The prop occlusion matte as an 8-bit grey image of the full frame size (0 without occlusion).
+pub fn occlusion_layer(
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<GrayImage, CompositeError> {
+    check(frame.width, frame.height, frame)?;
+    let mut img = GrayImage::new(frame.width, frame.height);
+    let Some(o) = occlusion else {
+        return Ok(img);
+    };
+    if !o.fits(frame) {
+        return Err(CompositeError::BadFrame);
+    }
+    let r = frame.rect;
+    for y in 0..r.height {
+        for x in 0..r.width {
+            let v = o.prop[(y * r.width + x) as usize].clamp(0.0, 1.0);
+            img.put_pixel(r.x + x, r.y + y, image::Luma([(v * 255.0).round() as u8]));
         }
     }
     Ok(img)
@@ -194,8 +258,19 @@ where
     })
 }
 
-/// Write `prop.png` and `shadow.png` into `dir` (created if missing), each atomically.
+/// Write `prop.png`, `shadow.png` and `occlusion.png` into `dir` (created if missing), each
+/// atomically, with nothing in front of the props.
 pub fn write_layers(dir: &Path, frame: &Frame) -> Result<LayerPaths, CompositeError> {
+    write_layers_occluded(dir, frame, None)
+}
+
+/// Write `prop.png`, `shadow.png` (occluded shadow taken out) and `occlusion.png` into `dir`
+/// (created if missing), each atomically.
+pub fn write_layers_occluded(
+    dir: &Path,
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<LayerPaths, CompositeError> {
     std::fs::create_dir_all(dir).map_err(|source| CompositeError::Io {
         path: dir.to_path_buf(),
         source,
@@ -203,9 +278,11 @@ pub fn write_layers(dir: &Path, frame: &Frame) -> Result<LayerPaths, CompositeEr
     let paths = LayerPaths {
         prop: dir.join("prop.png"),
         shadow: dir.join("shadow.png"),
+        occlusion: dir.join("occlusion.png"),
     };
     write_png(&paths.prop, &prop_layer(frame)?)?;
-    write_png(&paths.shadow, &shadow_layer(frame)?)?;
+    write_png(&paths.shadow, &shadow_layer_occluded(frame, occlusion)?)?;
+    write_png(&paths.occlusion, &occlusion_layer(frame, occlusion)?)?;
     Ok(paths)
 }
 

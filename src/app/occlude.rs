@@ -1,0 +1,115 @@
+//! Occlusion of the props by nearer people: which detected (or given) people can stand in front
+//! of a rendered prop, their masks from the segmentation network, and the mattes the composite
+//! applies ([`crate::composite::occlusion`]).
+//!
+//! A person is a candidate when their feet (the bottom centre of their box) stand nearer than the
+//! farthest prop and their mask's rectangle meets the rendered rectangle; only then is the
+//! segmentation network loaded (once per [`PropCache`]) and run, on the candidates alone.
+//!
+//! # Conventions
+//! As in [`crate::composite::occlusion`]: ground distances in metres from the point under the
+//! camera.
+
+use std::sync::Arc;
+
+use glam::{DVec2, DVec3, Vec3};
+
+use super::insert::{Prepared, PropCache};
+use super::{Error, Result};
+use crate::composite::occlusion::{ground_distance_at, Occluder, Occlusion, PropExtent};
+use crate::detect::segment::{mask_rect, Segmenter};
+use crate::objects::ObjectClass;
+use crate::render::Frame;
+
+impl PropCache {
+    /// The person-segmentation network, loaded once.
+    pub fn segmenter(&self) -> Result<Arc<Segmenter>> {
+        let mut slot = self.segmenter.lock().map_err(|_| {
+            Error::Internal("a worker thread panicked holding the segmenter".into())
+        })?;
+        if let Some(s) = slot.as_ref() {
+            return Ok(Arc::clone(s));
+        }
+        let s = Arc::new(Segmenter::new().map_err(Error::Detector)?);
+        *slot = Some(Arc::clone(&s));
+        Ok(s)
+    }
+}
+
+/// Where each placed prop lies in the image and how far away it stands.
+pub fn prop_extents(p: &Prepared) -> Result<Vec<PropExtent>> {
+    let b = p
+        .prop
+        .bounds()
+        .ok_or_else(|| Error::Prop("the prop has no geometry".into()))?;
+    let corners: Vec<Vec3> = (0..8)
+        .map(|i| {
+            Vec3::new(
+                if i & 1 == 0 { b.min.x } else { b.max.x },
+                if i & 2 == 0 { b.min.y } else { b.max.y },
+                if i & 4 == 0 { b.min.z } else { b.max.z },
+            )
+        })
+        .collect();
+    Ok(p.model_matrices()?
+        .iter()
+        .filter_map(|m| {
+            let world: Vec<DVec3> = corners
+                .iter()
+                .map(|&c| m.transform_point3(c).as_dvec3())
+                .collect();
+            PropExtent::from_corners(&p.camera, &world)
+        })
+        .collect())
+}
+
+/// The occlusion of `frame` by the nearer people of the photo, or `None` when no person can
+/// stand in front of it (the network is then not run).
+pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Option<Occlusion>> {
+    let r = frame.rect;
+    if r.is_empty() {
+        return Ok(None);
+    }
+    let props = prop_extents(p)?;
+    let farthest = props.iter().map(|e| e.distance_m).fold(0.0, f64::max);
+    let (w, h) = (p.photo.width(), p.photo.height());
+    let candidates: Vec<([f64; 4], f64)> = p
+        .estimate
+        .objects
+        .iter()
+        .filter(|o| o.class == ObjectClass::Person)
+        .filter_map(|o| {
+            let b = o.bbox;
+            let feet = DVec2::new(0.5 * (b[0] + b[2]), b[3]);
+            let d = ground_distance_at(&p.camera, feet);
+            let [x0, y0, x1, y1] = mask_rect(&b, w, h);
+            let meets = x0 < r.x + r.width && x1 > r.x && y0 < r.y + r.height && y1 > r.y;
+            (d < farthest && meets).then_some((b, d))
+        })
+        .collect();
+    if candidates.is_empty() {
+        return Ok(None);
+    }
+    let boxes: Vec<[f64; 4]> = candidates.iter().map(|c| c.0).collect();
+    let masks = cache
+        .segmenter()?
+        .segment(&p.photo, &boxes)
+        .map_err(|source| Error::Detect {
+            path: p.args.photo.clone(),
+            source,
+        })?;
+    let occluders: Vec<Occluder> = masks
+        .into_iter()
+        .zip(&candidates)
+        .map(|(m, &(_, d))| Occluder {
+            x0: m.x0,
+            y0: m.y0,
+            width: m.width,
+            height: m.height,
+            alpha: m.alpha,
+            distance_m: d,
+        })
+        .collect();
+    let occ = Occlusion::build(&p.camera, frame, &occluders, &props);
+    Ok((!occ.is_empty()).then_some(occ))
+}

@@ -1,0 +1,83 @@
+//! End to end, with the segmentation network (issue 17): on the demo photo a chair standing behind
+//! the front-right person is hidden by them — the person's pixels (network mask ≥ 0.5) are the
+//! photo's, unchanged — while a chair standing in front of them is drawn over them; `--layers`
+//! writes the occlusion matte.
+
+use std::path::Path;
+
+mod common;
+use common::{assert_ok, bin, root, scratch};
+use svm_insert::detect::segment::Segmenter;
+
+/// The front-right person of `assets/demo/vtest.objects.json` (feet at y = 371, 13.4 m away).
+const PERSON: [f64; 4] = [669.0, 257.0, 713.0, 371.0];
+
+fn run(dir: &Path, at: &str) -> (image::RgbImage, image::GrayImage) {
+    let out = dir.join("out.png");
+    let layers = dir.join("layers");
+    let st = bin()
+        .arg(root().join("assets/demo/vtest.jpg"))
+        .arg("--objects")
+        .arg(root().join("assets/demo/vtest.objects.json"))
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .args(["--height", "1.0", "--at", at, "--force", "-o"])
+        .arg(&out)
+        .arg("--layers")
+        .arg(&layers)
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    (
+        image::open(&out).unwrap().to_rgb8(),
+        image::open(layers.join("occlusion.png"))
+            .unwrap()
+            .to_luma8(),
+    )
+}
+
+#[test]
+fn the_demo_person_hides_a_chair_behind_them_but_not_one_in_front() {
+    let photo = image::open(root().join("assets/demo/vtest.jpg"))
+        .unwrap()
+        .to_rgb8();
+    let mask = Segmenter::new()
+        .unwrap()
+        .segment(&photo, &[PERSON])
+        .unwrap()
+        .remove(0);
+    let dir = scratch("insert-occlusion");
+    let in_mask = |f: &dyn Fn(u32, u32) -> bool| {
+        let (mut n, mut hits) = (0usize, 0usize);
+        for y in mask.y0..mask.y0 + mask.height {
+            for x in mask.x0..mask.x0 + mask.width {
+                if mask.at(x, y) >= 0.5 {
+                    n += 1;
+                    hits += usize::from(f(x, y));
+                }
+            }
+        }
+        (n, hits)
+    };
+
+    // Behind (feet 40 px higher than the person's: farther away), overlapping their body.
+    let (out, matte) = run(&dir, "695,331");
+    let (n, same) = in_mask(&|x, y| out.get_pixel(x, y) == photo.get_pixel(x, y));
+    assert!(n > 1000, "{n}");
+    let share = same as f64 / n as f64;
+    assert!(share >= 0.99, "{share} of the person's pixels unchanged");
+    // The chair was drawn (beside the person) and the matte covers the person over it.
+    let changed = out
+        .enumerate_pixels()
+        .filter(|(x, y, p)| *p != photo.get_pixel(*x, *y))
+        .count();
+    assert!(changed > 300, "{changed}");
+    let (_, matte_on) = in_mask(&|x, y| matte.get_pixel(x, y).0[0] == 255);
+    assert!(matte_on > 200, "{matte_on}");
+
+    // In front (feet 30 px lower: nearer), the chair covers part of the person.
+    let (out, matte) = run(&dir, "690,400");
+    let (_, changed) = in_mask(&|x, y| out.get_pixel(x, y) != photo.get_pixel(x, y));
+    assert!(changed > 200, "{changed}");
+    assert!(matte.pixels().all(|p| p.0[0] == 0));
+}
