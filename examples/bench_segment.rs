@@ -49,7 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|o| o.bbox)
         .collect();
     let t = Instant::now();
-    let seg = Segmenter::new()?;
+    let seg = Segmenter::new(2)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
 
     if let Some(out) = arg(&args, "--masks") {

@@ -29,6 +29,7 @@ pub mod report;
 pub mod scene;
 pub mod scene_export;
 pub mod study;
+pub mod verticals;
 
 // Layer 1: the foundations.
 pub mod camera;

@@ -11,6 +11,7 @@ use thiserror::Error;
 
 use crate::camera::Camera;
 use crate::objects::{Object, ObjectClass};
+use crate::verticals::{nearer_crossing, Vertical};
 
 /// Clearance between a person's side and the prop's bounding cylinder (metres).
 const SIDE_GAP_M: f64 = 0.15;
@@ -152,6 +153,19 @@ pub fn place_beside_people(
     mode: PlaceMode,
     extra_yaw: f64,
 ) -> Result<Layout, SceneError> {
+    place_beside_people_clear_of(camera, objects, usable, size, mode, extra_yaw, &[])
+}
+
+/// [`place_beside_people`], never where a nearer upright outline (a pole) crosses the prop's box.
+pub fn place_beside_people_clear_of(
+    camera: &Camera,
+    objects: &[Object],
+    usable: &[bool],
+    size: PropSize,
+    mode: PlaceMode,
+    extra_yaw: f64,
+    verticals: &[Vertical],
+) -> Result<Layout, SceneError> {
     check_size(size)?;
     let mut layout = Layout::default();
     let margin = BORDER_MARGIN_FRAC * camera.width.min(camera.height);
@@ -245,6 +259,9 @@ pub fn place_beside_people(
                 if objects.iter().any(|p| overlap(&b, &p.bbox) > 0.0) {
                     continue;
                 }
+                if nearer_crossing(verticals, &b, at.x.hypot(at.z)).is_some() {
+                    continue;
+                }
                 if layout
                     .placements
                     .iter()
@@ -269,6 +286,26 @@ pub fn place_beside_people(
         }
     }
     Ok(layout)
+}
+
+/// Drop the placements a nearer upright outline crosses, with a note for each.
+pub fn drop_behind_verticals(layout: &mut Layout, verticals: &[Vertical]) {
+    let mut notes = Vec::new();
+    layout.placements.retain(|p| {
+        let d = p.position.x.hypot(p.position.z);
+        match nearer_crossing(verticals, &p.image_box, d) {
+            Some(v) => {
+                notes.push(format!(
+                    "prop at ({:.1}, {:.1}) m not placed: an upright outline standing nearer \
+                     ({:.1} m, image x {:.0}) crosses it",
+                    p.position.x, p.position.z, v.distance_m, v.bottom.x
+                ));
+                false
+            }
+            None => true,
+        }
+    });
+    layout.notes.extend(notes);
 }
 
 /// Place props at image points on the ground (`--at X,Y`).

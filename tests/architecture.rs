@@ -22,6 +22,7 @@ const LAYERS: &[(&str, u8)] = &[
     ("scene", 2),
     ("scene_export", 2),
     ("study", 2),
+    ("verticals", 2),
     ("camera", 1),
     ("color", 1),
     ("io", 1),

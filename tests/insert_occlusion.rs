@@ -41,7 +41,7 @@ fn the_demo_person_hides_a_chair_behind_them_but_not_one_in_front() {
     let photo = image::open(root().join("assets/demo/vtest.jpg"))
         .unwrap()
         .to_rgb8();
-    let mask = Segmenter::new()
+    let mask = Segmenter::new(1)
         .unwrap()
         .segment(&photo, &[PERSON])
         .unwrap()
@@ -80,4 +80,54 @@ fn the_demo_person_hides_a_chair_behind_them_but_not_one_in_front() {
     let (_, changed) = in_mask(&|x, y| out.get_pixel(x, y) != photo.get_pixel(x, y));
     assert!(changed > 200, "{changed}");
     assert!(matte.pixels().all(|p| p.0[0] == 0));
+}
+
+#[test]
+fn no_chair_is_placed_behind_the_nearer_lamp_post() {
+    // The demo's lamp post stands at x ≈ 430 px, its foot at y ≈ 390 px; a chair at (435, 330)
+    // would stand behind it, one at (300, 400) is clear.
+    let dir = scratch("insert-pole");
+    let st = bin()
+        .arg(root().join("assets/demo/vtest.jpg"))
+        .arg("--objects")
+        .arg(root().join("assets/demo/vtest.objects.json"))
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .args([
+            "--height", "1.0", "--at", "435,330", "--at", "300,400", "-o",
+        ])
+        .arg(dir.join("out.png"))
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let stdout = String::from_utf8_lossy(&st.stdout);
+    let stderr = String::from_utf8_lossy(&st.stderr);
+    assert!(stdout.contains("placed 1 prop"), "{stdout}");
+    assert!(
+        stderr.contains("not placed: an upright outline standing nearer"),
+        "{stderr}"
+    );
+    // Beside the people (the default), no chair lands behind it either: every placed chair's
+    // pixels are clear of the post's column between its foot and the lamp.
+    let out = dir.join("demo.png");
+    let st = bin()
+        .arg(root().join("assets/demo/vtest.jpg"))
+        .arg("--objects")
+        .arg(root().join("assets/demo/vtest.objects.json"))
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .args(["--height", "1.0", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_ok(&st);
+    let photo = image::open(root().join("assets/demo/vtest.jpg"))
+        .unwrap()
+        .to_rgb8();
+    let result = image::open(&out).unwrap().to_rgb8();
+    for y in 60..385 {
+        for x in 424..436 {
+            assert_eq!(result.get_pixel(x, y), photo.get_pixel(x, y), "({x}, {y})");
+        }
+    }
 }

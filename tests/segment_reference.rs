@@ -32,7 +32,7 @@ fn segmentation_matches_tensorflow_js_reference() {
         .permute([0, 3, 1, 2])
         .to_kind(Kind::Float)
         / 255.0;
-    let out = Segmenter::new().unwrap().forward(&x).unwrap();
+    let out = Segmenter::new(1).unwrap().forward(&x).unwrap();
     let b = std::fs::read(asset("test/reference/selfie-256-output.bin")).unwrap();
     let reference: Vec<f32> = b
         .chunks_exact(4)
@@ -56,7 +56,7 @@ fn masks_cover_the_annotated_people() {
         &std::fs::read_to_string(asset("test/photos/annotations.json")).unwrap(),
     )
     .unwrap();
-    let seg = Segmenter::new().unwrap();
+    let seg = Segmenter::new(1).unwrap();
     for photo in ["person.jpg", "vtest-0060.jpg", "vtest-0400.jpg"] {
         let img = image::open(asset(&format!("test/photos/{photo}")))
             .unwrap()

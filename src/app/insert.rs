@@ -297,18 +297,38 @@ impl PropCache {
             est.json.camera.height_sigma_m *= s;
         }
         let extra_yaw = args.yaw.to_radians();
+        // Poles and other upright outlines: no prop is placed where a nearer one crosses it.
+        // People's own outlines are left out: their masks occlude (app::occlude).
+        let people: Vec<[f64; 4]> = (est.objects.iter())
+            .filter(|o| o.class == crate::objects::ObjectClass::Person)
+            .map(|o| crate::detect::segment::mask_box(&o.bbox))
+            .collect();
+        let verticals = crate::verticals::find_verticals(&cam, &photo, &people);
         let placed: Result<Layout> = if args.at.is_empty() {
             // Anchors are people standing in view, not only the height model's inliers: a
             // child, or a person a forced camera height makes 1.1 m tall, still stands there.
             let usable: Vec<bool> = est.objects.iter().map(|o| o.feet_visible).collect();
-            scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
-                .map_err(Error::Scene)
+            scene::place_beside_people_clear_of(
+                &cam,
+                &est.objects,
+                &usable,
+                size,
+                args.place,
+                extra_yaw,
+                &verticals,
+            )
+            .map_err(Error::Scene)
         } else {
             let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-            scene::place_at_points(&cam, &pts, size, extra_yaw).map_err(|source| Error::PlaceAt {
-                path: photo_path.to_owned(),
-                source,
-            })
+            scene::place_at_points(&cam, &pts, size, extra_yaw)
+                .map(|mut layout| {
+                    scene::drop_behind_verticals(&mut layout, &verticals);
+                    layout
+                })
+                .map_err(|source| Error::PlaceAt {
+                    path: photo_path.to_owned(),
+                    source,
+                })
         };
         let placed = placed.and_then(|layout| {
             if layout.placements.is_empty() {

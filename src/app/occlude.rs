@@ -3,7 +3,7 @@
 //! applies ([`crate::composite::occlusion`]).
 //!
 //! A person is a candidate when their feet (the bottom centre of their box) stand nearer than the
-//! farthest prop and their mask's rectangle meets the rendered rectangle; only then is the
+//! farthest prop and the frame draws a prop or a shadow inside their mask's rectangle; only then is the
 //! segmentation network loaded (once per [`PropCache`]) and run, on the candidates alone.
 //!
 //! # Conventions
@@ -22,15 +22,16 @@ use crate::objects::ObjectClass;
 use crate::render::Frame;
 
 impl PropCache {
-    /// The person-segmentation network, loaded once.
-    pub fn segmenter(&self) -> Result<Arc<Segmenter>> {
+    /// The person-segmentation network, loaded once (`threads`: libtorch threads, as for the
+    /// detector).
+    pub fn segmenter(&self, threads: usize) -> Result<Arc<Segmenter>> {
         let mut slot = self.segmenter.lock().map_err(|_| {
             Error::Internal("a worker thread panicked holding the segmenter".into())
         })?;
         if let Some(s) = slot.as_ref() {
             return Ok(Arc::clone(s));
         }
-        let s = Arc::new(Segmenter::new().map_err(Error::Detector)?);
+        let s = Arc::new(Segmenter::new(threads).map_err(Error::Detector)?);
         *slot = Some(Arc::clone(&s));
         Ok(s)
     }
@@ -63,6 +64,19 @@ pub fn prop_extents(p: &Prepared) -> Result<Vec<PropExtent>> {
         .collect())
 }
 
+/// Whether the frame draws anything (prop or shadow) inside the image rectangle `[x0, y0, x1, y1)`.
+fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
+    let r = frame.rect;
+    let (xa, xb) = (x0.max(r.x), x1.min(r.x + r.width));
+    let (ya, yb) = (y0.max(r.y), y1.min(r.y + r.height));
+    (ya..yb).any(|y| {
+        (xa..xb).any(|x| {
+            let i = ((y - r.y) * r.width + (x - r.x)) as usize;
+            frame.prop[i][3] > 0.0 || frame.shadow[i] > 0.0
+        })
+    })
+}
+
 /// The occlusion of `frame` by the nearer people of the photo, or `None` when no person can
 /// stand in front of it (the network is then not run).
 pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Option<Occlusion>> {
@@ -82,9 +96,7 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
             let b = o.bbox;
             let feet = DVec2::new(0.5 * (b[0] + b[2]), b[3]);
             let d = ground_distance_at(&p.camera, feet);
-            let [x0, y0, x1, y1] = mask_rect(&b, w, h);
-            let meets = x0 < r.x + r.width && x1 > r.x && y0 < r.y + r.height && y1 > r.y;
-            (d < farthest && meets).then_some((b, d))
+            (d < farthest && draws_within(frame, mask_rect(&b, w, h))).then_some((b, d))
         })
         .collect();
     if candidates.is_empty() {
@@ -92,7 +104,7 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
     }
     let boxes: Vec<[f64; 4]> = candidates.iter().map(|c| c.0).collect();
     let masks = cache
-        .segmenter()?
+        .segmenter(p.args.camera.input.threads)?
         .segment(&p.photo, &boxes)
         .map_err(|source| Error::Detect {
             path: p.args.photo.clone(),

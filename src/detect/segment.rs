@@ -72,15 +72,26 @@ pub fn crop_window(bbox: &[f64; 4]) -> [f64; 3] {
     [cx - 0.5 * side, cy - 0.5 * side, side]
 }
 
+/// The box `[x1, y1, x2, y2]` a person box's mask may cover: the box widened by [`MASK_MARGIN`].
+pub fn mask_box(bbox: &[f64; 4]) -> [f64; 4] {
+    let (w, h) = (bbox[2] - bbox[0], bbox[3] - bbox[1]);
+    [
+        bbox[0] - MASK_MARGIN * w,
+        bbox[1] - MASK_MARGIN * h,
+        bbox[2] + MASK_MARGIN * w,
+        bbox[3] + MASK_MARGIN * h,
+    ]
+}
+
 /// The image rectangle `[x0, y0, x1, y1)` (whole pixels, clipped to the image) a box's mask covers.
 pub fn mask_rect(bbox: &[f64; 4], img_w: u32, img_h: u32) -> [u32; 4] {
-    let (w, h) = (bbox[2] - bbox[0], bbox[3] - bbox[1]);
+    let b = mask_box(bbox);
     let clip = |v: f64, n: u32| v.clamp(0.0, f64::from(n)) as u32;
     [
-        clip((bbox[0] - MASK_MARGIN * w).floor(), img_w),
-        clip((bbox[1] - MASK_MARGIN * h).floor(), img_h),
-        clip((bbox[2] + MASK_MARGIN * w).ceil(), img_w),
-        clip((bbox[3] + MASK_MARGIN * h).ceil(), img_h),
+        clip(b[0].floor(), img_w),
+        clip(b[1].floor(), img_h),
+        clip(b[2].ceil(), img_w),
+        clip(b[3].ceil(), img_h),
     ]
 }
 
@@ -91,8 +102,14 @@ pub struct Segmenter {
 }
 
 impl Segmenter {
-    /// Loads the embedded network.
-    pub fn new() -> Result<Self> {
+    /// Loads the embedded network. `threads` > 0 sets libtorch's intra-op threads (process-wide,
+    /// as [`super::DetectorOptions::threads`]); the graph executor's profiling passes are off, as
+    /// for the detector (they cost seconds on the first calls and nothing at steady state).
+    pub fn new(threads: usize) -> Result<Self> {
+        if threads > 0 {
+            tch::set_num_threads(i32::try_from(threads).unwrap_or(i32::MAX));
+        }
+        tch::jit::f_set_graph_executor_optimize(false).map_err(torch_err("graph executor"))?;
         Ok(Self {
             model: load_module("person segmentation", SELFIE_PT)?,
         })
