@@ -177,7 +177,7 @@ pub struct PropCache {
     props: Mutex<HashMap<PathBuf, PropResult>>,
     /// Detectors loaded once per (custom model, threads).
     detectors: Mutex<HashMap<DetectorKey, Arc<Detector>>>,
-    /// The person-segmentation network, loaded on first use ([`super::occlude`]).
+    /// The person-segmentation network, loaded on first use ([`super::compose`]).
     pub(super) segmenter: Mutex<Option<Arc<crate::detect::segment::Segmenter>>>,
 }
 
@@ -298,7 +298,7 @@ impl PropCache {
         }
         let extra_yaw = args.yaw.to_radians();
         // Poles and other upright outlines: no prop is placed where a nearer one crosses it.
-        // People's own outlines are left out: their masks occlude (app::occlude).
+        // People's own outlines are left out: their masks occlude (app::compose).
         let people: Vec<[f64; 4]> = (est.objects.iter())
             .filter(|o| o.class == crate::objects::ObjectClass::Person)
             .map(|o| crate::detect::segment::mask_box(&o.bbox))
@@ -451,9 +451,9 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let occlusion = super::occlude::occlusion(&self.cache, &p, frame)?;
-        let out = composite::composite_occluded(&p.photo, frame, occlusion.as_ref())?;
-        io::save_image(&p.output, &out)?;
+        let composited = super::compose::composite_job(&self.cache, &p, frame)?;
+        let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
+        io::save_image(&p.output, out)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
                 path: dir.clone(),
@@ -477,7 +477,7 @@ impl Inserter {
             )?;
         }
         if let Some(path) = &args.overlay {
-            let img = crate::overlay::draw(&out, &est.estimate, &est.objects);
+            let img = crate::overlay::draw(out, &est.estimate, &est.objects);
             io::save_image(path, &img)?;
         }
         match args.json.as_deref() {

@@ -9,8 +9,8 @@
 //! wall-clock milliseconds.
 
 pub mod batch;
+pub mod compose;
 pub mod insert;
-pub mod occlude;
 pub mod options;
 pub mod photo;
 pub mod study;

@@ -11,6 +11,7 @@
 //! is weighted by `1 − o_prop` and the shadow by `1 − o_shadow`: where the photo stands fully in
 //! front, the pixel is the photo's, bit for bit.
 
+pub mod look;
 pub mod occlusion;
 
 use std::path::{Path, PathBuf};

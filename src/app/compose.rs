@@ -1,6 +1,8 @@
-//! Occlusion of the props by nearer people: which detected (or given) people can stand in front
-//! of a rendered prop, their masks from the segmentation network, and the mattes the composite
-//! applies ([`crate::composite::occlusion`]).
+//! Composing a job's rendered frame with its photo ([`composite_job`]): the camera's look (the
+//! photo's blur where the props stand, then its grain; [`crate::composite::look`]) and occlusion
+//! of the props by nearer people ([`occlusion`]): which detected (or given) people can stand in
+//! front of a rendered prop, their masks from the segmentation network, and the mattes the
+//! composite applies ([`crate::composite::occlusion`]).
 //!
 //! A person is a candidate when their feet (the bottom centre of their box) stand nearer than the
 //! farthest prop and the frame draws a prop or a shadow inside their mask's rectangle; only then is the
@@ -16,6 +18,8 @@ use glam::{DVec2, DVec3, Vec3};
 
 use super::insert::{Prepared, PropCache};
 use super::{Error, Result};
+use crate::composite::composite_occluded;
+use crate::composite::look::{self, Look};
 use crate::composite::occlusion::{ground_distance_at, Occluder, Occlusion, PropExtent};
 use crate::detect::segment::{mask_rect, Segmenter};
 use crate::objects::ObjectClass;
@@ -124,4 +128,43 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
         .collect();
     let occ = Occlusion::build(&p.camera, frame, &occluders, &props);
     Ok((!occ.is_empty()).then_some(occ))
+}
+
+/// Seed of the grain added to the props (the same inputs give the same output).
+const GRAIN_SEED: u64 = 17;
+
+/// A job's composite and what went into it.
+#[derive(Debug, Clone)]
+pub struct Composited {
+    /// The photo with the props.
+    pub image: image::RgbImage,
+    /// The frame as composited (blurred to the photo's sharpness).
+    pub frame: Frame,
+    /// What stood in front of the props, if anything.
+    pub occlusion: Option<Occlusion>,
+    /// The photo's look as measured around the props.
+    pub look: Look,
+}
+
+/// The composite of a job: the frame blurred to the photo's sharpness around the props, occluded
+/// by nearer people, over the photo, with the photo's grain on the props.
+pub fn composite_job(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Composited> {
+    let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
+    let look = look::measure(&p.photo, frame, &boxes);
+    let frame = look::blur_frame(frame, look.blur_sigma_px);
+    let occlusion = occlusion(cache, p, &frame)?;
+    let mut image = composite_occluded(&p.photo, &frame, occlusion.as_ref())?;
+    look::add_grain(
+        &mut image,
+        &frame,
+        occlusion.as_ref(),
+        look.noise_sigma,
+        GRAIN_SEED,
+    );
+    Ok(Composited {
+        image,
+        frame,
+        occlusion,
+        look,
+    })
 }

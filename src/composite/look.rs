@@ -1,0 +1,515 @@
+//! The camera's look: the prop gets the photo's blur and grain where it stands, so it is neither
+//! crisper nor cleaner than its surroundings.
+//!
+//! - **Blur**: the photo's edge width (10–90 % rise of strong, straight edges, [`edge_width`]) is
+//!   measured in a band of rows around the prop (the same depth), the rendered prop's own edge width
+//!   on its alpha; the frame (prop and shadow) is blurred by a Gaussian of
+//!   `σ = √(w_photo² − w_prop²) / 2.563` (a Gaussian-blurred step rises from 10 % to 90 % over
+//!   2.563 σ), over its rectangle grown by 3 σ ([`blur_frame`]).
+//! - **Grain**: the photo's noise is the standard deviation of the high-pass residual (pixel − mean
+//!   of its 3 × 3 neighbourhood, luma, corrected by √(9/8) for white noise) in the flattest 8 × 8
+//!   blocks of the ground around and below the prop ([`noise_sigma`]); the same amount of white
+//!   luma noise is added to the composite where the prop shows ([`add_grain`], seeded: the same
+//!   inputs give the same output).
+//!
+//! # Conventions
+//! Image pixels as in [`crate::camera`]. Edge widths and blur σ in pixels; noise in 8-bit sRGB code
+//! values (0..255) of luma (Rec. 709 weights on the sRGB values).
+
+use image::RgbImage;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use super::Occlusion;
+use crate::render::{Frame, PixelRect};
+
+/// 10–90 % rise of a Gaussian-blurred step, in units of σ: 2 · 1.2816 (the 90 % quantile of the
+/// standard normal).
+pub const EDGE_WIDTH_PER_SIGMA: f64 = 2.563;
+/// Least contrast (8-bit code values) of an edge that is measured: below it noise breaks the rise.
+pub const MIN_EDGE_CONTRAST: f32 = 30.0;
+/// Farthest an edge's rise is followed from its steepest pixel (pixels): wider edges are shading,
+/// not focus.
+pub const MAX_EDGE_HALF_WIDTH_PX: usize = 10;
+/// A rise ends where a step is below this share of its steepest step: a Gaussian edge's steps fall
+/// to 5 % at 2.45 σ from its centre, where 99 % of the rise is done.
+pub const PLATEAU_STEP_SHARE: f32 = 0.05;
+/// Fewest measured edges for a width: with fewer, the photo's sharpness is not known and the prop
+/// is left as rendered.
+pub const MIN_EDGES: usize = 8;
+/// Block side (pixels) of the noise estimate.
+pub const NOISE_BLOCK_PX: u32 = 8;
+/// Share of the blocks (the flattest) the noise is taken from: the rest hold texture or edges.
+pub const FLAT_BLOCK_SHARE: f64 = 0.25;
+/// Largest blur σ applied (pixels): beyond it the measurement is of something else (motion,
+/// mist), and the blur would smear the prop.
+pub const MAX_BLUR_SIGMA_PX: f64 = 4.0;
+/// Rec. 709 luma weights on the 8-bit values.
+const LUMA: [f32; 3] = [0.2126, 0.7152, 0.0722];
+
+/// What [`measure`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Look {
+    /// The photo's edge width (10–90 %, pixels) around the prop, if enough edges were measured.
+    pub photo_edge_width_px: Option<f64>,
+    /// The rendered prop's own edge width (pixels), if measured.
+    pub prop_edge_width_px: Option<f64>,
+    /// Gaussian blur σ (pixels) to give the prop (0 = none).
+    pub blur_sigma_px: f64,
+    /// The photo's noise σ (8-bit luma) on the flat ground around the prop (0 if none measured).
+    pub noise_sigma: f64,
+}
+
+/// Luma of an 8-bit RGB image as f32 code values.
+pub fn luma(img: &RgbImage) -> Vec<f32> {
+    img.pixels()
+        .map(|p| {
+            LUMA[0] * f32::from(p.0[0]) + LUMA[1] * f32::from(p.0[1]) + LUMA[2] * f32::from(p.0[2])
+        })
+        .collect()
+}
+
+/// Edge widths (10–90 %, pixels) of the strong horizontal and vertical edges of a grey image
+/// (row-major `w × h`) whose steepest pixel lies in `region` `[x0, y0, x1, y1)` and for which
+/// `keep(x, y)` holds.
+pub fn edge_widths(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &dyn Fn(u32, u32) -> bool,
+) -> Vec<f64> {
+    let at = |x: usize, y: usize| grey[y * w + x];
+    let r = MAX_EDGE_HALF_WIDTH_PX;
+    let mut out = Vec::new();
+    let (x0, y0) = (region[0] as usize, region[1] as usize);
+    let (x1, y1) = ((region[2] as usize).min(w), (region[3] as usize).min(h));
+    for y in y0.max(r + 1)..y1.min(h.saturating_sub(r + 1)) {
+        for x in x0.max(r + 1)..x1.min(w.saturating_sub(r + 1)) {
+            let gx = at(x + 1, y) - at(x - 1, y);
+            let gy = at(x, y + 1) - at(x, y - 1);
+            // A straight edge across one axis: the other gradient small.
+            let (along_x, g) = if gx.abs() > 3.0 * gy.abs() {
+                (true, gx)
+            } else if gy.abs() > 3.0 * gx.abs() {
+                (false, gy)
+            } else {
+                continue;
+            };
+            if g.abs() < 0.25 * MIN_EDGE_CONTRAST || !keep(x as u32, y as u32) {
+                continue;
+            }
+            let profile: Vec<f32> = (0..=2 * r)
+                .map(|k| {
+                    if along_x {
+                        at(x + k - r, y)
+                    } else {
+                        at(x, y + k - r)
+                    }
+                })
+                .collect();
+            if let Some(wd) = rise_width(&profile, r) {
+                out.push(wd);
+            }
+        }
+    }
+    out
+}
+
+/// 10–90 % width of the monotonic rise through the centre of `p` (centre index `c`), if the centre
+/// is its steepest step and the rise has [`MIN_EDGE_CONTRAST`].
+fn rise_width(p: &[f32], c: usize) -> Option<f64> {
+    let s = (p[c + 1] - p[c - 1]).signum();
+    let step = |i: usize| (p[i + 1] - p[i]) * s;
+    // Steepest here: the central difference beats its neighbours'.
+    let g = |i: usize| (p[i + 1] - p[i - 1]) * s;
+    if g(c) < g(c - 1) || g(c) < g(c + 1) {
+        return None;
+    }
+    // The rise ends where its steps fall below a small share of the steepest (a plateau).
+    let least = PLATEAU_STEP_SHARE * 0.5 * g(c);
+    let mut lo = c;
+    while lo > 0 && step(lo - 1) > least {
+        lo -= 1;
+    }
+    let mut hi = c;
+    while hi + 1 < p.len() && step(hi) > least {
+        hi += 1;
+    }
+    // The rise must end inside the window on both sides (a plateau), not run out of it.
+    if lo == 0 || hi == p.len() - 1 {
+        return None;
+    }
+    let (a, b) = (p[lo], p[hi]);
+    if (b - a).abs() < MIN_EDGE_CONTRAST {
+        return None;
+    }
+    let cross = |t: f32| -> f64 {
+        let v = a + t * (b - a);
+        for i in lo..hi {
+            let (u, w) = (p[i], p[i + 1]);
+            if (u - v) * s <= 0.0 && (w - v) * s >= 0.0 {
+                let f = if (w - u).abs() > 1e-6 {
+                    (v - u) / (w - u)
+                } else {
+                    0.5
+                };
+                return i as f64 + f64::from(f);
+            }
+        }
+        hi as f64
+    };
+    Some(cross(0.9) - cross(0.1))
+}
+
+/// Median of a list (None when empty).
+pub fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// Noise σ (8-bit luma) of a grey image in `region`, from the flattest blocks where `keep` holds
+/// for the whole block (see the module doc); 0 when no block fits.
+pub fn noise_sigma(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &dyn Fn(u32, u32) -> bool,
+) -> f64 {
+    let b = NOISE_BLOCK_PX;
+    let mut stds = Vec::new();
+    let (x1, y1) = (region[2].min(w as u32 - 1), region[3].min(h as u32 - 1));
+    let mut by = region[1].max(1);
+    while by + b <= y1 {
+        let mut bx = region[0].max(1);
+        while bx + b <= x1 {
+            let mut ok = true;
+            let (mut s, mut s2, mut n) = (0.0f64, 0.0f64, 0.0f64);
+            'block: for y in by..by + b {
+                for x in bx..bx + b {
+                    if !keep(x, y) {
+                        ok = false;
+                        break 'block;
+                    }
+                    let (xu, yu) = (x as usize, y as usize);
+                    let mut m = 0.0f32;
+                    for dy in 0..3 {
+                        for dx in 0..3 {
+                            m += grey[(yu + dy - 1) * w + xu + dx - 1];
+                        }
+                    }
+                    let r = f64::from(grey[yu * w + xu] - m / 9.0);
+                    s += r;
+                    s2 += r * r;
+                    n += 1.0;
+                }
+            }
+            if ok && n > 1.0 {
+                stds.push(((s2 - s * s / n) / (n - 1.0)).max(0.0).sqrt());
+            }
+            bx += b;
+        }
+        by += b;
+    }
+    if stds.is_empty() {
+        return 0.0;
+    }
+    stds.sort_by(f64::total_cmp);
+    let k = ((stds.len() as f64 * FLAT_BLOCK_SHARE).ceil() as usize).clamp(1, stds.len());
+    let flat = &stds[..k];
+    // White noise: var(x − mean of 9) = (8/9) σ².
+    flat[flat.len() / 2] * (9.0f64 / 8.0).sqrt()
+}
+
+/// The band of rows around an image box where the photo is at the prop's depth, and the ground
+/// around and below it: `(band, ground)` regions `[x0, y0, x1, y1)`.
+pub fn regions(b: [f64; 4], img_w: u32, img_h: u32) -> ([u32; 4], [u32; 4]) {
+    let (bw, bh) = (b[2] - b[0], b[3] - b[1]);
+    let clip = |v: f64, n: u32| v.clamp(0.0, f64::from(n)) as u32;
+    let band = [
+        0,
+        clip(b[1] - 0.25 * bh, img_h),
+        img_w,
+        clip(b[3] + 0.25 * bh, img_h),
+    ];
+    let ground = [
+        clip(b[0] - 1.5 * bw, img_w),
+        clip(b[3] - 0.3 * bh, img_h),
+        clip(b[2] + 1.5 * bw, img_w),
+        clip(b[3] + 0.6 * bh, img_h),
+    ];
+    (band, ground)
+}
+
+/// Measures the photo's look around the props (their image boxes) and the rendered frame's own
+/// edge width.
+pub fn measure(photo: &RgbImage, frame: &Frame, boxes: &[[f64; 4]]) -> Look {
+    let (w, h) = (photo.width() as usize, photo.height() as usize);
+    if boxes.is_empty() || frame.rect.is_empty() {
+        return Look::default();
+    }
+    let grey = luma(photo);
+    let off_prop = |x: u32, y: u32| frame.prop_at(x, y)[3] <= 0.0 && frame.shadow_at(x, y) <= 0.0;
+    let (mut widths, mut noises) = (Vec::new(), Vec::new());
+    for &b in boxes {
+        let (band, ground) = regions(b, photo.width(), photo.height());
+        widths.extend(edge_widths(&grey, w, h, band, &off_prop));
+        let n = noise_sigma(&grey, w, h, ground, &off_prop);
+        if n > 0.0 {
+            noises.push(n);
+        }
+    }
+    let photo_edge = (widths.len() >= MIN_EDGES)
+        .then(|| median(widths))
+        .flatten();
+    // The render's own edges: its alpha as a grey image over the frame's rectangle.
+    let r = frame.rect;
+    let alpha: Vec<f32> = frame
+        .prop
+        .iter()
+        .map(|p| 255.0 * p[3].clamp(0.0, 1.0))
+        .collect();
+    let prop_widths = edge_widths(
+        &alpha,
+        r.width as usize,
+        r.height as usize,
+        [0, 0, r.width, r.height],
+        &|_, _| true,
+    );
+    let prop_edge = (prop_widths.len() >= MIN_EDGES)
+        .then(|| median(prop_widths))
+        .flatten();
+    let blur_sigma_px = match (photo_edge, prop_edge) {
+        (Some(p), Some(q)) if p > q => {
+            ((p * p - q * q).sqrt() / EDGE_WIDTH_PER_SIGMA).min(MAX_BLUR_SIGMA_PX)
+        }
+        _ => 0.0,
+    };
+    Look {
+        photo_edge_width_px: photo_edge,
+        prop_edge_width_px: prop_edge,
+        blur_sigma_px,
+        noise_sigma: median(noises).unwrap_or(0.0),
+    }
+}
+
+/// The edge width (10–90 %, median) of a composite at the props' silhouettes: edges whose
+/// steepest pixel is where the composited frame's alpha is between 10 % and 90 %.
+pub fn silhouette_edge_width(image: &RgbImage, frame: &Frame) -> Option<f64> {
+    let r = frame.rect;
+    let grey = luma(image);
+    let keep = |x: u32, y: u32| (0.1..=0.9).contains(&frame.prop_at(x, y)[3]);
+    let widths = edge_widths(
+        &grey,
+        image.width() as usize,
+        image.height() as usize,
+        [r.x, r.y, r.x + r.width, r.y + r.height],
+        &keep,
+    );
+    median(widths)
+}
+
+/// The noise σ (8-bit luma) of a composite on the props' flat, fully opaque, unoccluded inside.
+pub fn prop_noise_sigma(image: &RgbImage, frame: &Frame, occlusion: Option<&Occlusion>) -> f64 {
+    let r = frame.rect;
+    let grey = luma(image);
+    let keep = |x: u32, y: u32| {
+        // The 3 × 3 neighbourhood of the residual must be inside too.
+        (0..3).all(|dy| {
+            (0..3).all(|dx| {
+                let (u, v) = ((x + dx).saturating_sub(1), (y + dy).saturating_sub(1));
+                let occluded = occlusion.is_some_and(|o| {
+                    r.contains(u, v) && o.prop[((v - r.y) * r.width + (u - r.x)) as usize] > 0.0
+                });
+                frame.prop_at(u, v)[3] >= 0.999 && !occluded
+            })
+        })
+    };
+    noise_sigma(
+        &grey,
+        image.width() as usize,
+        image.height() as usize,
+        [r.x, r.y, r.x + r.width, r.y + r.height],
+        &keep,
+    )
+}
+
+/// Normalised 1-D Gaussian kernel of σ (radius ⌈3σ⌉).
+fn kernel(sigma: f64) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as i64;
+    let k: Vec<f64> = (-r..=r)
+        .map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp())
+        .collect();
+    let s: f64 = k.iter().sum();
+    k.iter().map(|v| (v / s) as f32).collect()
+}
+
+/// The frame blurred by a Gaussian of `sigma` pixels (prop colour, alpha and shadow), over its
+/// rectangle grown by 3σ (clipped to the image). `sigma` ≤ 0 returns it unchanged.
+pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
+    if sigma.is_nan() || sigma <= 0.0 || frame.rect.is_empty() {
+        return frame.clone();
+    }
+    let k = kernel(sigma);
+    let rad = (k.len() / 2) as u32;
+    let r = frame.rect;
+    let x0 = r.x.saturating_sub(rad);
+    let y0 = r.y.saturating_sub(rad);
+    let x1 = (r.x + r.width + rad).min(frame.width);
+    let y1 = (r.y + r.height + rad).min(frame.height);
+    let nr = PixelRect {
+        x: x0,
+        y: y0,
+        width: x1 - x0,
+        height: y1 - y0,
+    };
+    let (nw, nh) = (nr.width as usize, nr.height as usize);
+    // Channels 0..3 prop RGBA, 4 shadow, in the grown rectangle.
+    let mut src = vec![[0f32; 5]; nw * nh];
+    for y in 0..r.height {
+        for x in 0..r.width {
+            let p = frame.prop[(y * r.width + x) as usize];
+            let s = frame.shadow[(y * r.width + x) as usize];
+            let i = (y + r.y - y0) as usize * nw + (x + r.x - x0) as usize;
+            src[i] = [p[0], p[1], p[2], p[3], s];
+        }
+    }
+    let rad = rad as i64;
+    let pass = |src: &[[f32; 5]], horizontal: bool| -> Vec<[f32; 5]> {
+        let mut dst = vec![[0f32; 5]; nw * nh];
+        for y in 0..nh as i64 {
+            for x in 0..nw as i64 {
+                let mut acc = [0f32; 5];
+                for (t, kv) in k.iter().enumerate() {
+                    let o = t as i64 - rad;
+                    let (sx, sy) = if horizontal { (x + o, y) } else { (x, y + o) };
+                    if sx < 0 || sy < 0 || sx >= nw as i64 || sy >= nh as i64 {
+                        continue;
+                    }
+                    let v = src[sy as usize * nw + sx as usize];
+                    for c in 0..5 {
+                        acc[c] += kv * v[c];
+                    }
+                }
+                dst[y as usize * nw + x as usize] = acc;
+            }
+        }
+        dst
+    };
+    let out = pass(&pass(&src, true), false);
+    Frame {
+        width: frame.width,
+        height: frame.height,
+        rect: nr,
+        prop: out.iter().map(|v| [v[0], v[1], v[2], v[3]]).collect(),
+        shadow: out.iter().map(|v| v[4]).collect(),
+    }
+}
+
+/// Adds white luma noise of `sigma` (8-bit code values) to the composite where the prop shows
+/// (weighted by its alpha after occlusion). Seeded by `seed`.
+pub fn add_grain(
+    out: &mut RgbImage,
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+    sigma: f64,
+    seed: u64,
+) {
+    if sigma.is_nan() || sigma <= 0.0 || frame.rect.is_empty() {
+        return;
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let r = frame.rect;
+    for y in 0..r.height {
+        for x in 0..r.width {
+            let i = (y * r.width + x) as usize;
+            let occ = occlusion.filter(|o| o.rect == r).map_or(0.0, |o| o.prop[i]);
+            let a = f64::from(frame.prop[i][3].clamp(0.0, 1.0) * (1.0 - occ));
+            if a <= 0.0 {
+                continue;
+            }
+            let n: f64 = rng.sample(StandardNormal);
+            let d = (a * sigma * n) as f32;
+            let px = out.get_pixel_mut(r.x + x, r.y + y);
+            for c in px.0.iter_mut() {
+                *c = (f32::from(*c) + d).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_blurred_step_measures_its_width() {
+        // A vertical step blurred by σ = 2 px: 10–90 % width 2.563 · 2.
+        let (w, h) = (64usize, 32usize);
+        let sigma = 2.0f64;
+        let grey: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let x = (i % w) as f64 + 0.5 - 32.0;
+                // Step convolved with a Gaussian: the normal CDF, by erf's series-free bound.
+                let t = 0.5 * (1.0 + erf(x / (sigma * 2f64.sqrt())));
+                (50.0 + 150.0 * t) as f32
+            })
+            .collect();
+        let widths = edge_widths(&grey, w, h, [0, 0, w as u32, h as u32], &|_, _| true);
+        let m = median(widths).unwrap();
+        assert!((m - EDGE_WIDTH_PER_SIGMA * sigma).abs() < 0.3, "{m}");
+    }
+
+    /// erf (Abramowitz–Stegun 7.1.26, |error| < 1.5e-7).
+    fn erf(x: f64) -> f64 {
+        let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
+        let y = 1.0
+            - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736)
+                * t
+                + 0.254_829_592)
+                * t
+                * (-x * x).exp();
+        y.copysign(x)
+    }
+
+    #[test]
+    fn white_noise_is_measured() {
+        let (w, h) = (96usize, 96usize);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let grey: Vec<f32> = (0..w * h)
+            .map(|_| 120.0 + 5.0 * rng.sample::<f64, _>(StandardNormal) as f32)
+            .collect();
+        let s = noise_sigma(&grey, w, h, [0, 0, w as u32, h as u32], &|_, _| true);
+        // The flattest quarter of the blocks reads a little low; within 15 %.
+        assert!((s - 5.0).abs() < 0.75, "{s}");
+    }
+
+    #[test]
+    fn blur_spreads_and_keeps_the_total() {
+        let rect = PixelRect {
+            x: 10,
+            y: 10,
+            width: 3,
+            height: 3,
+        };
+        let mut prop = vec![[0.0; 4]; 9];
+        prop[4] = [0.5, 0.5, 0.5, 1.0];
+        let f = Frame {
+            width: 40,
+            height: 40,
+            rect,
+            prop,
+            shadow: vec![0.0; 9],
+        };
+        let b = blur_frame(&f, 1.0);
+        assert!(b.rect.width > 3 && b.rect.x < 10);
+        let total: f32 = b.prop.iter().map(|p| p[3]).sum();
+        assert!((total - 1.0).abs() < 1e-4, "{total}");
+        assert!(b.prop_at(11, 11)[3] < 0.5 && b.prop_at(12, 11)[3] > 0.0);
+        assert_eq!(blur_frame(&f, 0.0), f);
+    }
+}
