@@ -39,6 +39,11 @@ pub enum SceneError {
     AtOutside { x: f64, y: f64 },
     #[error("invalid prop size: radius {radius} m, height {height} m")]
     BadProp { radius: f64, height: f64 },
+    #[error(
+        "--at: every point given ({count}) puts the prop behind a nearer upright outline (a pole \
+         or post crossing it); choose other points"
+    )]
+    BehindUpright { count: usize },
 }
 
 /// Which people get a prop.
@@ -288,8 +293,13 @@ pub fn place_beside_people_clear_of(
     Ok(layout)
 }
 
-/// Drop the placements a nearer upright outline crosses, with a note for each.
-pub fn drop_behind_verticals(layout: &mut Layout, verticals: &[Vertical]) {
+/// Drop the placements a nearer upright outline crosses, with a note for each; an error when that
+/// leaves none of them.
+pub fn drop_behind_verticals(
+    layout: &mut Layout,
+    verticals: &[Vertical],
+) -> Result<(), SceneError> {
+    let before = layout.placements.len();
     let mut notes = Vec::new();
     layout.placements.retain(|p| {
         let d = p.position.x.hypot(p.position.z);
@@ -306,6 +316,10 @@ pub fn drop_behind_verticals(layout: &mut Layout, verticals: &[Vertical]) {
         }
     });
     layout.notes.extend(notes);
+    if before > 0 && layout.placements.is_empty() {
+        return Err(SceneError::BehindUpright { count: before });
+    }
+    Ok(())
 }
 
 /// Place props at image points on the ground (`--at X,Y`).

@@ -321,9 +321,8 @@ impl PropCache {
         } else {
             let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
             scene::place_at_points(&cam, &pts, size, extra_yaw)
-                .map(|mut layout| {
-                    scene::drop_behind_verticals(&mut layout, &verticals);
-                    layout
+                .and_then(|mut layout| {
+                    scene::drop_behind_verticals(&mut layout, &verticals).map(|()| layout)
                 })
                 .map_err(|source| Error::PlaceAt {
                     path: photo_path.to_owned(),

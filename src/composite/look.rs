@@ -8,7 +8,8 @@
 //!   2.563 σ), over its rectangle grown by 3 σ ([`blur_frame`]).
 //! - **Grain**: the photo's noise is the standard deviation of the high-pass residual (pixel − mean
 //!   of its 3 × 3 neighbourhood, luma, corrected by √(9/8) for white noise) in the flattest 8 × 8
-//!   blocks of the ground around and below the prop ([`noise_sigma`]); the same amount of white
+//!   blocks of the ground around and below the prop ([`noise_sigma`], at most [`MAX_NOISE_SIGMA`]);
+//!   the same amount of white
 //!   luma noise is added to the composite where the prop shows ([`add_grain`], seeded: the same
 //!   inputs give the same output).
 //!
@@ -39,8 +40,15 @@ pub const PLATEAU_STEP_SHARE: f32 = 0.05;
 pub const MIN_EDGES: usize = 8;
 /// Block side (pixels) of the noise estimate.
 pub const NOISE_BLOCK_PX: u32 = 8;
-/// Share of the blocks (the flattest) the noise is taken from: the rest hold texture or edges.
-pub const FLAT_BLOCK_SHARE: f64 = 0.25;
+/// Share of the blocks (the flattest) the noise is taken from: the rest hold texture or edges
+/// (on the development photos' pavement and grass the flattest tenth is texture-free).
+pub const FLAT_BLOCK_SHARE: f64 = 0.1;
+/// The median of the flattest tenth of white-noise blocks is their std's 5 % quantile: the
+/// standard normal's 5 % quantile (1.645) times the std's spread, 1/√(2(n − 1)) for n samples.
+const FLAT_QUANTILE_Z: f64 = 1.645;
+/// Largest grain added (8-bit luma σ): a camera's noise at ISO 100–3200 after JPEG is 1–6 code
+/// values; a larger reading is the ground's texture, not noise.
+pub const MAX_NOISE_SIGMA: f64 = 6.0;
 /// Largest blur σ applied (pixels): beyond it the measurement is of something else (motion,
 /// mist), and the blur would smear the prop.
 pub const MAX_BLUR_SIGMA_PX: f64 = 4.0;
@@ -221,8 +229,10 @@ pub fn noise_sigma(
     stds.sort_by(f64::total_cmp);
     let k = ((stds.len() as f64 * FLAT_BLOCK_SHARE).ceil() as usize).clamp(1, stds.len());
     let flat = &stds[..k];
-    // White noise: var(x − mean of 9) = (8/9) σ².
-    flat[flat.len() / 2] * (9.0f64 / 8.0).sqrt()
+    // White noise: var(x − mean of 9) = (8/9) σ²; the flattest blocks' bias undone.
+    let n = f64::from(b * b);
+    let low_bias = 1.0 - FLAT_QUANTILE_Z / (2.0 * (n - 1.0)).sqrt();
+    flat[flat.len() / 2] * (9.0f64 / 8.0).sqrt() / low_bias
 }
 
 /// The band of rows around an image box where the photo is at the prop's depth, and the ground
@@ -237,9 +247,9 @@ pub fn regions(b: [f64; 4], img_w: u32, img_h: u32) -> ([u32; 4], [u32; 4]) {
         clip(b[3] + 0.25 * bh, img_h),
     ];
     let ground = [
-        clip(b[0] - 1.5 * bw, img_w),
+        clip(b[0] - 3.0 * bw, img_w),
         clip(b[3] - 0.3 * bh, img_h),
-        clip(b[2] + 1.5 * bw, img_w),
+        clip(b[2] + 3.0 * bw, img_w),
         clip(b[3] + 0.6 * bh, img_h),
     ];
     (band, ground)
@@ -293,7 +303,7 @@ pub fn measure(photo: &RgbImage, frame: &Frame, boxes: &[[f64; 4]]) -> Look {
         photo_edge_width_px: photo_edge,
         prop_edge_width_px: prop_edge,
         blur_sigma_px,
-        noise_sigma: median(noises).unwrap_or(0.0),
+        noise_sigma: median(noises).unwrap_or(0.0).min(MAX_NOISE_SIGMA),
     }
 }
 
@@ -313,7 +323,8 @@ pub fn silhouette_edge_width(image: &RgbImage, frame: &Frame) -> Option<f64> {
     median(widths)
 }
 
-/// The noise σ (8-bit luma) of a composite on the props' flat, fully opaque, unoccluded inside.
+/// The noise σ (8-bit luma) of a composite on the props' flat, fully opaque, unoccluded inside
+/// (0 when no 10 × 10 patch of it is flat and opaque: thin props seen edge-on).
 pub fn prop_noise_sigma(image: &RgbImage, frame: &Frame, occlusion: Option<&Occlusion>) -> f64 {
     let r = frame.rect;
     let grey = luma(image);
@@ -484,8 +495,7 @@ mod tests {
             .map(|_| 120.0 + 5.0 * rng.sample::<f64, _>(StandardNormal) as f32)
             .collect();
         let s = noise_sigma(&grey, w, h, [0, 0, w as u32, h as u32], &|_, _| true);
-        // The flattest quarter of the blocks reads a little low; within 15 %.
-        assert!((s - 5.0).abs() < 0.75, "{s}");
+        assert!((s - 5.0).abs() < 0.5, "{s}");
     }
 
     #[test]
