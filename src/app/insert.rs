@@ -452,7 +452,11 @@ impl Inserter {
         let est = &p.estimate;
         let composited = super::compose::composite_job(&self.cache, &p, frame)?;
         let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
-        io::save_image(&p.output, out)?;
+        // A JPEG output is re-encoded at the input's quality (estimated from its tables).
+        let quality = std::fs::read(&args.photo)
+            .ok()
+            .and_then(|b| io::jpeg_quality::estimate_quality(&b));
+        io::save_image_with_quality(&p.output, out, quality)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
                 path: dir.clone(),

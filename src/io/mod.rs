@@ -7,6 +7,7 @@
 //! Output images are encoded by their extension (`.png`, `.jpg`/`.jpeg`).
 
 pub mod exif;
+pub mod jpeg_quality;
 
 use std::fs;
 use std::io::Write;
@@ -230,6 +231,15 @@ pub fn load_photo(
 
 /// Encode an image by the output's extension (PNG or JPEG) and write it atomically.
 pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
+    save_image_with_quality(path, img, None)
+}
+
+/// [`save_image`], a JPEG at `jpeg_quality` (1..=100; `None`: the encoder's default).
+pub fn save_image_with_quality(
+    path: &Path,
+    img: &image::RgbImage,
+    jpeg_quality: Option<u8>,
+) -> Result<(), IoError> {
     let format = match path
         .extension()
         .and_then(|e| e.to_str())
@@ -245,11 +255,17 @@ pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
         }
     };
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
-        .map_err(|e| IoError::Encode {
-            path: path.to_owned(),
-            why: e.to_string(),
-        })?;
+    let encoded = match (format, jpeg_quality) {
+        (image::ImageFormat::Jpeg, Some(q)) => {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, q.clamp(1, 100))
+                .encode_image(img)
+        }
+        _ => img.write_to(&mut std::io::Cursor::new(&mut bytes), format),
+    };
+    encoded.map_err(|e| IoError::Encode {
+        path: path.to_owned(),
+        why: e.to_string(),
+    })?;
     write_atomic(path, &bytes)
 }
 
