@@ -39,7 +39,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let iters: usize = arg(&args, "--iters")
         .and_then(|s| s.parse().ok())
         .unwrap_or(10);
-    tch::set_num_threads(2);
     let photo = image::open(&photo_path)?.to_rgb8();
     let text = std::fs::read_to_string(&objects_path)?;
     let objects = parse_objects(&text, f64::from(photo.width()), f64::from(photo.height()))?;

@@ -7,7 +7,8 @@
 //! - [`app`]: the use cases (estimate a photo, insert, batch, A/B study) on plain option structs;
 //! - domain: [`detect`], [`calibrate`], [`estimate`], [`scene`], [`render`], [`composite`],
 //!   [`overlay`], [`report`], [`scene_export`], [`study`];
-//! - foundations: [`camera`], [`color`], [`objects`], [`io`], [`prop`].
+//! - foundations: [`camera`], [`color`], [`objects`], [`io`], [`prop`], [`timing`], [`torch`] (the libtorch plugin's
+//!   ABI and loader).
 //!
 //! The conventions (pixels x right, y down, origin top-left; metres; pitch positive looking down;
 //! roll positive when the horizon's right end is higher) are stated once, in [`camera`].
@@ -23,6 +24,7 @@ pub mod calibrate;
 pub mod composite;
 pub mod detect;
 pub mod estimate;
+pub mod lighting;
 pub mod overlay;
 pub mod render;
 pub mod report;
@@ -37,3 +39,5 @@ pub mod color;
 pub mod io;
 pub mod objects;
 pub mod prop;
+pub mod timing;
+pub mod torch;

@@ -16,6 +16,7 @@ const LAYERS: &[(&str, u8)] = &[
     ("composite", 2),
     ("detect", 2),
     ("estimate", 2),
+    ("lighting", 2),
     ("overlay", 2),
     ("render", 2),
     ("report", 2),
@@ -28,6 +29,8 @@ const LAYERS: &[(&str, u8)] = &[
     ("io", 1),
     ("objects", 1),
     ("prop", 1),
+    ("timing", 1),
+    ("torch", 1),
 ];
 
 /// Names that only the command line may use.

@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use svm_insert::detect::segment::{Segmenter, INPUT_SIZE};
+use svm_insert_torch::detect::segment::{Segmenter, INPUT_SIZE};
 use tch::{Kind, Tensor};
 
 fn asset(p: &str) -> PathBuf {

@@ -18,7 +18,7 @@ use glam::{DVec2, DVec3, Vec3};
 
 use super::insert::{Prepared, PropCache};
 use super::{Error, Result};
-use crate::composite::composite_occluded;
+use crate::composite::composite_with;
 use crate::composite::look::{self, Look};
 use crate::composite::occlusion::{ground_distance_at, Occluder, Occlusion, PropExtent};
 use crate::detect::segment::{mask_rect, Segmenter};
@@ -147,13 +147,14 @@ pub struct Composited {
 }
 
 /// The composite of a job: the frame blurred to the photo's sharpness around the props, occluded
-/// by nearer people, over the photo, with the photo's grain on the props.
+/// by nearer people, over the photo (the shadow tinted as the job's light says), with the photo's
+/// grain on the props.
 pub fn composite_job(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Composited> {
     let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
     let look = look::measure(&p.photo, frame, &boxes);
     let frame = look::blur_frame(frame, look.blur_sigma_px);
     let occlusion = occlusion(cache, p, &frame)?;
-    let mut image = composite_occluded(&p.photo, &frame, occlusion.as_ref())?;
+    let mut image = composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())?;
     look::add_grain(
         &mut image,
         &frame,

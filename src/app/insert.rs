@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use glam::{DVec2, Vec2};
 
+use super::light::{job_light, JobLight};
 use super::options::{InsertOptions, OptionsError};
 use super::photo::{estimate_photo_with, make_detector, PhotoEstimate};
 use super::{ms, Error, Result};
@@ -27,9 +28,10 @@ use crate::composite;
 use crate::detect::Detector;
 use crate::io;
 use crate::prop::{Prop, PropScale};
-use crate::render::{Frame, GpuProp, Instance, Lighting, RenderError, Renderer, RendererOptions};
+use crate::render::{Frame, GpuProp, Instance, RenderError, Renderer, RendererOptions};
 use crate::scene::{self, Layout, PropSize};
 use crate::scene_export::{self, SceneInputs};
+use crate::timing;
 
 /// Default output name: `PHOTO.svm.png` beside the photo.
 pub fn default_output(photo: &Path) -> PathBuf {
@@ -38,38 +40,6 @@ pub fn default_output(photo: &Path) -> PathBuf {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "photo".into());
     photo.with_file_name(format!("{stem}.svm.png"))
-}
-
-/// Lighting from the options, with the ambient tinted from the photo.
-pub fn lighting(args: &InsertOptions, photo: &image::RgbImage) -> Result<Lighting> {
-    if !(args.sun_elevation > 0.0 && args.sun_elevation <= 90.0) {
-        return Err(OptionsError::Invalid(format!(
-            "--sun-elevation {}: must be in (0, 90] degrees",
-            args.sun_elevation
-        ))
-        .into());
-    }
-    if !(args.sun_azimuth.is_finite() && args.sun_azimuth.abs() <= 360.0) {
-        return Err(OptionsError::Invalid(format!(
-            "--sun-azimuth {}: must be in [−360, 360] degrees",
-            args.sun_azimuth
-        ))
-        .into());
-    }
-    if !(0.0..=1.0).contains(&args.shadow_softness) {
-        return Err(OptionsError::Invalid(format!(
-            "--shadow-softness {}: must be in [0, 1]",
-            args.shadow_softness
-        ))
-        .into());
-    }
-    Ok(Lighting {
-        sun_elevation: args.sun_elevation.to_radians(),
-        sun_azimuth: args.sun_azimuth.to_radians(),
-        softness: args.shadow_softness,
-        ambient: composite::ambient_from_photo(photo),
-        ..Lighting::default()
-    })
 }
 
 /// Bounding-cylinder size of a prop after scaling.
@@ -86,6 +56,30 @@ pub fn prop_size(prop: &Prop, scale: PropScale) -> Result<PropSize> {
         radius: s * 0.5 * f64::from(size.x).hypot(f64::from(size.z)),
         height: s * f64::from(size.y),
     })
+}
+
+/// The placements as the JSON records them (position, yaw, the prop file's scale).
+fn placements_json(
+    prop: &Prop,
+    scale: PropScale,
+    layout: &Layout,
+) -> Result<Vec<crate::report::PlacementJson>> {
+    let b = prop
+        .bounds()
+        .ok_or_else(|| Error::Prop("the prop has no geometry".into()))?;
+    let s = match scale {
+        PropScale::Native => 1.0,
+        PropScale::Height(h) => f64::from(h) / f64::from(b.size().y),
+    };
+    Ok(layout
+        .placements
+        .iter()
+        .map(|pl| crate::report::PlacementJson {
+            position_m: pl.position.to_array(),
+            yaw_deg: pl.yaw.to_degrees(),
+            scale: s,
+        })
+        .collect())
 }
 
 /// Options of a job beyond the command line.
@@ -124,7 +118,8 @@ pub struct Prepared {
     pub prop: Arc<Prop>,
     pub size: PropSize,
     pub layout: Layout,
-    pub lighting: Lighting,
+    /// The light: the user's sun, the photo's, or sky light only ([`super::light`]).
+    pub light: JobLight,
     /// Wall-clock time of the estimate alone and of the whole preparation (ms).
     pub estimate_ms: f64,
     pub prepare_ms: f64,
@@ -275,10 +270,12 @@ impl PropCache {
         let (photo, exif) = io::load_photo(photo_path, args.camera.input.max_pixels)?;
         let detector = match args.camera.objects {
             Some(_) => None,
-            None => Some(self.detector(
-                args.camera.input.detector.as_deref(),
-                args.camera.input.threads,
-            )?),
+            None => Some(timing::time("detector-load", || {
+                self.detector(
+                    args.camera.input.detector.as_deref(),
+                    args.camera.input.threads,
+                )
+            })?),
         };
         let mut est = estimate_photo_with(
             photo_path,
@@ -288,7 +285,7 @@ impl PropCache {
             detector.as_deref(),
         )?;
         let estimate_ms = ms(t0);
-        let prop = self.load_prop(prop_path)?;
+        let prop = timing::time("prop-load", || self.load_prop(prop_path))?;
         let size = prop_size(&prop, args.height)?;
         let mut cam = est.estimate.camera.camera;
         if s != 1.0 {
@@ -366,7 +363,12 @@ impl PropCache {
                 eprintln!("note: {n}");
             }
         }
-        let light = lighting(args, &photo)?;
+        let light = job_light(args, &photo, &cam, &est)?;
+        if options.verbose && light.source == super::light::LightSource::Default {
+            eprintln!("note: {}", light.note);
+        }
+        est.json.lighting = Some(light.to_json());
+        est.json.placements = Some(placements_json(&prop, args.height, &layout)?);
         Ok(Prepared {
             args: args.clone(),
             options,
@@ -378,7 +380,7 @@ impl PropCache {
             prop,
             size,
             layout,
-            lighting: light,
+            light,
             estimate_ms,
             prepare_ms: ms(t0),
         })
@@ -441,7 +443,9 @@ impl Inserter {
             .into_iter()
             .map(|model| Instance { prop: &gpu, model })
             .collect();
-        let frame = self.renderer.render(&p.camera, &instances, &p.lighting)?;
+        let frame = self
+            .renderer
+            .render(&p.camera, &instances, &p.light.lighting)?;
         Ok((frame, ms(t0)))
     }
 
@@ -450,7 +454,9 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let composited = super::compose::composite_job(&self.cache, &p, frame)?;
+        let composited = timing::time("composite", || {
+            super::compose::composite_job(&self.cache, &p, frame)
+        })?;
         let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
         // A JPEG output is re-encoded at the input's quality (estimated from its tables).
         let quality = std::fs::read(&args.photo)
@@ -471,7 +477,7 @@ impl Inserter {
                 path,
                 &SceneInputs {
                     camera: &p.camera,
-                    lighting: &p.lighting,
+                    lighting: &p.light.lighting,
                     prop: &p.prop,
                     models: &models,
                     photo: &args.photo,
@@ -525,18 +531,20 @@ pub struct InsertOutcome {
 pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertOutcome> {
     let t0 = Instant::now();
     let gpu = std::thread::spawn(|| -> std::result::Result<Renderer, RenderError> {
-        let r = Renderer::new(&RendererOptions::default())?;
-        r.warm_up()?;
-        Ok(r)
+        timing::time("gpu-start", || {
+            let r = Renderer::new(&RendererOptions::default())?;
+            r.warm_up()?;
+            Ok(r)
+        })
     });
     let cache = PropCache::default();
-    let prepared = cache.prepare(args, options);
-    let renderer = gpu
-        .join()
+    let prepared = timing::time("prepare", || cache.prepare(args, options));
+    let renderer = timing::time("gpu-wait", || gpu.join())
         .map_err(|_| Error::Internal("the GPU start-up thread panicked".into()))?;
     let p = prepared?;
     let inserter = Inserter::with_renderer(renderer?, cache);
     let (frame, render_ms) = inserter.render(&p)?;
+    timing::record("render", render_ms);
     let finished = inserter.finish(p, &frame, render_ms)?;
     Ok(InsertOutcome {
         finished,

@@ -71,13 +71,34 @@ fn check(photo_w: u32, photo_h: u32, frame: &Frame) -> Result<(), CompositeError
 
 /// Composite the frame over the photo (see the module doc).
 pub fn composite(photo: &RgbImage, frame: &Frame) -> Result<RgbImage, CompositeError> {
-    composite_occluded(photo, frame, None)
+    composite_with(photo, frame, [1.0; 3], None)
+}
+
+/// [`composite`] with the shadow matte weighted per channel (`photo_c · (1 − shadow · w_c)`): a
+/// tinted shadow (sky-lit shadows keep more blue than red). `[1, 1, 1]` is [`composite`].
+pub fn composite_tinted(
+    photo: &RgbImage,
+    frame: &Frame,
+    shadow_weights: [f32; 3],
+) -> Result<RgbImage, CompositeError> {
+    composite_with(photo, frame, shadow_weights, None)
 }
 
 /// Composite the frame over the photo with what stands in front of it (see the module doc).
 pub fn composite_occluded(
     photo: &RgbImage,
     frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<RgbImage, CompositeError> {
+    composite_with(photo, frame, [1.0; 3], occlusion)
+}
+
+/// The composite with a tinted shadow ([`composite_tinted`]) and what stands in front of the props
+/// ([`composite_occluded`]).
+pub fn composite_with(
+    photo: &RgbImage,
+    frame: &Frame,
+    shadow_weights: [f32; 3],
     occlusion: Option<&Occlusion>,
 ) -> Result<RgbImage, CompositeError> {
     check(photo.width(), photo.height(), frame)?;
@@ -104,8 +125,8 @@ pub fn composite_occluded(
             if a <= 0.0 && m <= 0.0 {
                 continue;
             }
-            let keep = (1.0 - a) * (1.0 - m);
             for k in 0..3 {
+                let keep = (1.0 - a) * (1.0 - m * shadow_weights[k]).max(0.0);
                 px[k] = encode_fast(enc, p[k] * wp + keep * lut[px[k] as usize]);
             }
         }

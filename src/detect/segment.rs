@@ -13,16 +13,28 @@
 //! [`MASK_MARGIN`] ([`PersonMask`]); outside that region the mask is 0, so a neighbour inside the
 //! crop is not claimed for this person.
 //!
+//! The network runs in the libtorch plugin ([`crate::torch`]): there [`Segmenter`] holds the model
+//! (`cfg(svm_torch)`); in `svm-insert` it is a handle to one loaded there, with the same
+//! [`Segmenter::new`] and [`Segmenter::segment`]. Operations ([`serve`]): `segment.new`
+//! (`{threads}` → [`super::remote::Handle`]), `segment.drop`, `segment.masks` ([`MasksRequest`] +
+//! the image's RGB8 pixels → per box the network's 256² output as 8-bit probabilities, row-major,
+//! resampled to the image on this side).
+//!
 //! # Conventions
 //! Image pixels as in [`super`]: x right, y down, origin at the top-left corner of the top-left
 //! pixel; pixel `(x, y)` has its centre at `(x + ½, y + ½)`. A crop outside the image is zero
 //! (black) padding. Mask values are probabilities in [0, 1].
 
 use image::RgbImage;
+use serde::{Deserialize, Serialize};
+#[cfg(svm_torch)]
 use tch::{CModule, Kind, Tensor};
 
+#[cfg(svm_torch)]
 use super::nanodet::{image_tensor, resize};
-use super::{load_module, to_vec_f32, torch_err, DetectError, Result};
+#[cfg(svm_torch)]
+use super::{load_module, to_vec_f32, torch_err};
+use super::{DetectError, Result};
 
 /// Input side of the converted network.
 pub const INPUT_SIZE: i64 = 256;
@@ -36,6 +48,7 @@ pub const MASK_MARGIN: f64 = 0.1;
 pub const MAX_CROPS_PER_PASS: usize = 8;
 
 /// MediaPipe Selfie Segmentation (general, 256²), TorchScript (assets/models/PROVENANCE.md).
+#[cfg(svm_torch)]
 static SELFIE_PT: &[u8] = include_bytes!("../../assets/models/selfie-segmentation-256.pt");
 
 /// One person's soft mask over a rectangle of the image.
@@ -95,12 +108,43 @@ pub fn mask_rect(bbox: &[f64; 4], img_w: u32, img_h: u32) -> [u32; 4] {
     ]
 }
 
-/// The person-segmentation network, loaded once.
+/// Boxes to segment in an image (the pixels go beside the request, RGB8, row-major).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MasksRequest {
+    pub handle: u64,
+    pub width: u32,
+    pub height: u32,
+    pub boxes: Vec<[f64; 4]>,
+}
+
+/// Options of `segment.new`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct NewRequest {
+    pub threads: usize,
+}
+
+fn check_request(img: &RgbImage, boxes: &[[f64; 4]]) -> Result<()> {
+    if img.width() == 0 || img.height() == 0 {
+        return Err(DetectError::EmptyImage(img.width(), img.height()));
+    }
+    let valid = |b: &[f64; 4]| b.iter().all(|v| v.is_finite()) && b[2] > b[0] && b[3] > b[1];
+    if let Some(b) = boxes.iter().find(|b| !valid(b)) {
+        return Err(DetectError::BadOutput {
+            what: "segmentation",
+            detail: format!("invalid person box {b:?}"),
+        });
+    }
+    Ok(())
+}
+
+/// The person-segmentation network, loaded once (in the libtorch plugin).
+#[cfg(svm_torch)]
 #[derive(Debug)]
 pub struct Segmenter {
     model: CModule,
 }
 
+#[cfg(svm_torch)]
 impl Segmenter {
     /// Loads the embedded network. `threads` > 0 sets libtorch's intra-op threads (process-wide,
     /// as [`super::DetectorOptions::threads`]); the graph executor's profiling passes are off, as
@@ -133,21 +177,14 @@ impl Segmenter {
         to_vec_f32(&y, "segmentation output")
     }
 
-    /// One mask per person box, in the order of `boxes` (see the module doc).
-    pub fn segment(&self, img: &RgbImage, boxes: &[[f64; 4]]) -> Result<Vec<PersonMask>> {
-        if img.width() == 0 || img.height() == 0 {
-            return Err(DetectError::EmptyImage(img.width(), img.height()));
-        }
-        let valid = |b: &[f64; 4]| b.iter().all(|v| v.is_finite()) && b[2] > b[0] && b[3] > b[1];
-        if let Some(b) = boxes.iter().find(|b| !valid(b)) {
-            return Err(DetectError::BadOutput {
-                what: "segmentation",
-                detail: format!("invalid person box {b:?}"),
-            });
-        }
+    /// The network's 256² output per person box (row-major probabilities), in the order of
+    /// `boxes`.
+    pub fn outputs(&self, img: &RgbImage, boxes: &[[f64; 4]]) -> Result<Vec<Vec<f32>>> {
+        check_request(img, boxes)?;
         let _guard = tch::no_grad_guard();
         let full = image_tensor(img)?;
-        let mut masks = Vec::with_capacity(boxes.len());
+        let per = (INPUT_SIZE * INPUT_SIZE) as usize;
+        let mut outs = Vec::with_capacity(boxes.len());
         for chunk in boxes.chunks(MAX_CROPS_PER_PASS) {
             let crops = chunk
                 .iter()
@@ -157,22 +194,150 @@ impl Segmenter {
                 .and_then(|t| t.f_div_scalar(255.0))
                 .map_err(torch_err("segmentation input"))?;
             let out = self.forward(&input)?;
-            let per = (INPUT_SIZE * INPUT_SIZE) as usize;
-            for (k, b) in chunk.iter().enumerate() {
-                masks.push(resample_mask(
-                    &out[k * per..(k + 1) * per],
-                    b,
-                    img.width(),
-                    img.height(),
-                ));
-            }
+            outs.extend(out.chunks_exact(per).map(<[f32]>::to_vec));
         }
-        Ok(masks)
+        Ok(outs)
     }
+
+    /// One mask per person box, in the order of `boxes` (see the module doc).
+    pub fn segment(&self, img: &RgbImage, boxes: &[[f64; 4]]) -> Result<Vec<PersonMask>> {
+        let outs = self.outputs(img, boxes)?;
+        Ok(outs
+            .iter()
+            .zip(boxes)
+            .map(|(o, b)| resample_mask(o, b, img.width(), img.height()))
+            .collect())
+    }
+}
+
+/// The person-segmentation network (a handle to the one loaded in the libtorch plugin, which loads
+/// on first use).
+#[cfg(not(svm_torch))]
+#[derive(Debug)]
+pub struct Segmenter {
+    handle: u64,
+}
+
+#[cfg(not(svm_torch))]
+impl Segmenter {
+    /// Loads the network in the plugin (`threads` as [`super::DetectorOptions::threads`]).
+    pub fn new(threads: usize) -> Result<Self> {
+        let h: super::remote::Handle =
+            crate::torch::call_json("segment.new", &NewRequest { threads }, &[], None)?;
+        Ok(Self { handle: h.handle })
+    }
+
+    /// One mask per person box, in the order of `boxes` (see the module doc).
+    pub fn segment(&self, img: &RgbImage, boxes: &[[f64; 4]]) -> Result<Vec<PersonMask>> {
+        check_request(img, boxes)?;
+        if boxes.is_empty() {
+            return Ok(Vec::new());
+        }
+        let req = MasksRequest {
+            handle: self.handle,
+            width: img.width(),
+            height: img.height(),
+            boxes: boxes.to_vec(),
+        };
+        let outs: Vec<Vec<u8>> =
+            crate::torch::call_json("segment.masks", &req, img.as_raw(), None)?;
+        let per = (INPUT_SIZE * INPUT_SIZE) as usize;
+        if outs.len() != boxes.len() || outs.iter().any(|o| o.len() != per) {
+            return Err(DetectError::BadOutput {
+                what: "segmentation",
+                detail: format!("{} masks for {} boxes", outs.len(), boxes.len()),
+            });
+        }
+        Ok(outs
+            .iter()
+            .zip(boxes)
+            .map(|(o, b)| {
+                let p: Vec<f32> = o.iter().map(|&v| f32::from(v) / 255.0).collect();
+                resample_mask(&p, b, img.width(), img.height())
+            })
+            .collect())
+    }
+}
+
+#[cfg(not(svm_torch))]
+impl Drop for Segmenter {
+    fn drop(&mut self) {
+        // The model stays loaded in the plugin if this fails; nothing else can be done here.
+        let _ = crate::torch::call_json::<_, serde_json::Value>(
+            "segment.drop",
+            &super::remote::Handle {
+                handle: self.handle,
+            },
+            &[],
+            None,
+        );
+    }
+}
+
+/// The plugin's side: runs a `segment.*` operation (`None` for other operations).
+#[cfg(svm_torch)]
+pub fn serve(
+    op: &str,
+    request: &[u8],
+    pixels: &[u8],
+) -> Option<std::result::Result<Vec<u8>, String>> {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex, OnceLock};
+
+    static MODELS: OnceLock<Mutex<HashMap<u64, Arc<Segmenter>>>> = OnceLock::new();
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    let table = MODELS.get_or_init(Default::default);
+    let parse = |what: String| format!("{op}: bad request: {what}");
+    let locked = || {
+        table
+            .lock()
+            .map_err(|_| format!("{op}: a segmentation call panicked"))
+    };
+    let run = || -> std::result::Result<Vec<u8>, String> {
+        match op {
+            "segment.new" => {
+                let r: NewRequest =
+                    serde_json::from_slice(request).map_err(|e| parse(e.to_string()))?;
+                let m = Segmenter::new(r.threads).map_err(|e| e.to_string())?;
+                let handle = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                locked()?.insert(handle, Arc::new(m));
+                serde_json::to_vec(&super::remote::Handle { handle }).map_err(|e| e.to_string())
+            }
+            "segment.drop" => {
+                let h: super::remote::Handle =
+                    serde_json::from_slice(request).map_err(|e| parse(e.to_string()))?;
+                locked()?.remove(&h.handle);
+                Ok(b"null".to_vec())
+            }
+            "segment.masks" => {
+                let r: MasksRequest =
+                    serde_json::from_slice(request).map_err(|e| parse(e.to_string()))?;
+                let m = locked()?
+                    .get(&r.handle)
+                    .cloned()
+                    .ok_or_else(|| format!("{op}: no segmenter {}", r.handle))?;
+                let img = RgbImage::from_raw(r.width, r.height, pixels.to_vec())
+                    .ok_or_else(|| parse("the pixels do not fill width × height × 3".into()))?;
+                let outs = m.outputs(&img, &r.boxes).map_err(|e| e.to_string())?;
+                let q: Vec<Vec<u8>> = outs
+                    .iter()
+                    .map(|o| {
+                        o.iter()
+                            .map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+                            .collect()
+                    })
+                    .collect();
+                serde_json::to_vec(&q).map_err(|e| e.to_string())
+            }
+            _ => Err(format!("unknown operation {op}")),
+        }
+    };
+    op.starts_with("segment.").then(run)
 }
 
 /// The `[1, 3, 256, 256]` f32 (0..255) network input for one crop window: the part inside the
 /// image, zero-padded to the square, antialiased-resized.
+#[cfg(svm_torch)]
 fn crop_tensor(full: &Tensor, img_w: u32, img_h: u32, win: &[f64; 3]) -> Result<Tensor> {
     let side = win[2].round().max(1.0) as i64;
     let (x0, y0) = (win[0].round() as i64, win[1].round() as i64);
