@@ -1,8 +1,9 @@
 //! Builds the shipped props procedurally and writes them as glTF 2.0 binary (`.glb`) and as
 //! Wavefront OBJ + MTL (+ PNG textures):
 //!
-//! * `chair.glb`, `chair.obj` + `chair.mtl`: a 1.0 m wooden chair (seat, four legs, backrest). The
-//!   glTF version is a node hierarchy (a root node, one child node per part, the leg and post meshes
+//! * `chair.glb`, `chair.obj` + `chair.mtl` + `chair.png`: a 1.0 m oak chair (seat, four legs,
+//!   backrest) with a generated wood-grain texture ([`oak_texture`]). The glTF version is a node
+//!   hierarchy (a root node, one child node per part, the leg and post meshes
 //!   instanced twice); the OBJ version has the same triangles with the node offsets baked in.
 //! * `cone.glb`: a 0.70 m traffic cone, an orange base plate and a body textured with an
 //!   orange/white striped PNG.
@@ -134,7 +135,7 @@ struct Asset {
     roots: Vec<usize>,
 }
 
-fn chair() -> Asset {
+fn chair() -> Result<Asset, Box<dyn Error>> {
     let [sw, sd, st, sy] = SEAT;
     let leg_h = sy - st;
     let post_h = CHAIR_HEIGHT;
@@ -169,17 +170,17 @@ fn chair() -> Asset {
         part("back post right", 2, [x, 0.5 * post_h, -z]),
         part("backrest", 3, [0.0, btop - 0.5 * bh, -z]),
     ];
-    Asset {
+    Ok(Asset {
         materials: vec![Material {
             name: "wood",
-            color: WOOD_LINEAR,
-            image: None,
+            color: WHITE,
+            image: Some(0),
         }],
-        images: vec![],
+        images: vec![("chair.png".to_string(), png(&oak_texture())?)],
         meshes: vec![seat, leg, post, back],
         nodes,
         roots: vec![0],
-    }
+    })
 }
 
 fn cone() -> Result<Asset, Box<dyn Error>> {
@@ -295,6 +296,44 @@ fn stripes_texture() -> image::RgbaImage {
         } else {
             image::Rgba([255, 100, 0, 255])
         }
+    })
+}
+
+/// 128 × 128 sRGB oak texture for the chair: grain along the texture's v axis (each box face maps
+/// to the whole texture, v up the face: along the legs and posts), three growth rings across u that
+/// waver slowly along v, per-column streaks and fine pores; a hash rather than a random generator
+/// so the file is reproducible. Coarse on purpose: a face is often only 20–60 px on screen, where a
+/// fine grain would be averaged away by the mipmaps. Its mean is close to the earlier flat colour,
+/// [`WOOD_LINEAR`] (sRGB ≈ (160, 105, 60)).
+fn oak_texture() -> image::RgbaImage {
+    fn hash(x: u32) -> u32 {
+        let mut x = x ^ (x >> 16);
+        x = x.wrapping_mul(0x7feb_352d);
+        x ^= x >> 15;
+        x = x.wrapping_mul(0x846c_a68b);
+        x ^ (x >> 16)
+    }
+    const SIDE: u32 = 128;
+    let mean = WOOD_LINEAR.map(|c| {
+        // Linear → sRGB code value.
+        let s = if c <= 0.003_130_8 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        s * 255.0
+    });
+    image::RgbaImage::from_fn(SIDE, SIDE, |x, y| {
+        let (fx, fy) = (x as f32 / SIDE as f32, y as f32 / SIDE as f32);
+        // Rings: a sine across u whose phase wavers slowly along v.
+        let waver = 0.25 * (TAU * (fy + 0.2)).sin() + 0.08 * (TAU * 3.0 * fy).sin();
+        let ring = (TAU * (3.0 * fx + waver)).sin();
+        let late = ring.max(0.0).powi(2); // dark latewood bands
+        let streak = (hash(x / 2 + 17) % 100) as f32 / 100.0;
+        let pore = (hash(x * 7919 + (y / 2) * 104_729) % 100) as f32 / 100.0;
+        let shade = 1.0 + 0.14 - 0.3 * late - 0.1 * streak - 0.06 * pore;
+        let c = |k: usize| (mean[k] * shade).round().clamp(0.0, 255.0) as u8;
+        image::Rgba([c(0), c(1), c(2), 255])
     })
 }
 
@@ -564,7 +603,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/props"));
     std::fs::create_dir_all(&dir)?;
-    let chair = chair();
+    let chair = chair()?;
     write_glb(&chair, &dir.join("chair.glb"))?;
     write_obj(&chair, &dir, "chair")?;
     write_glb(&cone()?, &dir.join("cone.glb"))?;

@@ -169,8 +169,8 @@ fn close(a: Vec3, b: Vec3) -> bool {
 #[test]
 fn shipped_props_load_with_expected_sizes() {
     for (name, height, textured) in [
-        ("chair.glb", 1.0, false),
-        ("chair.obj", 1.0, false),
+        ("chair.glb", 1.0, true),
+        ("chair.obj", 1.0, true),
         ("cone.glb", 0.70, true),
         ("crate.glb", 0.60, true),
         ("crate.obj", 0.60, true),
@@ -208,8 +208,15 @@ fn gltf_and_obj_chairs_agree() {
     );
     let (a, b) = (glb.bounds().unwrap(), obj.bounds().unwrap());
     assert!(close(a.min, b.min) && close(a.max, b.max), "{a:?} vs {b:?}");
-    // Same base colour in both (MTL Kd written as the glTF linear factor).
+    // Same base colour in both (MTL Kd written as the glTF linear factor) and the same generated
+    // oak texture (issue 17: the chair is no longer one flat brown).
     assert_eq!(glb.primitives[0].base_color, obj.primitives[0].base_color);
+    let (tg, to) = (
+        glb.primitives[0].texture.as_ref().unwrap(),
+        obj.primitives[0].texture.as_ref().unwrap(),
+    );
+    assert_eq!((tg.width, tg.height), (128, 128));
+    assert_eq!(tg, to);
     // The glTF hierarchy was applied: the seat top at 0.46 m.
     let seat_top = glb.primitives[0]
         .positions
