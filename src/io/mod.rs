@@ -7,6 +7,7 @@
 //! Output images are encoded by their extension (`.png`, `.jpg`/`.jpeg`).
 
 pub mod exif;
+pub mod jpeg_quality;
 
 use std::fs;
 use std::io::Write;
@@ -239,12 +240,21 @@ pub const JPEG_QUALITY: u8 = 75;
 /// [`JPEG_QUALITY`], no chroma subsampling — the settings of the `image` crate's encoder that
 /// wrote them before — by `jpeg-encoder`, several times faster).
 pub fn encode_image(img: &image::RgbImage, format: image::ImageFormat) -> Result<Vec<u8>, String> {
+    encode_image_at(img, format, JPEG_QUALITY)
+}
+
+/// [`encode_image`] with a JPEG at `quality` (clamped to 1..=100; PNG ignores it).
+pub fn encode_image_at(
+    img: &image::RgbImage,
+    format: image::ImageFormat,
+    quality: u8,
+) -> Result<Vec<u8>, String> {
     let mut bytes = Vec::new();
     if format == image::ImageFormat::Jpeg {
         let too_large = || format!("{}×{} exceeds JPEG's 65535 px", img.width(), img.height());
         let w = u16::try_from(img.width()).map_err(|_| too_large())?;
         let h = u16::try_from(img.height()).map_err(|_| too_large())?;
-        let mut enc = jpeg_encoder::Encoder::new(&mut bytes, JPEG_QUALITY);
+        let mut enc = jpeg_encoder::Encoder::new(&mut bytes, quality.clamp(1, 100));
         enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_4_4);
         enc.encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
             .map_err(|e| e.to_string())?;
@@ -258,6 +268,15 @@ pub fn encode_image(img: &image::RgbImage, format: image::ImageFormat) -> Result
 /// Encode an image by the output's extension (PNG or JPEG, [`encode_image`]) and write it
 /// atomically.
 pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
+    save_image_with_quality(path, img, None)
+}
+
+/// [`save_image`], a JPEG at `jpeg_quality` (1..=100; `None`: [`JPEG_QUALITY`]).
+pub fn save_image_with_quality(
+    path: &Path,
+    img: &image::RgbImage,
+    jpeg_quality: Option<u8>,
+) -> Result<(), IoError> {
     let format = match path
         .extension()
         .and_then(|e| e.to_str())
@@ -272,12 +291,14 @@ pub fn save_image(path: &Path, img: &image::RgbImage) -> Result<(), IoError> {
             })
         }
     };
-    let bytes = crate::timing::time("encode", || encode_image(img, format)).map_err(|why| {
-        IoError::Encode {
-            path: path.to_owned(),
-            why,
-        }
-    })?;
+    let quality = jpeg_quality.unwrap_or(JPEG_QUALITY);
+    let bytes =
+        crate::timing::time("encode", || encode_image_at(img, format, quality)).map_err(|why| {
+            IoError::Encode {
+                path: path.to_owned(),
+                why,
+            }
+        })?;
     crate::timing::time("write", || write_atomic(path, &bytes))
 }
 

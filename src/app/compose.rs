@@ -1,0 +1,171 @@
+//! Composing a job's rendered frame with its photo ([`composite_job`]): the camera's look (the
+//! photo's blur where the props stand, then its grain; [`crate::composite::look`]) and occlusion
+//! of the props by nearer people ([`occlusion`]): which detected (or given) people can stand in
+//! front of a rendered prop, their masks from the segmentation network, and the mattes the
+//! composite applies ([`crate::composite::occlusion`]).
+//!
+//! A person is a candidate when their feet (the bottom centre of their box) stand nearer than the
+//! farthest prop and the frame draws a prop or a shadow inside their mask's rectangle; only then is the
+//! segmentation network loaded (once per [`PropCache`]) and run, on the candidates alone.
+//!
+//! # Conventions
+//! As in [`crate::composite::occlusion`]: ground distances in metres from the point under the
+//! camera.
+
+use std::sync::Arc;
+
+use glam::{DVec2, DVec3, Vec3};
+
+use super::insert::{Prepared, PropCache};
+use super::{Error, Result};
+use crate::composite::composite_with;
+use crate::composite::look::{self, Look};
+use crate::composite::occlusion::{ground_distance_at, Occluder, Occlusion, PropExtent};
+use crate::detect::segment::{mask_rect, Segmenter};
+use crate::objects::ObjectClass;
+use crate::render::Frame;
+
+impl PropCache {
+    /// The person-segmentation network, loaded once (`threads`: libtorch threads, as for the
+    /// detector).
+    pub fn segmenter(&self, threads: usize) -> Result<Arc<Segmenter>> {
+        let mut slot = self.segmenter.lock().map_err(|_| {
+            Error::Internal("a worker thread panicked holding the segmenter".into())
+        })?;
+        if let Some(s) = slot.as_ref() {
+            return Ok(Arc::clone(s));
+        }
+        let s = Arc::new(Segmenter::new(threads).map_err(Error::Detector)?);
+        *slot = Some(Arc::clone(&s));
+        Ok(s)
+    }
+}
+
+/// Where each placed prop lies in the image and how far away it stands.
+pub fn prop_extents(p: &Prepared) -> Result<Vec<PropExtent>> {
+    let b = p
+        .prop
+        .bounds()
+        .ok_or_else(|| Error::Prop("the prop has no geometry".into()))?;
+    let corners: Vec<Vec3> = (0..8)
+        .map(|i| {
+            Vec3::new(
+                if i & 1 == 0 { b.min.x } else { b.max.x },
+                if i & 2 == 0 { b.min.y } else { b.max.y },
+                if i & 4 == 0 { b.min.z } else { b.max.z },
+            )
+        })
+        .collect();
+    Ok(p.model_matrices()?
+        .iter()
+        .filter_map(|m| {
+            let world: Vec<DVec3> = corners
+                .iter()
+                .map(|&c| m.transform_point3(c).as_dvec3())
+                .collect();
+            PropExtent::from_corners(&p.camera, &world)
+        })
+        .collect())
+}
+
+/// Whether the frame draws anything (prop or shadow) inside the image rectangle `[x0, y0, x1, y1)`.
+fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
+    let r = frame.rect;
+    let (xa, xb) = (x0.max(r.x), x1.min(r.x + r.width));
+    let (ya, yb) = (y0.max(r.y), y1.min(r.y + r.height));
+    (ya..yb).any(|y| {
+        (xa..xb).any(|x| {
+            let i = ((y - r.y) * r.width + (x - r.x)) as usize;
+            frame.prop[i][3] > 0.0 || frame.shadow[i] > 0.0
+        })
+    })
+}
+
+/// The occlusion of `frame` by the nearer people of the photo, or `None` when no person can
+/// stand in front of it (the network is then not run).
+pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Option<Occlusion>> {
+    let r = frame.rect;
+    if r.is_empty() {
+        return Ok(None);
+    }
+    let props = prop_extents(p)?;
+    let farthest = props.iter().map(|e| e.distance_m).fold(0.0, f64::max);
+    let (w, h) = (p.photo.width(), p.photo.height());
+    let candidates: Vec<([f64; 4], f64)> = p
+        .estimate
+        .objects
+        .iter()
+        .filter(|o| o.class == ObjectClass::Person)
+        .filter_map(|o| {
+            let b = o.bbox;
+            let feet = DVec2::new(0.5 * (b[0] + b[2]), b[3]);
+            let d = ground_distance_at(&p.camera, feet);
+            (d < farthest && draws_within(frame, mask_rect(&b, w, h))).then_some((b, d))
+        })
+        .collect();
+    if candidates.is_empty() {
+        return Ok(None);
+    }
+    let boxes: Vec<[f64; 4]> = candidates.iter().map(|c| c.0).collect();
+    let masks = cache
+        .segmenter(p.args.camera.input.threads)?
+        .segment(&p.photo, &boxes)
+        .map_err(|source| Error::Detect {
+            path: p.args.photo.clone(),
+            source,
+        })?;
+    let occluders: Vec<Occluder> = masks
+        .into_iter()
+        .zip(&candidates)
+        .map(|(m, &(_, d))| Occluder {
+            x0: m.x0,
+            y0: m.y0,
+            width: m.width,
+            height: m.height,
+            alpha: m.alpha,
+            distance_m: d,
+        })
+        .collect();
+    let occ = Occlusion::build(&p.camera, frame, &occluders, &props);
+    Ok((!occ.is_empty()).then_some(occ))
+}
+
+/// Seed of the grain added to the props (the same inputs give the same output).
+const GRAIN_SEED: u64 = 17;
+
+/// A job's composite and what went into it.
+#[derive(Debug, Clone)]
+pub struct Composited {
+    /// The photo with the props.
+    pub image: image::RgbImage,
+    /// The frame as composited (blurred to the photo's sharpness).
+    pub frame: Frame,
+    /// What stood in front of the props, if anything.
+    pub occlusion: Option<Occlusion>,
+    /// The photo's look as measured around the props.
+    pub look: Look,
+}
+
+/// The composite of a job: the frame blurred to the photo's sharpness around the props, occluded
+/// by nearer people, over the photo (the shadow tinted as the job's light says), with the photo's
+/// grain on the props.
+pub fn composite_job(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Composited> {
+    let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
+    let look = look::measure(&p.photo, frame, &boxes);
+    let frame = look::blur_frame(frame, look.blur_sigma_px);
+    let occlusion = occlusion(cache, p, &frame)?;
+    let mut image = composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())?;
+    look::add_grain(
+        &mut image,
+        &frame,
+        occlusion.as_ref(),
+        look.noise_sigma,
+        GRAIN_SEED,
+    );
+    Ok(Composited {
+        image,
+        frame,
+        occlusion,
+        look,
+    })
+}
