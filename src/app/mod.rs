@@ -9,6 +9,7 @@
 //! wall-clock milliseconds.
 
 pub mod batch;
+pub mod compose;
 pub mod insert;
 pub mod light;
 pub mod options;

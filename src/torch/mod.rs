@@ -94,7 +94,7 @@ pub type CallFn = unsafe extern "C" fn(
 pub type FreeFn = unsafe extern "C" fn(buffer: Buffer);
 
 /// `svm_torch_abi_version`.
-pub type AbiFn = unsafe extern "C" fn() -> u32;
+pub type AbiFn = extern "C" fn() -> u32;
 
 /// Status of a call: success.
 pub const STATUS_OK: i32 = 0;
@@ -124,7 +124,7 @@ pub enum TorchError {
 #[cfg(not(svm_torch))]
 mod client;
 #[cfg(not(svm_torch))]
-pub use client::{call, call_json, is_loaded};
+pub use client::{call, call_json, exit, is_loaded};
 
 /// Decode a JSON reply.
 pub fn from_reply<T: serde::de::DeserializeOwned>(op: &str, reply: &[u8]) -> Result<T, TorchError> {

@@ -3,8 +3,8 @@
 //! TorchScript detectors, the learned cascade), behind the small C ABI that `svm-insert` loads on
 //! the first use of a model (`src/torch/mod.rs` describes the ABI and where the plugin is found).
 //!
-//! The operations: `detect.*` ([`detect::remote::serve`]) and `scalenet.*`
-//! ([`estimate::learned::remote::serve`]). A new model follows the same path: its tch code under
+//! The operations: `detect.*` ([`detect::remote::serve`]), `segment.*`
+//! ([`detect::segment::serve`]) and `scalenet.*` ([`estimate::learned::remote::serve`]). A new model follows the same path: its tch code under
 //! `#[cfg(svm_torch)]` in its module, a handle type on the other side, and its operations in a
 //! `serve` function listed in [`svm_torch_call`] (ARCHITECTURE.md, "Where to add").
 //!
@@ -16,7 +16,14 @@ include!(concat!(env!("OUT_DIR"), "/modules.rs"));
 
 use std::ffi::c_void;
 
-use crate::torch::{Buffer, ProgressFn, ABI_VERSION, STATUS_ERROR, STATUS_OK, STATUS_PANIC};
+use crate::torch::{
+    AbiFn, Buffer, CallFn, FreeFn, ProgressFn, ABI_VERSION, STATUS_ERROR, STATUS_OK, STATUS_PANIC,
+};
+
+// The exported functions have the ABI's types (what svm-insert's loader casts the symbols to).
+const _: AbiFn = svm_torch_abi_version;
+const _: CallFn = svm_torch_call;
+const _: FreeFn = svm_torch_free;
 
 /// The ABI version (`svm-insert` refuses a plugin of another).
 #[no_mangle]
@@ -43,6 +50,7 @@ fn dispatch(
     log: &mut dyn FnMut(&str),
 ) -> Result<Vec<u8>, String> {
     detect::remote::serve(op, request, pixels)
+        .or_else(|| detect::segment::serve(op, request, pixels))
         .or_else(|| estimate::learned::remote::serve(op, request, log))
         .unwrap_or_else(|| Err(format!("unknown operation {op}")))
 }
