@@ -6,6 +6,10 @@
 // is what the props take away of it, the sun through the shadow map and the sky through the
 // occlusion map of the props' real geometry (src/render/occlusion.rs).
 
+// Opacities below this are dropped: a faint tail (under 3 levels of an 8-bit photo at its
+// brightest) leaves the photo's pixels as they are rather than nudging them by a level.
+const MATTE_FLOOR: f32 = 0.01;
+
 @group(1) @binding(0) var occlusion_map: texture_2d<f32>;
 @group(1) @binding(1) var occlusion_sampler: sampler;
 
@@ -60,6 +64,9 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let sun = globals.shadow.w;
     let vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y, frag.xy);
     let sky = 1.0 - sky_occlusion(p.xz);
-    let opacity = 1.0 - (sun * vis + (1.0 - sun) * sky);
+    var opacity = 1.0 - (sun * vis + (1.0 - sun) * sky);
+    if (opacity < MATTE_FLOOR) {
+        opacity = 0.0;
+    }
     return vec4<f32>(opacity, 0.0, 0.0, 1.0);
 }

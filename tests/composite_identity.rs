@@ -6,8 +6,10 @@
 mod common;
 
 use common::{root, scratch};
+use svm_insert::app::compose::prop_extents;
 use svm_insert::app::insert::{Inserter, JobOptions};
 use svm_insert::app::options::InsertOptions;
+use svm_insert::composite::look;
 use svm_insert::prop::PropScale;
 
 #[test]
@@ -25,7 +27,17 @@ fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
     let inserter = Inserter::new().unwrap();
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
     let (frame, ms) = inserter.render(&p).unwrap();
+    // The composite draws the frame as the camera's look blurs it (`app::compose`): compare with
+    // that frame's coverage.
+    let boxes: Vec<[f64; 4]> = prop_extents(&p)
+        .unwrap()
+        .iter()
+        .map(|e| e.bbox_px)
+        .collect();
+    let look = look::measure(&p.photo, &frame, &boxes);
+    let drawn_frame = look::blur_frame(&frame, look.blur_sigma_px);
     inserter.finish(p, &frame, ms).unwrap();
+    let frame = drawn_frame;
 
     let input = image::open(&photo).unwrap().to_rgb8();
     let output = image::open(&out).unwrap().to_rgb8();

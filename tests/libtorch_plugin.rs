@@ -51,6 +51,10 @@ fn version_and_objects_with_map_do_not_load_libtorch_but_models_do() {
             &objects,
             "--method",
             "map",
+            // On the lawn in front of everyone: a chair beside a person casts its contact
+            // shadow over a nearer person's feet, whose occlusion needs the segmentation network.
+            "--at",
+            "150,450",
             "-o",
             output,
         ],

@@ -68,7 +68,12 @@ pub fn prop_extents(p: &Prepared) -> Result<Vec<PropExtent>> {
         .collect())
 }
 
-/// Whether the frame draws anything (prop or shadow) inside the image rectangle `[x0, y0, x1, y1)`.
+/// A shadow fainter than this (the far tail of a contact shadow) is not worth the segmentation
+/// network: it darkens a person standing over it by under 4 %.
+const VISIBLE_SHADOW: f32 = 0.04;
+
+/// Whether the frame draws anything (prop or a visible shadow) inside the image rectangle
+/// `[x0, y0, x1, y1)`.
 fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
     let r = frame.rect;
     let (xa, xb) = (x0.max(r.x), x1.min(r.x + r.width));
@@ -76,7 +81,7 @@ fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
     (ya..yb).any(|y| {
         (xa..xb).any(|x| {
             let i = ((y - r.y) * r.width + (x - r.x)) as usize;
-            frame.prop[i][3] > 0.0 || frame.shadow[i] > 0.0
+            frame.prop[i][3] > 0.0 || frame.shadow[i] > VISIBLE_SHADOW
         })
     })
 }

@@ -24,10 +24,10 @@ use crate::prop::Prop;
 
 /// Texels per side of the occlusion map (a 1 m chair: ~1.5 cm texels).
 pub const MAP_SIZE: usize = 96;
-/// The map reaches this far beyond the prop's footprint, as a fraction of its height: an
-/// occluder of height h hides little sky beyond ~h/2 from its foot (at r = h/2 it still hides
-/// sin² up to 0.8, but only across a narrow range of directions).
-pub const MARGIN_FRACTION: f32 = 0.5;
+/// The map reaches this far beyond the prop's footprint, as a fraction of its height: beyond it
+/// a chair hides under ~2 % of the sky from the ground (a path tracer's contact shadow fades to
+/// the same), too faint to draw over whatever stands there.
+pub const MARGIN_FRACTION: f32 = 0.35;
 /// Directions marched from each ground point.
 const DIRECTIONS: usize = 16;
 /// Bins of sin²(elevation) per direction (bits of a u32).
@@ -279,11 +279,11 @@ mod tests {
         let m = occlusion_map(&Prop { primitives: prims }).unwrap();
         let centre = at(&m, 0.0, 0.0);
         let leg = at(&m, 0.36, 0.36);
-        let open = at(&m, 0.0, 0.62);
+        let open = at(&m, 0.55, 0.55);
         assert_eq!(leg, 1.0);
         // Under the top: its 0.8 m square at 0.46 m hides sin² e ≥ 0.57 in every direction.
         assert!(centre > 0.3 && centre < 0.6, "{centre}");
-        // 0.22 m out from the top's edge: it still hides part of the sky on that side.
+        // 0.2 m out from the top's corner: it still hides part of the sky on that side.
         assert!(open < 0.3 && open < centre, "{open}");
         assert!(m.data.iter().all(|v| (0.0..=1.0).contains(v)));
     }
