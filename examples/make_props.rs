@@ -30,6 +30,9 @@ use serde_json::{json, Value};
 const WOOD_LINEAR: [f32; 4] = [0.352, 0.141, 0.045, 1.0];
 /// Linear-RGB traffic orange (sRGB ≈ (255, 100, 0), close to RAL 2009 traffic orange).
 const ORANGE_LINEAR: [f32; 4] = [1.0, 0.127, 0.0, 1.0];
+/// Perceptual roughness of every shipped prop's material (glTF `roughnessFactor`; MTL `Ns` from it):
+/// unfinished wood and plastic, a faint broad highlight.
+const ROUGHNESS: f64 = 0.8;
 /// White, used as the base colour factor under textures (the texture alone gives the colour).
 const WHITE: [f32; 4] = [1.0, 1.0, 1.0, 1.0];
 /// Chair: total height (top of the back posts), metres. The user-study prop of the paper is 1 m.
@@ -469,7 +472,7 @@ fn write_glb(asset: &Asset, path: &Path) -> Result<(), Box<dyn Error>> {
         .iter()
         .map(|m| {
             let mut pbr =
-                json!({"baseColorFactor": m.color, "metallicFactor": 0.0, "roughnessFactor": 0.8});
+                json!({"baseColorFactor": m.color, "metallicFactor": 0.0, "roughnessFactor": ROUGHNESS});
             if let Some(i) = m.image {
                 pbr["baseColorTexture"] = json!({"index": i});
             }
@@ -585,7 +588,11 @@ fn write_obj(asset: &Asset, dir: &Path, stem: &str) -> Result<(), Box<dyn Error>
         writeln!(mtl, "newmtl {}", m.name.replace(' ', "_"))?;
         writeln!(mtl, "Kd {} {} {}", m.color[0], m.color[1], m.color[2])?;
         writeln!(mtl, "d {}", m.color[3])?;
-        writeln!(mtl, "illum 1")?;
+        // The glTF material's specular (dielectric, roughness ROUGHNESS) in MTL terms:
+        // Ks > 0 turns it on, Ns = 2 / r² − 2 gives the same roughness (src/prop/obj_load.rs).
+        writeln!(mtl, "Ks 0.04 0.04 0.04")?;
+        writeln!(mtl, "Ns {:.4}", 2.0 / (ROUGHNESS * ROUGHNESS) - 2.0)?;
+        writeln!(mtl, "illum 2")?;
         if let Some(i) = m.image {
             let (name, bytes) = &asset.images[i];
             std::fs::write(dir.join(name), bytes)?;

@@ -1,13 +1,6 @@
 // Forward pass: the props, lit by the sun (with shadow map) and the photo-tinted ambient, written
-// premultiplied by alpha into a multisampled colour target. Needs common.wgsl.
-
-struct Material {
-    base_color: vec4<f32>,
-};
-
-@group(1) @binding(0) var<uniform> material: Material;
-@group(1) @binding(1) var base_texture: texture_2d<f32>;
-@group(1) @binding(2) var base_sampler: sampler;
+// premultiplied by alpha into a multisampled colour target. Needs common.wgsl and material.wgsl
+// (the material bindings, sampling and shading).
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
@@ -37,21 +30,21 @@ const NORMAL_OFFSET_M: f32 = 0.01;
 
 @fragment
 fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
-    let tex = textureSample(base_texture, base_sampler, in.uv);
-    let base = material.base_color * tex;
     var n = normalize(in.normal);
     if (!front) {
         n = -n;
     }
+    let s = material_surface(in.uv, in.world, n);
+    let alpha = material_alpha(s.base.a);
+    if (alpha < 0.0 || (!front && material.mode.z < 0.5)) {
+        discard;
+    }
     let l = globals.sun_dir.xyz;
-    let ndl = max(dot(n, l), 0.0);
     var vis = 1.0;
-    if (ndl > 0.0) {
+    if (dot(s.n, l) > 0.0) {
         vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y);
     }
-    // Hemisphere ambient: full from the sky above, a little less from the ground below.
-    let hemi = 0.75 + 0.25 * n.y;
-    let light = globals.ambient.rgb * hemi + vec3<f32>(globals.sun_dir.w * ndl * vis);
-    let rgb = base.rgb * light;
-    return vec4<f32>(rgb * base.a, base.a);
+    let v = normalize(globals.cam_to_world[3].xyz - in.world);
+    let rgb = material_shade(s, l, v, globals.sun_dir.w, vis, globals.ambient.rgb);
+    return vec4<f32>(rgb * alpha, alpha);
 }

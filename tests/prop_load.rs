@@ -208,6 +208,14 @@ fn gltf_and_obj_chairs_agree() {
     );
     let (a, b) = (glb.bounds().unwrap(), obj.bounds().unwrap());
     assert!(close(a.min, b.min) && close(a.max, b.max), "{a:?} vs {b:?}");
+    // The same shading: the glTF material's roughness 0.8 is the MTL's Ns, both specular.
+    let (mg, mo) = (&glb.primitives[0].material, &obj.primitives[0].material);
+    assert!(mg.specular && mo.specular);
+    assert!(
+        (mg.roughness - 0.8).abs() < 1e-6 && (mo.roughness - 0.8).abs() < 1e-4,
+        "{mg:?} {mo:?}"
+    );
+    assert_eq!((mg.metallic, mo.metallic), (0.0, 0.0));
     // Same base colour in both (MTL Kd written as the glTF linear factor) and the same generated
     // oak texture (issue 17: the chair is no longer one flat brown).
     assert_eq!(glb.primitives[0].base_color, obj.primitives[0].base_color);
@@ -323,6 +331,55 @@ fn gltf_with_data_uris() {
     let p = &prop.primitives[0];
     assert_eq!(p.positions, QUAD.to_vec());
     assert_eq!(p.texture.as_ref().unwrap().rgba8[4..8], [0, 255, 0, 255]);
+}
+
+#[test]
+fn gltf_pbr_materials_are_loaded() {
+    // Issue 17: metallic-roughness, normal and occlusion textures, alpha mode, double-sided.
+    let dir = scratch("pbr");
+    let (b, _) = quad_buffer(QUAD);
+    let buf_uri = format!("data:application/octet-stream;base64,{}", base64(&b));
+    let img_uri = format!("data:image/png;base64,{}", base64(&quad_texture()));
+    let mut doc = simple_quad_gltf(&buf_uri, Some(&img_uri));
+    doc["materials"][0] = json!({
+        "pbrMetallicRoughness": {
+            "baseColorTexture": {"index": 0},
+            "metallicFactor": 0.25, "roughnessFactor": 0.6,
+            "metallicRoughnessTexture": {"index": 0}
+        },
+        "normalTexture": {"index": 0, "scale": 0.5},
+        "occlusionTexture": {"index": 0, "strength": 0.7},
+        "alphaMode": "MASK", "alphaCutoff": 0.3, "doubleSided": true
+    });
+    let path = dir.join("pbr.gltf");
+    write_json(&path, &doc);
+    let prop = Prop::load(&path).unwrap();
+    let m = &prop.primitives[0].material;
+    assert_eq!((m.metallic, m.roughness), (0.25, 0.6));
+    assert_eq!((m.normal_scale, m.occlusion_strength), (0.5, 0.7));
+    assert_eq!(m.alpha_mode, svm_insert::prop::AlphaMode::Mask(0.3));
+    assert!(m.double_sided && m.specular);
+    for t in [&m.metallic_roughness, &m.normal, &m.occlusion] {
+        assert_eq!(t.as_ref().unwrap().rgba8[4..8], [0, 255, 0, 255]);
+    }
+    // The defaults: opaque, single-sided, metallic and roughness 1, no maps.
+    doc["materials"][0] = json!({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}});
+    write_json(&path, &doc);
+    let m = Prop::load(&path).unwrap().primitives[0].material.clone();
+    assert_eq!(m.alpha_mode, svm_insert::prop::AlphaMode::Opaque);
+    assert!(!m.double_sided && m.normal.is_none() && m.occlusion.is_none());
+    assert_eq!((m.metallic, m.roughness), (1.0, 1.0));
+    // A map on another texture-coordinate set than the base colour's is refused.
+    doc["materials"][0] = json!({
+        "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}},
+        "normalTexture": {"index": 0, "texCoord": 1}
+    });
+    write_json(&path, &doc);
+    assert_err(
+        &path,
+        |e| e.to_string().contains("TEXCOORD_1"),
+        "normal map on TEXCOORD_1",
+    );
 }
 
 #[test]

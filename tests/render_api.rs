@@ -111,6 +111,7 @@ fn errors_are_reported() {
             indices: vec![0, 1, 7],
             base_color: [1.0; 4],
             texture: None,
+            material: Default::default(),
         }],
     };
     assert!(matches!(r.upload(&bad), Err(RenderError::InvalidProp(_))));

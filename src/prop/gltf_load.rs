@@ -18,8 +18,8 @@ use gltf::mesh::Mode;
 
 use super::uri::{resolve_uri, Files, Target};
 use super::{
-    decode_texture, flat_shade, transform_primitive, Budget, Primitive, Prop, PropError, Result,
-    Texture, DEFAULT_BASE_COLOR, MAX_NODE_DEPTH, MAX_TEXTURE_SIDE,
+    decode_texture, flat_shade, transform_primitive, AlphaMode, Budget, Material, Primitive, Prop,
+    PropError, Result, Texture, DEFAULT_BASE_COLOR, MAX_NODE_DEPTH, MAX_TEXTURE_SIDE,
 };
 
 /// Most texels decoded over all of one prop's textures: the area of one
@@ -372,6 +372,7 @@ impl<'a> Loader<'a> {
             ),
             None => (None, 0),
         };
+        let pbr_material = self.material(&material, uv_set)?;
         let uvs: Vec<[f32; 2]> = match primitive.get(&gltf::Semantic::TexCoords(uv_set)) {
             Some(acc) => {
                 let e = self.elements(
@@ -417,6 +418,7 @@ impl<'a> Loader<'a> {
                 indices,
                 base_color,
                 texture,
+                material: pbr_material,
             },
             None => {
                 let f = flat_shade(&positions, &uvs, &indices);
@@ -430,10 +432,84 @@ impl<'a> Loader<'a> {
                     indices: f.indices,
                     base_color,
                     texture,
+                    material: pbr_material,
                 }
             }
         };
         Ok(Some(p))
+    }
+
+    /// The material beyond the base colour. Its textures must use the base colour's texture
+    /// coordinates (`uv_set`; TEXCOORD_0 without a base-colour texture): one set per primitive is
+    /// loaded, so a texture on another set is refused.
+    fn material(&mut self, m: &gltf::Material, uv_set: u32) -> Result<Material> {
+        let pbr = m.pbr_metallic_roughness();
+        let finite = |name: &str, v: f32| -> Result<f32> {
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(PropError::Unsupported {
+                    path: self.path.to_path_buf(),
+                    what: format!("a non-finite {name}"),
+                })
+            }
+        };
+        let check_set = |name: &str, set: u32| -> Result<()> {
+            if set == uv_set {
+                Ok(())
+            } else {
+                Err(PropError::Unsupported {
+                    path: self.path.to_path_buf(),
+                    what: format!(
+                        "a {name} on TEXCOORD_{set} (the base colour uses TEXCOORD_{uv_set})"
+                    ),
+                })
+            }
+        };
+        let metallic_roughness = match pbr.metallic_roughness_texture() {
+            Some(info) => {
+                check_set("metallicRoughnessTexture", info.tex_coord())?;
+                Some(self.texture(&info.texture().source())?)
+            }
+            None => None,
+        };
+        let (normal, normal_scale) = match m.normal_texture() {
+            Some(info) => {
+                check_set("normalTexture", info.tex_coord())?;
+                (Some(self.texture(&info.texture().source())?), info.scale())
+            }
+            None => (None, 1.0),
+        };
+        let (occlusion, occlusion_strength) = match m.occlusion_texture() {
+            Some(info) => {
+                check_set("occlusionTexture", info.tex_coord())?;
+                (
+                    Some(self.texture(&info.texture().source())?),
+                    info.strength(),
+                )
+            }
+            None => (None, 1.0),
+        };
+        let alpha_mode = match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+            gltf::material::AlphaMode::Mask => {
+                AlphaMode::Mask(finite("alphaCutoff", m.alpha_cutoff().unwrap_or(0.5))?)
+            }
+            gltf::material::AlphaMode::Blend => AlphaMode::Blend,
+        };
+        Ok(Material {
+            metallic: finite("metallicFactor", pbr.metallic_factor())?.clamp(0.0, 1.0),
+            roughness: finite("roughnessFactor", pbr.roughness_factor())?.clamp(0.0, 1.0),
+            metallic_roughness,
+            normal,
+            normal_scale: finite("normalTexture.scale", normal_scale)?,
+            occlusion,
+            occlusion_strength: finite("occlusionTexture.strength", occlusion_strength)?
+                .clamp(0.0, 1.0),
+            alpha_mode,
+            double_sided: m.double_sided(),
+            specular: true,
+        })
     }
 
     /// Decodes (once) the image behind a base-colour texture.

@@ -194,6 +194,60 @@ pub struct Texture {
     pub rgba8: Vec<u8>,
 }
 
+/// How a material's alpha is used (glTF 2.0 `alphaMode`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AlphaMode {
+    /// Alpha ignored: fully opaque.
+    Opaque,
+    /// Opaque where alpha ≥ the cutoff, absent elsewhere.
+    Mask(f32),
+    /// Blended by alpha.
+    Blend,
+}
+
+/// The glTF 2.0 metallic-roughness material beyond the base colour. Textures share the
+/// primitive's texture coordinates and are linear (not sRGB), RGBA8.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Material {
+    /// Metalness factor in [0, 1] (multiplies the texture's blue channel).
+    pub metallic: f32,
+    /// Perceptual roughness factor in [0, 1] (multiplies the texture's green channel).
+    pub roughness: f32,
+    /// `metallicRoughnessTexture`: G roughness, B metallic.
+    pub metallic_roughness: Option<Texture>,
+    /// `normalTexture` (tangent space, +Y up in the image) and its scale.
+    pub normal: Option<Texture>,
+    pub normal_scale: f32,
+    /// `occlusionTexture` (R: ambient occlusion) and its strength.
+    pub occlusion: Option<Texture>,
+    pub occlusion_strength: f32,
+    pub alpha_mode: AlphaMode,
+    /// Whether back faces are drawn (with their normals flipped).
+    pub double_sided: bool,
+    /// Whether the surface gets a specular (GGX) sun highlight and Fresnel-weighted ambient: true
+    /// for glTF materials (metallic-roughness by definition); false for OBJ and plain primitives,
+    /// which are shaded diffuse (Lambert) as before.
+    pub specular: bool,
+}
+
+impl Default for Material {
+    /// Diffuse only, alpha blended, double-sided: how props were shaded before materials.
+    fn default() -> Self {
+        Self {
+            metallic: 0.0,
+            roughness: 1.0,
+            metallic_roughness: None,
+            normal: None,
+            normal_scale: 1.0,
+            occlusion: None,
+            occlusion_strength: 1.0,
+            alpha_mode: AlphaMode::Blend,
+            double_sided: true,
+            specular: false,
+        }
+    }
+}
+
 /// One triangle list with one material.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Primitive {
@@ -209,6 +263,8 @@ pub struct Primitive {
     pub base_color: [f32; 4],
     /// Optional base-colour texture.
     pub texture: Option<Texture>,
+    /// The rest of the material (metallic-roughness, normal and occlusion maps, alpha mode).
+    pub material: Material,
 }
 
 impl Primitive {
@@ -572,6 +628,7 @@ mod tests {
                 indices: vec![0, 1, 2],
                 base_color: DEFAULT_BASE_COLOR,
                 texture: None,
+                material: Material::default(),
             }],
         }
     }

@@ -99,6 +99,7 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
             vec![[0.0; 2]; n]
         };
         let material = mesh.material_id.and_then(|i| materials.get(i));
+        let pbr = material.map_or_else(crate::prop::Material::default, mtl_material);
         let (base_color, texture) = match material {
             Some(m) => {
                 let texture = match &m.diffuse_texture {
@@ -170,6 +171,7 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
                 indices: mesh.indices,
                 base_color,
                 texture,
+                material: pbr.clone(),
             }
         } else {
             let f = flat_shade(&positions, &uvs, &mesh.indices);
@@ -181,6 +183,7 @@ pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Prop> {
                 indices: f.indices,
                 base_color,
                 texture,
+                material: pbr.clone(),
             }
         };
         prop.primitives.push(primitive);
@@ -256,5 +259,26 @@ fn load_mtl(files: &dyn Files, obj: &Path, mtl: &Path) -> Result<tobj::MTLLoadRe
     match tobj::load_mtl_buf(&mut BufReader::new(&bytes[..])) {
         Err(source) => Err(PropError::Obj { path: file, source }),
         ok => Ok(ok),
+    }
+}
+
+/// The shading of an MTL material: diffuse only (as before materials) unless it has a specular
+/// colour `Ks` above zero, then the glTF-like specular shading with the roughness of its Phong
+/// exponent `Ns` (`r = √(2 / (Ns + 2))`, the Blinn-Phong ↔ Beckmann correspondence; `Ns` 0 when
+/// missing: fully rough), dielectric.
+fn mtl_material(m: &tobj::Material) -> crate::prop::Material {
+    let ks = m.specular.unwrap_or([0.0; 3]);
+    if !ks.iter().any(|&k| k.is_finite() && k > 0.0) {
+        return crate::prop::Material::default();
+    }
+    let ns = m
+        .shininess
+        .filter(|v| v.is_finite())
+        .unwrap_or(0.0)
+        .max(0.0);
+    crate::prop::Material {
+        roughness: (2.0 / (ns + 2.0)).sqrt().clamp(0.0, 1.0),
+        specular: true,
+        ..crate::prop::Material::default()
     }
 }

@@ -11,7 +11,7 @@ use glam::Vec3;
 use wgpu::util::DeviceExt;
 
 use super::RenderError;
-use crate::prop::{Primitive, Prop, Texture};
+use crate::prop::{AlphaMode, Primitive, Prop, Texture};
 
 /// One interleaved vertex.
 #[repr(C)]
@@ -35,11 +35,74 @@ pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
     }
 }
 
-/// Material uniform of the forward shader.
+/// Material uniform of the forward shader (`shaders/material.wgsl`'s `Material`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 struct MaterialUniform {
     base_color: [f32; 4],
+    /// metallic, roughness, normal scale, occlusion strength
+    pbr: [f32; 4],
+    /// alpha mode (0 opaque, 1 mask, 2 blend), alpha cutoff, double-sided, specular
+    mode: [f32; 4],
+    /// has a metallic-roughness, a normal, an occlusion texture
+    maps: [f32; 4],
+}
+
+impl MaterialUniform {
+    fn of(p: &Primitive) -> Self {
+        let m = &p.material;
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        let (mode, cutoff) = match m.alpha_mode {
+            AlphaMode::Opaque => (0.0, 0.0),
+            AlphaMode::Mask(c) => (1.0, c),
+            AlphaMode::Blend => (2.0, 0.0),
+        };
+        Self {
+            base_color: p.base_color,
+            pbr: [
+                m.metallic,
+                m.roughness,
+                m.normal_scale,
+                m.occlusion_strength,
+            ],
+            mode: [mode, cutoff, flag(m.double_sided), flag(m.specular)],
+            maps: [
+                flag(m.metallic_roughness.is_some()),
+                flag(m.normal.is_some()),
+                flag(m.occlusion.is_some()),
+                0.0,
+            ],
+        }
+    }
+}
+
+/// A texture with its mip chain on the GPU: sRGB (base colour) or linear (data maps).
+fn upload_texture(ctx: &UploadContext<'_>, t: &Texture, srgb: bool) -> wgpu::TextureView {
+    let (data, levels) = mip_chain_of(t, srgb);
+    let tex = ctx.device.create_texture_with_data(
+        ctx.queue,
+        &wgpu::TextureDescriptor {
+            label: Some(if srgb { "base colour" } else { "material map" }),
+            size: wgpu::Extent3d {
+                width: t.width,
+                height: t.height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: levels,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: if srgb {
+                wgpu::TextureFormat::Rgba8UnormSrgb
+            } else {
+                wgpu::TextureFormat::Rgba8Unorm
+            },
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        &data,
+    );
+    tex.create_view(&wgpu::TextureViewDescriptor::default())
 }
 
 /// One uploaded primitive.
@@ -92,8 +155,25 @@ pub fn material_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
                 ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
                 count: None,
             },
+            map_entry(3),
+            map_entry(4),
+            map_entry(5),
         ],
     })
+}
+
+/// A material map's layout entry (metallic-roughness, normal, occlusion: bindings 3–5).
+fn map_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable: true },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
+        count: None,
+    }
 }
 
 /// Everything [`upload`] needs from the renderer.
@@ -148,35 +228,20 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("material"),
-                contents: bytemuck::bytes_of(&MaterialUniform {
-                    base_color: prim.base_color,
-                }),
+                contents: bytemuck::bytes_of(&MaterialUniform::of(prim)),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
-        let own_view = prim.texture.as_ref().map(|t| {
-            let (data, levels) = mip_chain(t);
-            let tex = ctx.device.create_texture_with_data(
-                ctx.queue,
-                &wgpu::TextureDescriptor {
-                    label: Some("base colour"),
-                    size: wgpu::Extent3d {
-                        width: t.width,
-                        height: t.height,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: levels,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                    view_formats: &[],
-                },
-                wgpu::util::TextureDataOrder::LayerMajor,
-                &data,
-            );
-            tex.create_view(&wgpu::TextureViewDescriptor::default())
-        });
-        let view = own_view.as_ref().unwrap_or(ctx.white);
+        let m = &prim.material;
+        let own =
+            |t: &Option<Texture>, srgb: bool| t.as_ref().map(|t| upload_texture(ctx, t, srgb));
+        let views = [
+            own(&prim.texture, true),
+            own(&m.metallic_roughness, false),
+            own(&m.normal, false),
+            own(&m.occlusion, false),
+        ];
+        let view =
+            |k: usize| wgpu::BindingResource::TextureView(views[k].as_ref().unwrap_or(ctx.white));
         let material = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("material"),
             layout: ctx.layout,
@@ -187,11 +252,23 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
                 },
                 wgpu::BindGroupEntry {
                     binding: 1,
-                    resource: wgpu::BindingResource::TextureView(view),
+                    resource: view(0),
                 },
                 wgpu::BindGroupEntry {
                     binding: 2,
                     resource: wgpu::BindingResource::Sampler(ctx.sampler),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: view(1),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: view(2),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: view(3),
                 },
             ],
         });
@@ -215,6 +292,12 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
 /// The full mip chain of an sRGB texture, level 0 first, and its level count. Each level is a
 /// 2×2 box filter of the one above in linear light, weighted by alpha (no dark fringes).
 pub fn mip_chain(t: &Texture) -> (Vec<u8>, u32) {
+    mip_chain_of(t, true)
+}
+
+/// [`mip_chain`] of an sRGB (`srgb`) or a linear data texture (a plain 2×2 box filter of each
+/// channel: metallic-roughness, normals, occlusion).
+pub fn mip_chain_of(t: &Texture, srgb: bool) -> (Vec<u8>, u32) {
     let mut data = t.rgba8.clone();
     let (mut w, mut h) = (t.width as usize, t.height as usize);
     let mut levels = 1;
@@ -232,16 +315,26 @@ pub fn mip_chain(t: &Texture) -> (Vec<u8>, u32) {
                     let sx = (2 * x + dx).min(w - 1);
                     let sy = (2 * y + dy).min(h - 1);
                     let p = &level[(sy * w + sx) * 4..][..4];
-                    let a = f32::from(p[3]) / 255.0;
+                    let a = if srgb { f32::from(p[3]) / 255.0 } else { 1.0 };
                     for k in 0..3 {
-                        acc[k] += decode[p[k] as usize] * a;
+                        let v = if srgb {
+                            decode[p[k] as usize]
+                        } else {
+                            f32::from(p[k]) / 255.0
+                        };
+                        acc[k] += v * a;
                     }
-                    acc[3] += a;
+                    acc[3] += if srgb { a } else { f32::from(p[3]) / 255.0 };
                 }
                 let o = &mut next[(y * nw + x) * 4..][..4];
                 for k in 0..3 {
-                    let c = if acc[3] > 0.0 { acc[k] / acc[3] } else { 0.0 };
-                    o[k] = (crate::color::linear_to_srgb(c) * 255.0).round() as u8;
+                    let c = if srgb {
+                        let c = if acc[3] > 0.0 { acc[k] / acc[3] } else { 0.0 };
+                        crate::color::linear_to_srgb(c)
+                    } else {
+                        acc[k] / 4.0
+                    };
+                    o[k] = (c * 255.0).round() as u8;
                 }
                 o[3] = (acc[3] / 4.0 * 255.0).round() as u8;
             }
@@ -279,7 +372,9 @@ fn check_primitive(k: usize, p: &Primitive, max_dim: u32) -> Result<(), RenderEr
             "primitive {k}: non-finite position"
         )));
     }
-    if let Some(t) = &p.texture {
+    let m = &p.material;
+    let textures = [&p.texture, &m.metallic_roughness, &m.normal, &m.occlusion];
+    for t in textures.into_iter().flatten() {
         if t.width == 0 || t.height == 0 || t.width > max_dim || t.height > max_dim {
             return Err(RenderError::InvalidProp(format!(
                 "primitive {k}: texture size {}×{} not in 1..={max_dim}",

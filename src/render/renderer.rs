@@ -281,6 +281,7 @@ impl Renderer {
                     height: 4,
                     rgba8: vec![200; 64],
                 }),
+                material: crate::prop::Material::default(),
             }],
         };
         let gpu = self.upload(&tri)?;

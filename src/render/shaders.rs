@@ -2,14 +2,21 @@
 //!
 //! # Conventions
 //! `shaders/common.wgsl` holds the declarations shared by every pass (globals, shadow map,
-//! helpers); each pass file in `shaders/` is compiled as `common.wgsl` followed by the pass file.
+//! helpers); each pass file in `shaders/` is compiled as `common.wgsl` followed by the pass file
+//! (the forward pass by `material.wgsl` and `forward.wgsl`, its material helpers kept apart).
 
 /// Shared declarations (no entry points).
 pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
 /// Shadow (depth-only) pass.
 pub const SHADOW: &str = include_str!("../../shaders/shadow.wgsl");
-/// Forward (prop) pass.
-pub const FORWARD: &str = include_str!("../../shaders/forward.wgsl");
+/// Material bindings, sampling and shading of the forward pass (a helper, no entry points).
+pub const MATERIAL: &str = include_str!("../../shaders/material.wgsl");
+/// Forward (prop) pass: `material.wgsl` followed by `forward.wgsl`.
+pub const FORWARD: &str = concat!(
+    include_str!("../../shaders/material.wgsl"),
+    "\n",
+    include_str!("../../shaders/forward.wgsl")
+);
 /// Ground shadow-catcher pass.
 pub const GROUND: &str = include_str!("../../shaders/ground.wgsl");
 
@@ -56,6 +63,8 @@ mod tests {
     #[test]
     fn every_shader_parses_and_validates() {
         validate("common.wgsl", COMMON);
+        // The material helpers on their own (with the declarations they use).
+        validate("material.wgsl", &combined(MATERIAL));
         for (name, src) in PASSES {
             validate(name, &combined(src));
         }
@@ -63,7 +72,12 @@ mod tests {
 
     #[test]
     fn every_file_in_shaders_dir_is_a_known_pass() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+        // The crate's own folder, or the libtorch plugin's (torch/), which compiles these sources.
+        let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = [manifest.join("shaders"), manifest.join("../shaders")]
+            .into_iter()
+            .find(|d| d.is_dir())
+            .unwrap();
         let mut names: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -71,7 +85,9 @@ mod tests {
             .collect();
         names.sort();
         let mut known: Vec<String> = PASSES.iter().map(|(n, _)| n.to_string()).collect();
+        // Helpers: common.wgsl before every pass, material.wgsl before the forward pass.
         known.push("common.wgsl".into());
+        known.push("material.wgsl".into());
         known.sort();
         assert_eq!(
             names, known,

@@ -27,6 +27,7 @@ pub fn box_primitive(lo: Vec3, hi: Vec3, color: [f32; 4]) -> Primitive {
         indices: Vec::new(),
         base_color: color,
         texture: None,
+        material: Default::default(),
     };
     add_box(&mut p, lo, hi);
     p
