@@ -42,9 +42,13 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     let l = globals.sun_dir.xyz;
     var vis = 1.0;
     if (dot(s.n, l) > 0.0) {
-        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y);
+        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y, in.clip.xy);
     }
+    // Sky light from above and light bounced off the sunlit ground from below, each over the
+    // half of the surface's view it fills (a diffuse surface facing up sees only the sky).
+    let up = 0.5 + 0.5 * s.n.y;
+    let ambient = globals.ambient.rgb * up + globals.ground.rgb * (1.0 - up);
     let v = normalize(globals.cam_to_world[3].xyz - in.world);
-    let rgb = material_shade(s, l, v, globals.sun_dir.w, vis, globals.ambient.rgb);
+    let rgb = material_shade(s, l, v, globals.sun_dir.w, vis, ambient);
     return vec4<f32>(rgb * alpha, alpha);
 }

@@ -1,6 +1,6 @@
 // Materials of the forward pass: the glTF 2.0 metallic-roughness material (base colour,
 // metallic-roughness, normal and occlusion textures, alpha modes, double-sided) and its shading
-// under the sun and the ambient light. Needs common.wgsl; forward.wgsl follows it.
+// under the sun and the ambient (sky and ground) light. Needs common.wgsl; forward.wgsl follows it.
 //
 // Conventions: colours linear; texture coordinates glTF's (v down); the normal map is tangent
 // space with +X along increasing u and +Y up in the image (decreasing v), the tangent frame is
@@ -87,14 +87,13 @@ fn material_alpha(a: f32) -> f32 {
 }
 
 // Outgoing linear radiance: the sun (irradiance `sun`, direction `l`, visibility `vis`) and the
-// hemisphere ambient, seen from direction `v`.
+// ambient irradiance reaching the surface (`ambient`: sky and ground light, forward.wgsl), seen
+// from direction `v`.
 fn material_shade(s: Surface, l: vec3<f32>, v: vec3<f32>, sun: f32, vis: f32, ambient: vec3<f32>) -> vec3<f32> {
     let n = s.n;
     let ndl = max(dot(n, l), 0.0);
-    // Hemisphere ambient: full from the sky above, a little less from the ground below.
-    let hemi = 0.75 + 0.25 * n.y;
     if (material.mode.w < 0.5) {
-        return s.base.rgb * (ambient * hemi * s.ao + vec3<f32>(sun * ndl * vis));
+        return s.base.rgb * (ambient * s.ao + vec3<f32>(sun * ndl * vis));
     }
     let diffuse = s.base.rgb * (1.0 - s.metallic);
     let f0 = mix(vec3<f32>(DIELECTRIC_F0), s.base.rgb, s.metallic);
@@ -114,6 +113,6 @@ fn material_shade(s: Surface, l: vec3<f32>, v: vec3<f32>, sun: f32, vis: f32, am
     let direct = (diffuse * (vec3<f32>(1.0) - f) + PI * f * d * vis_term) * sun * ndl * vis;
     // Ambient: diffuse plus a Fresnel-weighted reflection of the same uniform surroundings.
     let fa = f0 + (max(vec3<f32>(1.0 - s.roughness), f0) - f0) * pow(1.0 - ndv, 5.0);
-    let indirect = ambient * hemi * s.ao * (diffuse * (vec3<f32>(1.0) - fa) + fa);
+    let indirect = ambient * s.ao * (diffuse * (vec3<f32>(1.0) - fa) + fa);
     return direct + indirect;
 }

@@ -122,6 +122,8 @@ pub struct GpuProp {
     /// Axis-aligned bounds of all positions in the prop's own frame.
     pub bounds_min: Vec3,
     pub bounds_max: Vec3,
+    /// The sky-occlusion map of the ground around it (set by [`super::Renderer::upload`]).
+    pub occlusion: Option<super::ground::GpuOcclusion>,
 }
 
 /// Bind group layout of a material (group 1 of the forward pass).
@@ -286,6 +288,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
         primitives,
         bounds_min,
         bounds_max,
+        occlusion: None,
     })
 }
 
@@ -356,7 +359,7 @@ fn check_primitive(k: usize, p: &Primitive, max_dim: u32) -> Result<(), RenderEr
             p.uvs.len()
         )));
     }
-    if p.indices.len() % 3 != 0 {
+    if !p.indices.len().is_multiple_of(3) {
         return Err(RenderError::InvalidProp(format!(
             "primitive {k}: {} indices is not a multiple of 3",
             p.indices.len()
