@@ -107,9 +107,10 @@ fn no_chair_is_placed_behind_the_nearer_lamp_post() {
         stderr.contains("not placed: an upright outline standing nearer"),
         "{stderr}"
     );
-    // Beside the people (the default), no chair lands behind it either: every placed chair's
-    // pixels are clear of the post's column between its foot and the lamp.
-    let out = dir.join("demo.png");
+    // Beside the people (the default), no chair lands behind it either: no chair's pixel lies on
+    // the post's column between its foot and the lamp (the prop layer; faint ground shadows and
+    // sky occlusion may reach it).
+    let layers = dir.join("layers");
     let st = bin()
         .arg(root().join("assets/demo/vtest.jpg"))
         .arg("--objects")
@@ -117,17 +118,17 @@ fn no_chair_is_placed_behind_the_nearer_lamp_post() {
         .arg("--prop")
         .arg(root().join("assets/props/chair.glb"))
         .args(["--height", "1.0", "-o"])
-        .arg(&out)
+        .arg(dir.join("demo.png"))
+        .arg("--layers")
+        .arg(&layers)
         .output()
         .unwrap();
     assert_ok(&st);
-    let photo = image::open(root().join("assets/demo/vtest.jpg"))
-        .unwrap()
-        .to_rgb8();
-    let result = image::open(&out).unwrap().to_rgb8();
+    let prop = image::open(layers.join("prop.png")).unwrap().to_rgba8();
+    assert!(prop.pixels().filter(|p| p.0[3] > 0).count() > 1000);
     for y in 60..385 {
         for x in 424..436 {
-            assert_eq!(result.get_pixel(x, y), photo.get_pixel(x, y), "({x}, {y})");
+            assert_eq!(prop.get_pixel(x, y).0[3], 0, "({x}, {y})");
         }
     }
 }

@@ -4,9 +4,13 @@
 //! front of a rendered prop, their masks from the segmentation network, and the mattes the
 //! composite applies ([`crate::composite::occlusion`]).
 //!
-//! A person is a candidate when their feet (the bottom centre of their box) stand nearer than the
-//! farthest prop and the frame draws a prop or a shadow inside their mask's rectangle; only then is the
-//! segmentation network loaded (once per [`PropCache`]) and run, on the candidates alone.
+//! A person is a candidate when their feet (the bottom centre of their box) stand nearer than a
+//! prop whose image box meets their mask's rectangle, and the frame draws some of a prop there;
+//! only then is the segmentation network (and with it libtorch) loaded, once per [`PropCache`],
+//! and run, on the candidates alone. A prop's shadow alone does not call for it: props placed
+//! beside people keep clear of every person's box (`scene`), so the main command with `--objects`
+//! needs no network unless a prop is placed behind someone (`--at`); a candidate's mask then hides
+//! the shadow behind them too.
 //!
 //! # Conventions
 //! As in [`crate::composite::occlusion`]: ground distances in metres from the point under the
@@ -68,7 +72,7 @@ pub fn prop_extents(p: &Prepared) -> Result<Vec<PropExtent>> {
         .collect())
 }
 
-/// Whether the frame draws anything (prop or shadow) inside the image rectangle `[x0, y0, x1, y1)`.
+/// Whether the frame draws some of a prop inside the image rectangle `[x0, y0, x1, y1)`.
 fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
     let r = frame.rect;
     let (xa, xb) = (x0.max(r.x), x1.min(r.x + r.width));
@@ -76,7 +80,7 @@ fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
     (ya..yb).any(|y| {
         (xa..xb).any(|x| {
             let i = ((y - r.y) * r.width + (x - r.x)) as usize;
-            frame.prop[i][3] > 0.0 || frame.shadow[i] > 0.0
+            frame.prop[i][3] > 0.0
         })
     })
 }
@@ -89,7 +93,6 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
         return Ok(None);
     }
     let props = prop_extents(p)?;
-    let farthest = props.iter().map(|e| e.distance_m).fold(0.0, f64::max);
     let (w, h) = (p.photo.width(), p.photo.height());
     let candidates: Vec<([f64; 4], f64)> = p
         .estimate
@@ -100,7 +103,16 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
             let b = o.bbox;
             let feet = DVec2::new(0.5 * (b[0] + b[2]), b[3]);
             let d = ground_distance_at(&p.camera, feet);
-            (d < farthest && draws_within(frame, mask_rect(&b, w, h))).then_some((b, d))
+            let m = mask_rect(&b, w, h);
+            let behind = props.iter().any(|e| {
+                let q = e.bbox_px;
+                d < e.distance_m
+                    && f64::from(m[0]) < q[2]
+                    && f64::from(m[2]) > q[0]
+                    && f64::from(m[1]) < q[3]
+                    && f64::from(m[3]) > q[1]
+            });
+            (behind && draws_within(frame, m)).then_some((b, d))
         })
         .collect();
     if candidates.is_empty() {
