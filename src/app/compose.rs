@@ -4,9 +4,13 @@
 //! front of a rendered prop, their masks from the segmentation network, and the mattes the
 //! composite applies ([`crate::composite::occlusion`]).
 //!
-//! A person is a candidate when their feet (the bottom centre of their box) stand nearer than the
-//! farthest prop and the frame draws a prop or a shadow inside their mask's rectangle; only then is the
-//! segmentation network loaded (once per [`PropCache`]) and run, on the candidates alone.
+//! A person is a candidate when their feet (the bottom centre of their box) stand nearer than a
+//! prop whose image box meets their mask's rectangle, and the frame draws some of a prop there;
+//! only then is the segmentation network (and with it libtorch) loaded, once per [`PropCache`],
+//! and run, on the candidates alone. A prop's shadow alone does not call for it: props placed
+//! beside people keep clear of every person's box (`scene`), so the main command with `--objects`
+//! needs no network unless a prop is placed behind someone (`--at`); a candidate's mask then hides
+//! the shadow behind them too.
 //!
 //! # Conventions
 //! As in [`crate::composite::occlusion`]: ground distances in metres from the point under the
@@ -94,7 +98,6 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
         return Ok(None);
     }
     let props = prop_extents(p)?;
-    let farthest = props.iter().map(|e| e.distance_m).fold(0.0, f64::max);
     let (w, h) = (p.photo.width(), p.photo.height());
     let candidates: Vec<([f64; 4], f64)> = p
         .estimate
@@ -105,7 +108,16 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
             let b = o.bbox;
             let feet = DVec2::new(0.5 * (b[0] + b[2]), b[3]);
             let d = ground_distance_at(&p.camera, feet);
-            (d < farthest && draws_within(frame, mask_rect(&b, w, h))).then_some((b, d))
+            let m = mask_rect(&b, w, h);
+            let behind = props.iter().any(|e| {
+                let q = e.bbox_px;
+                d < e.distance_m
+                    && f64::from(m[0]) < q[2]
+                    && f64::from(m[2]) > q[0]
+                    && f64::from(m[1]) < q[3]
+                    && f64::from(m[3]) > q[1]
+            });
+            (behind && draws_within(frame, m)).then_some((b, d))
         })
         .collect();
     if candidates.is_empty() {

@@ -253,6 +253,7 @@ mod tests {
             indices,
             base_color: [1.0; 4],
             texture: None,
+            material: Default::default(),
         }
     }
 
