@@ -63,7 +63,13 @@ mod tests {
 
     #[test]
     fn every_file_in_shaders_dir_is_a_known_pass() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+        // The package root, or the workspace root when the libtorch plugin (torch/) compiles
+        // these sources.
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = [root.join("shaders"), root.join("../shaders")]
+            .into_iter()
+            .find(|d| d.is_dir())
+            .unwrap();
         let mut names: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
