@@ -1,7 +1,8 @@
 //! The photo comes out bit-identical wherever no prop and no shadow is drawn: the whole main
 //! pipeline through the library (estimate, place, render, composite, encode, write), its PNG output
-//! decoded and compared pixel by pixel with the decoded input, against the rendered frame's own
-//! float coverage (not its 8-bit layers, which round faint edges to zero).
+//! decoded and compared pixel by pixel with the decoded input, against the composited frame's own
+//! float coverage (the render blurred to the photo's sharpness, issue 17; not its 8-bit layers,
+//! which round faint edges to zero).
 
 mod common;
 
@@ -24,8 +25,9 @@ fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
     opts.output = Some(out.clone());
     let inserter = Inserter::new().unwrap();
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
-    let (frame, ms) = inserter.render(&p).unwrap();
-    inserter.finish(p, &frame, ms).unwrap();
+    let (rendered, ms) = inserter.render(&p).unwrap();
+    let frame = inserter.composite(&p, &rendered).unwrap().frame;
+    inserter.finish(p, &rendered, ms).unwrap();
 
     let input = image::open(&photo).unwrap().to_rgb8();
     let output = image::open(&out).unwrap().to_rgb8();

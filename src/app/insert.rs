@@ -464,6 +464,12 @@ impl Inserter {
         Ok((frame, ms(t0)))
     }
 
+    /// The composite of a prepared job's frame as [`Inserter::finish`] makes it (the camera's
+    /// look, occlusion by nearer people), without writing anything.
+    pub fn composite(&self, p: &Prepared, frame: &Frame) -> Result<super::compose::Composited> {
+        super::compose::composite_job(&self.cache, p, frame)
+    }
+
     /// The last CPU stage: composite, encode and write the output (and layers, overlay, JSON).
     pub fn finish(&self, p: Prepared, frame: &Frame, render_ms: f64) -> Result<Finished> {
         let t0 = Instant::now();
