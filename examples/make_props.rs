@@ -302,6 +302,15 @@ fn stripes_texture() -> image::RgbaImage {
     })
 }
 
+/// A 32-bit integer hash (Chris Wellons' "lowbias32"): the textures' deterministic grain.
+fn hash(x: u32) -> u32 {
+    let mut x = x ^ (x >> 16);
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^ (x >> 16)
+}
+
 /// 128 × 128 sRGB oak texture for the chair: grain along the texture's v axis (each box face maps
 /// to the whole texture, v up the face: along the legs and posts), three growth rings across u that
 /// waver slowly along v, per-column streaks and fine pores; a hash rather than a random generator
@@ -309,13 +318,6 @@ fn stripes_texture() -> image::RgbaImage {
 /// fine grain would be averaged away by the mipmaps. Its mean is close to the earlier flat colour,
 /// [`WOOD_LINEAR`] (sRGB ≈ (160, 105, 60)).
 fn oak_texture() -> image::RgbaImage {
-    fn hash(x: u32) -> u32 {
-        let mut x = x ^ (x >> 16);
-        x = x.wrapping_mul(0x7feb_352d);
-        x ^= x >> 15;
-        x = x.wrapping_mul(0x846c_a68b);
-        x ^ (x >> 16)
-    }
     const SIDE: u32 = 128;
     let mean = WOOD_LINEAR.map(|c| {
         // Linear → sRGB code value.
@@ -343,14 +345,6 @@ fn oak_texture() -> image::RgbaImage {
 /// 128 × 128 sRGB plank texture for the crate: five horizontal planks with a deterministic grain
 /// (a hash, not a random generator, so the file is reproducible), dark gaps, and a frame.
 fn wood_texture() -> image::RgbaImage {
-    fn hash(x: u32) -> u32 {
-        // A 32-bit integer hash (Chris Wellons' "lowbias32").
-        let mut x = x ^ (x >> 16);
-        x = x.wrapping_mul(0x7feb_352d);
-        x ^= x >> 15;
-        x = x.wrapping_mul(0x846c_a68b);
-        x ^ (x >> 16)
-    }
     const SIDE: u32 = 128;
     const PLANK: u32 = SIDE / 5;
     const FRAME: u32 = 10;

@@ -13,6 +13,7 @@ use svm_insert::camera::{focal_from_vfov, Camera};
 use svm_insert::composite::look::{
     add_grain, blur_frame, measure, prop_noise_sigma, silhouette_edge_width, EDGE_WIDTH_PER_SIGMA,
 };
+use svm_insert::composite::occlusion::box_corners;
 use svm_insert::composite::{composite, composite_occluded, PropExtent};
 use svm_insert::render::{Instance, Lighting};
 
@@ -92,15 +93,10 @@ fn a_prop_gets_the_photos_blur_and_grain() {
             &Lighting::default(),
         )
         .unwrap();
-    let corners: Vec<glam::DVec3> = (0..8)
-        .map(|i| {
-            glam::DVec3::new(
-                0.2 + if i & 1 == 0 { -0.3 } else { 0.3 },
-                if i & 2 == 0 { 0.0 } else { 0.8 },
-                -5.0 + if i & 4 == 0 { -0.3 } else { 0.3 },
-            )
-        })
-        .collect();
+    let corners = box_corners(
+        glam::DVec3::new(-0.1, 0.0, -5.3),
+        glam::DVec3::new(0.5, 0.8, -4.7),
+    );
     let extent = PropExtent::from_corners(&cam, &corners).unwrap();
 
     let look = measure(&img, &frame, &[extent.bbox_px]);

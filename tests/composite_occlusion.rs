@@ -8,6 +8,7 @@ mod render_support;
 use glam::{DVec2, DVec3, Mat4, Vec3};
 use render_support::{chair, photo, renderer};
 use svm_insert::camera::{focal_from_vfov, Camera};
+use svm_insert::composite::occlusion::box_corners;
 use svm_insert::composite::{
     composite, composite_occluded, write_layers_occluded, Occluder, Occlusion, PropExtent,
 };
@@ -32,15 +33,10 @@ fn scene() -> (Camera, Frame, PropExtent) {
             &Lighting::default(),
         )
         .unwrap();
-    let corners: Vec<DVec3> = (0..8)
-        .map(|i| {
-            DVec3::new(
-                if i & 1 == 0 { -0.25 } else { 0.25 },
-                if i & 2 == 0 { 0.0 } else { 1.0 },
-                f64::from(PROP_Z) + if i & 4 == 0 { -0.25 } else { 0.25 },
-            )
-        })
-        .collect();
+    let corners = box_corners(
+        DVec3::new(-0.25, 0.0, f64::from(PROP_Z) - 0.25),
+        DVec3::new(0.25, 1.0, f64::from(PROP_Z) + 0.25),
+    );
     let extent = PropExtent::from_corners(&cam, &corners).unwrap();
     (cam, frame, extent)
 }

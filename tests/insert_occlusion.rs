@@ -12,25 +12,31 @@ use svm_insert::detect::segment::Segmenter;
 /// The front-right person of `assets/demo/vtest.objects.json` (feet at y = 371, 13.4 m away).
 const PERSON: [f64; 4] = [669.0, 257.0, 713.0, 371.0];
 
-fn run(dir: &Path, at: &str) -> (image::RgbImage, image::GrayImage) {
-    let out = dir.join("out.png");
-    let layers = dir.join("layers");
+/// The main command on the demo (its objects file, the chair, 1 m) with `extra` arguments, writing
+/// `dir/out.png` and the layers into `dir/layers`.
+fn demo(dir: &Path, extra: &[&str]) -> std::process::Output {
     let st = bin()
         .arg(root().join("assets/demo/vtest.jpg"))
         .arg("--objects")
         .arg(root().join("assets/demo/vtest.objects.json"))
         .arg("--prop")
         .arg(root().join("assets/props/chair.glb"))
-        .args(["--height", "1.0", "--at", at, "--force", "-o"])
-        .arg(&out)
+        .args(["--height", "1.0", "--force", "-o"])
+        .arg(dir.join("out.png"))
         .arg("--layers")
-        .arg(&layers)
+        .arg(dir.join("layers"))
+        .args(extra)
         .output()
         .unwrap();
     assert_ok(&st);
+    st
+}
+
+fn run(dir: &Path, at: &str) -> (image::RgbImage, image::GrayImage) {
+    demo(dir, &["--at", at]);
     (
-        image::open(&out).unwrap().to_rgb8(),
-        image::open(layers.join("occlusion.png"))
+        image::open(dir.join("out.png")).unwrap().to_rgb8(),
+        image::open(dir.join("layers/occlusion.png"))
             .unwrap()
             .to_luma8(),
     )
@@ -87,19 +93,7 @@ fn no_chair_is_placed_behind_the_nearer_lamp_post() {
     // The demo's lamp post stands at x ≈ 430 px, its foot at y ≈ 390 px; a chair at (435, 330)
     // would stand behind it, one at (300, 400) is clear.
     let dir = scratch("insert-pole");
-    let st = bin()
-        .arg(root().join("assets/demo/vtest.jpg"))
-        .arg("--objects")
-        .arg(root().join("assets/demo/vtest.objects.json"))
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .args([
-            "--height", "1.0", "--at", "435,330", "--at", "300,400", "-o",
-        ])
-        .arg(dir.join("out.png"))
-        .output()
-        .unwrap();
-    assert_ok(&st);
+    let st = demo(&dir, &["--at", "435,330", "--at", "300,400"]);
     let stdout = String::from_utf8_lossy(&st.stdout);
     let stderr = String::from_utf8_lossy(&st.stderr);
     assert!(stdout.contains("placed 1 prop"), "{stdout}");
@@ -110,20 +104,8 @@ fn no_chair_is_placed_behind_the_nearer_lamp_post() {
     // Beside the people (the default), no chair lands behind it either: no chair's pixel lies on
     // the post's column between its foot and the lamp (the prop layer; faint ground shadows and
     // sky occlusion may reach it).
+    demo(&dir, &[]);
     let layers = dir.join("layers");
-    let st = bin()
-        .arg(root().join("assets/demo/vtest.jpg"))
-        .arg("--objects")
-        .arg(root().join("assets/demo/vtest.objects.json"))
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .args(["--height", "1.0", "-o"])
-        .arg(dir.join("demo.png"))
-        .arg("--layers")
-        .arg(&layers)
-        .output()
-        .unwrap();
-    assert_ok(&st);
     let prop = image::open(layers.join("prop.png")).unwrap().to_rgba8();
     assert!(prop.pixels().filter(|p| p.0[3] > 0).count() > 1000);
     for y in 60..385 {

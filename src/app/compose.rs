@@ -18,13 +18,15 @@
 
 use std::sync::Arc;
 
-use glam::{DVec2, DVec3, Vec3};
+use glam::{DVec2, DVec3};
 
 use super::insert::{Prepared, PropCache};
 use super::{Error, Result};
 use crate::composite::composite_with;
 use crate::composite::look::{self, Look};
-use crate::composite::occlusion::{ground_distance_at, Occluder, Occlusion, PropExtent};
+use crate::composite::occlusion::{
+    box_corners, ground_distance_at, Occluder, Occlusion, PropExtent,
+};
 use crate::detect::segment::{mask_rect, Segmenter};
 use crate::objects::ObjectClass;
 use crate::render::Frame;
@@ -51,21 +53,13 @@ pub fn prop_extents(p: &Prepared) -> Result<Vec<PropExtent>> {
         .prop
         .bounds()
         .ok_or_else(|| Error::Prop("the prop has no geometry".into()))?;
-    let corners: Vec<Vec3> = (0..8)
-        .map(|i| {
-            Vec3::new(
-                if i & 1 == 0 { b.min.x } else { b.max.x },
-                if i & 2 == 0 { b.min.y } else { b.max.y },
-                if i & 4 == 0 { b.min.z } else { b.max.z },
-            )
-        })
-        .collect();
+    let corners = box_corners(b.min.as_dvec3(), b.max.as_dvec3());
     Ok(p.model_matrices()?
         .iter()
         .filter_map(|m| {
             let world: Vec<DVec3> = corners
                 .iter()
-                .map(|&c| m.transform_point3(c).as_dvec3())
+                .map(|&c| m.as_dmat4().transform_point3(c))
                 .collect();
             PropExtent::from_corners(&p.camera, &world)
         })

@@ -84,6 +84,17 @@ impl PropExtent {
     }
 }
 
+/// The eight corners of the box `[lo, hi]` (any frame).
+pub fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
+    std::array::from_fn(|i| {
+        DVec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
+
 /// Ground distance (metres) of the point under the camera to a world point on the ground.
 pub fn ground_distance(p: DVec3) -> f64 {
     p.x.hypot(p.z)

@@ -141,31 +141,23 @@ pub fn material_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
                 },
                 count: None,
             },
-            wgpu::BindGroupLayoutEntry {
-                binding: 1,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Texture {
-                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                    view_dimension: wgpu::TextureViewDimension::D2,
-                    multisampled: false,
-                },
-                count: None,
-            },
+            texture_entry(1),
             wgpu::BindGroupLayoutEntry {
                 binding: 2,
                 visibility: wgpu::ShaderStages::FRAGMENT,
                 ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
                 count: None,
             },
-            map_entry(3),
-            map_entry(4),
-            map_entry(5),
+            texture_entry(3),
+            texture_entry(4),
+            texture_entry(5),
         ],
     })
 }
 
-/// A material map's layout entry (metallic-roughness, normal, occlusion: bindings 3–5).
-fn map_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+/// A material texture's layout entry (base colour: binding 1; metallic-roughness, normal,
+/// occlusion: 3–5).
+fn texture_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::FRAGMENT,
