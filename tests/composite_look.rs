@@ -8,14 +8,13 @@ use glam::{Mat4, Vec3};
 use image::{Rgb, RgbImage};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
-use render_support::{box_prop, renderer};
+use render_support::{box_prop, render_one};
 use svm_insert::camera::{focal_from_vfov, Camera};
 use svm_insert::composite::look::{
     add_grain, blur_frame, measure, prop_noise_sigma, silhouette_edge_width, EDGE_WIDTH_PER_SIGMA,
 };
 use svm_insert::composite::occlusion::box_corners;
 use svm_insert::composite::{composite, composite_occluded, PropExtent};
-use svm_insert::render::{Instance, Lighting};
 
 /// The synthetic photo's blur σ (pixels) and noise σ (8-bit values).
 const BLUR: f64 = 1.6;
@@ -77,22 +76,15 @@ fn photo() -> RgbImage {
 fn a_prop_gets_the_photos_blur_and_grain() {
     let cam = camera();
     let img = photo();
-    let r = renderer();
-    let gpu = r
-        .upload(&box_prop(
+    let frame = render_one(
+        &cam,
+        &box_prop(
             Vec3::new(-0.3, 0.0, -0.3),
             Vec3::new(0.3, 0.8, 0.3),
             [0.9, 0.9, 0.9, 1.0],
-        ))
-        .unwrap();
-    let model = Mat4::from_translation(Vec3::new(0.2, 0.0, -5.0));
-    let frame = r
-        .render(
-            &cam,
-            &[Instance { prop: &gpu, model }],
-            &Lighting::default(),
-        )
-        .unwrap();
+        ),
+        Mat4::from_translation(Vec3::new(0.2, 0.0, -5.0)),
+    );
     let corners = box_corners(
         glam::DVec3::new(-0.1, 0.0, -5.3),
         glam::DVec3::new(0.5, 0.8, -4.7),

@@ -6,13 +6,13 @@
 mod render_support;
 
 use glam::{DVec2, DVec3, Mat4, Vec3};
-use render_support::{chair, photo, renderer};
+use render_support::{chair, photo, render_one};
 use svm_insert::camera::{focal_from_vfov, Camera};
 use svm_insert::composite::occlusion::box_corners;
 use svm_insert::composite::{
     composite, composite_occluded, write_layers_occluded, Occluder, Occlusion, PropExtent,
 };
-use svm_insert::render::{Frame, Instance, Lighting};
+use svm_insert::render::Frame;
 
 const PROP_Z: f32 = -5.0;
 
@@ -23,16 +23,11 @@ fn camera() -> Camera {
 
 fn scene() -> (Camera, Frame, PropExtent) {
     let cam = camera();
-    let r = renderer();
-    let gpu = r.upload(&chair()).unwrap();
-    let model = Mat4::from_translation(Vec3::new(0.0, 0.0, PROP_Z));
-    let frame = r
-        .render(
-            &cam,
-            &[Instance { prop: &gpu, model }],
-            &Lighting::default(),
-        )
-        .unwrap();
+    let frame = render_one(
+        &cam,
+        &chair(),
+        Mat4::from_translation(Vec3::new(0.0, 0.0, PROP_Z)),
+    );
     let corners = box_corners(
         DVec3::new(-0.25, 0.0, f64::from(PROP_Z) - 0.25),
         DVec3::new(0.25, 1.0, f64::from(PROP_Z) + 0.25),

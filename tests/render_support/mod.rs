@@ -18,6 +18,22 @@ pub fn renderer() -> &'static Renderer {
     })
 }
 
+/// One prop rendered at `model` under the default light.
+pub fn render_one(
+    cam: &svm_insert::camera::Camera,
+    prop: &Prop,
+    model: glam::Mat4,
+) -> svm_insert::render::Frame {
+    let r = renderer();
+    let gpu = r.upload(prop).unwrap();
+    r.render(
+        cam,
+        &[svm_insert::render::Instance { prop: &gpu, model }],
+        &svm_insert::render::Lighting::default(),
+    )
+    .unwrap()
+}
+
 /// An axis-aligned box with flat normals and per-face uvs.
 pub fn box_primitive(lo: Vec3, hi: Vec3, color: [f32; 4]) -> Primitive {
     let mut p = Primitive {
