@@ -1,6 +1,8 @@
 //! The camera's look, measured: `cargo run --release --example bench_look [-- PHOTO_OR_DIR...]`.
 //!
-//! For the demo (`assets/demo/vtest.jpg` with its objects file, chairs beside the people) and for
+//! With the shipped chair's shape in one flat colour (`chair.obj` with its texture's mean, so that
+//! its faces are flat areas), for the demo (`assets/demo/vtest.jpg` with its objects file, chairs
+//! beside the people) and for
 //! every photo given (a folder: its `*.jpg`/`*.png`, up to `--max N` each, default 6; a chair at
 //! `--at`, default the image point at 50 % of the width and 80 % of the height, the camera height
 //! `--camera-height`, default 1.6 m, people detected), runs the main command's pipeline through
@@ -53,7 +55,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Some((a.parse().ok()?, b.parse().ok()?))
         })
         .unwrap_or((0.5, 0.8));
-    let chair = root.join("assets/props/chair.glb");
+    // The shipped chair's shape in one flat colour (its texture's mean): the noise target is about
+    // flat prop areas, and the oak grain would read as noise.
+    let flat_dir = std::env::temp_dir().join(format!("bench_look-{}", std::process::id()));
+    std::fs::create_dir_all(&flat_dir)?;
+    std::fs::copy(
+        root.join("assets/props/chair.obj"),
+        flat_dir.join("chair.obj"),
+    )?;
+    std::fs::write(
+        flat_dir.join("chair.mtl"),
+        "newmtl wood\nKd 0.352 0.141 0.045\nKs 0.04 0.04 0.04\nNs 1.125\nillum 2\n",
+    )?;
+    let chair = flat_dir.join("chair.obj");
     let mut jobs: Vec<InsertOptions> = Vec::new();
     let mut demo = InsertOptions::new(&root.join("assets/demo/vtest.jpg"), &chair);
     demo.height = PropScale::Height(1.0);
@@ -140,6 +154,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             c.look.blur_sigma_px,
         );
     }
+    let _ = std::fs::remove_dir_all(&flat_dir);
     Ok(())
 }
 
