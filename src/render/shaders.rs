@@ -72,9 +72,10 @@ mod tests {
 
     #[test]
     fn every_file_in_shaders_dir_is_a_known_pass() {
-        // The crate's own folder, or the libtorch plugin's (torch/), which compiles these sources.
-        let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-        let dir = [manifest.join("shaders"), manifest.join("../shaders")]
+        // The libtorch plugin crate (torch/) compiles these sources too: its shaders are the
+        // parent crate's.
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = [root.join("shaders"), root.join("../shaders")]
             .into_iter()
             .find(|d| d.is_dir())
             .unwrap();
