@@ -1,15 +1,14 @@
 //! The photo comes out bit-identical wherever no prop and no shadow is drawn: the whole main
 //! pipeline through the library (estimate, place, render, composite, encode, write), its PNG output
-//! decoded and compared pixel by pixel with the decoded input, against the rendered frame's own
-//! float coverage (not its 8-bit layers, which round faint edges to zero).
+//! decoded and compared pixel by pixel with the decoded input, against the composited frame's own
+//! float coverage (the render blurred to the photo's sharpness, issue 17; not its 8-bit layers,
+//! which round faint edges to zero).
 
 mod common;
 
 use common::{root, scratch};
-use svm_insert::app::compose::prop_extents;
 use svm_insert::app::insert::{Inserter, JobOptions};
 use svm_insert::app::options::InsertOptions;
-use svm_insert::composite::look;
 use svm_insert::prop::PropScale;
 
 #[test]
@@ -26,18 +25,9 @@ fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
     opts.output = Some(out.clone());
     let inserter = Inserter::new().unwrap();
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
-    let (frame, ms) = inserter.render(&p).unwrap();
-    // The composite draws the frame as the camera's look blurs it (`app::compose`): compare with
-    // that frame's coverage.
-    let boxes: Vec<[f64; 4]> = prop_extents(&p)
-        .unwrap()
-        .iter()
-        .map(|e| e.bbox_px)
-        .collect();
-    let look = look::measure(&p.photo, &frame, &boxes);
-    let drawn_frame = look::blur_frame(&frame, look.blur_sigma_px);
-    inserter.finish(p, &frame, ms).unwrap();
-    let frame = drawn_frame;
+    let (rendered, ms) = inserter.render(&p).unwrap();
+    let frame = inserter.composite(&p, &rendered).unwrap().frame;
+    inserter.finish(p, &rendered, ms).unwrap();
 
     let input = image::open(&photo).unwrap().to_rgb8();
     let output = image::open(&out).unwrap().to_rgb8();
