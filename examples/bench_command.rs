@@ -5,7 +5,8 @@
 //! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]…
 //! ```
 //! `--only TEXT` keeps the configurations whose name contains TEXT; each `--extra ARG` is appended
-//! to every photo command (e.g. `--extra --threads --extra 2` to compare a setting).
+//! to every photo command (e.g. `--extra --threads --extra 2` to compare a setting); `--exe PATH`
+//! times another `svm-insert` binary (an older build, for a before/after under the same load).
 //!
 //! Generates a 1920×1080 and a 4000×3000 (12 MP) JPEG from the demo photo (`assets/demo/vtest.jpg`,
 //! cropped to the aspect ratio, resized, with seeded sensor-like noise so that the JPEG and PNG
@@ -270,6 +271,7 @@ fn main() {
     let mut runs = DEFAULT_RUNS;
     let mut only: Option<String> = None;
     let mut extra: Vec<String> = Vec::new();
+    let mut exe: Option<PathBuf> = None;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -288,15 +290,19 @@ fn main() {
             }
             "--only" => only = Some(value()),
             "--extra" => extra.push(value()),
+            "--exe" => exe = Some(PathBuf::from(value())),
             s => fail(format!(
-                "unknown argument {s} (--runs N, --only TEXT, --extra ARG)"
+                "unknown argument {s} (--runs N, --only TEXT, --extra ARG, --exe PATH)"
             )),
         }
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let exe = std::env::current_exe()
-        .ok()
-        .and_then(|e| Some(e.parent()?.parent()?.join("svm-insert")))
+    let exe = exe
+        .or_else(|| {
+            std::env::current_exe()
+                .ok()
+                .and_then(|e| Some(e.parent()?.parent()?.join("svm-insert")))
+        })
         .filter(|e| e.is_file())
         .unwrap_or_else(|| {
             fail("no svm-insert beside this example: run `cargo build --release` first".into())
