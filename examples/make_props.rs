@@ -1,8 +1,9 @@
 //! Builds the shipped props procedurally and writes them as glTF 2.0 binary (`.glb`) and as
 //! Wavefront OBJ + MTL (+ PNG textures):
 //!
-//! * `chair.glb`, `chair.obj` + `chair.mtl`: a 1.0 m wooden chair (seat, four legs, backrest). The
-//!   glTF version is a node hierarchy (a root node, one child node per part, the leg and post meshes
+//! * `chair.glb`, `chair.obj` + `chair.mtl` + `chair.png`: a 1.0 m oak chair (seat, four legs,
+//!   backrest) with a generated wood-grain texture ([`oak_texture`]). The glTF version is a node
+//!   hierarchy (a root node, one child node per part, the leg and post meshes
 //!   instanced twice); the OBJ version has the same triangles with the node offsets baked in.
 //! * `cone.glb`: a 0.70 m traffic cone, an orange base plate and a body textured with an
 //!   orange/white striped PNG.
@@ -29,6 +30,9 @@ use serde_json::{json, Value};
 const WOOD_LINEAR: [f32; 4] = [0.352, 0.141, 0.045, 1.0];
 /// Linear-RGB traffic orange (sRGB ≈ (255, 100, 0), close to RAL 2009 traffic orange).
 const ORANGE_LINEAR: [f32; 4] = [1.0, 0.127, 0.0, 1.0];
+/// Perceptual roughness of every shipped prop's material (glTF `roughnessFactor`; MTL `Ns` from it):
+/// unfinished wood and plastic, a faint broad highlight.
+const ROUGHNESS: f64 = 0.8;
 /// White, used as the base colour factor under textures (the texture alone gives the colour).
 const WHITE: [f32; 4] = [1.0, 1.0, 1.0, 1.0];
 /// Chair: total height (top of the back posts), metres. The user-study prop of the paper is 1 m.
@@ -134,7 +138,7 @@ struct Asset {
     roots: Vec<usize>,
 }
 
-fn chair() -> Asset {
+fn chair() -> Result<Asset, Box<dyn Error>> {
     let [sw, sd, st, sy] = SEAT;
     let leg_h = sy - st;
     let post_h = CHAIR_HEIGHT;
@@ -169,17 +173,17 @@ fn chair() -> Asset {
         part("back post right", 2, [x, 0.5 * post_h, -z]),
         part("backrest", 3, [0.0, btop - 0.5 * bh, -z]),
     ];
-    Asset {
+    Ok(Asset {
         materials: vec![Material {
             name: "wood",
-            color: WOOD_LINEAR,
-            image: None,
+            color: WHITE,
+            image: Some(0),
         }],
-        images: vec![],
+        images: vec![("chair.png".to_string(), png(&oak_texture())?)],
         meshes: vec![seat, leg, post, back],
         nodes,
         roots: vec![0],
-    }
+    })
 }
 
 fn cone() -> Result<Asset, Box<dyn Error>> {
@@ -295,6 +299,44 @@ fn stripes_texture() -> image::RgbaImage {
         } else {
             image::Rgba([255, 100, 0, 255])
         }
+    })
+}
+
+/// 128 × 128 sRGB oak texture for the chair: grain along the texture's v axis (each box face maps
+/// to the whole texture, v up the face: along the legs and posts), three growth rings across u that
+/// waver slowly along v, per-column streaks and fine pores; a hash rather than a random generator
+/// so the file is reproducible. Coarse on purpose: a face is often only 20–60 px on screen, where a
+/// fine grain would be averaged away by the mipmaps. Its mean is close to the earlier flat colour,
+/// [`WOOD_LINEAR`] (sRGB ≈ (160, 105, 60)).
+fn oak_texture() -> image::RgbaImage {
+    fn hash(x: u32) -> u32 {
+        let mut x = x ^ (x >> 16);
+        x = x.wrapping_mul(0x7feb_352d);
+        x ^= x >> 15;
+        x = x.wrapping_mul(0x846c_a68b);
+        x ^ (x >> 16)
+    }
+    const SIDE: u32 = 128;
+    let mean = WOOD_LINEAR.map(|c| {
+        // Linear → sRGB code value.
+        let s = if c <= 0.003_130_8 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        s * 255.0
+    });
+    image::RgbaImage::from_fn(SIDE, SIDE, |x, y| {
+        let (fx, fy) = (x as f32 / SIDE as f32, y as f32 / SIDE as f32);
+        // Rings: a sine across u whose phase wavers slowly along v.
+        let waver = 0.25 * (TAU * (fy + 0.2)).sin() + 0.08 * (TAU * 3.0 * fy).sin();
+        let ring = (TAU * (3.0 * fx + waver)).sin();
+        let late = ring.max(0.0).powi(2); // dark latewood bands
+        let streak = (hash(x / 2 + 17) % 100) as f32 / 100.0;
+        let pore = (hash(x * 7919 + (y / 2) * 104_729) % 100) as f32 / 100.0;
+        let shade = 1.0 + 0.14 - 0.3 * late - 0.1 * streak - 0.06 * pore;
+        let c = |k: usize| (mean[k] * shade).round().clamp(0.0, 255.0) as u8;
+        image::Rgba([c(0), c(1), c(2), 255])
     })
 }
 
@@ -430,7 +472,7 @@ fn write_glb(asset: &Asset, path: &Path) -> Result<(), Box<dyn Error>> {
         .iter()
         .map(|m| {
             let mut pbr =
-                json!({"baseColorFactor": m.color, "metallicFactor": 0.0, "roughnessFactor": 0.8});
+                json!({"baseColorFactor": m.color, "metallicFactor": 0.0, "roughnessFactor": ROUGHNESS});
             if let Some(i) = m.image {
                 pbr["baseColorTexture"] = json!({"index": i});
             }
@@ -546,7 +588,11 @@ fn write_obj(asset: &Asset, dir: &Path, stem: &str) -> Result<(), Box<dyn Error>
         writeln!(mtl, "newmtl {}", m.name.replace(' ', "_"))?;
         writeln!(mtl, "Kd {} {} {}", m.color[0], m.color[1], m.color[2])?;
         writeln!(mtl, "d {}", m.color[3])?;
-        writeln!(mtl, "illum 1")?;
+        // The glTF material's specular (dielectric, roughness ROUGHNESS) in MTL terms:
+        // Ks > 0 turns it on, Ns = 2 / r² − 2 gives the same roughness (src/prop/obj_load.rs).
+        writeln!(mtl, "Ks 0.04 0.04 0.04")?;
+        writeln!(mtl, "Ns {:.4}", 2.0 / (ROUGHNESS * ROUGHNESS) - 2.0)?;
+        writeln!(mtl, "illum 2")?;
         if let Some(i) = m.image {
             let (name, bytes) = &asset.images[i];
             std::fs::write(dir.join(name), bytes)?;
@@ -564,7 +610,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/props"));
     std::fs::create_dir_all(&dir)?;
-    let chair = chair();
+    let chair = chair()?;
     write_glb(&chair, &dir.join("chair.glb"))?;
     write_obj(&chair, &dir, "chair")?;
     write_glb(&cone()?, &dir.join("cone.glb"))?;

@@ -139,3 +139,93 @@ fn chair_self_consistent_and_grounded() {
     let under = cam.project(DVec3::new(0.0, 0.0, -4.0)).unwrap();
     assert!(frame.shadow_at(under.x as u32, under.y as u32) > 0.2);
 }
+
+#[test]
+fn a_chairs_contact_shadow_leaves_the_space_between_its_legs_lighter() {
+    // Sky light only (no sun): the ground's matte is the sky the chair's real geometry hides.
+    // Right under each leg nothing of the sky is seen; between the legs only the seat hides
+    // the zenith; a metre away the sky is open.
+    let r = renderer();
+    let gpu = r.upload(&chair()).unwrap();
+    let cam = camera();
+    let z0 = -4.0;
+    let model = Mat4::from_translation(Vec3::new(0.0, 0.0, z0 as f32));
+    let sky_only = Lighting {
+        sun_intensity: 0.0,
+        shadow_opacity: 0.0,
+        ..Default::default()
+    };
+    let frame = r
+        .render(&cam, &[Instance { prop: &gpu, model }], &sky_only)
+        .unwrap();
+    let at = |x: f64, z: f64| {
+        let q = cam.project(DVec3::new(x, 0.0, z)).unwrap();
+        frame.shadow_at(q.x as u32, q.y as u32)
+    };
+    // The shipped chair's legs: 4 cm square, centred at x = ±0.2 m, z = ±0.19 m.
+    let legs = [(0.2, 0.19), (-0.2, 0.19), (0.2, -0.19), (-0.2, -0.19)].map(|(x, z)| at(x, z0 + z));
+    let between = at(0.0, z0);
+    let open = at(1.2, z0);
+    for (k, leg) in legs.iter().enumerate() {
+        assert!(
+            *leg > between + 0.15,
+            "leg {k}: {leg} is not darker than between the legs ({between})"
+        );
+    }
+    assert!(
+        between > 0.15 && between < 0.6,
+        "between the legs: {between}"
+    );
+    assert!(open < 0.02, "a metre away: {open}");
+}
+
+#[test]
+fn the_penumbra_widens_with_the_distance_from_the_occluder() {
+    // A 4 cm × 4 cm × 1.5 m pole, the sun behind the camera at 30°: its shadow runs away from the
+    // camera (−z), and the matte across it (along x) is seen at full image resolution. Near
+    // its foot the shadow is as dark as the sun's share and narrow; 1.4 m out (1.6 m from the
+    // occluding part along the sun's ray) a sun disc of 6.3° (softness 0.5) spreads it over
+    // ~18 cm, so it is much fainter and wider.
+    let r = renderer();
+    let pole = r
+        .upload(&box_prop(
+            Vec3::new(-0.02, 0.0, -0.02),
+            Vec3::new(0.02, 1.5, 0.02),
+            [0.5, 0.5, 0.5, 1.0],
+        ))
+        .unwrap();
+    let lighting = Lighting {
+        sun_elevation: 30f64.to_radians(),
+        sun_azimuth: 0.0,
+        softness: 0.5,
+        contact_strength: 0.0,
+        ..Default::default()
+    };
+    let z0 = -4.0;
+    let model = Mat4::from_translation(Vec3::new(0.0, 0.0, z0 as f32));
+    let cam = camera();
+    let f = r
+        .render(&cam, &[Instance { prop: &pole, model }], &lighting)
+        .unwrap();
+    // The matte across the shadow (along x) at distance d behind the pole.
+    let profile = |d: f64| -> Vec<f32> {
+        (-30..=30)
+            .map(|k| shadow_at_ground(&f, 0.01 * f64::from(k), z0 - d))
+            .collect()
+    };
+    let width = |p: &[f32], level: f32| p.iter().filter(|&&v| v >= level).count();
+    let near = profile(0.2);
+    let far = profile(1.4);
+    let peak = |p: &[f32]| p.iter().copied().fold(0.0f32, f32::max);
+    let (pn, pf) = (peak(&near), peak(&far));
+    assert!(pn > 0.8 * lighting.shadow_opacity, "near peak {pn}");
+    assert!(
+        pf < 0.6 * pn,
+        "far peak {pf} vs near {pn}\nnear {near:?}\nfar {far:?}"
+    );
+    // Wider: the far shadow is above a tenth of the near peak over more of the line.
+    assert!(
+        width(&far, 0.1 * pn) > width(&near, 0.1 * pn) + 4,
+        "near {near:?}\nfar {far:?}"
+    );
+}

@@ -172,6 +172,8 @@ pub struct PropCache {
     props: Mutex<HashMap<PathBuf, PropResult>>,
     /// Detectors loaded once per (custom model, threads).
     detectors: Mutex<HashMap<DetectorKey, Arc<Detector>>>,
+    /// The person-segmentation network, loaded on first use ([`super::compose`]).
+    pub(super) segmenter: Mutex<Option<Arc<crate::detect::segment::Segmenter>>>,
 }
 
 /// The reusable pipeline: one renderer, props loaded and uploaded once each.
@@ -306,18 +308,37 @@ impl PropCache {
             est.json.camera.height_sigma_m *= s;
         }
         let extra_yaw = args.yaw.to_radians();
+        // Poles and other upright outlines: no prop is placed where a nearer one crosses it.
+        // People's own outlines are left out: their masks occlude (app::compose).
+        let people: Vec<[f64; 4]> = (est.objects.iter())
+            .filter(|o| o.class == crate::objects::ObjectClass::Person)
+            .map(|o| crate::detect::segment::mask_box(&o.bbox))
+            .collect();
+        let verticals = crate::verticals::find_verticals(&cam, &photo, &people);
         let placed: Result<Layout> = if args.at.is_empty() {
             // Anchors are people standing in view, not only the height model's inliers: a
             // child, or a person a forced camera height makes 1.1 m tall, still stands there.
             let usable: Vec<bool> = est.objects.iter().map(|o| o.feet_visible).collect();
-            scene::place_beside_people(&cam, &est.objects, &usable, size, args.place, extra_yaw)
-                .map_err(Error::Scene)
+            scene::place_beside_people_clear_of(
+                &cam,
+                &est.objects,
+                &usable,
+                size,
+                args.place,
+                extra_yaw,
+                &verticals,
+            )
+            .map_err(Error::Scene)
         } else {
             let pts: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-            scene::place_at_points(&cam, &pts, size, extra_yaw).map_err(|source| Error::PlaceAt {
-                path: photo_path.to_owned(),
-                source,
-            })
+            scene::place_at_points(&cam, &pts, size, extra_yaw)
+                .and_then(|mut layout| {
+                    scene::drop_behind_verticals(&mut layout, &verticals).map(|()| layout)
+                })
+                .map_err(|source| Error::PlaceAt {
+                    path: photo_path.to_owned(),
+                    source,
+                })
         };
         let placed = placed.and_then(|layout| {
             if layout.placements.is_empty() {
@@ -356,7 +377,8 @@ impl PropCache {
                 eprintln!("note: {n}");
             }
         }
-        let light = timing::time("light", || job_light(args, &photo, &cam, &est))?;
+        let positions: Vec<glam::DVec3> = layout.placements.iter().map(|p| p.position).collect();
+        let light = timing::time("light", || job_light(args, &photo, &cam, &est, &positions))?;
         if options.verbose && light.source == super::light::LightSource::Default {
             eprintln!("note: {}", light.note);
         }
@@ -447,16 +469,21 @@ impl Inserter {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
-        let out = timing::time("composite", || {
-            composite::composite_tinted(&p.photo, frame, p.light.shadow_weights)
+        let composited = timing::time("composite", || {
+            super::compose::composite_job(&self.cache, &p, frame)
         })?;
-        io::save_image(&p.output, &out)?;
+        let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
+        // A JPEG output is re-encoded at the input's quality (estimated from its tables).
+        let quality = std::fs::read(&args.photo)
+            .ok()
+            .and_then(|b| io::jpeg_quality::estimate_quality(&b));
+        io::save_image_with_quality(&p.output, out, quality)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
                 path: dir.clone(),
                 source,
             })?;
-            composite::write_layers(dir, frame)?;
+            composite::write_layers_occluded(dir, frame, occlusion.as_ref())?;
             io::write_atomic(&dir.join("camera.json"), est.json.to_json().as_bytes())?;
         }
         if let Some(path) = &args.export_scene {
@@ -474,7 +501,7 @@ impl Inserter {
             )?;
         }
         if let Some(path) = &args.overlay {
-            let img = crate::overlay::draw(&out, &est.estimate, &est.objects);
+            let img = crate::overlay::draw(out, &est.estimate, &est.objects);
             io::save_image(path, &img)?;
         }
         match args.json.as_deref() {

@@ -47,6 +47,7 @@ pub mod movenet;
 pub mod nanodet;
 pub mod overlay;
 pub mod remote;
+pub mod segment;
 pub mod tiling;
 #[cfg(svm_torch)]
 pub mod torchvision;

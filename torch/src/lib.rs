@@ -3,8 +3,8 @@
 //! TorchScript detectors, the learned cascade), behind the small C ABI that `svm-insert` loads on
 //! the first use of a model (`src/torch/mod.rs` describes the ABI and where the plugin is found).
 //!
-//! The operations: `detect.*` ([`detect::remote::serve`]) and `scalenet.*`
-//! ([`estimate::learned::remote::serve`]). A new model follows the same path: its tch code under
+//! The operations: `detect.*` ([`detect::remote::serve`]), `segment.*`
+//! ([`detect::segment::serve`]) and `scalenet.*` ([`estimate::learned::remote::serve`]). A new model follows the same path: its tch code under
 //! `#[cfg(svm_torch)]` in its module, a handle type on the other side, and its operations in a
 //! `serve` function listed in [`svm_torch_call`] (ARCHITECTURE.md, "Where to add").
 //!
@@ -50,6 +50,7 @@ fn dispatch(
     log: &mut dyn FnMut(&str),
 ) -> Result<Vec<u8>, String> {
     detect::remote::serve(op, request, pixels)
+        .or_else(|| detect::segment::serve(op, request, pixels))
         .or_else(|| estimate::learned::remote::serve(op, request, log))
         .unwrap_or_else(|| Err(format!("unknown operation {op}")))
 }
