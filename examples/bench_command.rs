@@ -54,6 +54,7 @@ const STAGES: &[&str] = &[
     "calibrate",
     "estimate",
     "prop-load",
+    "verticals",
     "light",
     "gpu-wait",
     "render",

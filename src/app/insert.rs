@@ -314,7 +314,10 @@ impl PropCache {
             .filter(|o| o.class == crate::objects::ObjectClass::Person)
             .map(|o| crate::detect::segment::mask_box(&o.bbox))
             .collect();
-        let verticals = crate::verticals::find_verticals(&cam, &photo, &people);
+        // The calibration's segments: no second LSD pass over the photo.
+        let verticals = timing::time("verticals", || {
+            crate::verticals::verticals_of_segments(&cam, &est.line_segments, &people)
+        });
         let placed: Result<Layout> = if args.at.is_empty() {
             // Anchors are people standing in view, not only the height model's inliers: a
             // child, or a person a forced camera height makes 1.1 m tall, still stands there.

@@ -28,6 +28,9 @@ pub struct PhotoEstimate {
     pub json: EstimateJson,
     /// One-line warnings for the user (e.g. the camera height came from the prior alone).
     pub warnings: Vec<String>,
+    /// The photo's line segments (the calibration's LSD pass, image pixels), for the stages that
+    /// look for lines again (`crate::verticals`).
+    pub line_segments: Vec<calibrate::Segment>,
 }
 
 /// Load the built-in detector, or a user's TorchScript model.
@@ -168,7 +171,7 @@ pub fn estimate_photo_with(
         let objects = objects_of(path, photo, opts, detector, wf, hf);
         (cal.join(), objects)
     });
-    let cal = cal
+    let mut cal = cal
         .map_err(|_| Error::Internal("the calibration thread panicked".into()))?
         .map_err(|source| Error::Calibrate {
             path: path.to_owned(),
@@ -219,5 +222,6 @@ pub fn estimate_photo_with(
         estimate: est,
         json,
         warnings,
+        line_segments: std::mem::take(&mut cal.line_segments),
     })
 }

@@ -133,6 +133,11 @@ pub struct Calibration {
     pub vanishing_points: VanishingPoints,
     /// Number of LSD segments used.
     pub segments: usize,
+    /// Every LSD segment of the photo, image pixels, before the length filter: what
+    /// [`detect_segments`] returns, kept so that later stages (`crate::verticals`) need no second
+    /// LSD pass over the photo. Not serialised (thousands of them).
+    #[serde(skip)]
+    pub line_segments: Vec<Segment>,
     /// Segments assigned to a vanishing direction by the refinement.
     pub segments_assigned: usize,
     /// Whether a vertical or horizontal VP was found.
@@ -422,7 +427,11 @@ pub fn calibrate(
     let t2 = Instant::now();
     let scale = w.max(h) as f64;
     let min_len = MIN_SEGMENT_FRACTION * scale;
-    let segs: Vec<Segment> = all.into_iter().filter(|s| s.length() >= min_len).collect();
+    let segs: Vec<Segment> = all
+        .iter()
+        .copied()
+        .filter(|s| s.length() >= min_len)
+        .collect();
     let pp = user
         .principal_point
         .unwrap_or(DVec2::new(0.5 * w as f64, 0.5 * h as f64));
@@ -566,6 +575,7 @@ pub fn calibrate(
         ln_focal_sigma: ln_f_sigma,
         vanishing_points,
         segments: segs.len(),
+        line_segments: all,
         segments_assigned: assigned,
         vps_found,
         principal_point: [pp.x, pp.y],
