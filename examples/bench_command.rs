@@ -19,8 +19,8 @@
 //! Each configuration runs once to warm the file cache, then `--runs` times (default 5); the
 //! table shows the median and the range of the whole process's wall-clock time (spawn to exit).
 //! The floor is measured in this process on the same photo with the same decode and encode calls
-//! the command makes (`svm_insert::io::decode_rgb`, then `svm_insert::io::encode_image` with the
-//! output's format and settings), median of the same number of runs; the ratio is command ÷ floor. The per-stage breakdown comes from the command's own stage lines
+//! the command makes (`svm_insert::io::decode_rgb`, then `svm_insert::io::encode_image_at` with the
+//! output's format and settings: a JPEG at the input's quality, as the command writes it), median of the same number of runs; the ratio is command ÷ floor. The per-stage breakdown comes from the command's own stage lines
 //! (`SVM_INSERT_TIMINGS=1`, `svm_insert::timing`), medians over the runs: `start-up` is the time
 //! from the spawn to `main` (the dynamic loader and static initialisers), `exit` the time from
 //! the end of `main` to the parent seeing the exit.
@@ -63,6 +63,37 @@ const STAGES: &[&str] = &[
     "write",
     "exit",
 ];
+/// Sub-stages of `render` and `composite` (a second table).
+const SUB_STAGES: &[&str] = &[
+    "occlusion-map",
+    "render-gpu",
+    "look-measure",
+    "look-blur",
+    "occlusion",
+    "blend",
+    "grain",
+];
+
+/// One row per command, one column per stage: the stage's median over the runs.
+fn print_stage_table(rows: &mut [Row], stages: &[&str]) {
+    let mut header = "| command |".to_owned();
+    let mut rule = "|---|".to_owned();
+    for st in stages {
+        header.push_str(&format!(" {st} |"));
+        rule.push_str("---:|");
+    }
+    println!("{header}\n{rule}");
+    for r in rows {
+        let mut line = format!("| {} |", r.name);
+        for st in stages {
+            match r.stages.get_mut(*st) {
+                Some(v) => line.push_str(&format!(" {:.0} |", median(v))),
+                None => line.push_str(" — |"),
+            }
+        }
+        println!("{line}");
+    }
+}
 
 fn fail(msg: String) -> ! {
     eprintln!("bench_command: {msg}");
@@ -211,7 +242,12 @@ fn floor_ms(input: &Path, format: image::ImageFormat, runs: usize) -> (f64, usiz
         let t0 = Instant::now();
         let img = svm_insert::io::decode_rgb(input, &bytes, svm_insert::io::DEFAULT_MAX_PIXELS)
             .unwrap_or_else(|e| fail(e.to_string()));
-        let out = svm_insert::io::encode_image(&img, format).unwrap_or_else(|e| fail(e));
+        // The command re-encodes a JPEG at the input's quality (estimated from its tables): so
+        // does the floor.
+        let quality = svm_insert::io::jpeg_quality::estimate_quality(&bytes)
+            .unwrap_or(svm_insert::io::JPEG_QUALITY);
+        let out =
+            svm_insert::io::encode_image_at(&img, format, quality).unwrap_or_else(|e| fail(e));
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         size = out.len();
     }
@@ -416,23 +452,11 @@ fn main() {
     println!();
     println!("Per-stage medians (ms; `gpu-wait`: the main thread waiting for the GPU start-up, which runs beside decode, detection and estimation):");
     println!();
-    let mut header = "| command |".to_owned();
-    let mut rule = "|---|".to_owned();
-    for st in STAGES {
-        header.push_str(&format!(" {st} |"));
-        rule.push_str("---:|");
-    }
-    println!("{header}\n{rule}");
-    for r in &mut rows {
-        let mut line = format!("| {} |", r.name);
-        for st in STAGES {
-            match r.stages.get_mut(*st) {
-                Some(v) => line.push_str(&format!(" {:.0} |", median(v))),
-                None => line.push_str(" — |"),
-            }
-        }
-        println!("{line}");
-    }
+    print_stage_table(&mut rows, STAGES);
+    println!();
+    println!("Inside `render` and `composite` (ms; `occlusion-map`: the prop's contact-shadow map, once per prop; `render-gpu`: submit to read-back):");
+    println!();
+    print_stage_table(&mut rows, SUB_STAGES);
     println!();
     for s in &sizes {
         println!("- {s}");

@@ -132,6 +132,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ms(t0.elapsed())
         );
     }
+    let prop = chair()?;
+    let mut map_ms = Vec::new();
+    for _ in 0..frames {
+        let t0 = Instant::now();
+        std::hint::black_box(svm_insert::render::occlusion::occlusion_map(&prop));
+        map_ms.push(ms(t0.elapsed()));
+    }
+    println!(
+        "contact-shadow map of the chair (CPU, once per prop and process; median of {frames}): {:.1} ms",
+        median(map_ms)
+    );
     println!();
     let rows = [
         bench(&r, 1920, 1080, 4.0, "chair at 4 m", frames)?,

@@ -30,6 +30,7 @@ use crate::composite::occlusion::{
 use crate::detect::segment::{mask_rect, Segmenter};
 use crate::objects::ObjectClass;
 use crate::render::Frame;
+use crate::timing;
 
 impl PropCache {
     /// The person-segmentation network, loaded once (`threads`: libtorch threads, as for the
@@ -162,17 +163,21 @@ pub struct Composited {
 /// grain on the props.
 pub fn composite_job(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Composited> {
     let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
-    let look = look::measure(&p.photo, frame, &boxes);
-    let frame = look::blur_frame(frame, look.blur_sigma_px);
-    let occlusion = occlusion(cache, p, &frame)?;
-    let mut image = composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())?;
-    look::add_grain(
-        &mut image,
-        &frame,
-        occlusion.as_ref(),
-        look.noise_sigma,
-        GRAIN_SEED,
-    );
+    let look = timing::time("look-measure", || look::measure(&p.photo, frame, &boxes));
+    let frame = timing::time("look-blur", || look::blur_frame(frame, look.blur_sigma_px));
+    let occlusion = timing::time("occlusion", || occlusion(cache, p, &frame))?;
+    let mut image = timing::time("blend", || {
+        composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())
+    })?;
+    timing::time("grain", || {
+        look::add_grain(
+            &mut image,
+            &frame,
+            occlusion.as_ref(),
+            look.noise_sigma,
+            GRAIN_SEED,
+        )
+    });
     Ok(Composited {
         image,
         frame,

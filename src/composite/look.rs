@@ -70,11 +70,52 @@ pub struct Look {
 
 /// Luma of an 8-bit RGB image as f32 code values.
 pub fn luma(img: &RgbImage) -> Vec<f32> {
-    img.pixels()
-        .map(|p| {
-            LUMA[0] * f32::from(p.0[0]) + LUMA[1] * f32::from(p.0[1]) + LUMA[2] * f32::from(p.0[2])
-        })
+    luma_rows(img, 0, img.height())
+}
+
+/// Luma of the rows `y0..y1` of an 8-bit RGB image (row-major, `width × (y1 − y0)`).
+fn luma_rows(img: &RgbImage, y0: u32, y1: u32) -> Vec<f32> {
+    let stride = img.width() as usize * 3;
+    let raw: &[u8] = img.as_raw();
+    raw[y0 as usize * stride..y1 as usize * stride]
+        .chunks_exact(3)
+        .map(|p| LUMA[0] * f32::from(p[0]) + LUMA[1] * f32::from(p[1]) + LUMA[2] * f32::from(p[2]))
         .collect()
+}
+
+/// At most this many threads measure one photo's edges (rows split evenly).
+const MAX_THREADS: usize = 4;
+
+/// [`edge_widths`] with the rows of `region` split over the cores (each row is measured on its
+/// own, so the widths are the same, in the same order).
+fn edge_widths_par(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &(dyn Fn(u32, u32) -> bool + Sync),
+) -> Vec<f64> {
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
+    let rows = region[3].saturating_sub(region[1]);
+    if threads < 2 || rows < 2 * threads as u32 {
+        return edge_widths(grey, w, h, region, keep);
+    }
+    let per = rows.div_ceil(threads as u32);
+    std::thread::scope(|scope| {
+        let parts: Vec<_> = (0..threads as u32)
+            .map(|t| {
+                let (y0, y1) = (
+                    region[1] + t * per,
+                    (region[1] + (t + 1) * per).min(region[3]),
+                );
+                scope.spawn(move || edge_widths(grey, w, h, [region[0], y0, region[2], y1], keep))
+            })
+            .collect();
+        parts
+            .into_iter()
+            .flat_map(|p| p.join().unwrap_or_default())
+            .collect()
+    })
 }
 
 /// Edge widths (10–90 %, pixels) of the strong horizontal and vertical edges of a grey image
@@ -262,13 +303,27 @@ pub fn measure(photo: &RgbImage, frame: &Frame, boxes: &[[f64; 4]]) -> Look {
     if boxes.is_empty() || frame.rect.is_empty() {
         return Look::default();
     }
-    let grey = luma(photo);
-    let off_prop = |x: u32, y: u32| frame.prop_at(x, y)[3] <= 0.0 && frame.shadow_at(x, y) <= 0.0;
+    let areas: Vec<([u32; 4], [u32; 4])> = boxes
+        .iter()
+        .map(|&b| regions(b, photo.width(), photo.height()))
+        .collect();
+    // Only the rows the regions reach (and the neighbours the measures read) are turned to
+    // grey: the measures then see exactly what they would in the whole photo's grey.
+    let pad = MAX_EDGE_HALF_WIDTH_PX as u32 + 1;
+    let top = areas.iter().map(|(b, g)| b[1].min(g[1])).min().unwrap_or(0);
+    let bottom = areas.iter().map(|(b, g)| b[3].max(g[3])).max().unwrap_or(0);
+    let (ya, yb) = (top.saturating_sub(pad), (bottom + pad).min(h as u32));
+    let grey = luma_rows(photo, ya, yb);
+    let hs = (yb - ya) as usize;
+    let up = |r: [u32; 4]| [r[0], r[1] - ya, r[2], r[3] - ya];
+    let off_prop = |x: u32, y: u32| {
+        let y = y + ya;
+        frame.prop_at(x, y)[3] <= 0.0 && frame.shadow_at(x, y) <= 0.0
+    };
     let (mut widths, mut noises) = (Vec::new(), Vec::new());
-    for &b in boxes {
-        let (band, ground) = regions(b, photo.width(), photo.height());
-        widths.extend(edge_widths(&grey, w, h, band, &off_prop));
-        let n = noise_sigma(&grey, w, h, ground, &off_prop);
+    for &(band, ground) in &areas {
+        widths.extend(edge_widths_par(&grey, w, hs, up(band), &off_prop));
+        let n = noise_sigma(&grey, w, hs, up(ground), &off_prop);
         if n > 0.0 {
             noises.push(n);
         }
@@ -283,7 +338,7 @@ pub fn measure(photo: &RgbImage, frame: &Frame, boxes: &[[f64; 4]]) -> Look {
         .iter()
         .map(|p| 255.0 * p[3].clamp(0.0, 1.0))
         .collect();
-    let prop_widths = edge_widths(
+    let prop_widths = edge_widths_par(
         &alpha,
         r.width as usize,
         r.height as usize,
@@ -389,24 +444,73 @@ pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
             src[i] = [p[0], p[1], p[2], p[3], s];
         }
     }
-    let rad = rad as i64;
+    let rad = rad as usize;
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
+    // One pass along rows (`horizontal`) or columns. Only outputs within the kernel's reach of a
+    // non-zero input are computed: the rest of the rectangle (between props, beyond their
+    // shadows) is zero, and a sum of zeros is exactly zero.
     let pass = |src: &[[f32; 5]], horizontal: bool| -> Vec<[f32; 5]> {
-        let mut dst = vec![[0f32; 5]; nw * nh];
-        for y in 0..nh as i64 {
-            for x in 0..nw as i64 {
+        let (lines, len) = if horizontal { (nh, nw) } else { (nw, nh) };
+        let at = move |line: usize, t: usize| {
+            if horizontal {
+                line * nw + t
+            } else {
+                t * nw + line
+            }
+        };
+        let blur_line = |line: usize, out: &mut [[f32; 5]]| {
+            let nonzero = |t: &usize| src[at(line, *t)].iter().any(|v| *v != 0.0);
+            let (Some(first), Some(last)) = ((0..len).find(nonzero), (0..len).rev().find(nonzero))
+            else {
+                return;
+            };
+            for (t, o) in out
+                .iter_mut()
+                .enumerate()
+                .take((last + rad + 1).min(len))
+                .skip(first.saturating_sub(rad))
+            {
                 let mut acc = [0f32; 5];
-                for (t, kv) in k.iter().enumerate() {
-                    let o = t as i64 - rad;
-                    let (sx, sy) = if horizontal { (x + o, y) } else { (x, y + o) };
-                    if sx < 0 || sy < 0 || sx >= nw as i64 || sy >= nh as i64 {
+                for (q, kv) in k.iter().enumerate() {
+                    let Some(st) = (t + q).checked_sub(rad).filter(|&st| st < len) else {
                         continue;
-                    }
-                    let v = src[sy as usize * nw + sx as usize];
+                    };
+                    let v = src[at(line, st)];
                     for c in 0..5 {
                         acc[c] += kv * v[c];
                     }
                 }
-                dst[y as usize * nw + x as usize] = acc;
+                *o = acc;
+            }
+        };
+        // Each thread blurs whole lines into its own buffer (line-major), then they are put back.
+        let per = lines.div_ceil(threads).max(1);
+        let parts: Vec<Vec<[f32; 5]>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..lines)
+                .step_by(per)
+                .map(|l0| {
+                    let blur_line = &blur_line;
+                    scope.spawn(move || {
+                        let l1 = (l0 + per).min(lines);
+                        let mut buf = vec![[0f32; 5]; (l1 - l0) * len];
+                        for (l, out) in (l0..l1).zip(buf.chunks_mut(len)) {
+                            blur_line(l, out);
+                        }
+                        buf
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_default())
+                .collect()
+        });
+        let mut dst = vec![[0f32; 5]; nw * nh];
+        for (part, l0) in parts.iter().zip((0..lines).step_by(per)) {
+            for (dl, line) in part.chunks(len).enumerate() {
+                for (t, v) in line.iter().enumerate() {
+                    dst[at(l0 + dl, t)] = *v;
+                }
             }
         }
         dst
@@ -521,5 +625,53 @@ mod tests {
         assert!((total - 1.0).abs() < 1e-4, "{total}");
         assert!(b.prop_at(11, 11)[3] < 0.5 && b.prop_at(12, 11)[3] > 0.0);
         assert_eq!(blur_frame(&f, 0.0), f);
+    }
+
+    #[test]
+    fn far_apart_props_blur_as_each_would_alone() {
+        // A 60 × 50 rectangle with a dot of prop near one corner and a dot of shadow near the
+        // other: each blurs into the same 7 × 7 pattern (σ 1, radius 3), wherever it lies, and
+        // the empty space between them stays exactly zero.
+        let (w, h) = (60u32, 50u32);
+        let rect = PixelRect {
+            x: 0,
+            y: 0,
+            width: w,
+            height: h,
+        };
+        let mut prop = vec![[0.0; 4]; (w * h) as usize];
+        let mut shadow = vec![0.0; (w * h) as usize];
+        prop[(5 * w + 6) as usize] = [0.2, 0.4, 0.6, 1.0];
+        shadow[(44 * w + 52) as usize] = 0.8;
+        let f = Frame {
+            width: w,
+            height: h,
+            rect,
+            prop,
+            shadow,
+        };
+        let b = blur_frame(&f, 1.0);
+        for dy in -3i32..=3 {
+            for dx in -3i32..=3 {
+                let a = b.prop_at((6 + dx) as u32, (5 + dy) as u32)[3];
+                let s = b.shadow_at((52 + dx) as u32, (44 + dy) as u32);
+                assert!((s - 0.8 * a).abs() < 1e-6, "({dx}, {dy}): {s} vs {a}");
+                assert!(a > 0.0);
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                let (near_prop, near_shadow) = (
+                    x.abs_diff(6) <= 3 && y.abs_diff(5) <= 3,
+                    x.abs_diff(52) <= 3 && y.abs_diff(44) <= 3,
+                );
+                if !near_prop {
+                    assert_eq!(b.prop_at(x, y), [0.0; 4], "({x}, {y})");
+                }
+                if !near_shadow {
+                    assert_eq!(b.shadow_at(x, y), 0.0, "({x}, {y})");
+                }
+            }
+        }
     }
 }

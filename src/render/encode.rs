@@ -279,6 +279,7 @@ impl Renderer {
                 extent,
             );
         }
+        let t_gpu = std::time::Instant::now();
         queue.submit([encoder.finish()]);
         if let Err(e) = pop_scopes(validation_scope, oom_scope) {
             // The targets may be the failed allocation: rebuild them next time.
@@ -294,6 +295,7 @@ impl Renderer {
             *guard = None;
             return Err(RenderError::Gpu(e));
         }
+        crate::timing::record("render-gpu", t_gpu.elapsed().as_secs_f64() * 1e3);
         let (w, h) = (rect.width as usize, rect.height as usize);
         let mut prop = Vec::with_capacity(w * h);
         for y in 0..h {

@@ -101,6 +101,78 @@ impl Voxels {
         (i >= 0.0 && j >= 0.0 && i < n && j < n).then(|| j as usize * self.n + i as usize)
     }
 
+    /// The x/z rectangle (prop frame, `[min, max]`) of the occupied cells, grown by one cell so
+    /// that a ray clipped to it visits every occupied cell it would visit unclipped; `None` when
+    /// no cell is occupied.
+    fn occupied_bounds(&self) -> Option<[Vec2; 2]> {
+        let (mut lo, mut hi) = ((usize::MAX, usize::MAX), (0usize, 0usize));
+        for (k, m) in self.mask.iter().enumerate() {
+            if *m != 0 {
+                let (i, j) = (k % self.n, k / self.n);
+                lo = (lo.0.min(i), lo.1.min(j));
+                hi = (hi.0.max(i), hi.1.max(j));
+            }
+        }
+        (lo.0 != usize::MAX).then(|| {
+            let at = |i: usize, j: usize| self.origin + Vec2::new(i as f32, j as f32) * self.cell;
+            [
+                at(lo.0, lo.1) - Vec2::splat(self.cell),
+                at(hi.0 + 1, hi.1 + 1) + Vec2::splat(self.cell),
+            ]
+        })
+    }
+
+    /// The share of the sky (0..1) hidden from the ground at the centre of cell `(i, j)`: each of
+    /// `dirs` marched outwards in steps of one cell, up to `max_steps`, over the cells the ray
+    /// crosses inside `occupied` (the cells outside it are empty and hide nothing).
+    fn sky_hidden(
+        &self,
+        i: usize,
+        j: usize,
+        dirs: &[Vec2],
+        occupied: &[Vec2; 2],
+        max_steps: usize,
+    ) -> f32 {
+        let k = j * self.n + i;
+        // Inside something that stands on the ground (a leg): nothing of the sky is seen.
+        if self.mask[k] & 1 != 0 {
+            return 1.0;
+        }
+        let p = self.origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * self.cell;
+        let mut hidden = 0u32;
+        for d in dirs {
+            let Some((s0, s1)) = ray_steps(p, *d, occupied, self.cell, max_steps) else {
+                continue;
+            };
+            let mut bits = 0u32;
+            for s in s0..s1 {
+                let r = (s as f32 + 0.5) * self.cell;
+                let q = p + *d * r;
+                let Some(c) = self.cell_of(q.x, q.y) else {
+                    break;
+                };
+                // Each run of occupied slices hides the elevations between its ends.
+                let mut m = self.mask[c];
+                while m != 0 {
+                    let start = m.trailing_zeros();
+                    let len = (!(m >> start)).trailing_zeros();
+                    let (lo, hi) = (start as f32 * self.dz, (start + len) as f32 * self.dz);
+                    bits |= hidden_bits(lo, hi, r);
+                    m &= if start + len >= 32 {
+                        0
+                    } else {
+                        u32::MAX << (start + len)
+                    };
+                }
+                if bits == u32::MAX {
+                    break;
+                }
+            }
+            hidden += bits.count_ones();
+        }
+        hidden as f32 / (DIRECTIONS as u32 * BINS) as f32
+    }
+
     /// Mark the surface of a triangle: points on it at most half a cell (and half a slice)
     /// apart, so that horizontal, slanted and vertical faces all fill their voxels.
     fn triangle(&mut self, a: Vec3, b: Vec3, c: Vec3) {
@@ -124,6 +196,49 @@ impl Voxels {
 /// would otherwise take millions of samples; its cells are filled at this density).
 const MAX_TRIANGLE_SPLITS: usize = 512;
 
+/// At most this many threads make one map (the rows split evenly; more gain little on a map of
+/// [`MAP_SIZE`] rows).
+const MAX_THREADS: usize = 4;
+
+/// The steps `s0..s1` (of `max_steps`, the sample at `s` lying `(s + 0.5) · cell` along `d`
+/// from `p`) whose samples can fall inside the rectangle `box_` (`[min, max]`); `None` when none
+/// can.
+fn ray_steps(
+    p: Vec2,
+    d: Vec2,
+    box_: &[Vec2; 2],
+    cell: f32,
+    max_steps: usize,
+) -> Option<(usize, usize)> {
+    let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+    for (o, v, lo, hi) in [
+        (p.x, d.x, box_[0].x, box_[1].x),
+        (p.y, d.y, box_[0].y, box_[1].y),
+    ] {
+        if v.abs() < 1e-9 {
+            if o < lo || o > hi {
+                return None;
+            }
+        } else {
+            let (a, b) = ((lo - o) / v, (hi - o) / v);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    if t1 < t0 {
+        return None;
+    }
+    // Sample s lies at t = (s + 0.5) · cell: the first at or after t0, the last at or before t1
+    // (one step of slack each way for rounding).
+    let s0 = ((t0 / cell - 0.5).floor().max(0.0) as usize).saturating_sub(1);
+    let s1 = if t1.is_finite() {
+        ((t1 / cell - 0.5).ceil().max(0.0) as usize + 2).min(max_steps)
+    } else {
+        max_steps
+    };
+    (s0 < s1).then_some((s0, s1))
+}
+
 /// The sky bins (of [`BINS`]) hidden by a column from `lo` to `hi` at horizontal distance `r`.
 fn hidden_bits(lo: f32, hi: f32, r: f32) -> u32 {
     let s2 = |h: f32| h * h / (h * h + r * r);
@@ -139,9 +254,9 @@ fn hidden_bits(lo: f32, hi: f32, r: f32) -> u32 {
     ones << first
 }
 
-/// The ground occlusion map of `prop` (see the module doc); `None` for a prop without triangles
-/// or without height.
-pub fn occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
+/// The prop's voxels over the map's square (see the module doc), with the square's centre and
+/// half side; `None` for a prop without triangles or without height.
+fn voxelize(prop: &Prop) -> Option<(Voxels, Vec2, f32)> {
     let b = prop.bounds()?;
     let height = b.size().y;
     if !(height.is_finite() && height > 0.0) {
@@ -151,13 +266,11 @@ pub fn occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
     let centre = Vec2::new(0.5 * (b.min.x + b.max.x), 0.5 * (b.min.z + b.max.z));
     let half_side = 0.5 * b.size().x.max(b.size().z) + margin;
     let n = MAP_SIZE;
-    let cell = 2.0 * half_side / n as f32;
-    let dz = height / SLICES as f32;
     let mut vox = Voxels {
         n,
         origin: centre - Vec2::splat(half_side),
-        cell,
-        dz,
+        cell: 2.0 * half_side / n as f32,
+        dz: height / SLICES as f32,
         mask: vec![0; n * n],
     };
     let base = b.min.y;
@@ -170,53 +283,44 @@ pub fn occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
             vox.triangle(p(t[0]), p(t[1]), p(t[2]));
         }
     }
-    let dirs: Vec<Vec2> = (0..DIRECTIONS)
+    Some((vox, centre, half_side))
+}
+
+/// The 16 march directions, evenly spread (half a step off the axes).
+fn directions() -> Vec<Vec2> {
+    (0..DIRECTIONS)
         .map(|k| {
             let a = std::f32::consts::TAU * (k as f32 + 0.5) / DIRECTIONS as f32;
             Vec2::new(a.cos(), a.sin())
         })
-        .collect();
-    let max_steps = (2.0 * half_side / cell).ceil() as usize;
+        .collect()
+}
+
+/// The ground occlusion map of `prop` (see the module doc); `None` for a prop without triangles
+/// or without height.
+pub fn occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
+    let (vox, centre, half_side) = voxelize(prop)?;
+    let n = vox.n;
+    let dirs = directions();
+    let max_steps = (2.0 * half_side / vox.cell).ceil() as usize;
     let mut data = vec![0.0f32; n * n];
-    for j in 0..n {
-        for i in 0..n {
-            let k = j * n + i;
-            // Inside something that stands on the ground (a leg): nothing of the sky is seen.
-            if vox.mask[k] & 1 != 0 {
-                data[k] = 1.0;
-                continue;
-            }
-            let p = vox.origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * cell;
-            let mut hidden = 0u32;
-            for d in &dirs {
-                let mut bits = 0u32;
-                for s in 0..max_steps {
-                    let r = (s as f32 + 0.5) * cell;
-                    let q = p + *d * r;
-                    let Some(c) = vox.cell_of(q.x, q.y) else {
-                        break;
-                    };
-                    // Each run of occupied slices hides the elevations between its ends.
-                    let mut m = vox.mask[c];
-                    while m != 0 {
-                        let start = m.trailing_zeros();
-                        let len = (!(m >> start)).trailing_zeros();
-                        let (lo, hi) = (start as f32 * dz, (start + len) as f32 * dz);
-                        bits |= hidden_bits(lo, hi, r);
-                        m &= if start + len >= 32 {
-                            0
-                        } else {
-                            u32::MAX << (start + len)
-                        };
+    // Nothing occupied (a prop of degenerate triangles): nothing hides the sky.
+    if let Some(occupied) = vox.occupied_bounds() {
+        // Rows are independent: split them over the cores (the map is made once per prop, on
+        // the render's critical path).
+        let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
+        let rows_per = n.div_ceil(threads);
+        std::thread::scope(|scope| {
+            for (c, chunk) in data.chunks_mut(rows_per * n).enumerate() {
+                let (vox, dirs, occupied) = (&vox, &dirs, &occupied);
+                scope.spawn(move || {
+                    for (k, v) in chunk.iter_mut().enumerate() {
+                        let (j, i) = (c * rows_per + k / n, k % n);
+                        *v = vox.sky_hidden(i, j, dirs, occupied, max_steps);
                     }
-                    if bits == u32::MAX {
-                        break;
-                    }
-                }
-                hidden += bits.count_ones();
+                });
             }
-            data[k] = hidden as f32 / (DIRECTIONS as u32 * BINS) as f32;
-        }
+        });
     }
     Some(OcclusionMap {
         data,
@@ -287,6 +391,31 @@ mod tests {
         // 0.2 m out from the top's corner: it still hides part of the sky on that side.
         assert!(open < 0.3 && open < centre, "{open}");
         assert!(m.data.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn clipping_the_rays_to_the_occupied_cells_changes_nothing() {
+        // A stool off the map's centre, so that most rays cross empty margin.
+        let prims = vec![
+            cuboid(Vec3::new(-0.2, 0.4, -0.1), Vec3::new(0.1, 0.45, 0.2)),
+            cuboid(Vec3::new(-0.2, 0.0, -0.1), Vec3::new(-0.17, 0.4, -0.07)),
+            cuboid(Vec3::new(0.07, 0.0, 0.17), Vec3::new(0.1, 0.4, 0.2)),
+        ];
+        let (vox, _, _) = voxelize(&Prop { primitives: prims }).unwrap();
+        let dirs = directions();
+        let n = vox.n;
+        let whole = [vox.origin, vox.origin + Vec2::splat(vox.cell * n as f32)];
+        let occupied = vox.occupied_bounds().unwrap();
+        assert!(occupied[1].x - occupied[0].x < 0.6 * (whole[1].x - whole[0].x));
+        for j in 0..n {
+            for i in 0..n {
+                assert_eq!(
+                    vox.sky_hidden(i, j, &dirs, &occupied, n),
+                    vox.sky_hidden(i, j, &dirs, &whole, n),
+                    "texel ({i}, {j})"
+                );
+            }
+        }
     }
 
     #[test]

@@ -337,7 +337,7 @@ impl Renderer {
             prop,
         )
         .map(|mut g| {
-            g.occlusion = occlusion::occlusion_map(prop)
+            g.occlusion = crate::timing::time("occlusion-map", || occlusion::occlusion_map(prop))
                 .map(|m| self.ground.upload_occlusion(device, &self.ctx.queue, &m));
             g
         });
