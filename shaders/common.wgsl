@@ -72,12 +72,18 @@ const BLOCKER_SAMPLES: i32 = 16;
 const FILTER_SAMPLES: i32 = 32;
 const GOLDEN_ANGLE: f32 = 2.39996323;
 
-// Sample k of n on a unit Vogel disc turned by `phi`: evenly spread at any n, and a different
-// turn per pixel trades the regular pattern of a fixed kernel for fine noise.
-fn vogel(k: i32, n: i32, phi: f32) -> vec2<f32> {
-    let r = sqrt((f32(k) + 0.5) / f32(n));
-    let a = f32(k) * GOLDEN_ANGLE + phi;
-    return r * vec2<f32>(cos(a), sin(a));
+// Sample k of n on a unit Vogel disc (radius sqrt((k + 0.5) / n), angle k · GOLDEN_ANGLE plus a
+// turn): evenly spread at any n, and a different turn per pixel trades the regular pattern of a
+// fixed kernel for fine noise. `dir` is the unit direction of sample k; the next sample's is
+// `vogel_step(dir)` (one rotation by the golden angle instead of a cos and a sin per sample).
+fn vogel(k: i32, n: i32, dir: vec2<f32>) -> vec2<f32> {
+    return sqrt((f32(k) + 0.5) / f32(n)) * dir;
+}
+
+fn vogel_step(dir: vec2<f32>) -> vec2<f32> {
+    let c = cos(GOLDEN_ANGLE);
+    let s = sin(GOLDEN_ANGLE);
+    return vec2<f32>(c * dir.x - s * dir.y, s * dir.x + c * dir.y);
 }
 
 // Interleaved gradient noise (Jimenez 2014) of a pixel position, in [0, 1).
@@ -106,8 +112,10 @@ fn sun_visibility(p: vec3<f32>, bias: f32, pixel: vec2<f32>) -> f32 {
     let search = clamp(depth * per_depth, 1.0, MAX_PENUMBRA_TEXELS);
     var blockers = 0.0;
     var blocker_depth = 0.0;
+    var dir = vec2<f32>(cos(phi), sin(phi));
     for (var k = 0; k < BLOCKER_SAMPLES; k = k + 1) {
-        let o = vogel(k, BLOCKER_SAMPLES, phi) * search;
+        let o = vogel(k, BLOCKER_SAMPLES, dir) * search;
+        dir = vogel_step(dir);
         let c = clamp(vec2<i32>(centre + o), vec2<i32>(0), size - 1);
         let d = textureLoad(shadow_map, c, 0);
         if (d < depth) {
@@ -121,8 +129,10 @@ fn sun_visibility(p: vec3<f32>, bias: f32, pixel: vec2<f32>) -> f32 {
     let radius = clamp((depth - blocker_depth / blockers) * per_depth, 1.0, MAX_PENUMBRA_TEXELS);
     // Bilinear comparison taps over the penumbra disc (PCF).
     var sum = 0.0;
+    dir = vec2<f32>(cos(phi + 1.0), sin(phi + 1.0));
     for (var k = 0; k < FILTER_SAMPLES; k = k + 1) {
-        let o = vogel(k, FILTER_SAMPLES, phi + 1.0) * (radius * texel);
+        let o = vogel(k, FILTER_SAMPLES, dir) * (radius * texel);
+        dir = vogel_step(dir);
         sum = sum + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, depth);
     }
     return sum / f32(FILTER_SAMPLES);
