@@ -446,76 +446,84 @@ pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
     }
     let rad = rad as usize;
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
-    // One pass along rows (`horizontal`) or columns. Only outputs within the kernel's reach of a
-    // non-zero input are computed: the rest of the rectangle (between props, beyond their
-    // shadows) is zero, and a sum of zeros is exactly zero.
-    let pass = |src: &[[f32; 5]], horizontal: bool| -> Vec<[f32; 5]> {
-        let (lines, len) = if horizontal { (nh, nw) } else { (nw, nh) };
-        let at = move |line: usize, t: usize| {
-            if horizontal {
-                line * nw + t
-            } else {
-                t * nw + line
-            }
-        };
-        let blur_line = |line: usize, out: &mut [[f32; 5]]| {
-            let nonzero = |t: &usize| src[at(line, *t)].iter().any(|v| *v != 0.0);
-            let (Some(first), Some(last)) = ((0..len).find(nonzero), (0..len).rev().find(nonzero))
-            else {
-                return;
-            };
-            for (t, o) in out
-                .iter_mut()
-                .enumerate()
-                .take((last + rad + 1).min(len))
-                .skip(first.saturating_sub(rad))
-            {
-                let mut acc = [0f32; 5];
-                for (q, kv) in k.iter().enumerate() {
-                    let Some(st) = (t + q).checked_sub(rad).filter(|&st| st < len) else {
-                        continue;
-                    };
-                    let v = src[at(line, st)];
-                    for c in 0..5 {
-                        acc[c] += kv * v[c];
-                    }
-                }
-                *o = acc;
-            }
-        };
-        // Each thread blurs whole lines into its own buffer (line-major), then they are put back.
-        let per = lines.div_ceil(threads).max(1);
-        let parts: Vec<Vec<[f32; 5]>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..lines)
-                .step_by(per)
-                .map(|l0| {
-                    let blur_line = &blur_line;
-                    scope.spawn(move || {
-                        let l1 = (l0 + per).min(lines);
-                        let mut buf = vec![[0f32; 5]; (l1 - l0) * len];
-                        for (l, out) in (l0..l1).zip(buf.chunks_mut(len)) {
-                            blur_line(l, out);
-                        }
-                        buf
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_default())
-                .collect()
-        });
+    let rows_per = nh.div_ceil(threads).max(1);
+    // Along the rows: only outputs within the kernel's reach of a non-zero input are computed;
+    // the rest of the rectangle (between props, beyond their shadows) is zero, and a sum of zeros
+    // is exactly zero.
+    let horizontal = |src: &[[f32; 5]]| -> Vec<[f32; 5]> {
         let mut dst = vec![[0f32; 5]; nw * nh];
-        for (part, l0) in parts.iter().zip((0..lines).step_by(per)) {
-            for (dl, line) in part.chunks(len).enumerate() {
-                for (t, v) in line.iter().enumerate() {
-                    dst[at(l0 + dl, t)] = *v;
-                }
+        std::thread::scope(|scope| {
+            for (c, rows) in dst.chunks_mut(rows_per * nw).enumerate() {
+                let k = &k;
+                scope.spawn(move || {
+                    for (r, out) in rows.chunks_mut(nw).enumerate() {
+                        let line = &src[(c * rows_per + r) * nw..][..nw];
+                        let nonzero = |v: &&[f32; 5]| v.iter().any(|x| *x != 0.0);
+                        let (Some(first), Some(last)) = (
+                            line.iter().position(|v| nonzero(&v)),
+                            line.iter().rposition(|v| nonzero(&v)),
+                        ) else {
+                            continue;
+                        };
+                        for (t, o) in out
+                            .iter_mut()
+                            .enumerate()
+                            .take((last + rad + 1).min(nw))
+                            .skip(first.saturating_sub(rad))
+                        {
+                            let mut acc = [0f32; 5];
+                            for (q, kv) in k.iter().enumerate() {
+                                let Some(v) = (t + q).checked_sub(rad).and_then(|i| line.get(i))
+                                else {
+                                    continue;
+                                };
+                                for ch in 0..5 {
+                                    acc[ch] += kv * v[ch];
+                                }
+                            }
+                            *o = acc;
+                        }
+                    }
+                });
             }
-        }
+        });
         dst
     };
-    let out = pass(&pass(&src, true), false);
+    // Along the columns, a row at a time (each output row the kernel-weighted sum of the input
+    // rows around it, in the kernel's order: the same sums as pixel by pixel, read in memory
+    // order); input rows of zeros add nothing and are skipped.
+    let vertical = |src: &[[f32; 5]]| -> Vec<[f32; 5]> {
+        let nonzero: Vec<bool> = src
+            .chunks(nw)
+            .map(|row| row.iter().any(|v| v.iter().any(|x| *x != 0.0)))
+            .collect();
+        let mut dst = vec![[0f32; 5]; nw * nh];
+        std::thread::scope(|scope| {
+            for (c, rows) in dst.chunks_mut(rows_per * nw).enumerate() {
+                let (k, nonzero) = (&k, &nonzero);
+                scope.spawn(move || {
+                    for (r, out) in rows.chunks_mut(nw).enumerate() {
+                        let y = c * rows_per + r;
+                        for (q, kv) in k.iter().enumerate() {
+                            let Some(sy) = (y + q).checked_sub(rad).filter(|&sy| sy < nh) else {
+                                continue;
+                            };
+                            if !nonzero[sy] {
+                                continue;
+                            }
+                            for (o, v) in out.iter_mut().zip(&src[sy * nw..][..nw]) {
+                                for ch in 0..5 {
+                                    o[ch] += kv * v[ch];
+                                }
+                            }
+                        }
+                    }
+                });
+            }
+        });
+        dst
+    };
+    let out = vertical(&horizontal(&src));
     Frame {
         width: frame.width,
         height: frame.height,
