@@ -30,9 +30,23 @@ pub fn enabled() -> bool {
     *ON.get_or_init(|| std::env::var_os(ENV).is_some_and(|v| v == "1"))
 }
 
-/// Print one timing line (when [`enabled`]).
+thread_local! {
+    /// Set while [`quietly`] runs on this thread.
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with this thread's timing lines off (work that is not the command's own stage, such
+/// as the renderer's warm-up frame, which would otherwise print the same stage names).
+pub fn quietly<T>(f: impl FnOnce() -> T) -> T {
+    let before = QUIET.replace(true);
+    let out = f();
+    QUIET.set(before);
+    out
+}
+
+/// Print one timing line (when [`enabled`] and not [`quietly`]).
 pub fn record(stage: &str, ms: f64) {
-    if enabled() {
+    if enabled() && !QUIET.get() {
         eprintln!("{PREFIX}\t{stage}\t{ms:.3}");
     }
 }

@@ -465,23 +465,24 @@ pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
                         ) else {
                             continue;
                         };
-                        for (t, o) in out
-                            .iter_mut()
-                            .enumerate()
-                            .take((last + rad + 1).min(nw))
-                            .skip(first.saturating_sub(rad))
-                        {
-                            let mut acc = [0f32; 5];
-                            for (q, kv) in k.iter().enumerate() {
-                                let Some(v) = (t + q).checked_sub(rad).and_then(|i| line.get(i))
-                                else {
-                                    continue;
-                                };
-                                for ch in 0..5 {
-                                    acc[ch] += kv * v[ch];
-                                }
+                        // Each tap adds its weight times the shifted row to the outputs it
+                        // reaches, over the flat channels: per output, the taps' products
+                        // summed in the kernel's order, as pixel by pixel.
+                        let (t0, t1) = (first.saturating_sub(rad), (last + rad + 1).min(nw));
+                        let (out, line) = (out.as_flattened_mut(), line.as_flattened());
+                        for (q, &kv) in k.iter().enumerate() {
+                            // Outputs t read input t + q − rad, which must lie in the row.
+                            let (a, b) = (
+                                t0.max(rad.saturating_sub(q)),
+                                t1.min((nw + rad).saturating_sub(q)),
+                            );
+                            if a >= b {
+                                continue;
                             }
-                            *o = acc;
+                            let src = &line[5 * (a + q - rad)..5 * (b + q - rad)];
+                            for (o, v) in out[5 * a..5 * b].iter_mut().zip(src) {
+                                *o += kv * v;
+                            }
                         }
                     }
                 });
@@ -511,10 +512,9 @@ pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
                             if !nonzero[sy] {
                                 continue;
                             }
-                            for (o, v) in out.iter_mut().zip(&src[sy * nw..][..nw]) {
-                                for ch in 0..5 {
-                                    o[ch] += kv * v[ch];
-                                }
+                            let row = src[sy * nw..][..nw].as_flattened();
+                            for (o, v) in out.as_flattened_mut().iter_mut().zip(row) {
+                                *o += kv * v;
                             }
                         }
                     }

@@ -267,6 +267,10 @@ impl Renderer {
     /// (llvmpipe/lavapipe JIT-compiles them at the first draw, ~0.5 s) do it now. Call it on a
     /// background thread while the photo and props load to hide that latency.
     pub fn warm_up(&self) -> Result<(), RenderError> {
+        crate::timing::quietly(|| self.warm_up_frame())
+    }
+
+    fn warm_up_frame(&self) -> Result<(), RenderError> {
         let n = [0.0, 1.0, 0.0];
         let tri = Prop {
             primitives: vec![crate::prop::Primitive {
