@@ -40,6 +40,11 @@ struct Globals {
     counts: vec4<f32>,
     // the sunlit ground's radiance (linear rgb, bounced onto the props), w: unused
     ground: vec4<f32>,
+    // gains on the props' radiance: the photo's exposure times its white balance, w: unused
+    exposure: vec4<f32>,
+    // the ambient light's E/π as spherical harmonics of order <= 2 (rgb; basis order
+    // 1; y, z, x; xy, yz, 3y^2 - 1, xz, x^2 - z^2; src/lighting/environment.rs), w: unused
+    sh: array<vec4<f32>, 9>,
     footprints: array<Footprint, 32>,
 };
 
@@ -56,6 +61,21 @@ struct InstanceIn {
     @location(8) normal_1: vec4<f32>,
     @location(9) normal_2: vec4<f32>,
 };
+
+// The ambient light reaching a diffuse surface of unit normal `n` (E/π, linear rgb), from the
+// spherical harmonics in `globals.sh`.
+fn ambient_irradiance(n: vec3<f32>) -> vec3<f32> {
+    var e = globals.sh[0].rgb * 0.2820948;
+    e = e + globals.sh[1].rgb * (0.4886025 * n.y);
+    e = e + globals.sh[2].rgb * (0.4886025 * n.z);
+    e = e + globals.sh[3].rgb * (0.4886025 * n.x);
+    e = e + globals.sh[4].rgb * (1.0925484 * n.x * n.y);
+    e = e + globals.sh[5].rgb * (1.0925484 * n.y * n.z);
+    e = e + globals.sh[6].rgb * (0.3153916 * (3.0 * n.y * n.y - 1.0));
+    e = e + globals.sh[7].rgb * (1.0925484 * n.x * n.z);
+    e = e + globals.sh[8].rgb * (0.5462742 * (n.x * n.x - n.z * n.z));
+    return max(e, vec3<f32>(0.0));
+}
 
 fn instance_model(i: InstanceIn) -> mat4x4<f32> {
     return mat4x4<f32>(i.model_0, i.model_1, i.model_2, i.model_3);

@@ -1,4 +1,4 @@
-// Forward pass: the props, lit by the sun (with shadow map) and the photo-tinted ambient, written
+// Forward pass: the props, lit by the sun (with shadow map) and the photo's ambient, written
 // premultiplied by alpha into a multisampled colour target. Needs common.wgsl and material.wgsl
 // (the material bindings, sampling and shading).
 
@@ -44,11 +44,12 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     if (dot(s.n, l) > 0.0) {
         vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y, in.clip.xy);
     }
-    // Sky light from above and light bounced off the sunlit ground from below, each over the
-    // half of the surface's view it fills (a diffuse surface facing up sees only the sky).
-    let up = 0.5 + 0.5 * s.n.y;
-    let ambient = globals.ambient.rgb * up + globals.ground.rgb * (1.0 - up);
+    // Sky light from above and light bounced off the sunlit ground from below: the photo's
+    // environment as spherical harmonics (without a photo, two uniform hemispheres, each over
+    // the half of the surface's view it fills).
+    let ambient = ambient_irradiance(s.n);
     let v = normalize(globals.cam_to_world[3].xyz - in.world);
-    let rgb = material_shade(s, l, v, globals.sun_dir.w, vis, ambient);
+    // The photo's exposure and white balance.
+    let rgb = material_shade(s, l, v, globals.sun_dir.w, vis, ambient) * globals.exposure.rgb;
     return vec4<f32>(rgb * alpha, alpha);
 }

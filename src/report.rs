@@ -119,9 +119,29 @@ pub struct LightingJson {
     pub contact_strength: f32,
     /// Albedo of the ground around the props (linear RGB; the light it bounces onto them).
     pub ground_albedo: [f32; 3],
+    /// The props' ambient light: the photo's sky and ground as a light probe, nine radiance
+    /// coefficients of the real spherical harmonics of order ≤ 2 (linear RGB each; world y up;
+    /// order `1; y, z, x; xy, yz, 3y² − 1, xz, x² − z²`, `lighting::environment`); absent: two
+    /// uniform hemispheres, `sky` above and the sunlit ground below.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ambient_sh: Option<crate::lighting::environment::Sh9>,
+    /// The photo's exposure gain on the props' radiance (1 = none; `lighting::exposure`).
+    #[serde(default = "unit_gain")]
+    pub exposure: f32,
+    /// The photo's white-balance gains on the props' radiance (linear RGB, luminance 1).
+    #[serde(default = "unit_gains")]
+    pub white_balance: [f32; 3],
     /// What decided the light, in words (e.g. why no sun was found).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub note: String,
+}
+
+fn unit_gain() -> f32 {
+    1.0
+}
+
+fn unit_gains() -> [f32; 3] {
+    [1.0; 3]
 }
 
 /// One placed prop (`placements[]`): the world position of its footprint's centre (metres; x

@@ -316,6 +316,8 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
                 "elevation_deg": l.sun_elevation.to_degrees(),
                 "azimuth_deg": l.sun_azimuth.to_degrees(),
                 "ambient": l.ambient,
+                "ambient_sh": l.ambient_coefficients(),
+                "exposure": l.exposure,
                 "softness": l.softness,
                 "sun_angle_deg": sun_angle(l.softness).to_degrees(),
                 "shadow_opacity": l.shadow_opacity

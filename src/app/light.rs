@@ -8,7 +8,10 @@
 //! ([`crate::render`]). Light levels are linear. Where the photo's shadows are measured, the sun's
 //! irradiance and the sky's colour are chosen so that the renderer's ground shadow has the
 //! measured density and tint ([`crate::lighting::sky`]); otherwise the density follows from the
-//! sun's height and the sky the photo's ambient sets.
+//! sun's height and the sky the photo's ambient sets. The photo's exposure and white balance
+//! come from the ground around the props under that light ([`crate::lighting::exposure`]), and
+//! the props' ambient light is the photo seen as a light probe, as spherical harmonics at the
+//! model's sky and ground levels ([`crate::lighting::environment`]).
 
 use glam::{DVec2, DVec3};
 
@@ -20,6 +23,8 @@ use super::photo::PhotoEstimate;
 use super::Result;
 use crate::camera::Camera;
 use crate::composite;
+use crate::lighting::environment::{PhotoEnvironment, SH_COEFFS};
+use crate::lighting::exposure::CameraResponse;
 use crate::lighting::{self, sky, Caster, SunEstimate, SunFinding};
 use crate::objects::ObjectClass;
 use crate::render::{Lighting, DEFAULT_GROUND_ALBEDO, DEFAULT_SUN_INTENSITY};
@@ -39,12 +44,10 @@ const OVERCAST_SKY_GAIN: f32 = 2.8;
 const MAX_SUN_IRRADIANCE: f32 = 3.0;
 /// A photo's shadow tint is trusted to this far from grey per channel.
 const TINT_RANGE: (f32, f32) = (0.7, 1.4);
-/// The ground albedo is measured over this radius around each prop (metres), on a grid of
-/// `ALBEDO_GRID`² ground points.
+/// The ground albedo, exposure and white balance are measured over this radius around each prop
+/// (metres), on a grid of `ALBEDO_GRID`² ground points.
 const ALBEDO_RADIUS_M: f64 = 1.5;
 const ALBEDO_GRID: usize = 9;
-/// Measured ground albedos are kept in this range (fresh snow and coal are not pavements).
-const ALBEDO_RANGE: (f32, f32) = (0.03, 0.8);
 
 /// Where the light came from (`lighting.source`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,6 +82,9 @@ pub struct JobLight {
     pub hardness: f32,
     pub density: f32,
     pub tint: [f32; 3],
+    /// The photo's exposure gain and white balance (the renderer's `exposure` is their product).
+    pub exposure: f32,
+    pub white_balance: [f32; 3],
     pub note: String,
 }
 
@@ -100,6 +106,9 @@ impl JobLight {
             sky: l.ambient,
             contact_strength: l.contact_strength,
             ground_albedo: l.ground_albedo,
+            ambient_sh: l.ambient_sh,
+            exposure: self.exposure,
+            white_balance: self.white_balance,
             note: self.note.clone(),
         }
     }
@@ -121,6 +130,8 @@ pub fn lighting_from_json(j: &LightingJson) -> Lighting {
         shadow_opacity: j.shadow_density,
         contact_strength: j.contact_strength,
         ground_albedo: j.ground_albedo,
+        ambient_sh: j.ambient_sh,
+        exposure: j.white_balance.map(|w| w * j.exposure),
     }
 }
 
@@ -198,16 +209,13 @@ fn foot_height(foot: DVec2, given: Option<f64>, casters: &[Caster]) -> Option<f6
     })
 }
 
-/// The ground's albedo around the props: the photo's mean linear colour on a grid of ground points
-/// around each prop (outside every object's box) over the light the ground receives
-/// (`direct`, the sun's `irradiance · sin e`, plus the sky per channel); `None` without ground.
-fn ground_albedo(
+/// The photo's mean linear colour on a grid of ground points around each prop (outside every
+/// object's box); `None` without ground in view.
+fn ground_mean(
     photo: &image::RgbImage,
     cam: &Camera,
     positions: &[DVec3],
     boxes: &[[f64; 4]],
-    direct: f32,
-    sky: [f32; 3],
 ) -> Option<[f32; 3]> {
     let lut = crate::color::decode_lut();
     let mut sum = [0.0f64; 3];
@@ -234,12 +242,27 @@ fn ground_albedo(
             }
         }
     }
-    (n > 0).then(|| {
-        [0, 1, 2].map(|c| {
-            let e = (direct + sky[c]).max(1e-3);
-            ((sum[c] / n as f64) as f32 / e).clamp(ALBEDO_RANGE.0, ALBEDO_RANGE.1)
-        })
-    })
+    (n > 0).then(|| sum.map(|s| (s / n as f64) as f32))
+}
+
+/// The photo's exposure, white balance and ground albedo from its ground around the props
+/// (`mean`, [`ground_mean`]) under the light it receives (`direct`, the sun's `irradiance · sin e`,
+/// plus the sky per channel); neutral with the default albedo without ground in view.
+fn response(mean: Option<[f32; 3]>, direct: f32, sky: [f32; 3]) -> CameraResponse {
+    match mean {
+        Some(g) => CameraResponse::from_ground(g, sky.map(|s| direct + s)),
+        None => CameraResponse::neutral([DEFAULT_GROUND_ALBEDO; 3]),
+    }
+}
+
+/// The light's ambient coefficients: the photo's environment at the light's sky and sunlit-ground
+/// levels, seen through the photo's white balance; `None` (two uniform hemispheres) without one.
+fn ambient_sh(
+    env: Option<&PhotoEnvironment>,
+    l: &Lighting,
+    white_balance: [f32; 3],
+) -> Option<[[f32; 3]; SH_COEFFS]> {
+    env.map(|e| e.radiance(l.ambient, l.ground_radiance(), white_balance))
 }
 
 /// Decide the light of a job (see the module doc); `positions` are where the props stand (world,
@@ -253,6 +276,8 @@ pub fn job_light(
 ) -> Result<JobLight> {
     check(args)?;
     let ambient = composite::ambient_from_photo(photo);
+    // The photo as a light probe (needs a camera of the photo's size; without it, uniform light).
+    let env = PhotoEnvironment::measure(photo, cam).ok();
     let (casters, hidden) = casters(est);
     let finding = lighting::estimate_sun(photo, cam, &casters, &hidden)
         .map_err(|e| super::Error::Internal(e.to_string()))?;
@@ -312,17 +337,19 @@ pub fn job_light(
         };
         let sky = ambient.map(|a| a * OVERCAST_SKY_GAIN);
         let all_boxes: Vec<[f64; 4]> = est.objects.iter().map(|o| o.bbox).collect();
-        let l = Lighting {
+        let r = response(ground_mean(photo, cam, positions, &all_boxes), 0.0, sky);
+        let mut l = Lighting {
             sun_elevation: std::f64::consts::FRAC_PI_2,
             sun_azimuth: 0.0,
             softness: args.shadow_softness.unwrap_or(1.0),
             ambient: sky,
             sun_intensity: 0.0,
             shadow_opacity: 0.0,
-            ground_albedo: ground_albedo(photo, cam, positions, &all_boxes, 0.0, sky)
-                .unwrap_or([DEFAULT_GROUND_ALBEDO; 3]),
+            ground_albedo: r.albedo,
+            exposure: r.gains(),
             ..Lighting::default()
         };
+        l.ambient_sh = ambient_sh(env.as_ref(), &l, r.white_balance);
         return Ok(JobLight {
             lighting: l,
             shadow_weights: [1.0; 3],
@@ -331,6 +358,8 @@ pub fn job_light(
             hardness: 0.0,
             density: 0.0,
             tint: [1.0; 3],
+            exposure: r.exposure,
+            white_balance: r.white_balance,
             note: format!("no sun: {why}; sky light and contact shadows only"),
         });
     };
@@ -368,25 +397,29 @@ pub fn job_light(
     };
     let all_boxes: Vec<[f64; 4]> = est.objects.iter().map(|o| o.bbox).collect();
     let direct = sun_intensity * elevation.sin() as f32;
-    let albedo = ground_albedo(photo, cam, positions, &all_boxes, direct, ambient)
-        .unwrap_or([DEFAULT_GROUND_ALBEDO; 3]);
+    let r = response(ground_mean(photo, cam, positions, &all_boxes), direct, ambient);
+    let mut lighting = Lighting {
+        sun_elevation: elevation,
+        sun_azimuth: azimuth,
+        softness,
+        ambient,
+        sun_intensity,
+        shadow_opacity: density,
+        ground_albedo: r.albedo,
+        exposure: r.gains(),
+        ..Lighting::default()
+    };
+    lighting.ambient_sh = ambient_sh(env.as_ref(), &lighting, r.white_balance);
     Ok(JobLight {
-        lighting: Lighting {
-            sun_elevation: elevation,
-            sun_azimuth: azimuth,
-            softness,
-            ambient,
-            sun_intensity,
-            shadow_opacity: density,
-            ground_albedo: albedo,
-            ..Lighting::default()
-        },
+        lighting,
         shadow_weights,
         source,
         has_sun: true,
         hardness: 1.0 - softness,
         density,
         tint,
+        exposure: r.exposure,
+        white_balance: r.white_balance,
         note,
     })
 }

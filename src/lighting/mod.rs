@@ -1,7 +1,9 @@
 //! The photo's own light: the sun's direction, the shadows' hardness, density and tint estimated
 //! from the cast shadows of the people standing in the photo ([`estimate_sun`]), the sun given as
 //! one object's foot and shadow tip ([`sun_from_shadow`]), and the shadow density that a sun of a
-//! given height and the sky give when the photo shows no shadow to measure ([`sky`]).
+//! given height and the sky give when the photo shows no shadow to measure ([`sky`]), the ambient
+//! light of the photo as spherical harmonics ([`environment`]) and the photo's exposure and white
+//! balance ([`exposure`]).
 //!
 //! # How the sun is found
 //! Every caster (a person whose feet are in view) stands on the ground plane, whose image the
@@ -24,6 +26,8 @@
 //! Colours are linear RGB; the shadow tint is the shadowed-to-lit ratio per channel divided by
 //! that ratio's luminance (≈ 1 for grey shadows, blue > red for sky-lit ones).
 
+pub mod environment;
+pub mod exposure;
 mod search;
 pub mod sky;
 pub mod synth;

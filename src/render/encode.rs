@@ -21,6 +21,7 @@ use super::{
     DEPTH_FORMAT, MATTE_FORMAT, MAX_CONTACT_SHADOWS,
 };
 use crate::camera::{Camera, CameraError};
+use crate::lighting::environment::{BAND_IRRADIANCE, SH_COEFFS};
 
 /// Row pitch alignment of texture → buffer copies (WebGPU `COPY_BYTES_PER_ROW_ALIGNMENT`).
 const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
@@ -44,6 +45,8 @@ pub(super) struct GlobalsRaw {
     shadow: [f32; 4],
     counts: [f32; 4],
     ground: [f32; 4],
+    exposure: [f32; 4],
+    sh: [[f32; 4]; SH_COEFFS],
     footprints: [FootprintRaw; MAX_CONTACT_SHADOWS],
 }
 
@@ -136,7 +139,15 @@ impl Renderer {
             return Ok(Frame::empty(width, height));
         }
 
-        let ground = ground_radiance(lighting, to_sun.y);
+        let g = lighting.ground_radiance();
+        let ground = [g[0], g[1], g[2], 0.0];
+        // The shader evaluates E/π: the radiance coefficients convolved with the Lambert lobe.
+        let coefficients = lighting.ambient_coefficients();
+        let sh: [[f32; 4]; SH_COEFFS] = std::array::from_fn(|k| {
+            let c = coefficients[k].map(|v| v * BAND_IRRADIANCE[k]);
+            [c[0], c[1], c[2], 0.0]
+        });
+        let e = lighting.exposure;
         let globals = GlobalsRaw {
             view_proj: view::view_projection(camera, &rect).to_cols_array_2d(),
             light_view_proj: fit.view_proj.to_cols_array_2d(),
@@ -182,6 +193,8 @@ impl Renderer {
                 0.0,
             ],
             ground,
+            exposure: [e[0], e[1], e[2], 0.0],
+            sh,
             footprints,
         };
         let device = &self.ctx.device;
@@ -426,19 +439,6 @@ impl Renderer {
             matte_pitch,
         }
     }
-}
-
-/// The sunlit ground's radiance (linear RGB), the light it bounces onto the props' undersides:
-/// its albedo times the sun (`sun_y` = sin of its elevation) and the sky it receives.
-fn ground_radiance(l: &Lighting, sun_y: f64) -> [f32; 4] {
-    let direct = l.sun_intensity * sun_y.max(0.0) as f32;
-    let g = l.ground_albedo;
-    [
-        g[0] * (direct + l.ambient[0]),
-        g[1] * (direct + l.ambient[1]),
-        g[2] * (direct + l.ambient[2]),
-        0.0,
-    ]
 }
 
 /// The share of the hidden sky's light that the ground really loses: the surfaces that hide the

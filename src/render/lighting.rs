@@ -9,6 +9,7 @@
 //! same angle given to a path tracer casts the same shadow.
 
 use super::RenderError;
+use crate::lighting::environment::{self, Sh9};
 
 /// The sun, the ambient light and the shadow strengths.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,6 +33,30 @@ pub struct Lighting {
     pub contact_strength: f32,
     /// Linear albedo of the ground around the props: the light it bounces onto their undersides.
     pub ground_albedo: [f32; 3],
+    /// The ambient light's radiance as spherical harmonics of order ≤ 2
+    /// ([`crate::lighting::environment`]): the photo's sky and ground as a light probe, at the
+    /// levels of `ambient` and the sunlit ground. `None`: two uniform hemispheres, `ambient` from
+    /// above and the sunlit ground from below (the same light without a photo).
+    pub ambient_sh: Option<Sh9>,
+    /// Gains on the props' radiance (linear RGB): the photo's exposure times its white balance
+    /// ([`crate::lighting::exposure`]); `[1, 1, 1]` leaves the renderer's light as it is.
+    pub exposure: [f32; 3],
+}
+
+impl Lighting {
+    /// The sunlit ground's radiance (linear RGB), the light it bounces onto the props' undersides:
+    /// its albedo times the sun (`irradiance · sin e`) and the sky it receives.
+    pub fn ground_radiance(&self) -> [f32; 3] {
+        let direct = self.sun_intensity * self.sun_elevation.sin().max(0.0) as f32;
+        std::array::from_fn(|c| self.ground_albedo[c] * (direct + self.ambient[c]))
+    }
+
+    /// The ambient light's radiance coefficients: [`Self::ambient_sh`], else the two uniform
+    /// hemispheres of `ambient` and [`Self::ground_radiance`].
+    pub fn ambient_coefficients(&self) -> Sh9 {
+        self.ambient_sh
+            .unwrap_or_else(|| environment::hemispheres(self.ambient, self.ground_radiance()))
+    }
 }
 
 /// Default sun elevation: 45°.
@@ -74,6 +99,8 @@ impl Default for Lighting {
             shadow_opacity: DEFAULT_SHADOW_OPACITY,
             contact_strength: DEFAULT_CONTACT_STRENGTH,
             ground_albedo: [DEFAULT_GROUND_ALBEDO; 3],
+            ambient_sh: None,
+            exposure: [1.0; 3],
         }
     }
 }
@@ -102,6 +129,15 @@ pub(super) fn check_lighting(l: &Lighting) -> Result<(), RenderError> {
                 "{name} {v} must be in [0, 1]"
             )));
         }
+    }
+    if l.exposure.iter().any(|g| !(g.is_finite() && *g > 0.0))
+        || l
+            .ambient_sh
+            .is_some_and(|sh| sh.iter().flatten().any(|v| !v.is_finite()))
+    {
+        return Err(RenderError::InvalidLighting(
+            "the exposure gains must be finite and > 0, the ambient coefficients finite".into(),
+        ));
     }
     if !(l.sun_intensity.is_finite() && l.sun_intensity >= 0.0)
         || l.ambient.iter().any(|a| !a.is_finite() || *a < 0.0)
