@@ -23,7 +23,7 @@ use super::photo::PhotoEstimate;
 use super::Result;
 use crate::camera::Camera;
 use crate::composite;
-use crate::lighting::environment::{PhotoEnvironment, SH_COEFFS};
+use crate::lighting::environment::PhotoEnvironment;
 use crate::lighting::exposure::CameraResponse;
 use crate::lighting::{self, sky, Caster, SunEstimate, SunFinding};
 use crate::objects::ObjectClass;
@@ -245,24 +245,29 @@ fn ground_mean(
     (n > 0).then(|| sum.map(|s| (s / n as f64) as f32))
 }
 
-/// The photo's exposure, white balance and ground albedo from its ground around the props
-/// (`mean`, [`ground_mean`]) under the light it receives (`direct`, the sun's `irradiance · sin e`,
-/// plus the sky per channel); neutral with the default albedo without ground in view.
-fn response(mean: Option<[f32; 3]>, direct: f32, sky: [f32; 3]) -> CameraResponse {
-    match mean {
-        Some(g) => CameraResponse::from_ground(g, sky.map(|s| direct + s)),
-        None => CameraResponse::neutral([DEFAULT_GROUND_ALBEDO; 3]),
-    }
-}
-
-/// The light's ambient coefficients: the photo's environment at the light's sky and sunlit-ground
-/// levels, seen through the photo's white balance; `None` (two uniform hemispheres) without one.
-fn ambient_sh(
+/// The photo's camera response and the props' ambient light, for a light `l` whose sun and sky
+/// are decided: the exposure, white balance and ground albedo from the photo's ground around the
+/// props (`mean`, [`ground_mean`]) under the light it receives — the sun's `irradiance · sin e`
+/// and the sky as the photo's environment colours it ([`PhotoEnvironment::sky_colour`]) —, and
+/// the environment's coefficients at the sky's and that sunlit ground's levels. Without ground in
+/// view: neutral, the default albedo; without an environment: two uniform hemispheres.
+fn respond(
+    l: &mut Lighting,
     env: Option<&PhotoEnvironment>,
-    l: &Lighting,
-    white_balance: [f32; 3],
-) -> Option<[[f32; 3]; SH_COEFFS]> {
-    env.map(|e| e.radiance(l.ambient, l.ground_radiance(), white_balance))
+    mean: Option<[f32; 3]>,
+) -> CameraResponse {
+    let direct = l.sun_intensity * l.sun_elevation.sin().max(0.0) as f32;
+    let sky = env.map_or(l.ambient, |e| e.sky_colour(l.ambient));
+    let light = sky.map(|s| direct + s);
+    let r = match mean {
+        Some(g) => CameraResponse::from_ground(g, light),
+        None => CameraResponse::neutral([DEFAULT_GROUND_ALBEDO; 3]),
+    };
+    l.ground_albedo = r.albedo;
+    l.exposure = r.gains();
+    let ground: [f32; 3] = std::array::from_fn(|c| r.albedo[c] * light[c]);
+    l.ambient_sh = env.map(|e| e.radiance(l.ambient, ground));
+    r
 }
 
 /// Decide the light of a job (see the module doc); `positions` are where the props stand (world,
@@ -337,7 +342,6 @@ pub fn job_light(
         };
         let sky = ambient.map(|a| a * OVERCAST_SKY_GAIN);
         let all_boxes: Vec<[f64; 4]> = est.objects.iter().map(|o| o.bbox).collect();
-        let r = response(ground_mean(photo, cam, positions, &all_boxes), 0.0, sky);
         let mut l = Lighting {
             sun_elevation: std::f64::consts::FRAC_PI_2,
             sun_azimuth: 0.0,
@@ -345,11 +349,13 @@ pub fn job_light(
             ambient: sky,
             sun_intensity: 0.0,
             shadow_opacity: 0.0,
-            ground_albedo: r.albedo,
-            exposure: r.gains(),
             ..Lighting::default()
         };
-        l.ambient_sh = ambient_sh(env.as_ref(), &l, r.white_balance);
+        let r = respond(
+            &mut l,
+            env.as_ref(),
+            ground_mean(photo, cam, positions, &all_boxes),
+        );
         return Ok(JobLight {
             lighting: l,
             shadow_weights: [1.0; 3],
@@ -396,8 +402,6 @@ pub fn job_light(
         [1.0; 3]
     };
     let all_boxes: Vec<[f64; 4]> = est.objects.iter().map(|o| o.bbox).collect();
-    let direct = sun_intensity * elevation.sin() as f32;
-    let r = response(ground_mean(photo, cam, positions, &all_boxes), direct, ambient);
     let mut lighting = Lighting {
         sun_elevation: elevation,
         sun_azimuth: azimuth,
@@ -405,11 +409,13 @@ pub fn job_light(
         ambient,
         sun_intensity,
         shadow_opacity: density,
-        ground_albedo: r.albedo,
-        exposure: r.gains(),
         ..Lighting::default()
     };
-    lighting.ambient_sh = ambient_sh(env.as_ref(), &lighting, r.white_balance);
+    let r = respond(
+        &mut lighting,
+        env.as_ref(),
+        ground_mean(photo, cam, positions, &all_boxes),
+    );
     Ok(JobLight {
         lighting,
         shadow_weights,

@@ -14,15 +14,17 @@
 //!   principal point), unless that pixel lies on the other side of the horizon: then the mean of
 //!   their own hemisphere (or, with none of it in view, the renderer's uniform sky or ground).
 //!
-//! The photo gives the light's *shape* and *colour*; its *level* stays the renderer's light model
+//! The photo gives the light's *shape*; its *level* stays the renderer's light model
 //! ([`crate::render`]: the sky that, with the sun, gives the ground shadows their measured density,
-//! and the sunlit ground's radiance from its measured albedo). Each hemisphere is scaled so that
-//! its mean has the luminance of the model's sky (upper) or ground (lower), with the photo's mean
-//! chromaticity of that hemisphere (after the photo's white balance, [`super::exposure`]; clamped
-//! to [`TINT_RANGE`] like the order-0 ambient), and the photo's variation around that mean kept in
-//! proportion. So a uniform photo gives exactly the renderer's two-hemisphere ambient (sky from
-//! above, ground from below: `sky·(1 + n_y)/2 + ground·(1 − n_y)/2`, which order 2 represents
-//! exactly), and a sky equal to the ground gives the constant ambient.
+//! and the sunlit ground's radiance from its measured albedo). Each hemisphere's mean is brought to
+//! the model's — the sky to the model sky's luminance with the photo's mean chromaticity of the
+//! upper hemisphere (clamped to [`TINT_RANGE`] like the order-0 ambient), the ground to the
+//! model's sunlit ground around the props (the ground a prop stands on and sees below it, which
+//! is not the far ground the camera sees most of) — and the photo's variation around each mean
+//! is kept in proportion, per channel. So a uniform photo gives exactly the renderer's
+//! two-hemisphere ambient (sky from above, ground from below:
+//! `sky·(1 + n_y)/2 + ground·(1 − n_y)/2`, which order 2 represents exactly), and a sky equal to
+//! the ground the constant ambient.
 //!
 //! # Conventions
 //! World frame as in [`crate::camera`] (y up). Colours linear RGB. The coefficients are those of
@@ -315,13 +317,20 @@ impl PhotoEnvironment {
         })
     }
 
+    /// The sky's mean radiance: the luminance of the model's `sky` with the photo's chromaticity
+    /// of the upper hemisphere (`sky` itself with none of it in view). An upward-facing surface
+    /// receives this from the sky (up to the photo's variation).
+    pub fn sky_colour(&self, sky: [f32; 3]) -> [f32; 3] {
+        self.sky.mean.map_or(sky, |m| photo_chroma(m, sky))
+    }
+
     /// The environment's radiance coefficients at the light model's level (see the module doc):
-    /// the upper hemisphere with the luminance of `sky`, the lower with that of `ground` (the
-    /// renderer's sky and sunlit-ground radiance), each with the photo's chromaticity divided by
-    /// the photo's white balance `white_balance` (per channel, [`super::exposure`]).
-    pub fn radiance(&self, sky: [f32; 3], ground: [f32; 3], white_balance: [f32; 3]) -> Sh9 {
-        let (s_col, s_var) = level(&self.sky, sky, white_balance);
-        let (g_col, g_var) = level(&self.ground, ground, white_balance);
+    /// the upper hemisphere with the mean [`Self::sky_colour`] of `sky`, the lower with the mean
+    /// `ground` (the renderer's sky and the sunlit ground's radiance), each with the photo's
+    /// variation around its mean.
+    pub fn radiance(&self, sky: [f32; 3], ground: [f32; 3]) -> Sh9 {
+        let (s_col, s_var) = level(&self.sky, self.sky_colour(sky));
+        let (g_col, g_var) = level(&self.ground, ground);
         let mut sh = hemispheres(s_col, g_col);
         for k in 0..SH_COEFFS {
             for c in 0..3 {
@@ -332,22 +341,32 @@ impl PhotoEnvironment {
     }
 }
 
-/// A hemisphere's mean colour at the model's luminance and its variation scaled alike.
-fn level(h: &Hemisphere, model: [f32; 3], wb: [f32; 3]) -> ([f32; 3], Sh9) {
-    let zero = [[0.0f32; 3]; SH_COEFFS];
-    let Some(mean) = h.mean else {
-        return (model, zero);
-    };
-    let balanced: [f32; 3] = std::array::from_fn(|c| mean[c] / wb[c].max(1e-6));
-    let lum = luminance(balanced);
-    if !(lum > 1e-6) || mean.iter().any(|m| !(*m > 1e-6)) {
-        return (model, zero);
+/// The luminance of `model` with the chromaticity of the photo's `mean` (clamped).
+fn photo_chroma(mean: [f32; 3], model: [f32; 3]) -> [f32; 3] {
+    let lum = luminance(mean);
+    if !(lum > 1e-6) {
+        return model;
     }
     let target = luminance(model);
-    let colour: [f32; 3] =
-        std::array::from_fn(|c| target * (balanced[c] / lum).clamp(TINT_RANGE.0, TINT_RANGE.1));
+    mean.map(|m| target * (m / lum).clamp(TINT_RANGE.0, TINT_RANGE.1))
+}
+
+/// A hemisphere brought to the mean `colour`: the colour and the photo's variation around its
+/// mean, scaled per channel alike (no variation where the photo's mean is black).
+fn level(h: &Hemisphere, colour: [f32; 3]) -> ([f32; 3], Sh9) {
+    let zero = [[0.0f32; 3]; SH_COEFFS];
+    let Some(mean) = h.mean else {
+        return (colour, zero);
+    };
+    if mean.iter().any(|m| !(*m > 1e-6)) {
+        return (colour, zero);
+    }
     let scale: [f32; 3] = std::array::from_fn(|c| colour[c] / mean[c]);
-    (colour, h.variation.map(|v| std::array::from_fn(|c| v[c] * scale[c])))
+    (
+        colour,
+        h.variation
+            .map(|v| std::array::from_fn(|c| v[c] * scale[c])),
+    )
 }
 
 #[cfg(test)]
@@ -395,7 +414,7 @@ mod tests {
         let photo = RgbImage::from_pixel(320, 240, Rgb([118, 118, 118]));
         let env = PhotoEnvironment::measure(&photo, &c).unwrap();
         let a = [0.35f32; 3];
-        let sh = env.radiance(a, a, [1.0; 3]);
+        let sh = env.radiance(a, a);
         for (k, coeff) in sh.iter().enumerate().skip(1) {
             assert!(coeff.iter().all(|v| v.abs() < 1e-6), "{k}: {coeff:?}");
         }
@@ -405,7 +424,7 @@ mod tests {
         }
         // With a sky unlike the ground: exactly the two hemispheres.
         let (s, g) = ([0.4f32; 3], [0.1f32; 3]);
-        let sh = env.radiance(s, g, [1.0; 3]);
+        let sh = env.radiance(s, g);
         let want = hemispheres(s, g);
         for k in 0..SH_COEFFS {
             for ch in 0..3 {
@@ -426,13 +445,22 @@ mod tests {
             }
         });
         let env = PhotoEnvironment::measure(&photo, &c).unwrap();
-        let sh = env.radiance([0.35; 3], [0.2; 3], [1.0; 3]);
+        // The model's ground as the main command sets it: the photo's ground around the props
+        // (the lower half's colour, in linear light, at an albedo-like level).
+        let lut = crate::color::decode_lut();
+        let ground = [150usize, 90, 60].map(|v| 0.5 * lut[v]);
+        let sh = env.radiance([0.35; 3], ground);
         let up = irradiance(&sh, DVec3::Y);
         let down = irradiance(&sh, -DVec3::Y);
         assert!(up[2] / up[0] > 1.3, "up {up:?}");
         assert!(down[0] / down[2] > 1.3, "down {down:?}");
-        // The level is the model's: the sky's luminance from above.
-        assert!((luminance(up) - 0.35 * 0.5 - 0.2 * 0.5).abs() < 0.1, "{up:?}");
+        assert!(up[2] / up[0] > down[2] / down[0]);
+        // The levels are the model's: the sky's luminance from above, the ground's from below.
+        assert!((luminance(up) - 0.35).abs() < 0.02, "{up:?}");
+        assert!(
+            (luminance(down) - luminance(ground)).abs() < 0.02,
+            "{down:?}"
+        );
     }
 
     #[test]
@@ -443,7 +471,7 @@ mod tests {
             Rgb([v, v, v])
         });
         let env = PhotoEnvironment::measure(&photo, &c).unwrap();
-        let sh = env.radiance([0.35; 3], [0.2; 3], [1.0; 3]);
+        let sh = env.radiance([0.35; 3], [0.2; 3]);
         let left = luminance(irradiance(&sh, -DVec3::X));
         let right = luminance(irradiance(&sh, DVec3::X));
         assert!(left > 1.2 * right, "{left} {right}");

@@ -73,8 +73,7 @@ impl CameraResponse {
         if !(lq > 1e-6) {
             return Self::neutral([ALBEDO_RANGE.0; 3]);
         }
-        let clamped =
-            q.map(|v| (v / lq).clamp(WHITE_BALANCE_RANGE.0, WHITE_BALANCE_RANGE.1));
+        let clamped = q.map(|v| (v / lq).clamp(WHITE_BALANCE_RANGE.0, WHITE_BALANCE_RANGE.1));
         let lw = luminance(clamped);
         let white_balance = clamped.map(|v| v / lw);
         let exposure = (lq / REFERENCE_ALBEDO)
@@ -110,7 +109,10 @@ mod tests {
         let light = [0.8, 0.85, 0.95];
         let g: [f32; 3] = std::array::from_fn(|c| 2.0 * cast[c] * 0.2 * light[c]);
         let r = CameraResponse::from_ground(g, light);
-        assert!((r.white_balance[0] / r.white_balance[1] - 1.2).abs() < 1e-4, "{r:?}");
+        assert!(
+            (r.white_balance[0] / r.white_balance[1] - 1.2).abs() < 1e-4,
+            "{r:?}"
+        );
         assert!((luminance(r.white_balance) - 1.0).abs() < 1e-5);
         // Half the log-ratio goes to the exposure.
         let lum_cast = luminance(cast);

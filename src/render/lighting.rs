@@ -131,8 +131,7 @@ pub(super) fn check_lighting(l: &Lighting) -> Result<(), RenderError> {
         }
     }
     if l.exposure.iter().any(|g| !(g.is_finite() && *g > 0.0))
-        || l
-            .ambient_sh
+        || l.ambient_sh
             .is_some_and(|sh| sh.iter().flatten().any(|v| !v.is_finite()))
     {
         return Err(RenderError::InvalidLighting(
