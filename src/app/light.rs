@@ -24,7 +24,7 @@ use super::Result;
 use crate::camera::Camera;
 use crate::composite;
 use crate::lighting::environment::PhotoEnvironment;
-use crate::lighting::exposure::CameraResponse;
+use crate::lighting::exposure::{self, CameraResponse};
 use crate::lighting::{self, sky, Caster, SunEstimate, SunFinding};
 use crate::objects::ObjectClass;
 use crate::render::{Lighting, DEFAULT_GROUND_ALBEDO, DEFAULT_SUN_INTENSITY};
@@ -248,16 +248,19 @@ fn ground_mean(
 /// The photo's camera response and the props' ambient light, for a light `l` whose sun and sky
 /// are decided: the exposure, white balance and ground albedo from the photo's ground around the
 /// props (`mean`, [`ground_mean`]) under the light it receives — the sun's `irradiance · sin e`
-/// and the sky as the photo's environment colours it ([`PhotoEnvironment::sky_colour`]) —, and
-/// the environment's coefficients at the sky's and that sunlit ground's levels. Without ground in
-/// view: neutral, the default albedo; without an environment: two uniform hemispheres.
+/// and the sky as the photo's environment colours it, with the cast that makes that ground grey
+/// taken out ([`PhotoEnvironment::sky_colour`]; so that a cast of the whole photo scales the
+/// white balance, not the sky) —, and the environment's coefficients at the sky's and that sunlit
+/// ground's levels. Without ground in view: neutral, the default albedo; without an environment:
+/// two uniform hemispheres.
 fn respond(
     l: &mut Lighting,
     env: Option<&PhotoEnvironment>,
     mean: Option<[f32; 3]>,
 ) -> CameraResponse {
     let direct = l.sun_intensity * l.sun_elevation.sin().max(0.0) as f32;
-    let sky = env.map_or(l.ambient, |e| e.sky_colour(l.ambient));
+    let cast = mean.map_or([1.0; 3], exposure::grey_world);
+    let sky = env.map_or(l.ambient, |e| e.sky_colour(l.ambient, cast));
     let light = sky.map(|s| direct + s);
     let r = match mean {
         Some(g) => CameraResponse::from_ground(g, light),
@@ -266,7 +269,7 @@ fn respond(
     l.ground_albedo = r.albedo;
     l.exposure = r.gains();
     let ground: [f32; 3] = std::array::from_fn(|c| r.albedo[c] * light[c]);
-    l.ambient_sh = env.map(|e| e.radiance(l.ambient, ground));
+    l.ambient_sh = env.map(|e| e.radiance(sky, ground));
     r
 }
 

@@ -18,7 +18,9 @@
 //! ([`crate::render`]: the sky that, with the sun, gives the ground shadows their measured density,
 //! and the sunlit ground's radiance from its measured albedo). Each hemisphere's mean is brought to
 //! the model's — the sky to the model sky's luminance with the photo's mean chromaticity of the
-//! upper hemisphere (clamped to [`TINT_RANGE`] like the order-0 ambient), the ground to the
+//! upper hemisphere, the camera's cast taken out (the white balance that makes the ground around
+//! the props grey, [`super::exposure::grey_world`]; clamped to [`TINT_RANGE`] like the order-0
+//! ambient), the ground to the
 //! model's sunlit ground around the props (the ground a prop stands on and sees below it, which
 //! is not the far ground the camera sees most of) — and the photo's variation around each mean
 //! is kept in proportion, per channel. So a uniform photo gives exactly the renderer's
@@ -317,19 +319,24 @@ impl PhotoEnvironment {
         })
     }
 
-    /// The sky's mean radiance: the luminance of the model's `sky` with the photo's chromaticity
-    /// of the upper hemisphere (`sky` itself with none of it in view). An upward-facing surface
-    /// receives this from the sky (up to the photo's variation).
-    pub fn sky_colour(&self, sky: [f32; 3]) -> [f32; 3] {
-        self.sky.mean.map_or(sky, |m| photo_chroma(m, sky))
+    /// The sky's mean radiance: the luminance of the model's `sky` with the chromaticity of the
+    /// photo's upper hemisphere seen through the white balance `white_balance` (the camera's
+    /// cast taken out: the photo's values divided by it per channel; `sky` itself with none of
+    /// the sky in view). An upward-facing surface receives this from the sky (up to the photo's
+    /// variation).
+    pub fn sky_colour(&self, sky: [f32; 3], white_balance: [f32; 3]) -> [f32; 3] {
+        self.sky.mean.map_or(sky, |m| {
+            let balanced: [f32; 3] = std::array::from_fn(|c| m[c] / white_balance[c].max(1e-6));
+            photo_chroma(balanced, sky)
+        })
     }
 
     /// The environment's radiance coefficients at the light model's level (see the module doc):
-    /// the upper hemisphere with the mean [`Self::sky_colour`] of `sky`, the lower with the mean
-    /// `ground` (the renderer's sky and the sunlit ground's radiance), each with the photo's
-    /// variation around its mean.
+    /// the upper hemisphere with the mean `sky` (the renderer's sky, coloured by
+    /// [`Self::sky_colour`]), the lower with the mean `ground` (the sunlit ground's radiance),
+    /// each with the photo's variation around its mean.
     pub fn radiance(&self, sky: [f32; 3], ground: [f32; 3]) -> Sh9 {
-        let (s_col, s_var) = level(&self.sky, self.sky_colour(sky));
+        let (s_col, s_var) = level(&self.sky, sky);
         let (g_col, g_var) = level(&self.ground, ground);
         let mut sh = hemispheres(s_col, g_col);
         for k in 0..SH_COEFFS {
@@ -449,7 +456,7 @@ mod tests {
         // (the lower half's colour, in linear light, at an albedo-like level).
         let lut = crate::color::decode_lut();
         let ground = [150usize, 90, 60].map(|v| 0.5 * lut[v]);
-        let sh = env.radiance([0.35; 3], ground);
+        let sh = env.radiance(env.sky_colour([0.35; 3], [1.0; 3]), ground);
         let up = irradiance(&sh, DVec3::Y);
         let down = irradiance(&sh, -DVec3::Y);
         assert!(up[2] / up[0] > 1.3, "up {up:?}");
@@ -471,7 +478,7 @@ mod tests {
             Rgb([v, v, v])
         });
         let env = PhotoEnvironment::measure(&photo, &c).unwrap();
-        let sh = env.radiance([0.35; 3], [0.2; 3]);
+        let sh = env.radiance(env.sky_colour([0.35; 3], [1.0; 3]), [0.2; 3]);
         let left = luminance(irradiance(&sh, -DVec3::X));
         let right = luminance(irradiance(&sh, DVec3::X));
         assert!(left > 1.2 * right, "{left} {right}");

@@ -34,8 +34,10 @@ pub const REFERENCE_ALBEDO: f32 = 0.2;
 pub const EXPOSURE_SHARE: f32 = 0.5;
 /// Exposure gains are kept within ±1 EV: beyond it the ground is not a typical pavement.
 pub const EXPOSURE_RANGE: (f32, f32) = (0.5, 2.0);
-/// White-balance gains per channel relative to grey (a grass or brick ground is not a cast).
-pub const WHITE_BALANCE_RANGE: (f32, f32) = (0.7, 1.4);
+/// White-balance gains per channel relative to grey: wide enough for a camera's cast on top of a
+/// sky seen bluer than the light it gives (±60 %), not so wide that a grass or brick ground
+/// reads as a cast.
+pub const WHITE_BALANCE_RANGE: (f32, f32) = (0.6, 1.6);
 /// Measured ground albedos are kept in this range (fresh snow and coal are not pavements).
 pub const ALBEDO_RANGE: (f32, f32) = (0.03, 0.8);
 
@@ -73,9 +75,7 @@ impl CameraResponse {
         if !(lq > 1e-6) {
             return Self::neutral([ALBEDO_RANGE.0; 3]);
         }
-        let clamped = q.map(|v| (v / lq).clamp(WHITE_BALANCE_RANGE.0, WHITE_BALANCE_RANGE.1));
-        let lw = luminance(clamped);
-        let white_balance = clamped.map(|v| v / lw);
+        let white_balance = grey_world(q);
         let exposure = (lq / REFERENCE_ALBEDO)
             .powf(EXPOSURE_SHARE)
             .clamp(EXPOSURE_RANGE.0, EXPOSURE_RANGE.1);
@@ -88,6 +88,18 @@ impl CameraResponse {
             albedo,
         }
     }
+}
+
+/// The white balance that makes `c` grey: its chromaticity `c / luminance(c)`, each channel
+/// clamped to [`WHITE_BALANCE_RANGE`] and renormalised to luminance 1 (`[1, 1, 1]` for black).
+pub fn grey_world(c: [f32; 3]) -> [f32; 3] {
+    let l = luminance(c);
+    if !(l > 1e-6) {
+        return [1.0; 3];
+    }
+    let clamped = c.map(|v| (v.max(0.0) / l).clamp(WHITE_BALANCE_RANGE.0, WHITE_BALANCE_RANGE.1));
+    let lw = luminance(clamped);
+    clamped.map(|v| v / lw)
 }
 
 #[cfg(test)]
