@@ -54,7 +54,7 @@ pub type Sh9 = [[f32; 3]; SH_COEFFS];
 const Y00: f64 = 0.282_094_791_773_878_1;
 const Y1: f64 = 0.488_602_511_902_919_9;
 const Y2: f64 = 1.092_548_430_592_079_2;
-const Y20: f64 = 0.315_391_565_252_520_0;
+const Y20: f64 = 0.315_391_565_252_52;
 const Y22: f64 = 0.546_274_215_296_039_6;
 /// Lambert convolution of each band over π (Ramamoorthi & Hanrahan: Â₀ = π, Â₁ = 2π/3, Â₂ = π/4):
 /// the coefficients of `E/π` are these times the radiance's.
@@ -351,7 +351,7 @@ impl PhotoEnvironment {
 /// The luminance of `model` with the chromaticity of the photo's `mean` (clamped).
 fn photo_chroma(mean: [f32; 3], model: [f32; 3]) -> [f32; 3] {
     let lum = luminance(mean);
-    if !(lum > 1e-6) {
+    if lum.is_nan() || lum <= 1e-6 {
         return model;
     }
     let target = luminance(model);
@@ -365,7 +365,7 @@ fn level(h: &Hemisphere, colour: [f32; 3]) -> ([f32; 3], Sh9) {
     let Some(mean) = h.mean else {
         return (colour, zero);
     };
-    if mean.iter().any(|m| !(*m > 1e-6)) {
+    if mean.iter().any(|m| m.is_nan() || *m <= 1e-6) {
         return (colour, zero);
     }
     let scale: [f32; 3] = std::array::from_fn(|c| colour[c] / mean[c]);

@@ -72,7 +72,7 @@ impl CameraResponse {
     pub fn from_ground(ground: [f32; 3], light: [f32; 3]) -> Self {
         let q: [f32; 3] = std::array::from_fn(|c| ground[c].max(0.0) / light[c].max(1e-3));
         let lq = luminance(q);
-        if !(lq > 1e-6) {
+        if lq.is_nan() || lq <= 1e-6 {
             return Self::neutral([ALBEDO_RANGE.0; 3]);
         }
         let white_balance = grey_world(q);
@@ -94,7 +94,7 @@ impl CameraResponse {
 /// clamped to [`WHITE_BALANCE_RANGE`] and renormalised to luminance 1 (`[1, 1, 1]` for black).
 pub fn grey_world(c: [f32; 3]) -> [f32; 3] {
     let l = luminance(c);
-    if !(l > 1e-6) {
+    if l.is_nan() || l <= 1e-6 {
         return [1.0; 3];
     }
     let clamped = c.map(|v| (v.max(0.0) / l).clamp(WHITE_BALANCE_RANGE.0, WHITE_BALANCE_RANGE.1));
