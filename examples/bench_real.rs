@@ -3,7 +3,7 @@
 //! then the estimate (`svm_insert::app::photo::estimate_photo_with`).
 //!
 //! `cargo run --release --example bench_real -- DIR [--methods map,learned,auto] [--no-detect]
-//! [--no-labels] [--per-frame] [--threads N]`
+//! [--no-labels] [--true-horizon] [--per-frame] [--threads N]`
 //!
 //! `DIR` holds `gt.json`: a list of frames with `file` (relative to `DIR`), `width`, `height`,
 //! `focal_px`, optionally `principal_point_px`, `horizon.{y_at_left_px, y_at_right_px}`,
@@ -14,6 +14,9 @@
 //! the object-height error of the usable labelled objects (mean, metres; detections matched at
 //! IoU ≥ 0.5), the horizon AUC, the median focal and vertical-FOV errors and the time per frame. With labelled
 //! boxes, every labelled car and pedestrian is given, usable as `usable_reference` says.
+//! `--true-horizon` adds a row with the labelled boxes and the ground-truth horizon (its row at
+//! the centre column and its roll given, as `--horizon-y`/`--roll` would): the floor that a
+//! perfect horizon leaves to the boxes and the height priors.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -158,7 +161,7 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let mut dir: Option<PathBuf> = None;
     let mut methods = vec![Method::Map, Method::Learned, Method::Auto];
-    let (mut labels, mut detect, mut per_frame) = (true, true, false);
+    let (mut labels, mut detect, mut per_frame, mut true_horizon) = (true, true, false, false);
     let mut threads = 1usize;
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -174,6 +177,7 @@ fn main() {
             "--no-detect" => detect = false,
             "--no-labels" => labels = false,
             "--per-frame" => per_frame = true,
+            "--true-horizon" => true_horizon = true,
             "--threads" => {
                 threads = args
                     .next()
@@ -208,12 +212,16 @@ fn main() {
         })
         .collect();
 
-    let mut sources: Vec<(&str, bool)> = Vec::new();
+    // (row label, labelled boxes, ground-truth horizon given)
+    let mut sources: Vec<(&str, bool, bool)> = Vec::new();
     if labels {
-        sources.push(("labelled", true));
+        sources.push(("labelled", true, false));
+    }
+    if true_horizon {
+        sources.push(("lab+gt-hz", true, true));
     }
     if detect {
-        sources.push(("detected", false));
+        sources.push(("detected", false, false));
     }
     println!(
         "{} frames from {}; camera-height error = estimate − truth (m); object heights of the \
@@ -229,14 +237,22 @@ fn main() {
         "|----------|------------|---------:|----------:|---------------:|-------:|-------:|-------------:|------------:|--------------:|-------------:|---------:|"
     );
     let mut per_frame_rows = Vec::new();
-    for &(label, labelled) in &sources {
+    for &(label, labelled, gt_horizon) in &sources {
         for &method in &methods {
             let mut results = Vec::new();
             let mut failures = 0;
             for (n, (frame, (path, img, exif))) in frames.iter().zip(&photos).enumerate() {
+                let given = frame.horizon.as_ref().filter(|_| gt_horizon).map(|g| {
+                    let w = f64::from(img.width());
+                    let y_mid = 0.5 * (g.y_at_left_px + g.y_at_right_px);
+                    let roll_deg = ((g.y_at_left_px - g.y_at_right_px) / w).atan().to_degrees();
+                    (y_mid, roll_deg)
+                });
                 let opts = CameraOptions {
                     objects: labelled.then(|| objects_file(&scratch, n, frame)),
                     method,
+                    horizon_y: given.map(|g| g.0),
+                    roll: given.map(|g| g.1),
                     ..CameraOptions::default()
                 };
                 let t0 = Instant::now();
