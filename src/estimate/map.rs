@@ -319,7 +319,7 @@ impl Problem<'_> {
         (h, v + self.angle_prior_nll(pitch, focal))
     }
 
-    fn full(&self, pitch: f64, focal: f64, h: f64, buf: &mut Vec<AngleTerms>) -> f64 {
+    pub(super) fn full(&self, pitch: f64, focal: f64, h: f64, buf: &mut Vec<AngleTerms>) -> f64 {
         let pitch = self.effective_pitch(pitch, focal);
         self.angle_terms(pitch, focal, buf);
         self.nll(buf, h) + self.angle_prior_nll(pitch, focal)
@@ -338,7 +338,12 @@ impl AngleTerms {
 }
 
 /// Golden-section minimisation of `f` on `[lo, hi]`: (argmin, min).
-fn golden(mut f: impl FnMut(f64) -> f64, mut lo: f64, mut hi: f64, tol: f64) -> (f64, f64) {
+pub(super) fn golden(
+    mut f: impl FnMut(f64) -> f64,
+    mut lo: f64,
+    mut hi: f64,
+    tol: f64,
+) -> (f64, f64) {
     const R: f64 = 0.618_033_988_749_894_8; // (√5 − 1)/2
     let mut c = hi - R * (hi - lo);
     let mut d = lo + R * (hi - lo);

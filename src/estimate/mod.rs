@@ -67,6 +67,21 @@ pub const UPRIGHT_STANDING_RATIO: f64 = 0.85;
 const INLIER_THRESHOLD: f64 = 0.5;
 /// A quantity is said to be decided by the objects when they shrink its prior std by this factor.
 const OBJECTS_DECIDE_FACTOR: f64 = 0.7;
+/// A measured roll is refined with the objects when at least this many are usable: more boxes
+/// than the camera quantities they must then fix together (height, horizon row, roll). At
+/// different columns, a wrong roll puts the horizon each box implies at different heights; with
+/// two boxes the three quantities trade off and the roll follows the boxes' height scatter.
+const ROLL_MIN_REFS: usize = 3;
+/// The roll is searched over this many prior sigmas either side of the measured value…
+const ROLL_SEARCH_SIGMAS: f64 = 3.0;
+/// …but at most this far (radians, 5°: the calibration's plausible-roll scale, see
+/// `calibrate::vp`); its prior term keeps it near the measured value unless the boxes disagree.
+const ROLL_SEARCH_MAX_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// Cells of the coarse roll scan (the posterior in roll can have more than one mode when an
+/// object switches between inlier and outlier).
+const ROLL_GRID: usize = 12;
+/// Tolerance of the roll's golden-section search (radians, ≈ 0.006°).
+const ROLL_TOL_RAD: f64 = 1e-4;
 
 /// Errors of the estimator.
 #[derive(Debug, Error)]
@@ -192,63 +207,29 @@ pub fn estimate(
     let pp = known
         .principal_point
         .unwrap_or(DVec2::new(0.5 * width, 0.5 * height));
-    let roll = knowledge_value(known.roll).unwrap_or(0.0);
-    // A camera for rectification only (pitch, focal and height do not matter for it).
-    let rect = Camera::with_principal_point(width, height, 1.0, pp, 0.0, roll, 1.0)?;
-
-    let mut refs = Vec::new();
     for (index, o) in objects.iter().enumerate() {
         o.validate(width, height)
             .map_err(|why| EstimateError::Invalid(format!("object {index}: {why}")))?;
-        if !o.usable {
-            continue;
-        }
-        let base = opts.priors.of(o.class);
-        // A visibly bent or sitting pose scales the prior; ratios near 1 are keypoint noise on a
-        // standing person and must not bias every height.
-        let ratio = o
-            .upright_ratio
-            .filter(|&r| r < UPRIGHT_STANDING_RATIO)
-            .unwrap_or(1.0);
-        let top = rect.rectify(DVec2::new(o.centre_x(), o.top()));
-        let bot = rect.rectify(DVec2::new(o.centre_x(), o.bottom()));
-        if bot.y <= top.y {
-            continue;
-        }
-        let span_m = OUTLIER_SPAN * base.mean * ratio;
-        let box_px = bot.y - top.y;
-        refs.push(Ref {
-            index,
-            v_t: top.y,
-            v_b: bot.y,
-            prior: HeightPrior {
-                mean: base.mean * ratio,
-                sigma: base.sigma * ratio,
-            },
-            span_m,
-            ln_span_m: span_m.ln(),
-            ln_box_px: box_px.ln(),
-            ln_span_px: (OUTLIER_SPAN * box_px).ln(),
-        });
     }
-    let problem = Problem {
-        refs: &refs,
-        cy: pp.y,
-        image_height: height,
-        opts: *opts,
-        approximate: opts.method != Method::Map,
-        robust: opts.method == Method::Map,
-        pitch: known.pitch,
-        focal: known.focal_px,
-        height: known.height_m,
-        horizon_row: known.horizon_row.map(|(v, _)| v),
-        ln_eps: opts.outlier_prior.ln(),
-        ln_one_minus_eps: if opts.method == Method::Map {
-            (1.0 - opts.outlier_prior).ln()
-        } else {
-            0.0
-        },
+    let roll = match known.roll {
+        // A measured roll (the calibration's, with its sigma) is refined with the objects when
+        // there are enough of them: the horizon each object implies must be one straight line.
+        Knowledge::Prior { mean, sigma, .. }
+            if opts.method == Method::Map
+                && sigma > 0.0
+                && objects.iter().filter(|o| o.usable).count() >= ROLL_MIN_REFS =>
+        {
+            refine_roll(mean, sigma, |roll| {
+                let refs = prepare_refs(width, height, objects, opts, pp, roll)?;
+                let problem = problem_for(&refs, pp.y, height, opts, known);
+                let sol = solve_map(&problem, height);
+                Ok(problem.full(sol.pitch, sol.focal, sol.height, &mut Vec::new()))
+            })?
+        }
+        k => knowledge_value(k).unwrap_or(0.0),
     };
+    let refs = prepare_refs(width, height, objects, opts, pp, roll)?;
+    let problem = problem_for(&refs, pp.y, height, opts, known);
 
     let Solution {
         pitch,
@@ -325,6 +306,107 @@ pub fn estimate(
         objects: out,
         method: opts.method,
     })
+}
+
+/// The solver's problem for prepared objects `refs` (principal-point row `cy`).
+fn problem_for<'a>(
+    refs: &'a [Ref],
+    cy: f64,
+    image_height: f64,
+    opts: &EstimateOptions,
+    known: &CameraKnowledge,
+) -> Problem<'a> {
+    Problem {
+        refs,
+        cy,
+        image_height,
+        opts: *opts,
+        approximate: opts.method != Method::Map,
+        robust: opts.method == Method::Map,
+        pitch: known.pitch,
+        focal: known.focal_px,
+        height: known.height_m,
+        horizon_row: known.horizon_row.map(|(v, _)| v),
+        ln_eps: opts.outlier_prior.ln(),
+        ln_one_minus_eps: if opts.method == Method::Map {
+            (1.0 - opts.outlier_prior).ln()
+        } else {
+            0.0
+        },
+    }
+}
+
+/// The usable objects prepared for the solver: rows rectified for `roll` about `pp`, priors
+/// scaled for a visibly bent or sitting pose.
+fn prepare_refs(
+    width: f64,
+    height: f64,
+    objects: &[Object],
+    opts: &EstimateOptions,
+    pp: DVec2,
+    roll: f64,
+) -> Result<Vec<Ref>> {
+    // A camera for rectification only (pitch, focal and height do not matter for it).
+    let rect = Camera::with_principal_point(width, height, 1.0, pp, 0.0, roll, 1.0)?;
+    let mut refs = Vec::new();
+    for (index, o) in objects.iter().enumerate() {
+        if !o.usable {
+            continue;
+        }
+        let base = opts.priors.of(o.class);
+        // A visibly bent or sitting pose scales the prior; ratios near 1 are keypoint noise on a
+        // standing person and must not bias every height.
+        let ratio = o
+            .upright_ratio
+            .filter(|&r| r < UPRIGHT_STANDING_RATIO)
+            .unwrap_or(1.0);
+        let top = rect.rectify(DVec2::new(o.centre_x(), o.top()));
+        let bot = rect.rectify(DVec2::new(o.centre_x(), o.bottom()));
+        if bot.y <= top.y {
+            continue;
+        }
+        let span_m = OUTLIER_SPAN * base.mean * ratio;
+        let box_px = bot.y - top.y;
+        refs.push(Ref {
+            index,
+            v_t: top.y,
+            v_b: bot.y,
+            prior: HeightPrior {
+                mean: base.mean * ratio,
+                sigma: base.sigma * ratio,
+            },
+            span_m,
+            ln_span_m: span_m.ln(),
+            ln_box_px: box_px.ln(),
+            ln_span_px: (OUTLIER_SPAN * box_px).ln(),
+        });
+    }
+    Ok(refs)
+}
+
+/// The roll that minimises `nll(roll)` (the MAP's negative log posterior with the boxes
+/// rectified for that roll) plus the Gaussian prior `mean ± sigma`: a coarse scan over
+/// ±[`ROLL_SEARCH_SIGMAS`]·σ (at most ±[`ROLL_SEARCH_MAX_RAD`]), then golden section around
+/// the best cell.
+fn refine_roll(mean: f64, sigma: f64, nll: impl Fn(f64) -> Result<f64>) -> Result<f64> {
+    let half = (ROLL_SEARCH_SIGMAS * sigma).min(ROLL_SEARCH_MAX_RAD);
+    let cost = |r: f64| -> Result<f64> { Ok(nll(r)? + 0.5 * ((r - mean) / sigma).powi(2)) };
+    let step = 2.0 * half / ROLL_GRID as f64;
+    let mut best = (mean, cost(mean)?);
+    for i in 0..=ROLL_GRID {
+        let r = mean - half + step * i as f64;
+        let c = cost(r)?;
+        if c < best.1 {
+            best = (r, c);
+        }
+    }
+    let (r, c) = map::golden(
+        |r| cost(r).unwrap_or(f64::INFINITY),
+        best.0 - step,
+        best.0 + step,
+        ROLL_TOL_RAD,
+    );
+    Ok(if c < best.1 { r } else { best.0 })
 }
 
 fn object_result(
@@ -538,6 +620,58 @@ mod tests {
             "{}",
             e.camera.camera.height_m
         );
+    }
+
+    #[test]
+    fn measured_roll_is_refined_by_the_boxes() {
+        // A camera rolled 3° whose calibration said 0° ± 2°: people across the frame at several
+        // depths put the horizon they imply on one straight line only at the true roll.
+        let f = camera::focal_from_vfov(50f64.to_radians(), 1080.0).unwrap();
+        let cam = Camera::new(1920.0, 1080.0, f, 0.08, 3f64.to_radians(), 1.6).unwrap();
+        let objs = scene(
+            &cam,
+            &[
+                (6.0, -4.0, 1.7),
+                (9.0, 4.0, 1.7),
+                (12.0, -6.0, 1.7),
+                (8.0, 3.0, 1.7),
+                (15.0, 7.0, 1.7),
+                (5.0, 1.5, 1.7),
+            ],
+        );
+        assert_eq!(objs.len(), 6);
+        let known = CameraKnowledge {
+            pitch: Knowledge::Prior {
+                mean: 0.08,
+                sigma: 0.03,
+                source: Source::VanishingPoints,
+            },
+            roll: Knowledge::Prior {
+                mean: 0.0,
+                sigma: 2f64.to_radians(),
+                source: Source::VanishingPoints,
+            },
+            focal_px: fixed(f),
+            ..Default::default()
+        };
+        let e = estimate(1920.0, 1080.0, &objs, &known, &EstimateOptions::default()).unwrap();
+        let c = e.camera.camera;
+        assert!(
+            (c.roll.to_degrees() - 3.0).abs() < 0.5,
+            "roll {}",
+            c.roll.to_degrees()
+        );
+        assert!((c.height_m - 1.6).abs() < 0.05, "{}", c.height_m);
+        // One box cannot tell the roll: the measured value stands.
+        let e1 = estimate(
+            1920.0,
+            1080.0,
+            &objs[..1],
+            &known,
+            &EstimateOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(e1.camera.camera.roll, 0.0);
     }
 
     #[test]
