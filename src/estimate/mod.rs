@@ -15,7 +15,9 @@
 //! step, a false detection) whose implied height is uniform over `[0, OUTLIER_SPAN · μ]`. The
 //! estimator maximises the posterior of the data (the box tops, with the Jacobian of the change of
 //! variables, so that hypotheses of different focal/pitch are comparable) over the free camera
-//! parameters, with broad priors on what is unknown. Uncertainties come from the Laplace
+//! parameters, with broad priors on what is unknown. A roll known only as a prior (the
+//! calibration's) is refined too when at least [`ROLL_MIN_REFS`] objects are usable: the posterior
+//! is scanned over roll, each value rectifying the boxes anew. Uncertainties come from the Laplace
 //! approximation (the Hessian of the negative log posterior at the optimum).
 //!
 //! The learned alternative, ScaleNet's camera-height cascade ([`Method::Learned`] = SN-L3,
