@@ -16,7 +16,7 @@
 //! estimator maximises the posterior of the data (the box tops, with the Jacobian of the change of
 //! variables, so that hypotheses of different focal/pitch are comparable) over the free camera
 //! parameters, with broad priors on what is unknown. A roll known only as a prior (the
-//! calibration's) is refined too when at least [`ROLL_MIN_REFS`] objects are usable: the posterior
+//! calibration's) is refined too when at least `ROLL_MIN_REFS` (3) objects are usable: the posterior
 //! is scanned over roll, each value rectifying the boxes anew. Uncertainties come from the Laplace
 //! approximation (the Hessian of the negative log posterior at the optimum).
 //!
