@@ -216,8 +216,12 @@ pub fn estimate(
     let roll = match known.roll {
         // A measured roll (the calibration's, with its sigma) is refined with the objects when
         // there are enough of them: the horizon each object implies must be one straight line.
+        // A horizon the user gave (a row or a pitch) is a line given as level (or at the given
+        // roll): its roll is kept.
         Knowledge::Prior { mean, sigma, .. }
             if opts.method == Method::Map
+                && known.horizon_row.is_none()
+                && !matches!(known.pitch, Knowledge::Fixed { .. })
                 && sigma > 0.0
                 && objects.iter().filter(|o| o.usable).count() >= ROLL_MIN_REFS =>
         {
