@@ -41,7 +41,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let threads = arg_value(&args, "--threads")
             .and_then(|s| s.parse().ok())
             .unwrap_or(2);
-        return labels::run(Path::new(&dir), threads);
+        let zoom_tiles = arg_value(&args, "--zoom-tiles")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(tiling::DEFAULT_ZOOM_TILES);
+        return labels::run(Path::new(&dir), threads, zoom_tiles);
     }
     let iters: usize = args
         .iter()
@@ -342,12 +345,24 @@ mod labels {
         usable: usize,
     }
 
-    pub fn run(dir: &Path, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
+    pub fn run(
+        dir: &Path,
+        threads: usize,
+        zoom_tiles: usize,
+    ) -> Result<(), Box<dyn std::error::Error>> {
         let frames = super::labelled::read_frames(dir)?;
+        let defaults = DetectorOptions::default();
         let det = Detector::new(&DetectorOptions {
             threads,
-            ..DetectorOptions::default()
+            tiling: svm_insert_torch::detect::tiling::Tiling {
+                zoom_tiles,
+                ..defaults.tiling
+            },
+            ..defaults
         })?;
+        // box-edge errors of the correct boxes (|top − label top|, |bottom − label bottom|, px) by
+        // class and label height band
+        let mut edges: BTreeMap<&str, Vec<[f64; 2]>> = BTreeMap::new();
         let mut bands: BTreeMap<&str, Counts> = BTreeMap::new();
         let (mut target, mut all) = (Counts::default(), Counts::default());
         let (mut tp, mut fp, mut ignored) = (0usize, 0usize, 0usize);
@@ -389,6 +404,14 @@ mod labels {
                             d.reason
                         ));
                     }
+                    let o = &f.objects[oi];
+                    edges
+                        .entry(band(d.class, o.bbox_px[3] - o.bbox_px[1]))
+                        .or_default()
+                        .push([
+                            (d.bbox_px[1] - o.bbox_px[1]).abs(),
+                            (d.bbox_px[3] - o.bbox_px[3]).abs(),
+                        ]);
                     taken[oi] = true;
                     correct[di] = true;
                     tp += 1;
@@ -511,6 +534,18 @@ mod labels {
             times.get(times.len() / 2).copied().unwrap_or(0.0),
             times.last().copied().unwrap_or(0.0),
         );
+        println!();
+        println!("| box-edge error of the correct boxes, px | boxes | top: median (p90) | bottom: median (p90) |");
+        println!("| --- | --- | --- | --- |");
+        for (name, e) in &edges {
+            let q = |k: usize| {
+                let mut v: Vec<f64> = e.iter().map(|p| p[k]).collect();
+                v.sort_by(f64::total_cmp);
+                let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+                format!("{:.1} ({:.1})", at(0.5), at(0.9))
+            };
+            println!("| {name} | {} | {} | {} |", e.len(), q(0), q(1));
+        }
         println!();
         println!("misses and wrong boxes:");
         for l in lines {

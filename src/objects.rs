@@ -92,6 +92,11 @@ pub struct Object {
     /// model). True unless a detector saw otherwise.
     #[serde(default = "default_true", skip_serializing_if = "is_true")]
     pub feet_visible: bool,
+    /// Box-edge noise (σ, pixels) beyond the estimator's relative term, for boxes less precise
+    /// than their size suggests (a detector's small cars and box-only people,
+    /// [`crate::detect::Detection::box_noise_px`]); `None`: the relative term only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub box_noise_px: Option<f64>,
 }
 
 fn is_true(b: &bool) -> bool {
@@ -114,6 +119,7 @@ impl Object {
             usable: true,
             reason: String::new(),
             feet_visible: true,
+            box_noise_px: None,
         }
     }
 
@@ -165,6 +171,11 @@ impl Object {
                 return Err(format!("upright ratio {r} is not in (0, 1.5]"));
             }
         }
+        if let Some(n) = self.box_noise_px {
+            if !(n.is_finite() && n >= 0.0) {
+                return Err(format!("box noise {n} px is not a finite value ≥ 0"));
+            }
+        }
         Ok(())
     }
 }
@@ -186,6 +197,8 @@ struct PlainObject {
     feet_visible: bool,
     #[serde(default)]
     reason: String,
+    #[serde(default)]
+    box_noise_px: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -251,6 +264,7 @@ fn plain(items: &[serde_json::Value]) -> Result<Vec<Object>, ObjectsError> {
                 usable: p.usable,
                 reason: p.reason,
                 feet_visible: p.feet_visible,
+                box_noise_px: p.box_noise_px,
             })
         })
         .collect()

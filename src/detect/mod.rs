@@ -151,6 +151,11 @@ pub struct Detection {
     /// Usable only with [`usability::UsabilityOptions::box_only_people`]; its box deserves a
     /// larger noise term in the estimator than a keypoint-checked person's.
     pub box_only: bool,
+    /// Box-edge noise (σ, pixels) the estimator should add to its relative term for this usable
+    /// reference: [`usability::SMALL_REFERENCE_BOX_NOISE_PX`] for a small car or a box-only
+    /// person, `None` for the others.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub box_noise_px: Option<f64>,
 }
 
 impl Detection {
@@ -174,6 +179,7 @@ impl Detection {
                 self.reason.clone()
             },
             feet_visible: self.feet_visible,
+            box_noise_px: self.box_noise_px,
         }
     }
 }
@@ -363,6 +369,7 @@ impl Detector {
                 w,
                 h,
                 &tiling::plan_tiles(w, h, &self.opts.tiling),
+                &tiling::plan_zoom_tiles(w, h, &self.opts.tiling),
                 nanodet::Thresholds {
                     score: self.opts.score_threshold,
                     tile_score: self
@@ -371,6 +378,10 @@ impl Detector {
                         .score_threshold
                         .max(self.opts.score_threshold),
                     min_height_px: self.opts.min_box_height_px,
+                    zoom_min_height_px: self
+                        .opts
+                        .min_box_height_px
+                        .min(usability::SMALL_CAR_MIN_HEIGHT_PX),
                 },
                 self.opts.nms_iou,
             ),

@@ -164,10 +164,12 @@ impl NanoDet {
             w,
             h,
             &[],
+            &[],
             Thresholds {
                 score: score_threshold,
                 tile_score: score_threshold,
                 min_height_px: 0.0,
+                zoom_min_height_px: 0.0,
             },
             nms_iou,
         )
@@ -175,20 +177,27 @@ impl NanoDet {
 
     /// The whole image plus `tiles` (`[x0, y0, x1, y1]` pixel rectangles, [`tiling::plan_tiles`]),
     /// each stretched to 416×416, side by side in one strip tensor ([`strip_width`]) and one forward
-    /// pass; boxes merged by [`tiling::merge`].
+    /// pass; boxes merged by [`tiling::merge`]. `zoom` are the zoomed horizon-band tiles
+    /// ([`tiling::plan_zoom_tiles`]), in the same strip: their boxes are kept only when at most
+    /// [`tiling::ZOOM_MAX_BOX_FRAC`] of the tile tall, and from
+    /// [`Thresholds::zoom_min_height_px`].
+    #[allow(clippy::too_many_arguments)]
     pub fn detect_tiled(
         &self,
         full: &Tensor,
         w: u32,
         h: u32,
         tiles: &[[i64; 4]],
+        zoom: &[[i64; 4]],
         thresholds: Thresholds,
         nms_iou: f64,
     ) -> Result<Vec<RawBox>> {
         let whole = [0, 0, i64::from(w), i64::from(h)];
         let views: Vec<[i64; 4]> = std::iter::once(whole)
             .chain(tiles.iter().copied())
+            .chain(zoom.iter().copied())
             .collect();
+        let first_zoom = 1 + tiles.len();
         let e = torch_err("NanoDet tiles");
         let input = if views.len() == 1 {
             normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?
@@ -223,7 +232,7 @@ impl NanoDet {
         ];
         let low = thresholds.score.min(thresholds.tile_score);
         let decoded = decode_classes(&scores, NUM_CLASSES, &raw, &regions, low, &wanted)?;
-        let (mut boxes, mut confusers) = (Vec::new(), Vec::new());
+        let (mut boxes, mut zoomed, mut confusers) = (Vec::new(), Vec::new(), Vec::new());
         for (k, class, bbox, score) in decoded {
             let threshold = if k == 0 {
                 thresholds.score
@@ -233,24 +242,40 @@ impl NanoDet {
             if score < threshold {
                 continue;
             }
+            let bh = bbox[3] - bbox[1];
+            let zoom_view = k >= first_zoom;
+            let size_ok = if zoom_view {
+                let side = (views[k][3] - views[k][1]) as f64;
+                bh >= thresholds.zoom_min_height_px && bh <= tiling::ZOOM_MAX_BOX_FRAC * side
+            } else {
+                bh >= thresholds.min_height_px
+            };
             match class {
                 None => confusers.push((bbox, score)),
-                Some(class) if bbox[3] - bbox[1] >= thresholds.min_height_px => {
+                // the zoomed band is for distant cars: a person under 47 px is no reference
+                // without keypoints below 40 px, and NanoDet-m reads poles as such people there
+                Some(ObjectClass::Person) if zoom_view => {}
+                Some(class) if size_ok => {
                     let raw = RawBox {
                         class,
                         bbox,
                         score,
                         keypoints: None,
                     };
-                    boxes.push(match k {
-                        0 => tiling::ViewBox::whole(raw, w, h),
-                        _ => tiling::ViewBox::in_tile(raw, &views[k], w, h),
-                    });
+                    match k {
+                        0 => boxes.push(tiling::ViewBox::whole(raw, w, h)),
+                        _ if zoom_view => {
+                            zoomed.push(tiling::ViewBox::in_tile(raw, &views[k], w, h))
+                        }
+                        _ => boxes.push(tiling::ViewBox::in_tile(raw, &views[k], w, h)),
+                    }
                 }
                 Some(_) => {}
             }
         }
-        let merged = if tiles.is_empty() {
+        let zoomed = tiling::drop_zoomed_parts(zoomed, &boxes);
+        boxes.extend(zoomed);
+        let merged = if views.len() == 1 {
             nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou)
         } else {
             tiling::merge(boxes, nms_iou)
@@ -269,6 +294,9 @@ pub struct Thresholds {
     /// Boxes less tall than this (image pixels) are not reported
     /// ([`super::DetectorOptions::min_box_height_px`]).
     pub min_height_px: f64,
+    /// The same for the boxes of the zoomed horizon-band tiles: the least height over the zoom
+    /// (the same least size in the network's input).
+    pub zoom_min_height_px: f64,
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {

@@ -125,6 +125,7 @@ mod tests {
             amodal_bbox_px: None,
             upright_ratio: None,
             box_only: false,
+            box_noise_px: None,
         };
         let out = draw(&img, &[d], 0.3);
         assert_eq!(out.get_pixel(10, 40).0, RED);

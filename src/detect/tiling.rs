@@ -34,6 +34,21 @@
 //!    same object with slightly different boxes. The kept box has the best score and the extent
 //!    of the finest view among the boxes it suppresses ([`FINER_VIEW`]).
 //!
+//! # The zoomed horizon band ([`plan_zoom_tiles`])
+//! A wide frame (at least [`ZOOM_MIN_ASPECT`] times as wide as tall: a dash-cam or street
+//! panorama) is a forward view from a roughly level camera: its horizon runs near the middle row
+//! and its distant objects crowd around the centre. An object of height `H` at distance `Z` and
+//! lateral offset `X` is `p = f·H/Z` px tall and `f·X/Z = p·X/H` px from the centre column,
+//! whatever the focal: a car 20 px tall (`H` ≈ 1.5 m) within a street's width of the axis
+//! (|X| ≤ 12 m) is within 160 px of the centre, and its foot `p·h_cam/H` ≈ 22 px below the
+//! horizon. Such objects are 20–22 px tall even in the row of tiles, too few of NanoDet-m's
+//! stride-8 cells. So a wide frame also gets [`Tiling::zoom_tiles`] tiles side by side, centred on
+//! the image centre, each [`Tiling::zoom`] times finer than the row of tiles (at most
+//! [`ZOOM_MAX_UPSCALE`] × native): for a 1242×375 frame three 188 px tiles at 2.2× over rows
+//! 94–281 and columns 377–865. Their boxes are kept only when small ([`ZOOM_MAX_BOX_FRAC`] of the
+//! tile): larger objects are the row of tiles' job, and a zoomed view of a near car reads its
+//! parts as cars.
+//!
 //! Truncation is judged afterwards on the merged boxes against the photo's own borders only
 //! ([`super::usability::box_reasons`]): a tile edge never marks a box truncated.
 //!
@@ -88,6 +103,34 @@ pub const FINER_VIEW: f64 = 1.2;
 /// (a tile's box and the whole-photo pass's box of the same car differ by more than NMS's IoU).
 pub const CONTAINED: f64 = 0.8;
 
+/// Default number of zoomed horizon-band tiles of a wide frame ([`plan_zoom_tiles`]): three, which
+/// at 20 % overlap span 2.6 tile sides around the centre column (±245 px for a 1242×375 frame, the
+/// ±160 px of the module doc's distant cars with a margin for a camera turned off the road's axis).
+/// Each costs about a fifth of the tiled NanoDet pass (examples/bench_detect.rs `--iters`).
+pub const DEFAULT_ZOOM_TILES: usize = 3;
+/// Default zoom of the horizon-band tiles over the row of tiles: 2, so that a 20 px car is ~45
+/// px in the network input (5–6 stride-8 cells, NanoDet-m's smallest reliable objects) instead of
+/// 22.
+pub const DEFAULT_ZOOM: f64 = 2.0;
+/// Horizon-band tiles only in frames at least this many times as wide as tall (a 1242×375
+/// dash-cam frame is 3.3, a 21:9 video frame 2.4; a 16:9 or 4:3 photo is no forward road view and
+/// gets none).
+pub const ZOOM_MIN_ASPECT: f64 = 2.0;
+/// Horizon-band tiles show the photo at most this much larger than its native resolution:
+/// upscaling adds no detail, and at 2.5× a 12 px object (the least reported height at that zoom,
+/// [`super::DetectorOptions::min_box_height_px`] over the zoom) is 30 px in the network input.
+pub const ZOOM_MAX_UPSCALE: f64 = 2.5;
+/// A horizon-band tile's box is kept only when at most this fraction of the tile tall: a quarter
+/// of a 188 px tile is 47 px, which the row of tiles shows at 52 network pixels, well within
+/// NanoDet-m's range; taller boxes in a zoomed tile are mostly parts of near cars.
+pub const ZOOM_MAX_BOX_FRAC: f64 = 0.25;
+
+/// A horizon-band tile's box lying inside ([`CONTAINED`]) a box of its class from another view
+/// at least this many times as tall is a part of that nearer object (a wheel, a window), not a
+/// distant one, and is dropped ([`drop_zoomed_parts`]); on the KITTI dev frames such a part of a
+/// 193 px car scored 0.70 and, kept, suppressed the whole car in the merge.
+pub const PART_HEIGHT_RATIO: f64 = 1.5;
+
 /// How a photo is tiled.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tiling {
@@ -100,11 +143,23 @@ pub struct Tiling {
     /// Least score of a tile's box (the whole-photo view keeps
     /// [`super::DetectorOptions::score_threshold`]).
     pub score_threshold: f64,
+    /// Zoomed horizon-band tiles of a wide frame ([`plan_zoom_tiles`]; 0: none).
+    #[serde(default)]
+    pub zoom_tiles: usize,
+    /// Zoom of the horizon-band tiles over the row of tiles.
+    #[serde(default = "default_zoom")]
+    pub zoom: f64,
+}
+
+fn default_zoom() -> f64 {
+    DEFAULT_ZOOM
 }
 
 impl Default for Tiling {
     fn default() -> Self {
         Self {
+            zoom_tiles: DEFAULT_ZOOM_TILES,
+            zoom: DEFAULT_ZOOM,
             max_tiles: DEFAULT_MAX_TILES,
             min_overlap: DEFAULT_MIN_OVERLAP,
             score_threshold: DEFAULT_TILE_SCORE_THRESHOLD,
@@ -180,6 +235,40 @@ pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
     tiles
 }
 
+/// The zoomed horizon-band tiles of a wide `w × h` photo (see the module doc), left to right;
+/// empty unless the photo is at least [`ZOOM_MIN_ASPECT`] times as wide as tall and gets regular
+/// tiles ([`plan_tiles`]).
+pub fn plan_zoom_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let n = t.zoom_tiles;
+    if n == 0 || !(t.zoom > 1.0) || wf < ZOOM_MIN_ASPECT * hf || t.aspect <= 0.0 {
+        return Vec::new();
+    }
+    let Some(row_tile) = plan_tiles(w, h, t).first().copied() else {
+        return Vec::new();
+    };
+    let row_side = (row_tile[3] - row_tile[1]) as f64;
+    let th = (row_side / t.zoom)
+        .max(NET_SIDE / ZOOM_MAX_UPSCALE)
+        .min(hf)
+        .round();
+    let tw = (t.aspect * th).round().min(wf);
+    if th >= row_side / FINER_VIEW || tw < 1.0 {
+        return Vec::new();
+    }
+    let o = t.min_overlap.clamp(0.0, 0.9);
+    let span = (tw * (n as f64 - (n as f64 - 1.0) * o)).ceil().min(wf);
+    let (x0, y0) = (((wf - span) / 2.0).round(), ((hf - th) / 2.0).round());
+    let (tw, th) = (tw as i64, th as i64);
+    starts(span as i64, tw, n)
+        .into_iter()
+        .map(|s0| {
+            let x = x0 as i64 + s0;
+            [x, y0 as i64, x + tw, y0 as i64 + th]
+        })
+        .collect()
+}
+
 /// Tiles of a photo too elongated for [`Tiling::max_tiles`] tiles of [`Tiling::aspect`]: one row
 /// (column) of `max_tiles` tiles as tall (wide) as the photo and as wide (tall) as the overlap
 /// needs, stretched into the input like the whole photo.
@@ -248,6 +337,23 @@ impl ViewBox {
     fn is_cut(&self) -> bool {
         self.cut.iter().any(|&c| c)
     }
+}
+
+/// The boxes of the horizon-band tiles (`zoomed`) that are not parts of a larger object found by
+/// another view (`others`): a zoomed box inside ([`CONTAINED`] of its area) a same-class box at
+/// least [`PART_HEIGHT_RATIO`] times as tall is dropped.
+pub fn drop_zoomed_parts(zoomed: Vec<ViewBox>, others: &[ViewBox]) -> Vec<ViewBox> {
+    zoomed
+        .into_iter()
+        .filter(|z| {
+            let (a, h) = (area(&z.raw.bbox), z.raw.bbox[3] - z.raw.bbox[1]);
+            !others.iter().any(|o| {
+                o.raw.class == z.raw.class
+                    && o.raw.bbox[3] - o.raw.bbox[1] >= PART_HEIGHT_RATIO * h
+                    && intersection(&o.raw.bbox, &z.raw.bbox) >= CONTAINED * a
+            })
+        })
+        .collect()
 }
 
 /// 1-D IoU of the intervals `[a0, a1]` and `[b0, b1]`.

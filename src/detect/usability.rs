@@ -50,7 +50,31 @@ pub struct UsabilityOptions {
     /// ([`Detection::box_only`]) are usable. Off by default: the estimator (`crate::estimate`)
     /// does not yet give their boxes the larger noise term they need.
     pub box_only_people: bool,
+    /// Cars from [`SMALL_CAR_MIN_HEIGHT_PX`] up to [`UsabilityOptions::min_car_height_px`] tall
+    /// that pass every other check are usable, with the larger box noise
+    /// [`SMALL_REFERENCE_BOX_NOISE_PX`] ([`Detection::box_noise_px`]).
+    #[serde(default = "yes")]
+    pub small_cars: bool,
 }
+
+fn yes() -> bool {
+    true
+}
+
+/// Smallest small-car reference ([`UsabilityOptions::small_cars`]): 15 px. A distant car on a
+/// dash-cam frame is 15–25 px tall (on the KITTI dev frames the only usable cars of three frames
+/// are 17–19 px); the zoomed horizon band ([`super::tiling::plan_zoom_tiles`]) shows it at over 30
+/// network pixels. Below 15 px a 3 px edge error ([`SMALL_REFERENCE_BOX_NOISE_PX`]) is over 20 %
+/// of the height, more than the car height prior's own spread (0.21 / 1.59 m = 13 %).
+pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 15.0;
+/// Box-edge noise (σ, pixels) of a small reference: a car under
+/// [`UsabilityOptions::min_car_height_px`] or a box-only person ([`Detection::box_only`]); the
+/// estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the height,
+/// 0.4 px on a 20 px box). 3 px: on the KITTI dev frames the tops of the correct car boxes under
+/// 50 px are off the labels by a median 1.8–3.3 px (90th percentile 4.4 px; the bottoms 0.4–2.3
+/// px), so σ ≈ 1.48 × 2 px (the median absolute error of a Gaussian is 0.67 σ) rounded up
+/// (examples/bench_detect.rs `--labels`, box-edge table).
+pub const SMALL_REFERENCE_BOX_NOISE_PX: f64 = 3.0;
 
 /// Smallest box-only person reference ([`Detection::box_only`]): 40 px, issue 15's smallest band of
 /// usable people.
@@ -91,6 +115,7 @@ impl Default for UsabilityOptions {
             max_covered_fraction: DEFAULT_MAX_COVERED_FRACTION,
             require_keypoints: true,
             box_only_people: false,
+            small_cars: true,
         }
     }
 }
@@ -127,6 +152,10 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                     }
                 }
             }
+            let small_car = b.class == ObjectClass::Car
+                && b.bbox[3] - b.bbox[1] < o.min_height_px.max(o.min_car_height_px);
+            let box_noise_px = (reasons.is_empty() && (small_car || box_only))
+                .then_some(SMALL_REFERENCE_BOX_NOISE_PX);
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),
                 _ => (None, None),
@@ -146,6 +175,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                 amodal_bbox_px: amodal,
                 upright_ratio: upright,
                 box_only,
+                box_noise_px,
             }
         })
         .collect()
@@ -189,6 +219,7 @@ pub fn box_reasons(
         reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
     }
     let min_height = match b.class {
+        ObjectClass::Car if o.small_cars => SMALL_CAR_MIN_HEIGHT_PX,
         ObjectClass::Car => o.min_height_px.max(o.min_car_height_px),
         ObjectClass::Person => o.min_height_px,
     };

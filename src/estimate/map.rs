@@ -62,6 +62,9 @@ pub(super) struct Ref {
     /// ln of the box height and of OUTLIER_SPAN box heights (pixels).
     pub(super) ln_box_px: f64,
     pub(super) ln_span_px: f64,
+    /// Box-edge noise (σ, pixels) added in quadrature to the relative term
+    /// (`EstimateOptions::noise_frac` of the box height): the object's `box_noise_px`, else 0.
+    pub(super) noise_px: f64,
 }
 
 /// Per-object terms that depend only on the camera angles (θ, f), not on its height.
@@ -121,7 +124,7 @@ impl Problem<'_> {
         out.clear();
         let noise = self.opts.noise_frac;
         for r in self.refs {
-            let s = noise * (r.v_b - r.v_t);
+            let s = (noise * (r.v_b - r.v_t)).hypot(r.noise_px);
             let t = if self.approximate {
                 let v0 = camera::horizon_row_from_pitch(pitch, focal, self.cy);
                 let d = r.v_b - v0;

@@ -229,6 +229,7 @@ pub fn estimate(
             ln_span_m: span_m.ln(),
             ln_box_px: box_px.ln(),
             ln_span_px: (OUTLIER_SPAN * box_px).ln(),
+            noise_px: o.box_noise_px.unwrap_or(0.0),
         });
     }
     let problem = Problem {
