@@ -44,7 +44,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let zoom_tiles = arg_value(&args, "--zoom-tiles")
             .and_then(|s| s.parse().ok())
             .unwrap_or(tiling::DEFAULT_ZOOM_TILES);
-        return labels::run(Path::new(&dir), threads, zoom_tiles);
+        let tile_score = arg_value(&args, "--tile-score")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(tiling::DEFAULT_TILE_SCORE_THRESHOLD);
+        return labels::run(Path::new(&dir), threads, zoom_tiles, tile_score);
     }
     let iters: usize = args
         .iter()
@@ -349,6 +352,7 @@ mod labels {
         dir: &Path,
         threads: usize,
         zoom_tiles: usize,
+        tile_score: f64,
     ) -> Result<(), Box<dyn std::error::Error>> {
         let frames = super::labelled::read_frames(dir)?;
         let defaults = DetectorOptions::default();
@@ -356,6 +360,7 @@ mod labels {
             threads,
             tiling: svm_insert_torch::detect::tiling::Tiling {
                 zoom_tiles,
+                score_threshold: tile_score,
                 ..defaults.tiling
             },
             ..defaults

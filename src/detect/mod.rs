@@ -378,10 +378,9 @@ impl Detector {
                         .score_threshold
                         .max(self.opts.score_threshold),
                     min_height_px: self.opts.min_box_height_px,
-                    zoom_min_height_px: self
-                        .opts
-                        .min_box_height_px
-                        .min(usability::SMALL_CAR_MIN_HEIGHT_PX),
+                    zoom_min_height_px: (self.opts.min_box_height_px
+                        / self.opts.tiling.zoom.max(1.0))
+                    .max(usability::SMALL_CAR_MIN_HEIGHT_PX),
                 },
                 self.opts.nms_iou,
             ),

@@ -69,17 +69,19 @@ pub const PERSON_MAX_ASPECT: f64 = 1.0;
 pub fn suppress_confusions(boxes: Vec<RawBox>, confusers: &[([f64; 4], f64)]) -> Vec<RawBox> {
     boxes
         .into_iter()
-        .filter(|b| {
-            let confused = b.class == ObjectClass::Person
-                && confusers
-                    .iter()
-                    .any(|(c, s)| *s > b.score && iou(c, &b.bbox) >= CONFUSION_IOU);
-            let [x1, y1, x2, y2] = b.bbox;
-            let wide_person =
-                b.class == ObjectClass::Person && x2 - x1 > PERSON_MAX_ASPECT * (y2 - y1);
-            !confused && !wide_person
-        })
+        .filter(|b| !confused(b, confusers))
         .collect()
+}
+
+/// Whether [`suppress_confusions`] drops `b`.
+pub fn confused(b: &RawBox, confusers: &[([f64; 4], f64)]) -> bool {
+    let by_confuser = b.class == ObjectClass::Person
+        && confusers
+            .iter()
+            .any(|(c, s)| *s > b.score && iou(c, &b.bbox) >= CONFUSION_IOU);
+    let [x1, y1, x2, y2] = b.bbox;
+    let wide_person = b.class == ObjectClass::Person && x2 - x1 > PERSON_MAX_ASPECT * (y2 - y1);
+    by_confuser || wide_person
 }
 
 /// NanoDet's input normalisation, BGR order, 0..255 scale (nanodet-m.yml `normalize:
@@ -265,7 +267,7 @@ impl NanoDet {
                     match k {
                         0 => boxes.push(tiling::ViewBox::whole(raw, w, h)),
                         _ if zoom_view => {
-                            zoomed.push(tiling::ViewBox::in_tile(raw, &views[k], w, h))
+                            zoomed.push(tiling::ViewBox::in_zoom_tile(raw, &views[k], w, h))
                         }
                         _ => boxes.push(tiling::ViewBox::in_tile(raw, &views[k], w, h)),
                     }
@@ -275,12 +277,14 @@ impl NanoDet {
         }
         let zoomed = tiling::drop_zoomed_parts(zoomed, &boxes);
         boxes.extend(zoomed);
-        let merged = if views.len() == 1 {
-            nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou)
+        Ok(if views.len() == 1 {
+            suppress_confusions(
+                nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou),
+                &confusers,
+            )
         } else {
-            tiling::merge(boxes, nms_iou)
-        };
-        Ok(suppress_confusions(merged, &confusers))
+            tiling::merge_keeping(boxes, nms_iou, |b| !confused(b, &confusers))
+        })
     }
 }
 
@@ -295,7 +299,8 @@ pub struct Thresholds {
     /// ([`super::DetectorOptions::min_box_height_px`]).
     pub min_height_px: f64,
     /// The same for the boxes of the zoomed horizon-band tiles: the least height over the zoom
-    /// (the same least size in the network's input).
+    /// (the same least size in the network's input), at least the smallest small-car reference
+    /// ([`super::usability::SMALL_CAR_MIN_HEIGHT_PX`]; a smaller box can be no reference).
     pub zoom_min_height_px: f64,
 }
 

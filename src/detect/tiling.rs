@@ -55,6 +55,7 @@
 //! # Conventions
 //! Tiles are `[x0, y0, x1, y1]` integer pixel rectangles of the photo ([`super`] conventions).
 
+use super::usability::covered_fraction;
 use super::{area, intersection, iou, RawBox};
 
 /// The network's input side (NanoDet-m: 416).
@@ -130,6 +131,13 @@ pub const ZOOM_MAX_BOX_FRAC: f64 = 0.25;
 /// distant one, and is dropped ([`drop_zoomed_parts`]); on the KITTI dev frames such a part of a
 /// 193 px car scored 0.70 and, kept, suppressed the whole car in the merge.
 pub const PART_HEIGHT_RATIO: f64 = 1.5;
+
+/// A box only the zoomed band found is dropped when more than this fraction of it is hidden
+/// behind a nearer box ([`super::usability::covered_fraction`]): the usability limit of an
+/// overlapping reference ([`super::usability::DEFAULT_MAX_COVERED_FRACTION`]). Such a box is the
+/// visible part of a distant car, which is no reference, and its label (KITTI's full extent) does
+/// not match it: on the KITTI dev frames both such boxes counted against the precision.
+pub const ZOOM_MAX_HIDDEN: f64 = super::usability::DEFAULT_MAX_COVERED_FRACTION;
 
 /// How a photo is tiled.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -303,6 +311,8 @@ pub struct ViewBox {
     /// Network input pixels per photo pixel of its view along the coarser axis (the view's
     /// resolution).
     pub scale: f64,
+    /// Found only by the zoomed horizon-band tiles ([`plan_zoom_tiles`]).
+    pub zoomed: bool,
 }
 
 impl ViewBox {
@@ -312,6 +322,7 @@ impl ViewBox {
             raw,
             cut: [false; 4],
             scale: NET_SIDE / f64::from(w.max(h).max(1)),
+            zoomed: false,
         }
     }
 
@@ -331,6 +342,15 @@ impl ViewBox {
             raw,
             cut,
             scale: NET_SIDE / (x1 - x0).max(y1 - y0).max(1.0),
+            zoomed: false,
+        }
+    }
+
+    /// As [`ViewBox::in_tile`] for a zoomed horizon-band tile ([`plan_zoom_tiles`]).
+    pub fn in_zoom_tile(raw: RawBox, tile: &[i64; 4], w: u32, h: u32) -> Self {
+        Self {
+            zoomed: true,
+            ..Self::in_tile(raw, tile, w, h)
         }
     }
 
@@ -406,12 +426,23 @@ fn fuse(a: &ViewBox, b: &ViewBox) -> ViewBox {
         },
         cut: s.map(|(_, c)| c),
         scale: a.scale.min(b.scale),
+        zoomed: a.zoomed && b.zoomed,
     }
 }
 
 /// Merges the boxes of every view into one box per object (see the module doc); sorted by
 /// descending score.
-pub fn merge(mut boxes: Vec<ViewBox>, nms_iou: f64) -> Vec<RawBox> {
+pub fn merge(boxes: Vec<ViewBox>, nms_iou: f64) -> Vec<RawBox> {
+    merge_keeping(boxes, nms_iou, |_| true)
+}
+
+/// As [`merge`], keeping of the merged boxes only those `keep` accepts before the last step
+/// (the zoomed boxes hidden behind a nearer one are judged among the kept boxes only).
+pub fn merge_keeping(
+    mut boxes: Vec<ViewBox>,
+    nms_iou: f64,
+    keep: impl Fn(&RawBox) -> bool,
+) -> Vec<RawBox> {
     // 1. fuse seam parts until none is left
     'again: loop {
         for i in 0..boxes.len() {
@@ -438,6 +469,7 @@ pub fn merge(mut boxes: Vec<ViewBox>, nms_iou: f64) -> Vec<RawBox> {
             .find(|k| same_object(&k.raw, &d.raw, nms_iou))
         {
             Some(k) => {
+                k.zoomed &= d.zoomed;
                 if d.scale > k.scale * FINER_VIEW {
                     k.raw.bbox = d.raw.bbox;
                     k.scale = d.scale;
@@ -446,7 +478,15 @@ pub fn merge(mut boxes: Vec<ViewBox>, nms_iou: f64) -> Vec<RawBox> {
             None => kept.push(d),
         }
     }
-    kept.into_iter().map(|b| b.raw).collect()
+    // 4. a box only the zoomed band found, mostly hidden behind a nearer one, is the visible
+    //    part of a distant car: no reference, and not the car's extent
+    kept.retain(|b| keep(&b.raw));
+    let raws: Vec<RawBox> = kept.iter().map(|b| b.raw.clone()).collect();
+    kept.into_iter()
+        .enumerate()
+        .filter(|(i, b)| !(b.zoomed && covered_fraction(*i, &raws) > ZOOM_MAX_HIDDEN))
+        .map(|(_, b)| b.raw)
+        .collect()
 }
 
 /// Whether two boxes are one object for the merge's NMS: same class and IoU above `nms_iou` or the

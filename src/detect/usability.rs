@@ -66,7 +66,7 @@ fn yes() -> bool {
 /// are 17–19 px); the zoomed horizon band ([`super::tiling::plan_zoom_tiles`]) shows it at over 30
 /// network pixels. Below 15 px a 3 px edge error ([`SMALL_REFERENCE_BOX_NOISE_PX`]) is over 20 %
 /// of the height, more than the car height prior's own spread (0.21 / 1.59 m = 13 %).
-pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 15.0;
+pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
 /// Box-edge noise (σ, pixels) of a small reference: a car under
 /// [`UsabilityOptions::min_car_height_px`] or a box-only person ([`Detection::box_only`]); the
 /// estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the height,
