@@ -123,7 +123,7 @@ impl Default for UsabilityOptions {
 /// Turns raw boxes into [`Detection`]s with usability, amodal box and upright ratio.
 pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) -> Vec<Detection> {
     let (w, h) = (f64::from(width), f64::from(height));
-    boxes
+    let mut dets: Vec<Detection> = boxes
         .iter()
         .enumerate()
         .map(|(i, b)| {
@@ -152,7 +152,8 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                     }
                 }
             }
-            let small_car = b.class == ObjectClass::Car
+            let small_car = o.small_cars
+                && b.class == ObjectClass::Car
                 && b.bbox[3] - b.bbox[1] < o.min_height_px.max(o.min_car_height_px);
             let box_noise_px = (reasons.is_empty() && (small_car || box_only))
                 .then_some(SMALL_REFERENCE_BOX_NOISE_PX);
@@ -178,7 +179,28 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                 box_noise_px,
             }
         })
-        .collect()
+        .collect();
+    // small cars are a fallback: with a larger reference in view they are left out
+    let full_reference = dets.iter().any(|d| d.usable && d.box_noise_px.is_none());
+    if full_reference {
+        for d in dets.iter_mut().filter(|d| d.usable && is_small_car(d, o)) {
+            d.usable = false;
+            d.reason = SMALL_CAR_FALLBACK_REASON.into();
+            d.box_noise_px = None;
+        }
+    }
+    dets
+}
+
+/// Why a usable small car is left out ([`judge`]): a reference of full size is in view. A row of
+/// distant parked cars hiding one another reads as whole small cars (on the KITTI dev frames eight
+/// such 15–24 px boxes in one frame, most of them in `DontCare` regions, pulled the horizon 20 px
+/// and the camera height 1.2 m off where the frame's 25 px car alone measured it to 0.1 m).
+pub const SMALL_CAR_FALLBACK_REASON: &str = "small car (a larger reference is in view)";
+
+fn is_small_car(d: &Detection, o: &UsabilityOptions) -> bool {
+    d.class == ObjectClass::Car
+        && d.bbox_px[3] - d.bbox_px[1] < o.min_height_px.max(o.min_car_height_px)
 }
 
 /// Whether a person box is sized and shaped as a small upright person ([`BOX_ONLY_MIN_HEIGHT_PX`]
