@@ -226,7 +226,9 @@ pub struct DetectorOptions {
     pub usability: usability::UsabilityOptions,
     /// Built-in detector: boxes less tall than this (image pixels) are not reported. They can be
     /// no reference (below [`usability::DEFAULT_MIN_HEIGHT_PX`], "too small") and are NanoDet-m's
-    /// least reliable: 2–3 cells of its finest (stride-8) grid even in a tile.
+    /// least reliable: 2–3 cells of its finest (stride-8) grid even in a tile. Cars are reported
+    /// from [`usability::SMALL_CAR_MIN_HEIGHT_PX`] when small cars are references
+    /// ([`usability::UsabilityOptions::small_cars`]).
     pub min_box_height_px: f64,
     /// Tiled inference of the built-in box detector ([`tiling`]; the custom model runs on the
     /// whole image only).
@@ -378,9 +380,13 @@ impl Detector {
                         .score_threshold
                         .max(self.opts.score_threshold),
                     min_height_px: self.opts.min_box_height_px,
-                    zoom_min_height_px: (self.opts.min_box_height_px
-                        / self.opts.tiling.zoom.max(1.0))
-                    .max(usability::SMALL_CAR_MIN_HEIGHT_PX),
+                    min_car_height_px: if self.opts.usability.small_cars {
+                        self.opts
+                            .min_box_height_px
+                            .min(usability::SMALL_CAR_MIN_HEIGHT_PX)
+                    } else {
+                        self.opts.min_box_height_px
+                    },
                 },
                 self.opts.nms_iou,
             ),

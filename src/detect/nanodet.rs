@@ -171,7 +171,7 @@ impl NanoDet {
                 score: score_threshold,
                 tile_score: score_threshold,
                 min_height_px: 0.0,
-                zoom_min_height_px: 0.0,
+                min_car_height_px: 0.0,
             },
             nms_iou,
         )
@@ -181,8 +181,7 @@ impl NanoDet {
     /// each stretched to 416×416, side by side in one strip tensor ([`strip_width`]) and one forward
     /// pass; boxes merged by [`tiling::merge`]. `zoom` are the zoomed horizon-band tiles
     /// ([`tiling::plan_zoom_tiles`]), in the same strip: their boxes are kept only when at most
-    /// [`tiling::ZOOM_MAX_BOX_FRAC`] of the tile tall, and from
-    /// [`Thresholds::zoom_min_height_px`].
+    /// [`tiling::ZOOM_MAX_BOX_FRAC`] of the tile tall, and only cars.
     #[allow(clippy::too_many_arguments)]
     pub fn detect_tiled(
         &self,
@@ -246,12 +245,12 @@ impl NanoDet {
             }
             let bh = bbox[3] - bbox[1];
             let zoom_view = k >= first_zoom;
-            let size_ok = if zoom_view {
-                let side = (views[k][3] - views[k][1]) as f64;
-                bh >= thresholds.zoom_min_height_px && bh <= tiling::ZOOM_MAX_BOX_FRAC * side
-            } else {
-                bh >= thresholds.min_height_px
+            let least = match class {
+                Some(ObjectClass::Car) => thresholds.min_car_height_px,
+                _ => thresholds.min_height_px,
             };
+            let side = (views[k][3] - views[k][1]) as f64;
+            let size_ok = bh >= least && (!zoom_view || bh <= tiling::ZOOM_MAX_BOX_FRAC * side);
             match class {
                 None => confusers.push((bbox, score)),
                 // the zoomed band is for distant cars: a person under 47 px is no reference
@@ -298,10 +297,10 @@ pub struct Thresholds {
     /// Boxes less tall than this (image pixels) are not reported
     /// ([`super::DetectorOptions::min_box_height_px`]).
     pub min_height_px: f64,
-    /// The same for the boxes of the zoomed horizon-band tiles: the least height over the zoom
-    /// (the same least size in the network's input), at least the smallest small-car reference
-    /// ([`super::usability::SMALL_CAR_MIN_HEIGHT_PX`]; a smaller box can be no reference).
-    pub zoom_min_height_px: f64,
+    /// The same for car boxes (every view; the zoomed horizon-band tiles report cars only): the
+    /// smallest small-car reference, [`super::usability::SMALL_CAR_MIN_HEIGHT_PX`], when small
+    /// cars are references.
+    pub min_car_height_px: f64,
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {
