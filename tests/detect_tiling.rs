@@ -1,6 +1,8 @@
 //! Tiled detection (`svm_insert::detect::tiling`) on a wide frame composed from a committed test
 //! photo: a small person far from the centre of a 2000×420 frame is found with tiling and not by
 //! the whole-photo pass alone, with one box, judged on the frame's own borders.
+//! A distant car about 19 px tall near the middle of a 1242×375 frame is found only with the
+//! zoomed horizon band, and is a small reference with the larger box noise.
 
 use std::path::PathBuf;
 
@@ -114,4 +116,126 @@ fn small_photos_are_not_tiled_and_wide_ones_are() {
     assert_eq!(plan_tiles(1242, 375, &t).len(), 4);
     assert_eq!(plan_tiles(1920, 1080, &t).len(), 2);
     assert_eq!(plan_tiles(4000, 3000, &t).len(), 4);
+}
+
+/// The car of `assets/test/photos/vtest-0060.jpg` (annotations.json, 43 px tall) and the crop of
+/// it pasted, scaled, into a dash-cam-sized frame.
+const CAR: [f64; 4] = [733.0, 52.0, 768.0, 95.0];
+const CAR_CROP: [u32; 4] = [723, 42, 778, 105];
+/// The pasted car is about 19 px tall: a distant car in a 1242×375 frame.
+const CAR_SCALE: f64 = 0.44;
+/// Where the crop's top-left corner goes: near the middle of the frame, where the zoomed horizon
+/// band is.
+const CAR_AT: (u32, u32) = (560, 170);
+
+fn small_car_frame() -> (image::RgbImage, [f64; 4]) {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/test/photos");
+    let photo = image::open(dir.join("vtest-0060.jpg")).unwrap().to_rgb8();
+    let [cx0, cy0, cx1, cy1] = CAR_CROP;
+    let crop = image::imageops::crop_imm(&photo, cx0, cy0, cx1 - cx0, cy1 - cy0).to_image();
+    let (cw, ch) = (
+        (f64::from(crop.width()) * CAR_SCALE).round() as u32,
+        (f64::from(crop.height()) * CAR_SCALE).round() as u32,
+    );
+    let small = image::imageops::resize(&crop, cw, ch, image::imageops::FilterType::Triangle);
+    let mut img = image::RgbImage::from_fn(1242, 375, |x, y| {
+        let v = 110 + ((x / 40 + y / 30) % 20) as u8;
+        image::Rgb([v, v, v + 5])
+    });
+    image::imageops::overlay(&mut img, &small, i64::from(CAR_AT.0), i64::from(CAR_AT.1));
+    let s = f64::from(cw) / f64::from(crop.width());
+    let truth = [
+        f64::from(CAR_AT.0) + (CAR[0] - f64::from(cx0)) * s,
+        f64::from(CAR_AT.1) + (CAR[1] - f64::from(cy0)) * s,
+        f64::from(CAR_AT.0) + (CAR[2] - f64::from(cx0)) * s,
+        f64::from(CAR_AT.1) + (CAR[3] - f64::from(cy0)) * s,
+    ];
+    (img, truth)
+}
+
+#[test]
+fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
+    let (img, truth) = small_car_frame();
+    assert!(truth[3] - truth[1] < 20.0, "{truth:?}");
+    let det = Detector::new(&DetectorOptions {
+        threads: 2,
+        ..DetectorOptions::default()
+    })
+    .unwrap();
+    let cars: Vec<_> = det
+        .detect(&img)
+        .unwrap()
+        .into_iter()
+        .filter(|d| d.class == ObjectClass::Car && iou(&d.bbox_px, &truth) >= MATCH_IOU)
+        .collect();
+    assert_eq!(cars.len(), 1, "one box for the car {truth:?}: {cars:?}");
+    assert!(cars[0].usable, "{}", cars[0].reason);
+    assert_eq!(
+        cars[0].box_noise_px,
+        Some(svm_insert::detect::usability::SMALL_REFERENCE_BOX_NOISE_PX)
+    );
+    let unzoomed = Detector::new(&DetectorOptions {
+        threads: 2,
+        tiling: Tiling {
+            zoom_tiles: 0,
+            ..Tiling::default()
+        },
+        ..DetectorOptions::default()
+    })
+    .unwrap();
+    let found: Vec<_> = unzoomed
+        .detect(&img)
+        .unwrap()
+        .into_iter()
+        .filter(|d| d.class == ObjectClass::Car && iou(&d.bbox_px, &truth) >= MATCH_IOU)
+        .map(|d| (d.bbox_px, d.score))
+        .collect();
+    assert!(found.is_empty(), "found without the zoomed band: {found:?}");
+}
+
+#[test]
+fn wide_frames_get_the_zoomed_horizon_band() {
+    use svm_insert::detect::tiling::{plan_zoom_tiles, DEFAULT_ZOOM_TILES};
+    let t = Tiling::default();
+    let z = plan_zoom_tiles(1242, 375, &t);
+    assert_eq!(z.len(), DEFAULT_ZOOM_TILES, "{z:?}");
+    let row = plan_tiles(1242, 375, &t)[0];
+    for r in &z {
+        let side = r[3] - r[1];
+        // square, twice as fine as the row of tiles, around the middle row
+        assert_eq!(r[2] - r[0], side);
+        assert!(
+            (side as f64 - (row[3] - row[1]) as f64 / 2.0).abs() <= 1.0,
+            "{r:?}"
+        );
+        assert!(
+            r[1] > 0 && r[3] < 375 && (r[1] + r[3] - 375).abs() <= 1,
+            "{r:?}"
+        );
+    }
+    // side by side with the least overlap, centred on the middle column
+    for p in z.windows(2) {
+        assert!(
+            p[0][2] - p[1][0] >= (0.2 * (p[0][2] - p[0][0]) as f64) as i64,
+            "{z:?}"
+        );
+    }
+    assert!((z[0][0] + z[z.len() - 1][2] - 1242).abs() <= 1, "{z:?}");
+    // a 20 px car at the horizon, 160 px off the centre column, is inside one tile
+    let car = [621.0 - 160.0 - 14.0, 180.0, 621.0 - 160.0 + 14.0, 200.0];
+    assert!(z.iter().any(|r| r[0] as f64 <= car[0]
+        && car[2] <= r[2] as f64
+        && r[1] as f64 <= car[1]
+        && car[3] <= r[3] as f64));
+    // a panorama gets them; photos that are no forward road view, small photos and no tiling don't
+    assert_eq!(plan_zoom_tiles(4000, 500, &t).len(), DEFAULT_ZOOM_TILES);
+    for (w, h) in [(1920u32, 1080u32), (4000, 3000), (640, 480), (800, 300)] {
+        assert!(plan_zoom_tiles(w, h, &t).is_empty(), "{w}×{h}");
+    }
+    assert!(plan_zoom_tiles(1242, 375, &Tiling::off()).is_empty());
+    let no_zoom = Tiling {
+        zoom_tiles: 0,
+        ..Tiling::default()
+    };
+    assert!(plan_zoom_tiles(1242, 375, &no_zoom).is_empty());
 }
