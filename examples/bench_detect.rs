@@ -47,7 +47,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let tile_score = arg_value(&args, "--tile-score")
             .and_then(|s| s.parse().ok())
             .unwrap_or(tiling::DEFAULT_TILE_SCORE_THRESHOLD);
-        return labels::run(Path::new(&dir), threads, zoom_tiles, tile_score);
+        let max_tiles = arg_value(&args, "--max-tiles")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(tiling::DEFAULT_MAX_TILES);
+        let t = tiling::Tiling {
+            zoom_tiles,
+            score_threshold: tile_score,
+            max_tiles,
+            ..tiling::Tiling::default()
+        };
+        return labels::run(Path::new(&dir), threads, t);
     }
     let iters: usize = args
         .iter()
@@ -121,11 +130,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )
             .len();
             let tiles = tiling::plan_tiles(img.width(), img.height(), &opts.tiling).len();
+            let zoomed = tiling::plan_zoom_tiles(img.width(), img.height(), &opts.tiling).len();
             println!(
-                "| {threads} | detect step {name} ({:?}, default: {tiles} tiles, {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
+                "| {threads} | detect step {name} ({:?}, default: {tiles} tiles + {zoomed} zoomed, {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
                 opts.pose,
                 crops.div_ceil(opts.crops_per_pass)
             );
+            if zoomed > 0 {
+                let unzoomed = Detector::new(&DetectorOptions {
+                    threads,
+                    tiling: tiling::Tiling {
+                        zoom_tiles: 0,
+                        ..tiling::Tiling::default()
+                    },
+                    ..DetectorOptions::default()
+                })?;
+                let steady = median(
+                    (0..iters)
+                        .map(|_| time(|| unzoomed.detect(img)).1)
+                        .collect(),
+                );
+                println!("| {threads} | detect step {name} ({tiles} tiles, no zoomed band) | | | {steady} |");
+            }
             if tiles > 0 {
                 let untiled = Detector::new(&DetectorOptions {
                     threads,
@@ -351,18 +377,13 @@ mod labels {
     pub fn run(
         dir: &Path,
         threads: usize,
-        zoom_tiles: usize,
-        tile_score: f64,
+        tiling: svm_insert_torch::detect::tiling::Tiling,
     ) -> Result<(), Box<dyn std::error::Error>> {
         let frames = super::labelled::read_frames(dir)?;
         let defaults = DetectorOptions::default();
         let det = Detector::new(&DetectorOptions {
             threads,
-            tiling: svm_insert_torch::detect::tiling::Tiling {
-                zoom_tiles,
-                score_threshold: tile_score,
-                ..defaults.tiling
-            },
+            tiling,
             ..defaults
         })?;
         // box-edge errors of the correct boxes (|top − label top|, |bottom − label bottom|, px) by
