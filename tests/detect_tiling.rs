@@ -2,7 +2,8 @@
 //! photo: a small person far from the centre of a 2000×420 frame is found with tiling and not by
 //! the whole-photo pass alone, with one box, judged on the frame's own borders.
 //! A distant car about 19 px tall near the middle of a 1242×375 frame is found only with the
-//! zoomed horizon band, and is a small reference with the larger box noise.
+//! zoomed horizon band (`Tiling::with_zoomed_band`), and is a small reference with the larger box
+//! noise.
 
 use std::path::PathBuf;
 
@@ -159,6 +160,7 @@ fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
     assert!(truth[3] - truth[1] < 20.0, "{truth:?}");
     let det = Detector::new(&DetectorOptions {
         threads: 2,
+        tiling: Tiling::with_zoomed_band(),
         ..DetectorOptions::default()
     })
     .unwrap();
@@ -176,10 +178,6 @@ fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
     );
     let unzoomed = Detector::new(&DetectorOptions {
         threads: 2,
-        tiling: Tiling {
-            zoom_tiles: 0,
-            ..Tiling::default()
-        },
         ..DetectorOptions::default()
     })
     .unwrap();
@@ -195,10 +193,11 @@ fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
 
 #[test]
 fn wide_frames_get_the_zoomed_horizon_band() {
-    use svm_insert::detect::tiling::{plan_zoom_tiles, DEFAULT_ZOOM_TILES};
-    let t = Tiling::default();
+    use svm_insert::detect::tiling::{plan_zoom_tiles, BAND_ZOOM_TILES};
+    let t = Tiling::with_zoomed_band();
+    assert!(plan_zoom_tiles(1242, 375, &Tiling::default()).is_empty());
     let z = plan_zoom_tiles(1242, 375, &t);
-    assert_eq!(z.len(), DEFAULT_ZOOM_TILES, "{z:?}");
+    assert_eq!(z.len(), BAND_ZOOM_TILES, "{z:?}");
     let row = plan_tiles(1242, 375, &t)[0];
     for r in &z {
         let side = r[3] - r[1];
@@ -228,14 +227,10 @@ fn wide_frames_get_the_zoomed_horizon_band() {
         && r[1] as f64 <= car[1]
         && car[3] <= r[3] as f64));
     // a panorama gets them; photos that are no forward road view, small photos and no tiling don't
-    assert_eq!(plan_zoom_tiles(4000, 500, &t).len(), DEFAULT_ZOOM_TILES);
+    assert_eq!(plan_zoom_tiles(4000, 500, &t).len(), BAND_ZOOM_TILES);
     for (w, h) in [(1920u32, 1080u32), (4000, 3000), (640, 480), (800, 300)] {
         assert!(plan_zoom_tiles(w, h, &t).is_empty(), "{w}×{h}");
     }
     assert!(plan_zoom_tiles(1242, 375, &Tiling::off()).is_empty());
-    let no_zoom = Tiling {
-        zoom_tiles: 0,
-        ..Tiling::default()
-    };
-    assert!(plan_zoom_tiles(1242, 375, &no_zoom).is_empty());
+
 }

@@ -42,10 +42,10 @@
 //! whatever the focal: a car 20 px tall (`H` ≈ 1.5 m) within a street's width of the axis
 //! (|X| ≤ 12 m) is within 160 px of the centre, and its foot `p·h_cam/H` ≈ 22 px below the
 //! horizon. Such objects are 20–22 px tall even in the row of tiles, too few of NanoDet-m's
-//! stride-8 cells. So a wide frame also gets [`Tiling::zoom_tiles`] tiles side by side, centred on
-//! the image centre, each [`Tiling::zoom`] times finer than the row of tiles (at most
-//! [`ZOOM_MAX_UPSCALE`] × native): for a 1242×375 frame three 188 px tiles at 2.2× over rows
-//! 94–281 and columns 377–865. Their boxes are kept only when small ([`ZOOM_MAX_BOX_FRAC`] of the
+//! stride-8 cells. So a wide frame can also get [`Tiling::zoom_tiles`] tiles side by side
+//! (off by default, [`DEFAULT_ZOOM_TILES`]; [`Tiling::with_zoomed_band`]), centred on the image
+//! centre, each [`Tiling::zoom`] times finer than the row of tiles (at most [`ZOOM_MAX_UPSCALE`] ×
+//! native): for a 1242×375 frame three 188 px tiles at 2.2× over rows 94–282 and columns 377–866. Their boxes are kept only when small ([`ZOOM_MAX_BOX_FRAC`] of the
 //! tile): larger objects are the row of tiles' job, and a zoomed view of a near car reads its
 //! parts as cars.
 //!
@@ -104,11 +104,17 @@ pub const FINER_VIEW: f64 = 1.2;
 /// (a tile's box and the whole-photo pass's box of the same car differ by more than NMS's IoU).
 pub const CONTAINED: f64 = 0.8;
 
-/// Default number of zoomed horizon-band tiles of a wide frame ([`plan_zoom_tiles`]): three, which
-/// at 20 % overlap span 2.6 tile sides around the centre column (±245 px for a 1242×375 frame, the
-/// ±160 px of the module doc's distant cars with a margin for a camera turned off the road's axis).
-/// Each costs about a fifth of the tiled NanoDet pass (examples/bench_detect.rs `--iters`).
-pub const DEFAULT_ZOOM_TILES: usize = 3;
+/// Zoomed horizon-band tiles of a wide frame when the band is on ([`Tiling::with_zoomed_band`],
+/// [`plan_zoom_tiles`]): three, which at 20 % overlap span 2.6 tile sides around the centre column
+/// (±245 px for a 1242×375 frame, the ±160 px of the module doc's distant cars with a margin for a
+/// camera turned off the road's axis).
+pub const BAND_ZOOM_TILES: usize = 3;
+/// Default number of zoomed horizon-band tiles: none. On the KITTI dev frames the band (three tiles)
+/// found 6 of 6 usable cars under 25 px instead of 4 and one wrong box less, but one frame fewer
+/// ended with a correct usable reference (11 against 12 of 13), and it made the 1242×375 detect
+/// step about 1.7 times as long (1376 against 816 ms at one thread on the loaded machine), beyond
+/// the 250 ms budget (README "Detection"; examples/bench_detect.rs `--labels --zoom-tiles 3`).
+pub const DEFAULT_ZOOM_TILES: usize = 0;
 /// Default zoom of the horizon-band tiles over the row of tiles: 2, so that a 20 px car is ~45
 /// px in the network input (5–6 stride-8 cells, NanoDet-m's smallest reliable objects) instead of
 /// 22.
@@ -177,6 +183,14 @@ impl Default for Tiling {
 }
 
 impl Tiling {
+    /// The default tiling with the zoomed horizon band ([`BAND_ZOOM_TILES`] tiles).
+    pub fn with_zoomed_band() -> Self {
+        Self {
+            zoom_tiles: BAND_ZOOM_TILES,
+            ..Self::default()
+        }
+    }
+
     /// The whole-photo pass only.
     pub fn off() -> Self {
         Self {

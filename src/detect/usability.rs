@@ -47,8 +47,9 @@ pub struct UsabilityOptions {
     /// People without keypoints are not usable (the paper requires visible head and ankles).
     pub require_keypoints: bool,
     /// Small, distant people without keypoints whose box alone passes every check
-    /// ([`Detection::box_only`]) are usable. Off by default: the estimator (`crate::estimate`)
-    /// does not yet give their boxes the larger noise term they need.
+    /// ([`Detection::box_only`]) are usable, with the larger box noise
+    /// [`SMALL_REFERENCE_BOX_NOISE_PX`] that the estimator (`crate::estimate`) now adds. Still off
+    /// by default: not yet measured end to end on real photos.
     pub box_only_people: bool,
     /// Cars from [`SMALL_CAR_MIN_HEIGHT_PX`] up to [`UsabilityOptions::min_car_height_px`] tall
     /// that pass every other check are usable, with the larger box noise
@@ -61,11 +62,11 @@ fn yes() -> bool {
     true
 }
 
-/// Smallest small-car reference ([`UsabilityOptions::small_cars`]): 15 px. A distant car on a
-/// dash-cam frame is 15–25 px tall (on the KITTI dev frames the only usable cars of three frames
-/// are 17–19 px); the zoomed horizon band ([`super::tiling::plan_zoom_tiles`]) shows it at over 30
-/// network pixels. Below 15 px a 3 px edge error ([`SMALL_REFERENCE_BOX_NOISE_PX`]) is over 20 %
-/// of the height, more than the car height prior's own spread (0.21 / 1.59 m = 13 %).
+/// Smallest small-car reference ([`UsabilityOptions::small_cars`]): 12 px. A distant car on a
+/// dash-cam frame is 12–25 px tall: on the KITTI dev frames the only usable cars of three frames
+/// are 17–19 px tall by their labels, and NanoDet-m's boxes of them are 13–17 px (their tops lower
+/// than the labels'). Below 12 px a 3 px edge error ([`SMALL_REFERENCE_BOX_NOISE_PX`]) is over a
+/// quarter of the height, twice the car height prior's own spread (0.21 / 1.59 m = 13 %).
 pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
 /// Box-edge noise (σ, pixels) of a small reference: a car under
 /// [`UsabilityOptions::min_car_height_px`] or a box-only person ([`Detection::box_only`]); the
