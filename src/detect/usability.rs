@@ -72,8 +72,8 @@ pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
 /// [`UsabilityOptions::min_car_height_px`] or a box-only person ([`Detection::box_only`]); the
 /// estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the height,
 /// 0.4 px on a 20 px box). 3 px: on the KITTI dev frames the tops of the correct car boxes under
-/// 50 px are off the labels by a median 1.8–3.3 px (90th percentile 4.4 px; the bottoms 0.4–2.3
-/// px), so σ ≈ 1.48 × 2 px (the median absolute error of a Gaussian is 0.67 σ) rounded up
+/// 50 px are off the labels by a median 1.6–2.0 px (90th percentile 3.9–4.4 px; the bottoms
+/// 0.3–2.2 px), so σ ≈ 1.48 × 2 px (the median absolute error of a Gaussian is 0.67 σ)
 /// (examples/bench_detect.rs `--labels`, box-edge table).
 pub const SMALL_REFERENCE_BOX_NOISE_PX: f64 = 3.0;
 
