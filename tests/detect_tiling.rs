@@ -232,5 +232,4 @@ fn wide_frames_get_the_zoomed_horizon_band() {
         assert!(plan_zoom_tiles(w, h, &t).is_empty(), "{w}×{h}");
     }
     assert!(plan_zoom_tiles(1242, 375, &Tiling::off()).is_empty());
-
 }

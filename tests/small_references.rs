@@ -81,7 +81,8 @@ fn zoomed_parts_and_hidden_zoomed_boxes_are_dropped() {
         w,
         h,
     );
-    let kept = svm_insert::detect::tiling::drop_zoomed_parts(vec![wheel], &[near.clone()]);
+    let kept =
+        svm_insert::detect::tiling::drop_zoomed_parts(vec![wheel], std::slice::from_ref(&near));
     assert!(kept.is_empty());
     // a distant car only the zoomed band found, mostly behind a nearer car: dropped; one in the
     // open: kept

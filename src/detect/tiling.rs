@@ -263,7 +263,7 @@ pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
 pub fn plan_zoom_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
     let (wf, hf) = (f64::from(w), f64::from(h));
     let n = t.zoom_tiles;
-    if n == 0 || !(t.zoom > 1.0) || wf < ZOOM_MIN_ASPECT * hf || t.aspect <= 0.0 {
+    if n == 0 || t.zoom.is_nan() || t.zoom <= 1.0 || wf < ZOOM_MIN_ASPECT * hf || t.aspect <= 0.0 {
         return Vec::new();
     }
     let Some(row_tile) = plan_tiles(w, h, t).first().copied() else {
