@@ -41,7 +41,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let threads = arg_value(&args, "--threads")
             .and_then(|s| s.parse().ok())
             .unwrap_or(2);
-        return labels::run(Path::new(&dir), threads);
+        let zoom_tiles = arg_value(&args, "--zoom-tiles")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(tiling::DEFAULT_ZOOM_TILES);
+        let tile_score = arg_value(&args, "--tile-score")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(tiling::DEFAULT_TILE_SCORE_THRESHOLD);
+        let max_tiles = arg_value(&args, "--max-tiles")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(tiling::DEFAULT_MAX_TILES);
+        let t = tiling::Tiling {
+            zoom_tiles,
+            score_threshold: tile_score,
+            max_tiles,
+            ..tiling::Tiling::default()
+        };
+        return labels::run(Path::new(&dir), threads, t);
     }
     let iters: usize = args
         .iter()
@@ -115,11 +130,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )
             .len();
             let tiles = tiling::plan_tiles(img.width(), img.height(), &opts.tiling).len();
+            let zoomed = tiling::plan_zoom_tiles(img.width(), img.height(), &opts.tiling).len();
             println!(
-                "| {threads} | detect step {name} ({:?}, default: {tiles} tiles, {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
+                "| {threads} | detect step {name} ({:?}, default: {tiles} tiles + {zoomed} zoomed, {} MoveNet pass(es)) | {load_ms:.0} | {first:.0} | {steady} |",
                 opts.pose,
                 crops.div_ceil(opts.crops_per_pass)
             );
+            if zoomed > 0 {
+                let unzoomed = Detector::new(&DetectorOptions {
+                    threads,
+                    tiling: tiling::Tiling {
+                        zoom_tiles: 0,
+                        ..tiling::Tiling::default()
+                    },
+                    ..DetectorOptions::default()
+                })?;
+                let steady = median(
+                    (0..iters)
+                        .map(|_| time(|| unzoomed.detect(img)).1)
+                        .collect(),
+                );
+                println!("| {threads} | detect step {name} ({tiles} tiles, no zoomed band) | | | {steady} |");
+            }
             if tiles > 0 {
                 let untiled = Detector::new(&DetectorOptions {
                     threads,
@@ -342,12 +374,21 @@ mod labels {
         usable: usize,
     }
 
-    pub fn run(dir: &Path, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
+    pub fn run(
+        dir: &Path,
+        threads: usize,
+        tiling: svm_insert_torch::detect::tiling::Tiling,
+    ) -> Result<(), Box<dyn std::error::Error>> {
         let frames = super::labelled::read_frames(dir)?;
+        let defaults = DetectorOptions::default();
         let det = Detector::new(&DetectorOptions {
             threads,
-            ..DetectorOptions::default()
+            tiling,
+            ..defaults
         })?;
+        // box-edge errors of the correct boxes (|top − label top|, |bottom − label bottom|, px) by
+        // class and label height band
+        let mut edges: BTreeMap<&str, Vec<[f64; 2]>> = BTreeMap::new();
         let mut bands: BTreeMap<&str, Counts> = BTreeMap::new();
         let (mut target, mut all) = (Counts::default(), Counts::default());
         let (mut tp, mut fp, mut ignored) = (0usize, 0usize, 0usize);
@@ -389,6 +430,14 @@ mod labels {
                             d.reason
                         ));
                     }
+                    let o = &f.objects[oi];
+                    edges
+                        .entry(band(d.class, o.bbox_px[3] - o.bbox_px[1]))
+                        .or_default()
+                        .push([
+                            (d.bbox_px[1] - o.bbox_px[1]).abs(),
+                            (d.bbox_px[3] - o.bbox_px[3]).abs(),
+                        ]);
                     taken[oi] = true;
                     correct[di] = true;
                     tp += 1;
@@ -511,6 +560,18 @@ mod labels {
             times.get(times.len() / 2).copied().unwrap_or(0.0),
             times.last().copied().unwrap_or(0.0),
         );
+        println!();
+        println!("| box-edge error of the correct boxes, px | boxes | top: median (p90) | bottom: median (p90) |");
+        println!("| --- | --- | --- | --- |");
+        for (name, e) in &edges {
+            let q = |k: usize| {
+                let mut v: Vec<f64> = e.iter().map(|p| p[k]).collect();
+                v.sort_by(f64::total_cmp);
+                let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+                format!("{:.1} ({:.1})", at(0.5), at(0.9))
+            };
+            println!("| {name} | {} | {} | {} |", e.len(), q(0), q(1));
+        }
         println!();
         println!("misses and wrong boxes:");
         for l in lines {

@@ -69,17 +69,19 @@ pub const PERSON_MAX_ASPECT: f64 = 1.0;
 pub fn suppress_confusions(boxes: Vec<RawBox>, confusers: &[([f64; 4], f64)]) -> Vec<RawBox> {
     boxes
         .into_iter()
-        .filter(|b| {
-            let confused = b.class == ObjectClass::Person
-                && confusers
-                    .iter()
-                    .any(|(c, s)| *s > b.score && iou(c, &b.bbox) >= CONFUSION_IOU);
-            let [x1, y1, x2, y2] = b.bbox;
-            let wide_person =
-                b.class == ObjectClass::Person && x2 - x1 > PERSON_MAX_ASPECT * (y2 - y1);
-            !confused && !wide_person
-        })
+        .filter(|b| !confused(b, confusers))
         .collect()
+}
+
+/// Whether [`suppress_confusions`] drops `b`.
+pub fn confused(b: &RawBox, confusers: &[([f64; 4], f64)]) -> bool {
+    let by_confuser = b.class == ObjectClass::Person
+        && confusers
+            .iter()
+            .any(|(c, s)| *s > b.score && iou(c, &b.bbox) >= CONFUSION_IOU);
+    let [x1, y1, x2, y2] = b.bbox;
+    let wide_person = b.class == ObjectClass::Person && x2 - x1 > PERSON_MAX_ASPECT * (y2 - y1);
+    by_confuser || wide_person
 }
 
 /// NanoDet's input normalisation, BGR order, 0..255 scale (nanodet-m.yml `normalize:
@@ -164,10 +166,12 @@ impl NanoDet {
             w,
             h,
             &[],
+            &[],
             Thresholds {
                 score: score_threshold,
                 tile_score: score_threshold,
                 min_height_px: 0.0,
+                min_car_height_px: 0.0,
             },
             nms_iou,
         )
@@ -175,20 +179,26 @@ impl NanoDet {
 
     /// The whole image plus `tiles` (`[x0, y0, x1, y1]` pixel rectangles, [`tiling::plan_tiles`]),
     /// each stretched to 416×416, side by side in one strip tensor ([`strip_width`]) and one forward
-    /// pass; boxes merged by [`tiling::merge`].
+    /// pass; boxes merged by [`tiling::merge`]. `zoom` are the zoomed horizon-band tiles
+    /// ([`tiling::plan_zoom_tiles`]), in the same strip: their boxes are kept only when at most
+    /// [`tiling::ZOOM_MAX_BOX_FRAC`] of the tile tall, and only cars.
+    #[allow(clippy::too_many_arguments)]
     pub fn detect_tiled(
         &self,
         full: &Tensor,
         w: u32,
         h: u32,
         tiles: &[[i64; 4]],
+        zoom: &[[i64; 4]],
         thresholds: Thresholds,
         nms_iou: f64,
     ) -> Result<Vec<RawBox>> {
         let whole = [0, 0, i64::from(w), i64::from(h)];
         let views: Vec<[i64; 4]> = std::iter::once(whole)
             .chain(tiles.iter().copied())
+            .chain(zoom.iter().copied())
             .collect();
+        let first_zoom = 1 + tiles.len();
         let e = torch_err("NanoDet tiles");
         let input = if views.len() == 1 {
             normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?
@@ -223,7 +233,7 @@ impl NanoDet {
         ];
         let low = thresholds.score.min(thresholds.tile_score);
         let decoded = decode_classes(&scores, NUM_CLASSES, &raw, &regions, low, &wanted)?;
-        let (mut boxes, mut confusers) = (Vec::new(), Vec::new());
+        let (mut boxes, mut zoomed, mut confusers) = (Vec::new(), Vec::new(), Vec::new());
         for (k, class, bbox, score) in decoded {
             let threshold = if k == 0 {
                 thresholds.score
@@ -233,29 +243,47 @@ impl NanoDet {
             if score < threshold {
                 continue;
             }
+            let bh = bbox[3] - bbox[1];
+            let zoom_view = k >= first_zoom;
+            let least = match class {
+                Some(ObjectClass::Car) => thresholds.min_car_height_px,
+                _ => thresholds.min_height_px,
+            };
+            let side = (views[k][3] - views[k][1]) as f64;
+            let size_ok = bh >= least && (!zoom_view || bh <= tiling::ZOOM_MAX_BOX_FRAC * side);
             match class {
                 None => confusers.push((bbox, score)),
-                Some(class) if bbox[3] - bbox[1] >= thresholds.min_height_px => {
+                // the zoomed band is for distant cars: a person under 47 px is no reference
+                // without keypoints below 40 px, and NanoDet-m reads poles as such people there
+                Some(ObjectClass::Person) if zoom_view => {}
+                Some(class) if size_ok => {
                     let raw = RawBox {
                         class,
                         bbox,
                         score,
                         keypoints: None,
                     };
-                    boxes.push(match k {
-                        0 => tiling::ViewBox::whole(raw, w, h),
-                        _ => tiling::ViewBox::in_tile(raw, &views[k], w, h),
-                    });
+                    match k {
+                        0 => boxes.push(tiling::ViewBox::whole(raw, w, h)),
+                        _ if zoom_view => {
+                            zoomed.push(tiling::ViewBox::in_zoom_tile(raw, &views[k], w, h))
+                        }
+                        _ => boxes.push(tiling::ViewBox::in_tile(raw, &views[k], w, h)),
+                    }
                 }
                 Some(_) => {}
             }
         }
-        let merged = if tiles.is_empty() {
-            nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou)
+        let zoomed = tiling::drop_zoomed_parts(zoomed, &boxes);
+        boxes.extend(zoomed);
+        Ok(if views.len() == 1 {
+            suppress_confusions(
+                nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou),
+                &confusers,
+            )
         } else {
-            tiling::merge(boxes, nms_iou)
-        };
-        Ok(suppress_confusions(merged, &confusers))
+            tiling::merge_keeping(boxes, nms_iou, |b| !confused(b, &confusers))
+        })
     }
 }
 
@@ -269,6 +297,10 @@ pub struct Thresholds {
     /// Boxes less tall than this (image pixels) are not reported
     /// ([`super::DetectorOptions::min_box_height_px`]).
     pub min_height_px: f64,
+    /// The same for car boxes (every view; the zoomed horizon-band tiles report cars only): the
+    /// smallest small-car reference, [`super::usability::SMALL_CAR_MIN_HEIGHT_PX`], when small
+    /// cars are references.
+    pub min_car_height_px: f64,
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {

@@ -47,10 +47,35 @@ pub struct UsabilityOptions {
     /// People without keypoints are not usable (the paper requires visible head and ankles).
     pub require_keypoints: bool,
     /// Small, distant people without keypoints whose box alone passes every check
-    /// ([`Detection::box_only`]) are usable. Off by default: the estimator (`crate::estimate`)
-    /// does not yet give their boxes the larger noise term they need.
+    /// ([`Detection::box_only`]) are usable, with the larger box noise
+    /// [`SMALL_REFERENCE_BOX_NOISE_PX`] that the estimator (`crate::estimate`) now adds. Still off
+    /// by default: not yet measured end to end on real photos.
     pub box_only_people: bool,
+    /// Cars from [`SMALL_CAR_MIN_HEIGHT_PX`] up to [`UsabilityOptions::min_car_height_px`] tall
+    /// that pass every other check are usable, with the larger box noise
+    /// [`SMALL_REFERENCE_BOX_NOISE_PX`] ([`Detection::box_noise_px`]).
+    #[serde(default = "yes")]
+    pub small_cars: bool,
 }
+
+fn yes() -> bool {
+    true
+}
+
+/// Smallest small-car reference ([`UsabilityOptions::small_cars`]): 12 px. A distant car on a
+/// dash-cam frame is 12–25 px tall: on the KITTI dev frames the only usable cars of three frames
+/// are 17–19 px tall by their labels, and NanoDet-m's boxes of them are 13–17 px (their tops lower
+/// than the labels'). Below 12 px a 3 px edge error ([`SMALL_REFERENCE_BOX_NOISE_PX`]) is over a
+/// quarter of the height, twice the car height prior's own spread (0.21 / 1.59 m = 13 %).
+pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
+/// Box-edge noise (σ, pixels) of a small reference: a car under
+/// [`UsabilityOptions::min_car_height_px`] or a box-only person ([`Detection::box_only`]); the
+/// estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the height,
+/// 0.4 px on a 20 px box). 3 px: on the KITTI dev frames the tops of the correct car boxes under
+/// 50 px are off the labels by a median 1.6–2.0 px (90th percentile 3.9–4.4 px; the bottoms
+/// 0.3–2.2 px), so σ ≈ 1.48 × 2 px (the median absolute error of a Gaussian is 0.67 σ)
+/// (examples/bench_detect.rs `--labels`, box-edge table).
+pub const SMALL_REFERENCE_BOX_NOISE_PX: f64 = 3.0;
 
 /// Smallest box-only person reference ([`Detection::box_only`]): 40 px, issue 15's smallest band of
 /// usable people.
@@ -91,6 +116,7 @@ impl Default for UsabilityOptions {
             max_covered_fraction: DEFAULT_MAX_COVERED_FRACTION,
             require_keypoints: true,
             box_only_people: false,
+            small_cars: true,
         }
     }
 }
@@ -98,7 +124,7 @@ impl Default for UsabilityOptions {
 /// Turns raw boxes into [`Detection`]s with usability, amodal box and upright ratio.
 pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) -> Vec<Detection> {
     let (w, h) = (f64::from(width), f64::from(height));
-    boxes
+    let mut dets: Vec<Detection> = boxes
         .iter()
         .enumerate()
         .map(|(i, b)| {
@@ -127,6 +153,11 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                     }
                 }
             }
+            let small_car = o.small_cars
+                && b.class == ObjectClass::Car
+                && b.bbox[3] - b.bbox[1] < o.min_height_px.max(o.min_car_height_px);
+            let box_noise_px = (reasons.is_empty() && (small_car || box_only))
+                .then_some(SMALL_REFERENCE_BOX_NOISE_PX);
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),
                 _ => (None, None),
@@ -146,9 +177,31 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                 amodal_bbox_px: amodal,
                 upright_ratio: upright,
                 box_only,
+                box_noise_px,
             }
         })
-        .collect()
+        .collect();
+    // small cars are a fallback: with a larger reference in view they are left out
+    let full_reference = dets.iter().any(|d| d.usable && d.box_noise_px.is_none());
+    if full_reference {
+        for d in dets.iter_mut().filter(|d| d.usable && is_small_car(d, o)) {
+            d.usable = false;
+            d.reason = SMALL_CAR_FALLBACK_REASON.into();
+            d.box_noise_px = None;
+        }
+    }
+    dets
+}
+
+/// Why a usable small car is left out ([`judge`]): a reference of full size is in view. A row of
+/// distant parked cars hiding one another reads as whole small cars (on the KITTI dev frames eight
+/// such 15–24 px boxes in one frame, most of them in `DontCare` regions, pulled the horizon 20 px
+/// and the camera height 1.2 m off where the frame's 25 px car alone measured it to 0.1 m).
+pub const SMALL_CAR_FALLBACK_REASON: &str = "small car (a larger reference is in view)";
+
+fn is_small_car(d: &Detection, o: &UsabilityOptions) -> bool {
+    d.class == ObjectClass::Car
+        && d.bbox_px[3] - d.bbox_px[1] < o.min_height_px.max(o.min_car_height_px)
 }
 
 /// Whether a person box is sized and shaped as a small upright person ([`BOX_ONLY_MIN_HEIGHT_PX`]
@@ -189,6 +242,7 @@ pub fn box_reasons(
         reasons.push(format!("truncated by the frame ({})", sides.join(", ")));
     }
     let min_height = match b.class {
+        ObjectClass::Car if o.small_cars => SMALL_CAR_MIN_HEIGHT_PX,
         ObjectClass::Car => o.min_height_px.max(o.min_car_height_px),
         ObjectClass::Person => o.min_height_px,
     };
