@@ -19,21 +19,16 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 use svm_insert::app::compose::composite_job;
 use svm_insert::app::insert::{Inserter, JobOptions, PropCache};
-use svm_insert::app::options::InsertOptions;
 use svm_insert::color::decode_lut;
 use svm_insert::lighting::sky::luminance;
-use svm_insert::prop::PropScale;
+
+#[path = "support/photo_jobs.rs"]
+mod photo_jobs;
+use photo_jobs::{arg, flat_chair, photo_jobs};
 
 /// Ground points around each prop: a `GRID`² grid over a square of `2·HALF_SIDE_M` metres.
 const GRID: usize = 9;
 const HALF_SIDE_M: f64 = 1.5;
-
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-}
 
 /// The photo's mean linear colour on the ground around the placements (outside every box).
 fn ground_colour(p: &svm_insert::app::insert::Prepared) -> Option<[f64; 3]> {
@@ -102,56 +97,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let max: usize = arg(&args, "--max")
         .and_then(|s| s.parse().ok())
         .unwrap_or(6);
-    let grey_dir = std::env::temp_dir().join(format!("bench_exposure-{}", std::process::id()));
-    std::fs::create_dir_all(&grey_dir)?;
-    std::fs::copy(
-        root.join("assets/props/chair.obj"),
-        grey_dir.join("chair.obj"),
-    )?;
-    std::fs::write(
-        grey_dir.join("chair.mtl"),
+    let chair = flat_chair(
+        &root,
+        "bench_exposure",
         "newmtl wood\nKd 0.2 0.2 0.2\nillum 1\n",
     )?;
-    let chair = grey_dir.join("chair.obj");
-    let mut jobs: Vec<InsertOptions> = Vec::new();
-    let mut demo = InsertOptions::new(&root.join("assets/demo/vtest.jpg"), &chair);
-    demo.height = PropScale::Height(1.0);
-    demo.camera.objects = Some(root.join("assets/demo/vtest.objects.json"));
-    jobs.push(demo);
-    let mut skip_next = false;
-    for a in &args {
-        if skip_next {
-            skip_next = false;
-            continue;
-        }
-        if a.starts_with("--") {
-            skip_next = true;
-            continue;
-        }
-        let p = Path::new(a);
-        let mut photos: Vec<PathBuf> = if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|q| {
-                    q.extension()
-                        .is_some_and(|e| e == "jpg" || e == "png" || e == "jpeg")
-                })
-                .collect();
-            v.sort();
-            v.truncate(max);
-            v
-        } else {
-            vec![p.to_owned()]
-        };
-        for photo in photos.drain(..) {
-            let (w, h) = image::image_dimensions(&photo)?;
-            let mut o = InsertOptions::new(&photo, &chair);
-            o.height = PropScale::Height(1.0);
-            o.at = vec![(0.5 * f64::from(w), 0.8 * f64::from(h))];
-            o.camera.camera_height = Some(1.6);
-            jobs.push(o);
-        }
-    }
+    let jobs = photo_jobs(&root, &args, &chair, max, (0.5, 0.8), 1.6)?;
     let cache = PropCache::default();
     let inserter = Inserter::with_cache(PropCache::default())?;
     let options = JobOptions {
@@ -219,6 +170,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .save(Path::new(&dir).join(format!("{stem}.after.png")))?;
         }
     }
-    let _ = std::fs::remove_dir_all(&grey_dir);
+    if let Some(dir) = chair.parent() {
+        let _ = std::fs::remove_dir_all(dir);
+    }
     Ok(())
 }

@@ -17,17 +17,12 @@ use std::path::{Path, PathBuf};
 
 use svm_insert::app::compose::composite_job;
 use svm_insert::app::insert::{Inserter, JobOptions, PropCache};
-use svm_insert::app::options::InsertOptions;
 use svm_insert::composite::composite;
 use svm_insert::composite::look::{prop_noise_sigma, silhouette_edge_width};
-use svm_insert::prop::PropScale;
 
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-}
+#[path = "support/photo_jobs.rs"]
+mod photo_jobs;
+use photo_jobs::{arg, flat_chair, photo_jobs};
 
 fn f(v: Option<f64>) -> String {
     v.map_or("–".into(), |v| format!("{v:.2}"))
@@ -57,56 +52,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or((0.5, 0.8));
     // The shipped chair's shape in one flat colour (its texture's mean): the noise target is about
     // flat prop areas, and the oak grain would read as noise.
-    let flat_dir = std::env::temp_dir().join(format!("bench_look-{}", std::process::id()));
-    std::fs::create_dir_all(&flat_dir)?;
-    std::fs::copy(
-        root.join("assets/props/chair.obj"),
-        flat_dir.join("chair.obj"),
-    )?;
-    std::fs::write(
-        flat_dir.join("chair.mtl"),
+    let chair = flat_chair(
+        &root,
+        "bench_look",
         "newmtl wood\nKd 0.352 0.141 0.045\nKs 0.04 0.04 0.04\nNs 1.125\nillum 2\n",
     )?;
-    let chair = flat_dir.join("chair.obj");
-    let mut jobs: Vec<InsertOptions> = Vec::new();
-    let mut demo = InsertOptions::new(&root.join("assets/demo/vtest.jpg"), &chair);
-    demo.height = PropScale::Height(1.0);
-    demo.camera.objects = Some(root.join("assets/demo/vtest.objects.json"));
-    jobs.push(demo);
-    let mut skip_next = false;
-    for a in &args {
-        if skip_next {
-            skip_next = false;
-            continue;
-        }
-        if a.starts_with("--") {
-            skip_next = true;
-            continue;
-        }
-        let p = Path::new(a);
-        let mut photos: Vec<PathBuf> = if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|q| {
-                    q.extension()
-                        .is_some_and(|e| e == "jpg" || e == "png" || e == "jpeg")
-                })
-                .collect();
-            v.sort();
-            v.truncate(max);
-            v
-        } else {
-            vec![p.to_owned()]
-        };
-        for photo in photos.drain(..) {
-            let (w, h) = image::image_dimensions(&photo)?;
-            let mut o = InsertOptions::new(&photo, &chair);
-            o.height = PropScale::Height(1.0);
-            o.at = vec![(at_frac.0 * f64::from(w), at_frac.1 * f64::from(h))];
-            o.camera.camera_height = Some(cam_h);
-            jobs.push(o);
-        }
-    }
+    let jobs = photo_jobs(&root, &args, &chair, max, at_frac, cam_h)?;
     let cache = PropCache::default();
     let inserter = Inserter::with_cache(PropCache::default())?;
     let options = JobOptions {
@@ -154,7 +105,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             c.look.blur_sigma_px,
         );
     }
-    let _ = std::fs::remove_dir_all(&flat_dir);
+    if let Some(dir) = chair.parent() {
+        let _ = std::fs::remove_dir_all(dir);
+    }
     Ok(())
 }
 
