@@ -43,9 +43,21 @@ pub const NOISE_BLOCK_PX: u32 = 8;
 /// Share of the blocks (the flattest) the noise is taken from: the rest hold texture or edges
 /// (on the development photos' pavement and grass the flattest tenth is texture-free).
 pub const FLAT_BLOCK_SHARE: f64 = 0.1;
-/// The median of the flattest tenth of white-noise blocks is their std's 5 % quantile: the
-/// standard normal's 5 % quantile (1.645) times the std's spread, 1/√(2(n − 1)) for n samples.
-const FLAT_QUANTILE_Z: f64 = 1.645;
+/// Coefficients of the rational approximation of the standard normal's lower quantile,
+/// Abramowitz & Stegun 26.2.23 (absolute error < 4.5·10⁻⁴): for 0 < q ≤ ½ and t = √(−2 ln q),
+/// z = t − (c₀ + c₁t + c₂t²) / (1 + d₁t + d₂t² + d₃t³) is the z with Φ(−z) = q.
+const AS_26_2_23_C: [f64; 3] = [2.515517, 0.802853, 0.010328];
+const AS_26_2_23_D: [f64; 3] = [1.432788, 0.189269, 0.001308];
+
+/// How many standard deviations below the mean the `q`-quantile of a normal lies (0 < q ≤ ½;
+/// A&S 26.2.23).
+fn lower_quantile_z(q: f64) -> f64 {
+    let q = q.clamp(1e-12, 0.5);
+    let t = (-2.0 * q.ln()).sqrt();
+    let [c0, c1, c2] = AS_26_2_23_C;
+    let [d1, d2, d3] = AS_26_2_23_D;
+    (t - (c0 + c1 * t + c2 * t * t) / (1.0 + d1 * t + d2 * t * t + d3 * t * t * t)).max(0.0)
+}
 /// Largest grain added (8-bit luma σ): a camera's noise at ISO 100–3200 after JPEG is 1–6 code
 /// values; a larger reading is the ground's texture, not noise.
 pub const MAX_NOISE_SIGMA: f64 = 6.0;
@@ -270,10 +282,17 @@ pub fn noise_sigma(
     stds.sort_by(f64::total_cmp);
     let k = ((stds.len() as f64 * FLAT_BLOCK_SHARE).ceil() as usize).clamp(1, stds.len());
     let flat = &stds[..k];
-    // White noise: var(x − mean of 9) = (8/9) σ²; the flattest blocks' bias undone.
+    // White noise: var(x − mean of 9) = (8/9) σ²; the flattest blocks' bias undone. The block
+    // taken is order statistic `i` of `N` white-noise block stds, which sits near their
+    // ((i + ½) / N)-quantile: z standard deviations of a block's std (σ / √(2(n − 1)) for n
+    // pixels) below σ. For many blocks that is the 5 % quantile (z = 1.645); for the one or two
+    // blocks a small flat area has, about the median (z ≈ 0), where the many-block correction
+    // would overstate the noise by up to 17 %.
+    let i = flat.len() / 2;
+    let z = lower_quantile_z((i as f64 + 0.5) / stds.len() as f64);
     let n = f64::from(b * b);
-    let low_bias = 1.0 - FLAT_QUANTILE_Z / (2.0 * (n - 1.0)).sqrt();
-    flat[flat.len() / 2] * (9.0f64 / 8.0).sqrt() / low_bias
+    let low_bias = 1.0 - z / (2.0 * (n - 1.0)).sqrt();
+    flat[i] * (9.0f64 / 8.0).sqrt() / low_bias
 }
 
 /// The band of rows around an image box where the photo is at the prop's depth, and the ground
@@ -608,6 +627,39 @@ mod tests {
             .collect();
         let s = noise_sigma(&grey, w, h, [0, 0, w as u32, h as u32], &|_, _| true);
         assert!((s - 5.0).abs() < 0.5, "{s}");
+    }
+
+    #[test]
+    fn the_normal_quantile_approximation_matches_the_tables() {
+        // Φ⁻¹ at 5 %, 2.5 %, 25 % and 50 %: 1.6449, 1.9600, 0.6745, 0.
+        for (q, z) in [(0.05, 1.6449), (0.025, 1.9600), (0.25, 0.6745), (0.5, 0.0)] {
+            assert!(
+                (lower_quantile_z(q) - z).abs() < 5e-4,
+                "{q}: {}",
+                lower_quantile_z(q)
+            );
+        }
+    }
+
+    #[test]
+    fn one_block_of_white_noise_is_not_read_as_more() {
+        // A single 8 × 8 block (a small prop's flat face): its own std is about the median of
+        // such blocks, not their 5 % quantile, so no low-quantile correction applies. Averaged
+        // over many seeds the estimate is within a few per cent of σ (the many-block correction
+        // read 17 % high).
+        let sigma = 3.0;
+        let mut sum = 0.0;
+        let trials = 400;
+        for seed in 0..trials {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let (w, h) = (10usize, 10usize);
+            let grey: Vec<f32> = (0..w * h)
+                .map(|_| 128.0 + (sigma * rng.sample::<f64, _>(StandardNormal)) as f32)
+                .collect();
+            sum += noise_sigma(&grey, w, h, [1, 1, 9, 9], &|_, _| true);
+        }
+        let mean = sum / trials as f64;
+        assert!((mean / sigma - 1.0).abs() < 0.05, "{mean}");
     }
 
     #[test]
