@@ -453,103 +453,123 @@ pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
         height: y1 - y0,
     };
     let (nw, nh) = (nr.width as usize, nr.height as usize);
-    // Channels 0..3 prop RGBA, 4 shadow, in the grown rectangle.
-    let mut src = vec![[0f32; 5]; nw * nh];
-    for y in 0..r.height {
-        for x in 0..r.width {
-            let p = frame.prop[(y * r.width + x) as usize];
-            let s = frame.shadow[(y * r.width + x) as usize];
-            let i = (y + r.y - y0) as usize * nw + (x + r.x - x0) as usize;
-            src[i] = [p[0], p[1], p[2], p[3], s];
-        }
+    // The prop (RGBA) and the shadow as two planes over the grown rectangle: each is blurred only
+    // where it is non-zero (the prop covers a small part of the rectangle its shadows span).
+    let mut prop = vec![0f32; nw * nh * 4];
+    let mut shadow = vec![0f32; nw * nh];
+    let (dx, dy) = ((r.x - x0) as usize, (r.y - y0) as usize);
+    let rw = r.width as usize;
+    for y in 0..r.height as usize {
+        let i = (y + dy) * nw + dx;
+        prop[4 * i..4 * (i + rw)].copy_from_slice(frame.prop[y * rw..][..rw].as_flattened());
+        shadow[i..i + rw].copy_from_slice(&frame.shadow[y * rw..][..rw]);
     }
-    let rad = rad as usize;
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
-    let rows_per = nh.div_ceil(threads).max(1);
-    // Along the rows: only outputs within the kernel's reach of a non-zero input are computed;
-    // the rest of the rectangle (between props, beyond their shadows) is zero, and a sum of zeros
-    // is exactly zero.
-    let horizontal = |src: &[[f32; 5]]| -> Vec<[f32; 5]> {
-        let mut dst = vec![[0f32; 5]; nw * nh];
-        std::thread::scope(|scope| {
-            for (c, rows) in dst.chunks_mut(rows_per * nw).enumerate() {
-                let k = &k;
-                scope.spawn(move || {
-                    for (r, out) in rows.chunks_mut(nw).enumerate() {
-                        let line = &src[(c * rows_per + r) * nw..][..nw];
-                        let nonzero = |v: &&[f32; 5]| v.iter().any(|x| *x != 0.0);
-                        let (Some(first), Some(last)) = (
-                            line.iter().position(|v| nonzero(&v)),
-                            line.iter().rposition(|v| nonzero(&v)),
-                        ) else {
-                            continue;
-                        };
-                        // Each tap adds its weight times the shifted row to the outputs it
-                        // reaches, over the flat channels: per output, the taps' products
-                        // summed in the kernel's order, as pixel by pixel.
-                        let (t0, t1) = (first.saturating_sub(rad), (last + rad + 1).min(nw));
-                        let (out, line) = (out.as_flattened_mut(), line.as_flattened());
-                        for (q, &kv) in k.iter().enumerate() {
-                            // Outputs t read input t + q − rad, which must lie in the row.
-                            let (a, b) = (
-                                t0.max(rad.saturating_sub(q)),
-                                t1.min((nw + rad).saturating_sub(q)),
-                            );
-                            if a >= b {
-                                continue;
-                            }
-                            let src = &line[5 * (a + q - rad)..5 * (b + q - rad)];
-                            for (o, v) in out[5 * a..5 * b].iter_mut().zip(src) {
-                                *o += kv * v;
-                            }
-                        }
-                    }
-                });
-            }
-        });
-        dst
-    };
-    // Along the columns, a row at a time (each output row the kernel-weighted sum of the input
-    // rows around it, in the kernel's order: the same sums as pixel by pixel, read in memory
-    // order); input rows of zeros add nothing and are skipped.
-    let vertical = |src: &[[f32; 5]]| -> Vec<[f32; 5]> {
-        let nonzero: Vec<bool> = src
-            .chunks(nw)
-            .map(|row| row.iter().any(|v| v.iter().any(|x| *x != 0.0)))
-            .collect();
-        let mut dst = vec![[0f32; 5]; nw * nh];
-        std::thread::scope(|scope| {
-            for (c, rows) in dst.chunks_mut(rows_per * nw).enumerate() {
-                let (k, nonzero) = (&k, &nonzero);
-                scope.spawn(move || {
-                    for (r, out) in rows.chunks_mut(nw).enumerate() {
-                        let y = c * rows_per + r;
-                        for (q, kv) in k.iter().enumerate() {
-                            let Some(sy) = (y + q).checked_sub(rad).filter(|&sy| sy < nh) else {
-                                continue;
-                            };
-                            if !nonzero[sy] {
-                                continue;
-                            }
-                            let row = src[sy * nw..][..nw].as_flattened();
-                            for (o, v) in out.as_flattened_mut().iter_mut().zip(row) {
-                                *o += kv * v;
-                            }
-                        }
-                    }
-                });
-            }
-        });
-        dst
-    };
-    let out = vertical(&horizontal(&src));
+    let prop = blur_plane::<4>(&prop, nw, nh, &k, threads);
+    let shadow = blur_plane::<1>(&shadow, nw, nh, &k, threads);
     Frame {
         width: frame.width,
         height: frame.height,
         rect: nr,
-        prop: out.iter().map(|v| [v[0], v[1], v[2], v[3]]).collect(),
-        shadow: out.iter().map(|v| v[4]).collect(),
+        prop: prop
+            .chunks_exact(4)
+            .map(|p| [p[0], p[1], p[2], p[3]])
+            .collect(),
+        shadow,
     }
+}
+
+/// Runs `[start, end)` of the pixels of `row` (`C` channels each) with a non-zero channel; runs
+/// at most `gap` pixels apart are merged.
+fn nonzero_runs<const C: usize>(row: &[f32], gap: usize) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (x, px) in row.chunks_exact(C).enumerate() {
+        if px.iter().any(|v| *v != 0.0) {
+            match runs.last_mut() {
+                Some(run) if x <= run.1 + gap => run.1 = x + 1,
+                _ => runs.push((x, x + 1)),
+            }
+        }
+    }
+    runs
+}
+
+/// Zero pixels between two runs that a column pass reads as one (fewer, longer multiply-adds).
+const COLUMN_RUN_GAP_PX: usize = 16;
+
+/// A `nw × nh` plane of `C`-channel pixels (row-major, flat) blurred by the separable kernel `k`
+/// (odd length, centred), rows split over `threads`. Only outputs within the kernel's reach of
+/// a non-zero input are computed — the rest is zero, and a sum of zeros is exactly zero — and
+/// each output is its taps' products summed in the kernel's order, as pixel by pixel; the work
+/// is done as shifted multiply-adds over the flat channels (vectorised).
+fn blur_plane<const C: usize>(
+    src: &[f32],
+    nw: usize,
+    nh: usize,
+    k: &[f32],
+    threads: usize,
+) -> Vec<f32> {
+    let rad = k.len() / 2;
+    let stride = nw * C;
+    let rows_per = nh.div_ceil(threads.max(1)).max(1);
+    // Along the rows: the outputs of runs closer than the kernel's width overlap, so such runs
+    // are merged and every output is computed once.
+    let mut mid = vec![0f32; nh * stride];
+    std::thread::scope(|scope| {
+        for (c, rows) in mid.chunks_mut(rows_per * stride).enumerate() {
+            scope.spawn(move || {
+                for (r, out) in rows.chunks_mut(stride).enumerate() {
+                    let line = &src[(c * rows_per + r) * stride..][..stride];
+                    for (s, e) in nonzero_runs::<C>(line, 2 * rad) {
+                        let (t0, t1) = (s.saturating_sub(rad), (e + rad).min(nw));
+                        for (q, &kv) in k.iter().enumerate() {
+                            // Outputs t read input t + q − rad, which must lie in the row.
+                            let a = t0.max(rad.saturating_sub(q));
+                            let b = t1.min((nw + rad).saturating_sub(q));
+                            if a >= b {
+                                continue;
+                            }
+                            let input = &line[C * (a + q - rad)..C * (b + q - rad)];
+                            for (o, v) in out[C * a..C * b].iter_mut().zip(input) {
+                                *o += kv * v;
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    // Along the columns, a row at a time: each output row is the kernel-weighted sum of the
+    // input rows around it, in the kernel's order, read in memory order; only the non-zero runs
+    // of each input row are added (adding zeros changes nothing).
+    let runs: Vec<Vec<(usize, usize)>> = mid
+        .chunks(stride)
+        .map(|row| nonzero_runs::<C>(row, COLUMN_RUN_GAP_PX))
+        .collect();
+    let mut dst = vec![0f32; nh * stride];
+    std::thread::scope(|scope| {
+        for (c, rows) in dst.chunks_mut(rows_per * stride).enumerate() {
+            let (mid, runs) = (&mid, &runs);
+            scope.spawn(move || {
+                for (r, out) in rows.chunks_mut(stride).enumerate() {
+                    let y = c * rows_per + r;
+                    for (q, &kv) in k.iter().enumerate() {
+                        let Some(sy) = (y + q).checked_sub(rad).filter(|&sy| sy < nh) else {
+                            continue;
+                        };
+                        let row = &mid[sy * stride..][..stride];
+                        for &(s, e) in &runs[sy] {
+                            let (o, v) = (&mut out[C * s..C * e], &row[C * s..C * e]);
+                            for (o, v) in o.iter_mut().zip(v) {
+                                *o += kv * v;
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    dst
 }
 
 /// Adds white luma noise of `sigma` (8-bit code values) to the composite where the prop shows
