@@ -33,7 +33,8 @@ pub struct SourcesJson {
     pub horizon: &'static str,
     pub focal: &'static str,
     pub height: &'static str,
-    /// The roll (from the calibration; absent where no calibration ran).
+    /// The roll (the calibration's, or `objects` where the boxes refined it; absent where no
+    /// calibration ran).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub roll: Option<&'static str>,
 }

@@ -136,6 +136,8 @@ fn horizon_unknown_is_estimated_from_the_people() {
     assert_ok(&st);
     let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(v["camera"]["sources"]["horizon"], "objects");
+    // The people also refined the measured roll.
+    assert_eq!(v["camera"]["sources"]["roll"], "objects", "{v}");
     assert!((v["camera"]["pitch_deg"].as_f64().unwrap() - 10.0).abs() < 1.0);
     assert!((v["camera"]["height_m"].as_f64().unwrap() - 3.0).abs() < 0.15);
 }
@@ -554,6 +556,7 @@ fn a_photo_without_references_gets_the_prior_camera() {
     assert!(warnings[0].contains("--camera-height"), "{err}");
     let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
     assert_eq!(v["camera"]["sources"]["height"], "prior", "{v}");
+    assert_ne!(v["camera"]["sources"]["roll"], "objects", "{v}");
     let h = v["camera"]["height_m"].as_f64().unwrap();
     assert!((h - 1.6).abs() < 0.01, "{h}");
     assert!(v["camera"]["height_sigma_m"].as_f64().unwrap() > 0.5);

@@ -214,7 +214,12 @@ pub fn estimate_photo_with(
         &objects,
         &est,
     );
-    json.camera.sources.roll = Some(source_of(cal.roll.source).name());
+    // The roll is the calibration's, unless the boxes refined it.
+    json.camera.sources.roll = Some(if est.camera.roll_refined {
+        Source::Objects.name()
+    } else {
+        source_of(cal.roll.source).name()
+    });
     Ok(PhotoEstimate {
         width: w,
         height: h,

@@ -131,6 +131,9 @@ pub struct CameraEstimate {
     pub horizon_source: Source,
     pub focal_source: Source,
     pub height_source: Source,
+    /// Whether the boxes refined a measured roll (its source is then the objects as well as the
+    /// measurement).
+    pub roll_refined: bool,
 }
 
 /// The estimator's output.
@@ -213,7 +216,7 @@ pub fn estimate(
         o.validate(width, height)
             .map_err(|why| EstimateError::Invalid(format!("object {index}: {why}")))?;
     }
-    let roll = match known.roll {
+    let (roll, roll_refined) = match known.roll {
         // A measured roll (the calibration's, with its sigma) is refined with the objects when
         // there are enough of them: the horizon each object implies must be one straight line.
         // A horizon the user gave (a row or a pitch) is a line given as level (or at the given
@@ -225,14 +228,15 @@ pub fn estimate(
                 && sigma > 0.0
                 && objects.iter().filter(|o| o.usable).count() >= ROLL_MIN_REFS =>
         {
-            refine_roll(mean, sigma, |roll| {
+            let r = refine_roll(mean, sigma, |roll| {
                 let refs = prepare_refs(width, height, objects, opts, pp, roll)?;
                 let problem = problem_for(&refs, pp.y, height, opts, known);
                 let sol = solve_map(&problem, height);
                 Ok(problem.full(sol.pitch, sol.focal, sol.height, &mut Vec::new()))
-            })?
+            })?;
+            (r, true)
         }
-        k => knowledge_value(k).unwrap_or(0.0),
+        k => (knowledge_value(k).unwrap_or(0.0), false),
     };
     let refs = prepare_refs(width, height, objects, opts, pp, roll)?;
     let problem = problem_for(&refs, pp.y, height, opts, known);
@@ -308,6 +312,7 @@ pub fn estimate(
             horizon_source,
             focal_source,
             height_source,
+            roll_refined,
         },
         objects: out,
         method: opts.method,
@@ -669,6 +674,7 @@ mod tests {
             c.roll.to_degrees()
         );
         assert!((c.height_m - 1.6).abs() < 0.05, "{}", c.height_m);
+        assert!(e.camera.roll_refined);
         // One box cannot tell the roll: the measured value stands.
         let e1 = estimate(
             1920.0,
@@ -679,6 +685,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(e1.camera.camera.roll, 0.0);
+        assert!(!e1.camera.roll_refined);
     }
 
     #[test]
