@@ -12,34 +12,27 @@ use svm_insert::lighting::synth::{scene, Light, Scene};
 use svm_insert::report::RunJson;
 
 mod common;
-use common::{assert_ok, bin, root, scratch};
+use common::{assert_ok, insert_command, root, scratch, write_people};
 
 /// The synthetic camera (`lighting::synth`): 1.6 m, pitch 12°, vfov 55°.
 const CAMERA: [&str; 6] = ["--camera-height", "1.6", "--pitch", "12", "--vfov", "55"];
 
+/// The shipped chair.
+fn chair() -> PathBuf {
+    root().join("assets/props/chair.glb")
+}
+
 fn write_scene(dir: &Path, s: &Scene) -> (PathBuf, PathBuf) {
     let photo = dir.join("photo.png");
     s.photo.save(&photo).unwrap();
-    let objects: Vec<serde_json::Value> = s
-        .casters
-        .iter()
-        .map(|c| serde_json::json!({"class": "person", "bbox": c.bbox}))
-        .collect();
-    let obj = dir.join("objects.json");
-    std::fs::write(&obj, serde_json::to_string(&objects).unwrap()).unwrap();
-    (photo, obj)
+    (photo, write_people(dir, s.casters.iter().map(|c| c.bbox)))
 }
 
 fn run(dir: &Path, s: &Scene, extra: &[&str]) -> serde_json::Value {
     let (photo, objects) = write_scene(dir, s);
     let json = dir.join("run.json");
-    let st = bin()
-        .arg(&photo)
-        .arg("--objects")
-        .arg(&objects)
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .args(["--height", "0.9", "--force", "-o"])
+    let st = insert_command(&photo, &objects, &chair(), "0.9")
+        .args(["--force", "-o"])
         .arg(dir.join("out.png"))
         .arg("--json")
         .arg(&json)
@@ -146,13 +139,8 @@ fn bad_sun_from_shadow_values_are_one_line_errors() {
         ("10,200,10,200,1.5", "the same ground point"),
         ("10,200,30,220,-2", "the height must be"),
     ] {
-        let st = bin()
-            .arg(&photo)
-            .arg("--objects")
-            .arg(&objects)
-            .arg("--prop")
-            .arg(root().join("assets/props/chair.glb"))
-            .args(["--height", "0.9", "--force", "-o"])
+        let st = insert_command(&photo, &objects, &chair(), "0.9")
+            .args(["--force", "-o"])
             .arg(dir.join("out.png"))
             .args(CAMERA)
             .args(["--sun-from-shadow", arg])

@@ -15,7 +15,7 @@ use svm_insert::lighting::synth::{scene, Light, Scene};
 use svm_insert::report::RunJson;
 
 mod common;
-use common::{assert_ok, bin, root, scratch};
+use common::{assert_ok, insert_command, root, scratch, write_people};
 
 /// The synthetic camera (`lighting::synth`): 1.6 m, pitch 12°, vfov 55°.
 const CAMERA: [&str; 6] = ["--camera-height", "1.6", "--pitch", "12", "--vfov", "55"];
@@ -54,22 +54,11 @@ fn run(dir: &Path, s: &Scene, photo: &RgbImage) -> ([f64; 3], serde_json::Value)
     std::fs::create_dir_all(dir).unwrap();
     let path = dir.join("photo.png");
     photo.save(&path).unwrap();
-    let objects: Vec<serde_json::Value> = s
-        .casters
-        .iter()
-        .map(|c| serde_json::json!({"class": "person", "bbox": c.bbox}))
-        .collect();
-    let obj = dir.join("objects.json");
-    std::fs::write(&obj, serde_json::to_string(&objects).unwrap()).unwrap();
+    let obj = write_people(dir, s.casters.iter().map(|c| c.bbox));
     let json = dir.join("run.json");
     let (w, h) = (photo.width(), photo.height());
-    let st = bin()
-        .arg(&path)
-        .arg("--objects")
-        .arg(&obj)
-        .arg("--prop")
-        .arg(grey_chair(dir))
-        .args(["--height", "0.9", "--force", "--at"])
+    let st = insert_command(&path, &obj, &grey_chair(dir), "0.9")
+        .args(["--force", "--at"])
         .arg(format!("{},{}", w / 2, h * 9 / 10))
         .arg("-o")
         .arg(dir.join("out.png"))

@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests (each test file has `mod common;`).
 #![allow(dead_code)] // each test binary uses only some of them
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The `svm-insert` binary under test.
@@ -17,6 +17,30 @@ pub fn bin_path() -> PathBuf {
 /// The repository root (shipped assets are below it).
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The main command on `photo` with the people of `objects`, standing the prop file `prop` at
+/// `height` metres (the caller adds the output and the rest).
+pub fn insert_command(photo: &Path, objects: &Path, prop: &Path, height: &str) -> Command {
+    let mut c = bin();
+    c.arg(photo)
+        .arg("--objects")
+        .arg(objects)
+        .arg("--prop")
+        .arg(prop)
+        .args(["--height", height]);
+    c
+}
+
+/// Writes `DIR/objects.json`: one person per box `[x0, y0, x1, y1]` (pixels); returns its path.
+pub fn write_people(dir: &Path, boxes: impl IntoIterator<Item = [f64; 4]>) -> PathBuf {
+    let objects: Vec<serde_json::Value> = boxes
+        .into_iter()
+        .map(|b| serde_json::json!({"class": "person", "bbox": b}))
+        .collect();
+    let path = dir.join("objects.json");
+    std::fs::write(&path, serde_json::to_string(&objects).unwrap()).unwrap();
+    path
 }
 
 /// A fresh, empty scratch folder for one test, under cargo's per-target scratch folder
