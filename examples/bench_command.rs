@@ -2,11 +2,12 @@
 //! photo's decode + encode.
 //!
 //! ```sh
-//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]…
+//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]… [--exe PATH] [--keep]
 //! ```
 //! `--only TEXT` keeps the configurations whose name contains TEXT; each `--extra ARG` is appended
 //! to every photo command (e.g. `--extra --threads --extra 2` to compare a setting); `--exe PATH`
-//! times another `svm-insert` binary (an older build, for a before/after under the same load).
+//! times another `svm-insert` binary (an older build, for a before/after under the same load);
+//! `--keep` keeps the generated photos and outputs (for profiling one command by hand).
 //!
 //! Generates a 1920×1080 and a 4000×3000 (12 MP) JPEG from the demo photo (`assets/demo/vtest.jpg`,
 //! cropped to the aspect ratio, resized, with seeded sensor-like noise so that the JPEG and PNG
@@ -309,6 +310,7 @@ fn main() {
     let mut only: Option<String> = None;
     let mut extra: Vec<String> = Vec::new();
     let mut exe: Option<PathBuf> = None;
+    let mut keep = false;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -328,8 +330,9 @@ fn main() {
             "--only" => only = Some(value()),
             "--extra" => extra.push(value()),
             "--exe" => exe = Some(PathBuf::from(value())),
+            "--keep" => keep = true,
             s => fail(format!(
-                "unknown argument {s} (--runs N, --only TEXT, --extra ARG, --exe PATH)"
+                "unknown argument {s} (--runs N, --only TEXT, --extra ARG, --exe PATH, --keep)"
             )),
         }
     }
@@ -471,5 +474,13 @@ fn main() {
             println!("{l}");
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    if keep {
+        println!();
+        println!(
+            "generated photos, objects files and outputs kept in {}",
+            dir.display()
+        );
+    } else {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

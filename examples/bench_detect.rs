@@ -6,7 +6,7 @@
 //! committed kite.jpg scaled), tiled (the default) and not, at 1 and 2 libtorch threads; (2) how many keypoints the pose modes find on the people of the
 //! committed test photos (whole image vs crops around the person boxes).
 //!
-//! `--labels DIR [--threads N]` instead measures detection against labelled frames: `DIR/gt.json`
+//! `--labels DIR [--threads N] [--no-pose-check]` instead measures detection against labelled frames: `DIR/gt.json`
 //! in the development-set format (a list of frames with `file`, `objects` of `class`, `bbox_px`
 //! `[x1, y1, x2, y2]`, `usable_reference`; e.g. `../shared/data/dev/kitti`) and, where present,
 //! KITTI `DIR/label_2/<stem>.txt` for the `DontCare` regions. Prints the recall of the usable
@@ -56,7 +56,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             max_tiles,
             ..tiling::Tiling::default()
         };
-        return labels::run(Path::new(&dir), threads, t);
+        let pose_check = !args.iter().any(|a| a == "--no-pose-check");
+        return labels::run(Path::new(&dir), threads, t, pose_check);
     }
     let iters: usize = args
         .iter()
@@ -378,12 +379,14 @@ mod labels {
         dir: &Path,
         threads: usize,
         tiling: svm_insert_torch::detect::tiling::Tiling,
+        pose_check: bool,
     ) -> Result<(), Box<dyn std::error::Error>> {
         let frames = super::labelled::read_frames(dir)?;
         let defaults = DetectorOptions::default();
         let det = Detector::new(&DetectorOptions {
             threads,
             tiling,
+            pose_check: defaults.pose_check.filter(|_| pose_check),
             ..defaults
         })?;
         // box-edge errors of the correct boxes (|top − label top|, |bottom − label bottom|, px) by

@@ -11,6 +11,8 @@ fn main() {
     // own on standard error (`svm_insert::render::runtime_dir` explains why). Failing to make one
     // costs only that noise, so the run goes on.
     let runtime_dir = svm_insert::render::ensure_runtime_dir().unwrap_or(None);
+    // Also before any thread: libtorch's OpenMP threads sleep rather than spin when idle.
+    svm_insert::torch::prefer_passive_openmp();
     let code = run();
     drop(runtime_dir);
     svm_insert::timing::record("main-total", t0.elapsed().as_secs_f64() * 1e3);

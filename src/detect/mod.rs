@@ -233,7 +233,19 @@ pub struct DetectorOptions {
     /// Tiled inference of the built-in box detector ([`tiling`]; the custom model runs on the
     /// whole image only).
     pub tiling: tiling::Tiling,
+    /// Person boxes the box detector leaves in doubt (scoring under its thresholds) that a MoveNet
+    /// skeleton may confirm ([`nanodet::PoseCheck`], [`movenet::confirm_people`]); `None`: off.
+    /// Built-in detector in the crop modes only.
+    pub pose_check: Option<nanodet::PoseCheck>,
 }
+
+/// Default least score of a person box a skeleton may confirm: 0.3, three quarters of
+/// [`DEFAULT_SCORE_THRESHOLD`]. The test photos' false person boxes score up to 0.37, and none of
+/// them has a whole upright skeleton (tests/detect_photos.rs).
+pub const DEFAULT_POSE_CHECK_SCORE: f64 = 0.3;
+/// Default least height of such a box: [`usability::BOX_ONLY_MAX_HEIGHT_PX`] (80 px), above which
+/// MoveNet's crops find the keypoints of the people of the test photos reliably.
+pub const DEFAULT_POSE_CHECK_MIN_HEIGHT_PX: f64 = usability::BOX_ONLY_MAX_HEIGHT_PX;
 
 /// Default minimum score: NanoDet's scores are GFL quality scores (IoU-calibrated, lower than
 /// classification probabilities); 0.4 keeps the clearly visible people of the test photos and no
@@ -263,6 +275,10 @@ impl Default for DetectorOptions {
             pose_all_people: false,
             usability: usability::UsabilityOptions::default(),
             tiling: tiling::Tiling::default(),
+            pose_check: Some(nanodet::PoseCheck {
+                score: DEFAULT_POSE_CHECK_SCORE,
+                min_height_px: DEFAULT_POSE_CHECK_MIN_HEIGHT_PX,
+            }),
             min_box_height_px: DEFAULT_MIN_BOX_HEIGHT_PX,
         }
     }
@@ -360,10 +376,10 @@ impl Detector {
         check_image(img)?;
         let _guard = tch::no_grad_guard();
         let full = nanodet::image_tensor(img)?;
-        self.boxes_of_tensor(&full, img)
+        Ok(self.boxes_of_tensor(&full, img)?.boxes)
     }
 
-    fn boxes_of_tensor(&self, full: &Tensor, img: &image::RgbImage) -> Result<Vec<RawBox>> {
+    fn boxes_of_tensor(&self, full: &Tensor, img: &image::RgbImage) -> Result<nanodet::TiledBoxes> {
         let (w, h) = (img.width(), img.height());
         match &self.boxes {
             BoxModel::NanoDet(n) => n.detect_tiled(
@@ -387,10 +403,20 @@ impl Detector {
                     } else {
                         self.opts.min_box_height_px
                     },
+                    // only a skeleton can confirm a person, so only with MoveNet's crops
+                    pose_check: self.opts.pose_check.filter(|_| {
+                        matches!(self.opts.pose, PoseMode::Crops | PoseMode::WholeThenCrops)
+                    }),
                 },
                 self.opts.nms_iou,
             ),
-            BoxModel::Custom(c) => c.detect_tensor(full, w, h, self.opts.score_threshold),
+            BoxModel::Custom(c) => {
+                c.detect_tensor(full, w, h, self.opts.score_threshold)
+                    .map(|boxes| nanodet::TiledBoxes {
+                        boxes,
+                        pose_candidates: Vec::new(),
+                    })
+            }
         }
     }
 
@@ -420,9 +446,17 @@ impl Detector {
         check_image(img)?;
         let _guard = tch::no_grad_guard();
         let full = nanodet::image_tensor(img)?;
-        let mut boxes = self.boxes_of_tensor(&full, img)?;
+        let nanodet::TiledBoxes {
+            mut boxes,
+            pose_candidates,
+        } = self.boxes_of_tensor(&full, img)?;
         if let Some(m) = &self.movenet {
             let (w, h) = (img.width(), img.height());
+            let plan = movenet::CropPlan {
+                max_crops: self.opts.max_pose_crops,
+                per_pass: self.opts.crops_per_pass,
+                all_people: self.opts.pose_all_people,
+            };
             movenet::attach_keypoints(
                 m,
                 &full,
@@ -430,13 +464,18 @@ impl Detector {
                 h,
                 &mut boxes,
                 self.opts.pose,
-                movenet::CropPlan {
-                    max_crops: self.opts.max_pose_crops,
-                    per_pass: self.opts.crops_per_pass,
-                    all_people: self.opts.pose_all_people,
-                },
+                plan,
                 &self.opts.usability,
             )?;
+            boxes.extend(movenet::confirm_people(
+                m,
+                &full,
+                w,
+                h,
+                pose_candidates,
+                plan,
+                &self.opts.usability,
+            )?);
         }
         Ok(boxes)
     }

@@ -403,6 +403,41 @@ pub fn attach_keypoints(
     Ok(())
 }
 
+/// The doubtful people a skeleton confirms ([`super::nanodet::TiledBoxes::pose_candidates`]): the
+/// largest `plan.per_pass` of them are cropped into one MoveNet pass, and a candidate whose crop
+/// holds a matching skeleton of a whole upright person
+/// ([`super::usability::whole_upright_skeleton`]) is returned with its keypoints.
+#[cfg(svm_torch)]
+pub fn confirm_people(
+    m: &MoveNet,
+    full: &Tensor,
+    w: u32,
+    h: u32,
+    mut candidates: Vec<RawBox>,
+    plan: CropPlan,
+    usability: &super::usability::UsabilityOptions,
+) -> Result<Vec<RawBox>> {
+    if candidates.is_empty() {
+        return Ok(candidates);
+    }
+    candidates.sort_by(|a, b| super::area(&b.bbox).total_cmp(&super::area(&a.bbox)));
+    candidates.truncate(plan.per_pass.clamp(1, MAX_POSES));
+    let crops: Vec<[f64; 4]> = candidates.iter().map(|b| crop_around(&b.bbox)).collect();
+    let found = m.run_mosaic(full, w, h, &crops, plan.per_pass)?;
+    Ok(candidates
+        .into_iter()
+        .zip(found)
+        .filter_map(|(mut b, poses)| {
+            let pi = (*match_poses(std::slice::from_ref(&b), &poses).first()?)?;
+            let k = &poses[pi].keypoints;
+            super::usability::whole_upright_skeleton(k, &b.bbox, usability).then(|| {
+                b.keypoints = Some(k.clone());
+                b
+            })
+        })
+        .collect())
+}
+
 /// The person boxes (indices) to crop, in pass order: candidate references largest first, then —
 /// unless `plan.all_people` — the others largest first, only as far as the references' passes have
 /// free cells.

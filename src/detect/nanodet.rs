@@ -172,16 +172,20 @@ impl NanoDet {
                 tile_score: score_threshold,
                 min_height_px: 0.0,
                 min_car_height_px: 0.0,
+                pose_check: None,
             },
             nms_iou,
         )
+        .map(|t| t.boxes)
     }
 
     /// The whole image plus `tiles` (`[x0, y0, x1, y1]` pixel rectangles, [`tiling::plan_tiles`]),
     /// each stretched to 416×416, side by side in one strip tensor ([`strip_width`]) and one forward
     /// pass; boxes merged by [`tiling::merge`]. `zoom` are the zoomed horizon-band tiles
     /// ([`tiling::plan_zoom_tiles`]), in the same strip: their boxes are kept only when at most
-    /// [`tiling::ZOOM_MAX_BOX_FRAC`] of the tile tall, and only cars.
+    /// [`tiling::ZOOM_MAX_BOX_FRAC`] of the tile tall, and only cars. With
+    /// [`Thresholds::pose_check`], the person boxes that score below their view's threshold but
+    /// above the check's are returned apart, for a skeleton to confirm ([`TiledBoxes`]).
     #[allow(clippy::too_many_arguments)]
     pub fn detect_tiled(
         &self,
@@ -192,7 +196,7 @@ impl NanoDet {
         zoom: &[[i64; 4]],
         thresholds: Thresholds,
         nms_iou: f64,
-    ) -> Result<Vec<RawBox>> {
+    ) -> Result<TiledBoxes> {
         let whole = [0, 0, i64::from(w), i64::from(h)];
         let views: Vec<[i64; 4]> = std::iter::once(whole)
             .chain(tiles.iter().copied())
@@ -231,19 +235,42 @@ impl NanoDet {
             (COCO_TRAIN, None),
             (COCO_TRUCK, None),
         ];
-        let low = thresholds.score.min(thresholds.tile_score);
+        let mut low = thresholds.score.min(thresholds.tile_score);
+        if let Some(c) = &thresholds.pose_check {
+            low = low.min(c.score);
+        }
         let decoded = decode_classes(&scores, NUM_CLASSES, &raw, &regions, low, &wanted)?;
         let (mut boxes, mut zoomed, mut confusers) = (Vec::new(), Vec::new(), Vec::new());
+        let mut unsure = Vec::new();
         for (k, class, bbox, score) in decoded {
             let threshold = if k == 0 {
                 thresholds.score
             } else {
                 thresholds.tile_score
             };
+            let bh = bbox[3] - bbox[1];
             if score < threshold {
+                // a person the boxes alone leave in doubt, tall enough for a skeleton to settle it
+                if let Some(c) = &thresholds.pose_check {
+                    if class == Some(ObjectClass::Person)
+                        && k < first_zoom
+                        && score >= c.score
+                        && bh >= c.min_height_px
+                    {
+                        let raw = RawBox {
+                            class: ObjectClass::Person,
+                            bbox,
+                            score,
+                            keypoints: None,
+                        };
+                        unsure.push(match k {
+                            0 => tiling::ViewBox::whole(raw, w, h),
+                            _ => tiling::ViewBox::in_tile(raw, &views[k], w, h),
+                        });
+                    }
+                }
                 continue;
             }
-            let bh = bbox[3] - bbox[1];
             let zoom_view = k >= first_zoom;
             let least = match class {
                 Some(ObjectClass::Car) => thresholds.min_car_height_px,
@@ -276,15 +303,45 @@ impl NanoDet {
         }
         let zoomed = tiling::drop_zoomed_parts(zoomed, &boxes);
         boxes.extend(zoomed);
-        Ok(if views.len() == 1 {
+        let boxes = if views.len() == 1 {
             suppress_confusions(
                 nms(boxes.into_iter().map(|b| b.raw).collect(), nms_iou),
                 &confusers,
             )
         } else {
             tiling::merge_keeping(boxes, nms_iou, |b| !confused(b, &confusers))
+        };
+        // the doubtful people: merged among themselves, none that is a kept box's object or a
+        // confusion
+        let pose_candidates = tiling::merge_keeping(unsure, nms_iou, |b| !confused(b, &confusers))
+            .into_iter()
+            .filter(|c| !boxes.iter().any(|b| tiling::same_object(b, c, nms_iou)))
+            .collect();
+        Ok(TiledBoxes {
+            boxes,
+            pose_candidates,
         })
     }
+}
+
+/// The boxes of [`NanoDet::detect_tiled`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TiledBoxes {
+    /// The boxes above their view's threshold, merged across views.
+    pub boxes: Vec<RawBox>,
+    /// Person boxes scoring between [`PoseCheck::score`] and their view's threshold, at least
+    /// [`PoseCheck::min_height_px`] tall, merged, none of them the object of a box of `boxes`
+    /// (empty without [`Thresholds::pose_check`]): people only a skeleton can confirm.
+    pub pose_candidates: Vec<RawBox>,
+}
+
+/// Where the boxes leave a person in doubt, a skeleton can confirm them ([`Thresholds::pose_check`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PoseCheck {
+    /// Least score of a person box a skeleton may confirm.
+    pub score: f64,
+    /// Least height (image pixels) of such a box.
+    pub min_height_px: f64,
 }
 
 /// Score and size thresholds of [`NanoDet::detect_tiled`].
@@ -301,6 +358,8 @@ pub struct Thresholds {
     /// smallest small-car reference, [`super::usability::SMALL_CAR_MIN_HEIGHT_PX`], when small
     /// cars are references.
     pub min_car_height_px: f64,
+    /// Doubtful people for a skeleton to confirm ([`TiledBoxes::pose_candidates`]); `None`: none.
+    pub pose_check: Option<PoseCheck>,
 }
 
 fn bad(detail: impl Into<String>) -> DetectError {

@@ -298,6 +298,30 @@ const HIPS: [usize; 2] = [kp::L_HIP, kp::R_HIP];
 const KNEES: [usize; 2] = [kp::L_KNEE, kp::R_KNEE];
 const ANKLES: [usize; 2] = [kp::L_ANKLE, kp::R_ANKLE];
 
+/// Whether a skeleton shows a whole person standing or walking: a head, a shoulder, a hip and an
+/// ankle keypoint visible, in that order from the top (the mean of each group's visible
+/// keypoints), and the head-to-ankle span at least [`SKELETON_MIN_SPAN`] of `bbox`'s height. What a
+/// pole, a sign or a tree read as a person by the box detector does not give MoveNet: it finds no
+/// such chain there, or one a fraction of the box tall.
+pub fn whole_upright_skeleton(k: &[[f64; 3]], bbox: &[f64; 4], o: &UsabilityOptions) -> bool {
+    let chain: Option<Vec<[f64; 2]>> = [&HEAD[..], &SHOULDERS, &HIPS, &ANKLES]
+        .iter()
+        .map(|g| mean_visible(k, g, o))
+        .collect();
+    let Some(chain) = chain else {
+        return false;
+    };
+    let ordered = chain.windows(2).all(|p| p[0][1] < p[1][1]);
+    let span = chain[3][1] - chain[0][1];
+    ordered && span >= SKELETON_MIN_SPAN * (bbox[3] - bbox[1])
+}
+
+/// Least head-to-ankle span of a confirming skeleton ([`whole_upright_skeleton`]), as a fraction of
+/// its box's height: 0.6. The nose-to-ankle span of a standing adult is about 0.87 of the stature
+/// (Drillis & Contini 1966: nose at 0.91, ankle at 0.04 of the height); a walking person's box is
+/// about the stature, so 0.6 leaves room for a bent head and a box a fifth too tall.
+pub const SKELETON_MIN_SPAN: f64 = 0.6;
+
 /// Head top point: the highest visible head keypoint raised by [`HEAD_TOP_OVER_EYE_SHOULDER`] times
 /// the head-to-shoulder vector (the highest head keypoint itself without shoulders).
 pub fn head_top(k: &[[f64; 3]], o: &UsabilityOptions) -> Option<[f64; 2]> {
@@ -419,6 +443,31 @@ mod tests {
         k[15] = [kx - 5.0, y(0.039), 0.9];
         k[16] = [kx + 5.0, y(0.039), 0.9];
         k
+    }
+
+    #[test]
+    fn only_a_whole_upright_chain_confirms_a_person() {
+        let o = UsabilityOptions::default();
+        let b = [80.0, 25.0, 120.0, 200.0];
+        assert!(whole_upright_skeleton(&skeleton(false), &b, &o));
+        // upside down: the head below the ankles
+        let flipped: Vec<[f64; 3]> = skeleton(false)
+            .iter()
+            .map(|p| [p[0], 400.0 - p[1], p[2]])
+            .collect();
+        assert!(!whole_upright_skeleton(&flipped, &b, &o));
+        // no ankle visible
+        let mut legless = skeleton(false);
+        legless[15][2] = 0.1;
+        legless[16][2] = 0.1;
+        assert!(!whole_upright_skeleton(&legless, &b, &o));
+        // a whole chain a third of the box tall (a pole's box around a small pattern)
+        let tall_box = [80.0, -300.0, 120.0, 200.0];
+        assert!(!whole_upright_skeleton(&skeleton(false), &tall_box, &o));
+        // one ankle is enough
+        let mut one = skeleton(false);
+        one[16][2] = 0.1;
+        assert!(whole_upright_skeleton(&one, &b, &o));
     }
 
     #[test]

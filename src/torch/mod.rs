@@ -47,6 +47,20 @@ pub const HOW_TO_INSTALL: &str =
      `export LIBTORCH=\"$(tools/install-libtorch.sh | tail -n1)\"`, and rebuild with cargo build \
      (which builds the plugin; tools/README.md)";
 
+/// OpenMP's wait policy variable, read by libtorch's OpenMP runtime (libgomp) when it loads.
+pub const OPENMP_WAIT_POLICY_VAR: &str = "OMP_WAIT_POLICY";
+
+/// Makes libtorch's OpenMP threads sleep between parallel regions instead of spinning, unless the
+/// user chose a policy ([`OPENMP_WAIT_POLICY_VAR`] set): with `--threads 2` on a machine whose cores
+/// are busy with other work, spinning threads took 6–8 s for a 1080p detection that passive ones
+/// finish in 1.7–2.7 s (examples/bench_command.rs, `--extra --threads --extra 2`; README). Sets an
+/// environment variable: call before any thread starts (and before the plugin loads).
+pub fn prefer_passive_openmp() {
+    if std::env::var_os(OPENMP_WAIT_POLICY_VAR).is_none() {
+        std::env::set_var(OPENMP_WAIT_POLICY_VAR, "PASSIVE");
+    }
+}
+
 /// An owned byte buffer crossing the ABI (a `Vec<u8>`'s parts, freed by its owner's allocator).
 #[repr(C)]
 pub struct Buffer {

@@ -1,0 +1,77 @@
+//! People the box detector leaves in doubt are confirmed only by a whole upright MoveNet skeleton
+//! (`DetectorOptions::pose_check`, `movenet::confirm_people`), checked on the committed test photos
+//! (assets/test/photos, hand annotations in annotations.json): with the box thresholds raised so
+//! that every box is in doubt, the confirmed people are real standing people and nothing else.
+
+use std::path::PathBuf;
+
+use svm_insert::detect::{iou, nanodet::PoseCheck, tiling::Tiling, Detector, DetectorOptions};
+
+fn photos_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/test/photos")
+}
+
+fn bbox(v: &serde_json::Value) -> [f64; 4] {
+    let a: Vec<f64> = v["bbox"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    [a[0], a[1], a[2], a[3]]
+}
+
+/// Box thresholds no NanoDet-m box reaches on these photos: every box is in doubt.
+const NOTHING_SURE: f64 = 0.99;
+
+fn detector(pose_check: Option<PoseCheck>) -> Detector {
+    Detector::new(&DetectorOptions {
+        threads: 2,
+        score_threshold: NOTHING_SURE,
+        tiling: Tiling {
+            score_threshold: NOTHING_SURE,
+            ..Tiling::default()
+        },
+        pose_check,
+        ..DetectorOptions::default()
+    })
+    .unwrap()
+}
+
+#[test]
+fn only_whole_upright_skeletons_confirm_doubtful_people() {
+    let text = std::fs::read_to_string(photos_dir().join("annotations.json")).unwrap();
+    let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let with = detector(DetectorOptions::default().pose_check);
+    let without = detector(None);
+    let (mut confirmed, mut failures) = (0, Vec::new());
+    for (name, a) in ann
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| k.ends_with(".jpg"))
+    {
+        let img = image::open(photos_dir().join(name)).unwrap().to_rgb8();
+        assert!(
+            without.detect(&img).unwrap().is_empty(),
+            "{name}: a box passed the raised thresholds"
+        );
+        let people: Vec<&serde_json::Value> = a["people"].as_array().unwrap().iter().collect();
+        for d in with.detect(&img).unwrap() {
+            let on_adult = people.iter().any(|p| {
+                p["standing_adult"].as_bool().unwrap_or(false) && iou(&bbox(p), &d.bbox_px) >= 0.5
+            });
+            if on_adult && d.keypoints.is_some() {
+                confirmed += 1;
+            } else {
+                failures.push(format!(
+                    "{name}: {:?} box {:?} (score {:.2}) confirmed on no standing adult",
+                    d.class, d.bbox_px, d.score
+                ));
+            }
+        }
+    }
+    println!("doubtful people confirmed on standing adults: {confirmed}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(confirmed >= 3, "only {confirmed} standing adults confirmed");
+}
