@@ -75,3 +75,43 @@ fn only_whole_upright_skeletons_confirm_doubtful_people() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     assert!(confirmed >= 3, "only {confirmed} standing adults confirmed");
 }
+
+/// On the demo photo NanoDet-m puts a second, 0.32 box on a person it already boxed at 0.79
+/// (IoU 0.51, under the NMS's 0.6); that person's skeleton would confirm it, and it would stand
+/// in the way of a prop. A doubtful box a kept person box covers in part is not a candidate.
+#[test]
+fn no_doubtful_second_box_on_a_boxed_person() {
+    let photo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo/vtest.jpg");
+    let img = image::open(photo).unwrap().to_rgb8();
+    let det = Detector::new(&DetectorOptions {
+        threads: 2,
+        ..DetectorOptions::default()
+    })
+    .unwrap();
+    let dets = det.detect(&img).unwrap();
+    let people: Vec<_> = dets
+        .iter()
+        .filter(|d| d.class == svm_insert::detect::ObjectClass::Person)
+        .collect();
+    assert!(people.len() >= 4, "{} people", people.len());
+    for d in people
+        .iter()
+        .filter(|d| d.score < svm_insert::detect::DEFAULT_SCORE_THRESHOLD)
+    {
+        for o in people
+            .iter()
+            .filter(|o| o.score >= d.score && o.bbox_px != d.bbox_px)
+        {
+            let covered = svm_insert::detect::intersection(&o.bbox_px, &d.bbox_px)
+                / svm_insert::detect::area(&d.bbox_px);
+            assert!(
+                covered <= svm_insert::detect::nanodet::DOUBTFUL_MAX_COVERED,
+                "doubtful box {:?} (score {:.2}) {:.0} % under {:?}",
+                d.bbox_px,
+                d.score,
+                100.0 * covered,
+                o.bbox_px
+            );
+        }
+    }
+}

@@ -23,9 +23,9 @@
 #[cfg(svm_torch)]
 use tch::{CModule, Kind, Tensor};
 
-use super::{iou, DetectError, ObjectClass, RawBox, Result};
 #[cfg(svm_torch)]
-use super::{tiling, to_vec_f32, torch_err};
+use super::{area, intersection, tiling, to_vec_f32, torch_err};
+use super::{iou, DetectError, ObjectClass, RawBox, Result};
 
 /// Network input side (the TFJS model's fixed input, `nanodet.json` signature).
 pub const INPUT_SIZE: i64 = 416;
@@ -311,11 +311,16 @@ impl NanoDet {
         } else {
             tiling::merge_keeping(boxes, nms_iou, |b| !confused(b, &confusers))
         };
-        // the doubtful people: merged among themselves, none that is a kept box's object or a
-        // confusion
+        // the doubtful people: merged among themselves, no confusion, and none a kept person box
+        // covers in part (a second box on that person, or one hidden behind them: no reference)
         let pose_candidates = tiling::merge_keeping(unsure, nms_iou, |b| !confused(b, &confusers))
             .into_iter()
-            .filter(|c| !boxes.iter().any(|b| tiling::same_object(b, c, nms_iou)))
+            .filter(|c| {
+                !boxes.iter().any(|b| {
+                    b.class == ObjectClass::Person
+                        && intersection(&b.bbox, &c.bbox) > DOUBTFUL_MAX_COVERED * area(&c.bbox)
+                })
+            })
             .collect();
         Ok(TiledBoxes {
             boxes,
@@ -324,13 +329,20 @@ impl NanoDet {
     }
 }
 
+/// Largest fraction of a doubtful person box ([`TiledBoxes::pose_candidates`]) a kept person box may
+/// cover: the usability limit of "overlapping", [`super::usability::DEFAULT_MAX_COVERED_FRACTION`].
+/// On the demo photo a 0.32 box on a person already boxed at 0.79 (IoU 0.51, under the NMS's 0.6)
+/// was confirmed by that person's skeleton and stood in the way of a prop.
+pub const DOUBTFUL_MAX_COVERED: f64 = super::usability::DEFAULT_MAX_COVERED_FRACTION;
+
 /// The boxes of [`NanoDet::detect_tiled`].
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TiledBoxes {
     /// The boxes above their view's threshold, merged across views.
     pub boxes: Vec<RawBox>,
     /// Person boxes scoring between [`PoseCheck::score`] and their view's threshold, at least
-    /// [`PoseCheck::min_height_px`] tall, merged, none of them the object of a box of `boxes`
+    /// [`PoseCheck::min_height_px`] tall, merged, none covered by a person box of `boxes` beyond
+    /// [`DOUBTFUL_MAX_COVERED`]
     /// (empty without [`Thresholds::pose_check`]): people only a skeleton can confirm.
     pub pose_candidates: Vec<RawBox>,
 }

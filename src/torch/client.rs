@@ -43,7 +43,7 @@ pub fn exit(code: i32) -> ! {
     unsafe { _exit(code) }
 }
 
-/// Where the plugin may be, in order.
+/// Where the plugin may be, in order of preference (the newest present file wins: [`load`]).
 fn candidates() -> Vec<PathBuf> {
     if let Some(p) = std::env::var_os(PLUGIN_ENV) {
         return vec![PathBuf::from(p)];
@@ -65,7 +65,18 @@ fn candidates() -> Vec<PathBuf> {
 
 fn load() -> Result<Plugin, String> {
     let paths = candidates();
-    let Some(path) = paths.iter().find(|p| p.is_file()) else {
+    // The newest file among those present: a development tree holds the plugin both beside the
+    // binary (copied there when cargo builds the plugin package itself) and in `deps/` (rebuilt
+    // with every build of this package), and the copy beside the binary can be a stale one.
+    let modified = |p: &PathBuf| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let newest = paths
+        .iter()
+        .filter(|p| p.is_file())
+        .enumerate()
+        // the first of equally new files wins (max_by_key keeps the last maximum)
+        .max_by_key(|(i, p)| (modified(p), std::cmp::Reverse(*i)))
+        .map(|(_, p)| p);
+    let Some(path) = newest else {
         let list: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
         return Err(format!("no plugin at {}", list.join(", ")));
     };

@@ -22,7 +22,11 @@
 //! # Where the plugin is found
 //! [`PLUGIN_ENV`] if set; else `libsvm_insert_torch.so` beside the executable, in its `deps/`
 //! folder (the binaries of `target/PROFILE/`), or in `../deps/` (examples); test binaries live in
-//! `deps/` themselves. Cargo builds it there with the package (it is a dependency of it).
+//! `deps/` themselves. Cargo builds it there with the package (it is a dependency of it). Where
+//! several of these exist, the most recently modified one is loaded: cargo refreshes the copy in
+//! `deps/` with every build of the package but the one beside the binary only when it builds the
+//! plugin package itself (`cargo build` in the workspace, not `cargo build --bins`), so that copy
+//! can be stale.
 //!
 //! # Conventions
 //! Operations are synchronous; handles are process-wide and thread-safe on the plugin's side.
