@@ -63,20 +63,24 @@ fn candidates() -> Vec<PathBuf> {
     out
 }
 
+/// The most recently modified of `paths` that is a file, the first of equally new ones. A development
+/// tree holds the plugin both beside the binary (copied there when cargo builds the plugin package
+/// itself) and in `deps/` (rebuilt with every build of this package), and the copy beside the
+/// binary can be a stale one.
+fn newest_present(paths: &[PathBuf]) -> Option<&PathBuf> {
+    let modified = |p: &PathBuf| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    paths
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.is_file())
+        // max_by_key keeps the last of equal keys: the earlier index ranks higher
+        .max_by_key(|(i, p)| (modified(p), std::cmp::Reverse(*i)))
+        .map(|(_, p)| p)
+}
+
 fn load() -> Result<Plugin, String> {
     let paths = candidates();
-    // The newest file among those present: a development tree holds the plugin both beside the
-    // binary (copied there when cargo builds the plugin package itself) and in `deps/` (rebuilt
-    // with every build of this package), and the copy beside the binary can be a stale one.
-    let modified = |p: &PathBuf| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-    let newest = paths
-        .iter()
-        .filter(|p| p.is_file())
-        .enumerate()
-        // the first of equally new files wins (max_by_key keeps the last maximum)
-        .max_by_key(|(i, p)| (modified(p), std::cmp::Reverse(*i)))
-        .map(|(_, p)| p);
-    let Some(path) = newest else {
+    let Some(path) = newest_present(&paths) else {
         let list: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
         return Err(format!("no plugin at {}", list.join(", ")));
     };
@@ -196,4 +200,34 @@ pub fn call_json<Req: serde::Serialize, Resp: serde::de::DeserializeOwned>(
 ) -> Result<Resp, TorchError> {
     let reply = call(op, &to_request(op, request)?, pixels, progress)?;
     from_reply(op, &reply)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, SystemTime};
+
+    #[test]
+    fn the_newest_present_plugin_file_wins() {
+        let dir = std::env::temp_dir().join(format!("svm-plugin-pick-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let [beside, deps, absent] = ["a.so", "b.so", "c.so"].map(|n| dir.join(n));
+        let t0 = SystemTime::now() - Duration::from_secs(3600);
+        for (p, age) in [(&beside, 60), (&deps, 0)] {
+            let f = std::fs::File::create(p).unwrap();
+            f.set_modified(t0 - Duration::from_secs(age)).unwrap();
+        }
+        let paths = vec![absent.clone(), beside.clone(), deps.clone()];
+        assert_eq!(newest_present(&paths), Some(&deps));
+        // equally new: the first in order
+        std::fs::File::options()
+            .write(true)
+            .open(&beside)
+            .unwrap()
+            .set_modified(t0)
+            .unwrap();
+        assert_eq!(newest_present(&paths), Some(&beside));
+        assert_eq!(newest_present(&[absent]), None);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
