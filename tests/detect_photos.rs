@@ -3,13 +3,11 @@
 //! every clearly visible standing adult is found, those fully visible are judged usable, required
 //! cars are found, and no person or car box lies on something that is not a person or a vehicle.
 
-use std::path::PathBuf;
+mod common;
+
+use common::{annotation_bbox, test_photos_dir};
 
 use svm_insert::detect::{iou, Detection, Detector, DetectorOptions, ObjectClass};
-
-fn photos_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/test/photos")
-}
 
 /// A detection matches an annotated object at IoU ≥ 0.4: hand boxes of 20–60 px wide people are
 /// accurate to a few pixels, and NanoDet's boxes of small people often take in a bag or a neighbour.
@@ -17,16 +15,6 @@ const MATCH_IOU: f64 = 0.4;
 /// A box "lies on" an annotated object when it contains the object's centre and overlaps it at
 /// IoU ≥ 0.15 (a box spanning two people in a group still lies on people).
 const ON_IOU: f64 = 0.15;
-
-fn bbox(v: &serde_json::Value) -> [f64; 4] {
-    let a: Vec<f64> = v["bbox"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
-    [a[0], a[1], a[2], a[3]]
-}
 
 fn lies_on(d: &[f64; 4], objects: &[[f64; 4]]) -> bool {
     objects.iter().any(|o| {
@@ -48,7 +36,7 @@ fn best<'a>(
 
 #[test]
 fn detections_agree_with_hand_annotations() {
-    let text = std::fs::read_to_string(photos_dir().join("annotations.json")).unwrap();
+    let text = std::fs::read_to_string(test_photos_dir().join("annotations.json")).unwrap();
     let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
     let det = Detector::new(&DetectorOptions {
         threads: 2,
@@ -63,16 +51,26 @@ fn detections_agree_with_hand_annotations() {
         .iter()
         .filter(|(k, _)| k.ends_with(".jpg"))
     {
-        let img = image::open(photos_dir().join(name)).unwrap().to_rgb8();
+        let img = image::open(test_photos_dir().join(name)).unwrap().to_rgb8();
         let dets = det.detect(&img).unwrap();
-        let people: Vec<[f64; 4]> = a["people"].as_array().unwrap().iter().map(bbox).collect();
-        let vehicles: Vec<[f64; 4]> = a["vehicles"].as_array().unwrap().iter().map(bbox).collect();
+        let people: Vec<[f64; 4]> = a["people"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(annotation_bbox)
+            .collect();
+        let vehicles: Vec<[f64; 4]> = a["vehicles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(annotation_bbox)
+            .collect();
         for p in a["people"].as_array().unwrap() {
             if !p["standing_adult"].as_bool().unwrap_or(false) {
                 continue;
             }
             adults += 1;
-            let b = bbox(p);
+            let b = annotation_bbox(p);
             match best(&dets, ObjectClass::Person, &b) {
                 Some((d, v)) if v >= MATCH_IOU => {
                     found += 1;
@@ -91,7 +89,7 @@ fn detections_agree_with_hand_annotations() {
         }
         for v in a["vehicles"].as_array().unwrap() {
             if v["required"].as_bool().unwrap_or(false) {
-                let b = bbox(v);
+                let b = annotation_bbox(v);
                 if !matches!(best(&dets, ObjectClass::Car, &b), Some((_, x)) if x >= MATCH_IOU) {
                     failures.push(format!("{name}: car {b:?} not found"));
                 }
@@ -118,7 +116,7 @@ fn detections_agree_with_hand_annotations() {
 #[test]
 fn json_has_the_detect_schema_fields() {
     let det = Detector::new(&DetectorOptions::default()).unwrap();
-    let img = image::open(photos_dir().join("person.jpg"))
+    let img = image::open(test_photos_dir().join("person.jpg"))
         .unwrap()
         .to_rgb8();
     let dets = det.detect(&img).unwrap();

@@ -3,23 +3,11 @@
 //! (assets/test/photos, hand annotations in annotations.json): with the box thresholds raised so
 //! that every box is in doubt, the confirmed people are real standing people and nothing else.
 
-use std::path::PathBuf;
+mod common;
+
+use common::{annotation_bbox, test_photos_dir};
 
 use svm_insert::detect::{iou, nanodet::PoseCheck, tiling::Tiling, Detector, DetectorOptions};
-
-fn photos_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/test/photos")
-}
-
-fn bbox(v: &serde_json::Value) -> [f64; 4] {
-    let a: Vec<f64> = v["bbox"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
-    [a[0], a[1], a[2], a[3]]
-}
 
 /// Box thresholds no NanoDet-m box reaches on these photos: every box is in doubt.
 const NOTHING_SURE: f64 = 0.99;
@@ -40,7 +28,7 @@ fn detector(pose_check: Option<PoseCheck>) -> Detector {
 
 #[test]
 fn only_whole_upright_skeletons_confirm_doubtful_people() {
-    let text = std::fs::read_to_string(photos_dir().join("annotations.json")).unwrap();
+    let text = std::fs::read_to_string(test_photos_dir().join("annotations.json")).unwrap();
     let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
     let with = detector(DetectorOptions::default().pose_check);
     let without = detector(None);
@@ -51,7 +39,7 @@ fn only_whole_upright_skeletons_confirm_doubtful_people() {
         .iter()
         .filter(|(k, _)| k.ends_with(".jpg"))
     {
-        let img = image::open(photos_dir().join(name)).unwrap().to_rgb8();
+        let img = image::open(test_photos_dir().join(name)).unwrap().to_rgb8();
         assert!(
             without.detect(&img).unwrap().is_empty(),
             "{name}: a box passed the raised thresholds"
@@ -59,7 +47,8 @@ fn only_whole_upright_skeletons_confirm_doubtful_people() {
         let people: Vec<&serde_json::Value> = a["people"].as_array().unwrap().iter().collect();
         for d in with.detect(&img).unwrap() {
             let on_adult = people.iter().any(|p| {
-                p["standing_adult"].as_bool().unwrap_or(false) && iou(&bbox(p), &d.bbox_px) >= 0.5
+                p["standing_adult"].as_bool().unwrap_or(false)
+                    && iou(&annotation_bbox(p), &d.bbox_px) >= 0.5
             });
             if on_adult && d.keypoints.is_some() {
                 confirmed += 1;
@@ -81,7 +70,7 @@ fn only_whole_upright_skeletons_confirm_doubtful_people() {
 /// in the way of a prop. A doubtful box a kept person box covers in part is not a candidate.
 #[test]
 fn no_doubtful_second_box_on_a_boxed_person() {
-    let photo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo/vtest.jpg");
+    let photo = common::root().join("assets/demo/vtest.jpg");
     let img = image::open(photo).unwrap().to_rgb8();
     let det = Detector::new(&DetectorOptions {
         threads: 2,

@@ -70,3 +70,19 @@ pub fn assert_ok_for(label: &str, out: &std::process::Output) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// The committed test photos with their hand annotations (`annotations.json`).
+pub fn test_photos_dir() -> PathBuf {
+    root().join("assets/test/photos")
+}
+
+/// The `bbox` `[x1, y1, x2, y2]` of an object of `annotations.json`.
+pub fn annotation_bbox(v: &serde_json::Value) -> [f64; 4] {
+    let a: Vec<f64> = v["bbox"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    [a[0], a[1], a[2], a[3]]
+}
