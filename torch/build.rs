@@ -54,7 +54,13 @@ fn main() {
 /// `$OUT_DIR/modules.rs`: `#[path = "/…/src/NAME(.rs|/mod.rs)"] pub mod NAME;` for each
 /// `pub mod NAME;` of the library's root.
 fn write_module_list() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../src");
+    // At run time, not `env!`: cargo may reuse this script's binary for a checkout at another
+    // path that shares the target folder (a clean clone with the same CARGO_TARGET_DIR), and the
+    // path compiled in would then name the other checkout's sources.
+    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| panic!("cargo sets CARGO_MANIFEST_DIR for build scripts"));
+    let src = manifest_dir.join("../src");
     let src = src.canonicalize().unwrap_or(src);
     let lib = src.join("lib.rs");
     println!("cargo:rerun-if-changed={}", lib.display());
