@@ -26,6 +26,16 @@ use crate::render::Frame;
 const GPU_QUEUE_PER_WORKER: usize = 1;
 /// How long an idle worker waits for a rendered row before looking again.
 const FINISH_POLL: Duration = Duration::from_millis(20);
+/// Nice value of the worker threads (0 is the default, 19 the lowest priority). The one GPU
+/// renderer is the batch's critical path: every row waits in its queue, and with a software
+/// driver (lavapipe) its work runs on the driver's threads (its queue thread and
+/// `LP_NUM_THREADS` = cores rasteriser threads) on the same CPUs as the workers. At the same
+/// priority the kernel shares the cores evenly, so the more workers are runnable the slower each
+/// frame (measured: the median row's render 380 ms with `--jobs 1`, 454 ms with `--jobs 2`, and
+/// `--jobs 2` slower overall); a lower priority lets the workers take only what the renderer
+/// leaves. 10 gives a worker about a tenth of a core the renderer wants (the kernel's weights:
+/// 110 against 1024 at 0), and all of it while the renderer waits.
+const WORKER_NICE: i32 = 10;
 
 /// A row of this shard and what to do with it.
 pub(super) struct Task {
@@ -213,6 +223,8 @@ fn worker(
     gpu_tx: mpsc::SyncSender<GpuJob>,
     fin_rx: &Mutex<mpsc::Receiver<FinishJob>>,
 ) {
+    // Best effort: at the default priority the batch is only slower, never wrong.
+    let _ = lower_this_thread(WORKER_NICE);
     let mut gpu_tx = Some(gpu_tx);
     loop {
         // Finish rendered rows first: they hold the most memory.
@@ -254,6 +266,44 @@ fn worker(
                 shared.fail(slot, "internal error: the GPU thread stopped".into());
             }
         }
+    }
+}
+
+#[cfg(target_os = "linux")]
+extern "C" {
+    /// POSIX `setpriority(2)`; on Linux `PRIO_PROCESS` with a thread id sets that thread alone.
+    fn setpriority(
+        which: std::ffi::c_int,
+        who: std::ffi::c_uint,
+        prio: std::ffi::c_int,
+    ) -> std::ffi::c_int;
+    /// POSIX `getpriority(2)`: the nice value (glibc returns it as is, −1 also on errors).
+    fn getpriority(which: std::ffi::c_int, who: std::ffi::c_uint) -> std::ffi::c_int;
+    /// Linux `gettid(2)` (glibc ≥ 2.30): the calling thread's id.
+    fn gettid() -> std::ffi::c_int;
+}
+
+/// `PRIO_PROCESS` of `<sys/resource.h>`.
+#[cfg(target_os = "linux")]
+const PRIO_PROCESS: std::ffi::c_int = 0;
+
+/// Give the calling thread a nice value of at least `nice` (never a higher priority than it
+/// had; threads it starts later inherit it). Whether its nice value is now at least `nice`; only
+/// Linux has per-thread nice values (elsewhere nothing changes).
+pub(super) fn lower_this_thread(nice: i32) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: both calls only read their integer arguments; `gettid` cannot fail and
+        // `setpriority` on the caller's own id only changes its scheduling priority.
+        unsafe {
+            let tid = gettid() as std::ffi::c_uint;
+            getpriority(PRIO_PROCESS, tid) >= nice || setpriority(PRIO_PROCESS, tid, nice) == 0
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = nice;
+        false
     }
 }
 
@@ -333,4 +383,38 @@ pub(super) fn run_pipeline(
         Err(e) => e.into_inner(),
     };
     (reports, progress, lost)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The nice value of the calling thread, from `/proc/thread-self/stat` (field 19).
+    #[cfg(target_os = "linux")]
+    fn own_nice() -> i32 {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+        // The command name (field 2) is in parentheses and may hold spaces: count after it.
+        let after = &stat[stat.rfind(')').unwrap() + 2..];
+        after.split(' ').nth(16).unwrap().parse().unwrap()
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn workers_run_below_the_renderer_and_only_they_do() {
+        let before = own_nice();
+        let (set, nice, inherited) = std::thread::spawn(|| {
+            let set = lower_this_thread(WORKER_NICE);
+            let nice = own_nice();
+            // Threads a worker starts (the look's row splits) inherit its priority.
+            let inherited = std::thread::spawn(own_nice).join().unwrap();
+            (set, nice, inherited)
+        })
+        .join()
+        .unwrap();
+        assert!(set);
+        assert_eq!(nice, before.max(WORKER_NICE));
+        assert_eq!(inherited, nice);
+        // The calling thread (the one that drives the renderer) keeps its own.
+        assert_eq!(own_nice(), before);
+    }
 }
