@@ -27,6 +27,9 @@ struct Globals {
     intrinsics: vec4<f32>,
     // x0, y0 of the rendered rectangle in full-image pixels, its width, height
     rect: vec4<f32>,
+    // x0, y0 of the props' own rectangle (the forward pass's target, inside `rect`) relative
+    // to `rect`'s corner, its width, height (view_proj maps it to the forward pass's clip space)
+    prop_rect: vec4<f32>,
     // unit vector toward the sun, w: sun intensity
     sun_dir: vec4<f32>,
     // linear ambient rgb, w: unused
@@ -36,7 +39,8 @@ struct Globals {
     // opacity of a full sun shadow)
     shadow: vec4<f32>,
     // x: number of footprints, y: contact-shadow strength, z: the share of the hidden sky's
-    // light the ground loses (the occluders reflect the rest back from the ground), w: unused
+    // light the ground loses (the occluders reflect the rest back from the ground), w: number of
+    // `shaded` rectangles (0: the ground pass shades the whole frame's rectangle)
     counts: vec4<f32>,
     // the sunlit ground's radiance (linear rgb, bounced onto the props), w: unused
     ground: vec4<f32>,
@@ -46,6 +50,9 @@ struct Globals {
     // 1; y, z, x; xy, yz, 3y^2 - 1, xz, x^2 - z^2; src/lighting/environment.rs), w: unused
     sh: array<vec4<f32>, 9>,
     footprints: array<Footprint, 32>,
+    // Per instance, the full-image rectangle [x0, y0, x1, y1] its shadow and contact shadow can
+    // reach (src/render/encode.rs `shaded_rects`): the ground elsewhere is not shaded.
+    shaded: array<vec4<f32>, 32>,
 };
 
 @group(0) @binding(0) var<uniform> globals: Globals;

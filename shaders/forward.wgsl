@@ -42,7 +42,10 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     let l = globals.sun_dir.xyz;
     var vis = 1.0;
     if (dot(s.n, l) > 0.0) {
-        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y, in.clip.xy);
+        // The pixel in the frame's rectangle, as the ground pass numbers it (the forward
+        // target is the props' own rectangle inside it): the same sampling-disc turn per pixel.
+        let pixel = in.clip.xy + globals.prop_rect.xy;
+        vis = sun_visibility(in.world + n * NORMAL_OFFSET_M, globals.shadow.y, pixel);
     }
     // Sky light from above and light bounced off the sunlit ground from below: the photo's
     // environment as spherical harmonics (without a photo, two uniform hemispheres, each over

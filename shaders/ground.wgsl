@@ -39,6 +39,23 @@ fn sky_occlusion(xz: vec2<f32>) -> f32 {
     return 1.0 - keep;
 }
 
+// Whether full-image pixel `px` lies in the rectangle of some instance's shadow and contact
+// shadow (all of the frame's rectangle when there are none): elsewhere nothing shades it, as
+// nothing shades the photo outside the frame's rectangle.
+fn may_be_shaded(px: vec2<f32>) -> bool {
+    let n = u32(globals.counts.w);
+    if (n == 0u) {
+        return true;
+    }
+    for (var k = 0u; k < min(n, MAX_FOOTPRINTS); k = k + 1u) {
+        let r = globals.shaded[k];
+        if (px.x >= r.x && px.y >= r.y && px.x <= r.z && px.y <= r.w) {
+            return true;
+        }
+    }
+    return false;
+}
+
 @vertex
 fn vs_ground(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
@@ -51,6 +68,9 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     // Full-image pixel coordinates (pixel centres at half-integers, y down); the matte may be
     // rendered at 1/scale resolution (scale in intrinsics.w).
     let px = frag.xy * globals.intrinsics.w + globals.rect.xy;
+    if (!may_be_shaded(px)) {
+        return vec4<f32>(0.0);
+    }
     let f = globals.intrinsics.x;
     let ray_cam = vec3<f32>((px.x - globals.intrinsics.y) / f, -(px.y - globals.intrinsics.z) / f, -1.0);
     let rot = mat3x3<f32>(globals.cam_to_world[0].xyz, globals.cam_to_world[1].xyz, globals.cam_to_world[2].xyz);

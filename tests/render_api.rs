@@ -173,3 +173,43 @@ fn layers_are_written_at_full_size() {
 fn warm_up_renders_without_error() {
     renderer().warm_up().unwrap();
 }
+
+/// The renderer keeps its targets between frames and grows them only when a frame needs more
+/// (each pass then draws into their top-left corner): a frame after a larger one is the frame a
+/// fresh renderer gives, bit for bit; several instances of one prop (drawn instanced) too.
+#[test]
+fn kept_larger_targets_change_no_pixel() {
+    let cam = camera(960, 540);
+    let lighting = Lighting::default();
+    fn scene(gpu: &svm_insert::render::GpuProp) -> Vec<Instance<'_>> {
+        [(-1.2, -5.0), (0.4, -4.2), (1.5, -6.5)]
+            .iter()
+            .map(|&(x, z)| Instance {
+                prop: gpu,
+                model: Mat4::from_translation(Vec3::new(x, 0.0, z)),
+            })
+            .collect()
+    }
+    let fresh = renderer();
+    let gpu = fresh.upload(&chair()).unwrap();
+    let expected = fresh.render(&cam, &scene(&gpu), &lighting).unwrap();
+
+    let kept = renderer();
+    let gpu = kept.upload(&chair()).unwrap();
+    // A near chair first: a taller rectangle than the scene's (the targets grow to hold both).
+    let near = [Instance {
+        prop: &gpu,
+        model: Mat4::from_translation(Vec3::new(0.0, 0.0, -1.6)),
+    }];
+    let big = kept.render(&cam, &near, &lighting).unwrap();
+    assert!(
+        big.rect.height > expected.rect.height,
+        "{:?} {:?}",
+        big.rect,
+        expected.rect
+    );
+    let again = kept.render(&cam, &scene(&gpu), &lighting).unwrap();
+    assert!(again.prop.iter().filter(|p| p[3] > 0.99).count() > 1_000);
+    assert!(again.shadow.iter().filter(|&&s| s > 0.2).count() > 1_000);
+    assert!(again == expected, "a frame after a larger one differs");
+}

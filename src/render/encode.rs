@@ -1,8 +1,11 @@
 //! One frame's work ([`Renderer::render`] without the device-loss check and the frame count): the
 //! rectangle that covers the props and their shadows, the frame's uniforms ([`GlobalsRaw`]), the
 //! shadow, forward and ground passes encoded into one command buffer, the copies to the read-back
-//! buffers, and the read-back into a [`Frame`]; the render targets ([`Targets`]) are kept between
-//! frames of the same rectangle size.
+//! buffers, and the read-back into a [`Frame`]. The forward pass (multisampled) covers only the
+//! props' own rectangle inside the frame's (the shadows reach further); the ground pass the whole
+//! rectangle. The render targets ([`Targets`]) are kept between frames and grow, in steps of
+//! [`TARGET_STEP_PX`], only when a frame needs more: each pass draws into the top-left corner of
+//! its targets (viewport and scissor of the frame's size).
 //!
 //! # Conventions
 //! As in [`super`]. Read-back rows are padded to [`wgpu::COPY_BYTES_PER_ROW_ALIGNMENT`]; the
@@ -17,7 +20,7 @@ use super::instance::{footprint, instance_raw, DrawItem, FootprintRaw};
 use super::lighting::check_lighting;
 use super::renderer::pop_scopes;
 use super::{
-    forward, sun_angle, view, Instance, Lighting, RenderError, Renderer, COLOR_FORMAT,
+    forward, sun_angle, view, Instance, Lighting, PixelRect, RenderError, Renderer, COLOR_FORMAT,
     DEPTH_FORMAT, MATTE_FORMAT, MAX_CONTACT_SHADOWS,
 };
 use crate::camera::{Camera, CameraError};
@@ -30,6 +33,10 @@ const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
 const MAX_PENUMBRA_TEXELS: f64 = 256.0;
 /// Receiver depth bias (metres along the sun direction) against shadow acne.
 const RECEIVER_BIAS_M: f64 = 0.01;
+/// Render targets are allocated in multiples of this many pixels per side, so that a batch's
+/// frames of slightly different sizes reuse them instead of allocating (and the driver zeroing)
+/// new ones for every photo; a larger target only costs its clear.
+const TARGET_STEP_PX: u32 = 64;
 
 /// Mirror of `Globals` in `shaders/common.wgsl`.
 #[repr(C)]
@@ -40,6 +47,7 @@ pub(super) struct GlobalsRaw {
     cam_to_world: [[f32; 4]; 4],
     intrinsics: [f32; 4],
     rect: [f32; 4],
+    prop_rect: [f32; 4],
     sun_dir: [f32; 4],
     ambient: [f32; 4],
     shadow: [f32; 4],
@@ -48,26 +56,106 @@ pub(super) struct GlobalsRaw {
     exposure: [f32; 4],
     sh: [[f32; 4]; SH_COEFFS],
     footprints: [FootprintRaw; MAX_CONTACT_SHADOWS],
+    shaded: [[f32; 4]; MAX_CONTACT_SHADOWS],
 }
 
-/// Render targets and read-back buffers for one rectangle size, kept between frames.
+/// Render targets and read-back buffers, kept between frames (each part grows on its own).
+#[derive(Default)]
 pub(super) struct Targets {
+    prop: Option<PropTargets>,
+    matte: Option<MatteTargets>,
+}
+
+/// The forward pass's targets and read-back buffer, `width × height` allocated.
+struct PropTargets {
     width: u32,
     height: u32,
     msaa_color: Option<wgpu::TextureView>,
     resolve: wgpu::Texture,
     resolve_view: wgpu::TextureView,
     depth_view: wgpu::TextureView,
+    buf: wgpu::Buffer,
+}
+
+/// The ground matte and its read-back buffer, `width × height` texels allocated.
+struct MatteTargets {
+    width: u32,
+    height: u32,
     matte: wgpu::Texture,
     matte_view: wgpu::TextureView,
-    color_buf: wgpu::Buffer,
-    matte_buf: wgpu::Buffer,
-    /// Matte texels per side are `ceil(width / matte_scale)` × `ceil(height / matte_scale)`.
-    matte_scale: u32,
-    matte_width: u32,
-    matte_height: u32,
-    color_pitch: u32,
-    matte_pitch: u32,
+    buf: wgpu::Buffer,
+}
+
+/// Whether targets of `have` (width, height) hold `need`.
+fn holds(have: Option<(u32, u32)>, need: (u32, u32)) -> bool {
+    have.is_some_and(|(w, h)| w >= need.0 && h >= need.1)
+}
+
+/// The size to allocate for `need`: at least what is there (`have`), in steps of
+/// [`TARGET_STEP_PX`].
+fn grown(have: Option<(u32, u32)>, need: (u32, u32)) -> (u32, u32) {
+    let (w, h) = have.unwrap_or((0, 0));
+    (
+        align_up(need.0.max(w), TARGET_STEP_PX),
+        align_up(need.1.max(h), TARGET_STEP_PX),
+    )
+}
+
+/// The rectangles the ground pass shades, one per instance (the image of its box, its
+/// footprint's contact-shadow reach and its shadow's landing grown by the widest penumbra, the
+/// points the frame's rectangle covers for all of them), as full-image `[x0, y0, x1, y1]` grown
+/// by one matte texel (`scale` pixels: a texel's centre may lie outside a rectangle its area
+/// reaches), and how many there are: 0 (shade the whole frame's rectangle) above
+/// [`MAX_CONTACT_SHADOWS`] instances.
+fn shaded_rects(
+    camera: &Camera,
+    covers: &[Vec<DVec3>],
+    scale: u32,
+) -> ([[f32; 4]; MAX_CONTACT_SHADOWS], f32) {
+    let mut out = [[0.0f32; 4]; MAX_CONTACT_SHADOWS];
+    if covers.len() > MAX_CONTACT_SHADOWS {
+        return (out, 0.0);
+    }
+    let (w, h) = (camera.width as u32, camera.height as u32);
+    let s = scale as f32;
+    for (o, pts) in out.iter_mut().zip(covers) {
+        let r = view::covering_rect(camera, pts, w, h);
+        // An instance wholly out of view: a rectangle no pixel centre is in.
+        *o = if r.is_empty() {
+            [-1.0, -1.0, -1.0, -1.0]
+        } else {
+            [
+                r.x as f32 - s,
+                r.y as f32 - s,
+                (r.x + r.width) as f32 + s,
+                (r.y + r.height) as f32 + s,
+            ]
+        };
+    }
+    (out, covers.len() as f32)
+}
+
+/// The props' own rectangle (the image of their bounding boxes) inside the frame's `rect`; a
+/// 1 × 1 corner of `rect` when no prop is in view (only their shadows).
+fn prop_rect_within(props: PixelRect, rect: &PixelRect) -> PixelRect {
+    let x0 = props.x.max(rect.x);
+    let y0 = props.y.max(rect.y);
+    let x1 = (props.x + props.width).min(rect.x + rect.width);
+    let y1 = (props.y + props.height).min(rect.y + rect.height);
+    if props.is_empty() || x1 <= x0 || y1 <= y0 {
+        return PixelRect {
+            x: rect.x,
+            y: rect.y,
+            width: 1,
+            height: 1,
+        };
+    }
+    PixelRect {
+        x: x0,
+        y: y0,
+        width: x1 - x0,
+        height: y1 - y0,
+    }
 }
 
 impl Renderer {
@@ -95,6 +183,10 @@ impl Renderer {
         let mut raws = Vec::with_capacity(instances.len());
         let mut footprints = [FootprintRaw::zeroed(); MAX_CONTACT_SHADOWS];
         let mut cover = Vec::with_capacity(instances.len() * 24);
+        let mut prop_corners = Vec::with_capacity(instances.len() * 8);
+        // The same points of each instance alone: the ground pass shades only its own
+        // rectangles inside the frame's (props far apart leave most of it unshadowed).
+        let mut covers: Vec<Vec<DVec3>> = Vec::with_capacity(instances.len());
         // The ground pass binds one occlusion map: the first prop's; instances of other props
         // fall back to their footprint's contact shadow.
         let mapped = instances[0].prop;
@@ -106,12 +198,16 @@ impl Renderer {
                 lo = lo.min(c);
                 hi = hi.max(c);
                 cover.push(c);
+                prop_corners.push(c);
             }
             let fp = footprint(&inst.model, inst.prop, std::ptr::eq(inst.prop, mapped));
             if k < MAX_CONTACT_SHADOWS {
                 footprints[k] = fp.raw;
             }
             cover.extend_from_slice(&fp.corners);
+            let mut own = corners.to_vec();
+            own.extend_from_slice(&fp.corners);
+            covers.push(own);
         }
         lo.y = lo.y.min(0.0);
         // Where each caster corner's shadow lands on the ground (along −to_sun).
@@ -129,15 +225,25 @@ impl Renderer {
         let penumbra_per_depth = fit.depth_range_m * half_angle_tan / fit.texel_m;
         // Ground shadow of each caster corner (along −to_sun), grown by the widest penumbra.
         let grow = penumbra_per_depth.min(MAX_PENUMBRA_TEXELS) * fit.texel_m + fit.texel_m * 2.0;
-        for g in landing {
+        // Eight corners per instance, in the instances' order.
+        for (i, g) in landing.iter().enumerate() {
             for (dx, dz) in [(-grow, -grow), (-grow, grow), (grow, -grow), (grow, grow)] {
-                cover.push(DVec3::new(g.x + dx, 0.0, g.z + dz));
+                let p = DVec3::new(g.x + dx, 0.0, g.z + dz);
+                cover.push(p);
+                if let Some(own) = covers.get_mut(i / 8) {
+                    own.push(p);
+                }
             }
         }
         let rect = view::covering_rect(camera, &cover, width, height);
         if rect.is_empty() {
             return Ok(Frame::empty(width, height));
         }
+        let prop_rect = prop_rect_within(
+            view::covering_rect(camera, &prop_corners, width, height),
+            &rect,
+        );
+        let (shaded, shaded_count) = shaded_rects(camera, &covers, matte_scale(width, height));
 
         let g = lighting.ground_radiance();
         let ground = [g[0], g[1], g[2], 0.0];
@@ -149,7 +255,7 @@ impl Renderer {
         });
         let e = lighting.exposure;
         let globals = GlobalsRaw {
-            view_proj: view::view_projection(camera, &rect).to_cols_array_2d(),
+            view_proj: view::view_projection(camera, &prop_rect).to_cols_array_2d(),
             light_view_proj: fit.view_proj.to_cols_array_2d(),
             cam_to_world: view::camera_to_world(camera).as_mat4().to_cols_array_2d(),
             intrinsics: [
@@ -163,6 +269,12 @@ impl Renderer {
                 rect.y as f32,
                 rect.width as f32,
                 rect.height as f32,
+            ],
+            prop_rect: [
+                (prop_rect.x - rect.x) as f32,
+                (prop_rect.y - rect.y) as f32,
+                prop_rect.width as f32,
+                prop_rect.height as f32,
             ],
             sun_dir: [
                 to_sun.x as f32,
@@ -190,12 +302,13 @@ impl Renderer {
                     &ground,
                     mapped.occlusion.as_ref().map_or(0.0, |o| o.albedo),
                 ),
-                0.0,
+                shaded_count,
             ],
             ground,
             exposure: [e[0], e[1], e[2], 0.0],
             sh,
             footprints,
+            shaded,
         };
         let device = &self.ctx.device;
         let queue = &self.ctx.queue;
@@ -223,13 +336,24 @@ impl Renderer {
             .collect();
 
         let scale = matte_scale(width, height);
-        let reuse = matches!(&*guard, Some(t) if t.width == rect.width && t.height == rect.height && t.matte_scale == scale);
-        if !reuse {
-            *guard = Some(self.create_targets(rect.width, rect.height, scale));
+        let (pw, ph) = (prop_rect.width, prop_rect.height);
+        let (mw, mh) = (rect.width.div_ceil(scale), rect.height.div_ceil(scale));
+        let t = guard.get_or_insert_with(Targets::default);
+        let have = t.prop.as_ref().map(|p| (p.width, p.height));
+        if !holds(have, (pw, ph)) {
+            let (w, h) = grown(have, (pw, ph));
+            t.prop = Some(self.create_prop_targets(w, h));
         }
-        let t = guard
-            .as_ref()
-            .ok_or_else(|| RenderError::Readback("render targets missing".into()))?;
+        let have = t.matte.as_ref().map(|m| (m.width, m.height));
+        if !holds(have, (mw, mh)) {
+            let (w, h) = grown(have, (mw, mh));
+            t.matte = Some(self.create_matte_targets(w, h));
+        }
+        let (Some(pt), Some(mt)) = (t.prop.as_ref(), t.matte.as_ref()) else {
+            return Err(RenderError::Readback("render targets missing".into()));
+        };
+        let color_pitch = align_up(pw * 8, ROW_ALIGN);
+        let matte_pitch = align_up(mw, ROW_ALIGN);
 
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("frame"),
@@ -239,9 +363,10 @@ impl Renderer {
         self.forward.encode(
             &mut encoder,
             &forward::ForwardTargets {
-                msaa_color: t.msaa_color.as_ref(),
-                resolve: &t.resolve_view,
-                depth: &t.depth_view,
+                msaa_color: pt.msaa_color.as_ref(),
+                resolve: &pt.resolve_view,
+                depth: &pt.depth_view,
+                size: (pw, ph),
             },
             &self.globals_bg,
             &instance_buf,
@@ -251,23 +376,16 @@ impl Renderer {
             .occlusion
             .as_ref()
             .map_or(&self.ground.no_occlusion, |o| &o.bind_group);
-        self.ground
-            .encode(&mut encoder, &t.matte_view, &self.globals_bg, occlusion);
+        self.ground.encode(
+            &mut encoder,
+            &mt.matte_view,
+            (mw, mh),
+            &self.globals_bg,
+            occlusion,
+        );
         for (tex, buf, pitch, w, h) in [
-            (
-                &t.resolve,
-                &t.color_buf,
-                t.color_pitch,
-                rect.width,
-                rect.height,
-            ),
-            (
-                &t.matte,
-                &t.matte_buf,
-                t.matte_pitch,
-                t.matte_width,
-                t.matte_height,
-            ),
+            (&pt.resolve, &pt.buf, color_pitch, pw, ph),
+            (&mt.matte, &mt.buf, matte_pitch, mw, mh),
         ] {
             let extent = wgpu::Extent3d {
                 width: w,
@@ -300,39 +418,46 @@ impl Renderer {
             return Err(e);
         }
 
-        let color = self.read_buffer(&t.color_buf)?;
-        let matte = self.read_buffer(&t.matte_buf)?;
+        let color = self.read_buffer(&pt.buf, u64::from(color_pitch) * u64::from(ph))?;
+        let matte = self.read_buffer(&mt.buf, u64::from(matte_pitch) * u64::from(mh))?;
         if let Some(e) = self.ctx.take_uncaptured() {
-            t.color_buf.unmap();
-            t.matte_buf.unmap();
+            pt.buf.unmap();
+            mt.buf.unmap();
             *guard = None;
             return Err(RenderError::Gpu(e));
         }
         crate::timing::record("render-gpu", t_gpu.elapsed().as_secs_f64() * 1e3);
         let (w, h) = (rect.width as usize, rect.height as usize);
-        let mut prop = Vec::with_capacity(w * h);
-        for y in 0..h {
-            let row = &color[y * t.color_pitch as usize..][..w * 8];
-            prop.extend(row.chunks_exact(8).map(|px| {
+        // Transparent outside the props' rectangle, as the forward pass clears its target.
+        let mut prop = vec![[0.0f32; 4]; w * h];
+        let (ox, oy) = (
+            (prop_rect.x - rect.x) as usize,
+            (prop_rect.y - rect.y) as usize,
+        );
+        let pw = pw as usize;
+        for y in 0..ph as usize {
+            let row = &color[y * color_pitch as usize..][..pw * 8];
+            let out = &mut prop[(oy + y) * w + ox..][..pw];
+            for (o, px) in out.iter_mut().zip(row.chunks_exact(8)) {
                 let c = |i: usize| {
                     self.half_lut[u16::from_le_bytes([px[2 * i], px[2 * i + 1]]) as usize]
                 };
-                [c(0), c(1), c(2), c(3)]
-            }));
+                *o = [c(0), c(1), c(2), c(3)];
+            }
         }
         let shadow = upsample_matte(
             &MatteReadback {
                 bytes: &matte,
-                pitch: t.matte_pitch as usize,
-                scale: t.matte_scale,
-                width: t.matte_width as usize,
-                height: t.matte_height as usize,
+                pitch: matte_pitch as usize,
+                scale,
+                width: mw as usize,
+                height: mh as usize,
             },
             w,
             h,
         );
-        t.color_buf.unmap();
-        t.matte_buf.unmap();
+        pt.buf.unmap();
+        mt.buf.unmap();
         Ok(Frame {
             width,
             height,
@@ -342,10 +467,10 @@ impl Renderer {
         })
     }
 
-    /// Map a read-back buffer, wait for the GPU, copy its bytes out.
-    fn read_buffer(&self, buf: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
+    /// Map the first `len` bytes of a read-back buffer, wait for the GPU, copy them out.
+    fn read_buffer(&self, buf: &wgpu::Buffer, len: u64) -> Result<Vec<u8>, RenderError> {
         let (tx, rx) = std::sync::mpsc::channel();
-        buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        buf.slice(..len).map_async(wgpu::MapMode::Read, move |r| {
             // The receiver outlives this callback (we wait for it below).
             let _ = tx.send(r);
         });
@@ -360,13 +485,14 @@ impl Renderer {
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         let view = buf
-            .slice(..)
+            .slice(..len)
             .get_mapped_range()
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         Ok(view.to_vec())
     }
 
-    fn create_targets(&self, width: u32, height: u32, matte_scale: u32) -> Targets {
+    /// The forward pass's targets and read-back buffer for `width × height` pixels.
+    fn create_prop_targets(&self, width: u32, height: u32) -> PropTargets {
         let device = &self.ctx.device;
         let size = wgpu::Extent3d {
             width,
@@ -397,49 +523,49 @@ impl Renderer {
             attach | wgpu::TextureUsages::COPY_SRC,
         );
         let depth = tex("depth", DEPTH_FORMAT, self.samples, attach);
-        let matte_width = width.div_ceil(matte_scale);
-        let matte_height = height.div_ceil(matte_scale);
-        let matte = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("shadow matte"),
-            size: wgpu::Extent3d {
-                width: matte_width,
-                height: matte_height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: MATTE_FORMAT,
-            usage: attach | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let color_pitch = align_up(width * 8, ROW_ALIGN);
-        let matte_pitch = align_up(matte_width, ROW_ALIGN);
-        let buf = |label, pitch: u32, rows: u32| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: u64::from(pitch) * u64::from(rows),
-                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-                mapped_at_creation: false,
-            })
-        };
-        Targets {
+        PropTargets {
             width,
             height,
             msaa_color,
             resolve_view: resolve.create_view(&wgpu::TextureViewDescriptor::default()),
             resolve,
             depth_view: depth.create_view(&wgpu::TextureViewDescriptor::default()),
+            buf: self.readback_buffer("colour read-back", align_up(width * 8, ROW_ALIGN), height),
+        }
+    }
+
+    /// The ground matte and its read-back buffer for `width × height` texels.
+    fn create_matte_targets(&self, width: u32, height: u32) -> MatteTargets {
+        let matte = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow matte"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: MATTE_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        MatteTargets {
+            width,
+            height,
             matte_view: matte.create_view(&wgpu::TextureViewDescriptor::default()),
             matte,
-            color_buf: buf("colour read-back", color_pitch, height),
-            matte_buf: buf("matte read-back", matte_pitch, matte_height),
-            matte_scale,
-            matte_width,
-            matte_height,
-            color_pitch,
-            matte_pitch,
+            buf: self.readback_buffer("matte read-back", align_up(width, ROW_ALIGN), height),
         }
+    }
+
+    fn readback_buffer(&self, label: &str, pitch: u32, rows: u32) -> wgpu::Buffer {
+        self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: u64::from(pitch) * u64::from(rows),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        })
     }
 }
 

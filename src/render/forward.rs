@@ -7,7 +7,7 @@
 //! (props may be open or single-sided); back faces are shaded with the flipped normal.
 
 use super::mesh::vertex_layout;
-use super::shadow::draw_geometry;
+use super::shadow::{draw_geometry, instance_runs};
 use super::{instance_layout, shaders, DrawItem, COLOR_FORMAT, DEPTH_FORMAT};
 
 /// The forward pipeline.
@@ -22,6 +22,9 @@ pub struct ForwardTargets<'a> {
     pub msaa_color: Option<&'a wgpu::TextureView>,
     pub resolve: &'a wgpu::TextureView,
     pub depth: &'a wgpu::TextureView,
+    /// The frame's size in pixels: the pass draws into the targets' top-left corner of this size
+    /// (the targets may be larger).
+    pub size: (u32, u32),
 }
 
 impl ForwardPass {
@@ -112,11 +115,23 @@ impl ForwardPass {
             }),
             ..Default::default()
         });
+        let (w, h) = targets.size;
+        pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
+        pass.set_scissor_rect(0, 0, w, h);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, globals, &[]);
         pass.set_vertex_buffer(1, instances.slice(..));
-        for item in items {
-            draw_geometry(&mut pass, item.prop, item.index, true);
+        // Opaque and masked props: the nearest fragment wins whatever the order, so each run of
+        // instances is one instanced draw per primitive; blended ones keep one draw per instance
+        // (the order of their layers is the result).
+        for (prop, range) in instance_runs(items) {
+            if prop.primitives.iter().any(|p| p.blended) {
+                for index in range {
+                    draw_geometry(&mut pass, prop, index..index + 1, true);
+                }
+            } else {
+                draw_geometry(&mut pass, prop, range, true);
+            }
         }
     }
 }

@@ -174,6 +174,7 @@ impl GroundPass {
         &self,
         encoder: &mut wgpu::CommandEncoder,
         matte: &wgpu::TextureView,
+        size: (u32, u32),
         globals: &wgpu::BindGroup,
         occlusion: &wgpu::BindGroup,
     ) {
@@ -190,6 +191,10 @@ impl GroundPass {
             })],
             ..Default::default()
         });
+        // The matte's texels of this frame: the top-left corner of a target that may be larger.
+        let (w, h) = size;
+        pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
+        pass.set_scissor_rect(0, 0, w, h);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, globals, &[]);
         pass.set_bind_group(1, occlusion, &[]);

@@ -112,6 +112,8 @@ pub struct GpuPrimitive {
     pub indices: wgpu::Buffer,
     pub index_count: u32,
     pub material: wgpu::BindGroup,
+    /// Blended by alpha (`AlphaMode::Blend`): the result depends on the drawing order.
+    pub blended: bool,
 }
 
 /// A prop on the GPU, ready to be drawn any number of times. Create with
@@ -271,6 +273,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
             indices: ibuf,
             index_count: prim.indices.len() as u32,
             material,
+            blended: matches!(prim.material.alpha_mode, AlphaMode::Blend),
         });
     }
     if primitives.is_empty() {

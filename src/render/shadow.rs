@@ -103,21 +103,43 @@ impl ShadowPass {
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, globals, &[]);
         pass.set_vertex_buffer(1, instances.slice(..));
-        for item in items {
-            draw_geometry(&mut pass, item.prop, item.index, false);
+        // Depth only: the order of the draws does not change the map.
+        for (prop, range) in instance_runs(items) {
+            draw_geometry(&mut pass, prop, range, false);
         }
     }
 }
 
+/// `items` as runs of consecutive instances of the same prop: each run's primitives are drawn
+/// once, instanced, instead of once per instance (llvmpipe's cost is mostly per draw: ~19 ms of
+/// its queue thread per chair and frame with one draw per primitive and instance).
+pub fn instance_runs<'a>(items: &[DrawItem<'a>]) -> Vec<(&'a GpuProp, std::ops::Range<u32>)> {
+    let mut runs: Vec<(&'a GpuProp, std::ops::Range<u32>)> = Vec::new();
+    for item in items {
+        match runs.last_mut() {
+            Some((prop, range)) if std::ptr::eq(*prop, item.prop) && range.end == item.index => {
+                range.end += 1;
+            }
+            _ => runs.push((item.prop, item.index..item.index + 1)),
+        }
+    }
+    runs
+}
+
 /// Draw every primitive of `prop` as instance `index`; with `materials`, bind each primitive's
 /// material at group 1.
-pub fn draw_geometry(pass: &mut wgpu::RenderPass<'_>, prop: &GpuProp, index: u32, materials: bool) {
+pub fn draw_geometry(
+    pass: &mut wgpu::RenderPass<'_>,
+    prop: &GpuProp,
+    instances: std::ops::Range<u32>,
+    materials: bool,
+) {
     for prim in &prop.primitives {
         if materials {
             pass.set_bind_group(1, &prim.material, &[]);
         }
         pass.set_vertex_buffer(0, prim.vertices.slice(..));
         pass.set_index_buffer(prim.indices.slice(..), wgpu::IndexFormat::Uint32);
-        pass.draw_indexed(0..prim.index_count, 0, index..index + 1);
+        pass.draw_indexed(0..prim.index_count, 0, instances.clone());
     }
 }
