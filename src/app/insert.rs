@@ -28,6 +28,7 @@ use crate::composite;
 use crate::detect::Detector;
 use crate::io;
 use crate::prop::{Prop, PropScale};
+use crate::render::occlusion::{occlusion_map, OcclusionMap};
 use crate::render::{Frame, GpuProp, Instance, RenderError, Renderer, RendererOptions};
 use crate::scene::{self, Layout, PropSize};
 use crate::scene_export::{self, SceneInputs};
@@ -162,6 +163,8 @@ pub struct Finished {
 }
 
 type PropResult = std::result::Result<Arc<Prop>, String>;
+/// A prop's contact-shadow map (None: nothing to map), computed once per prop.
+type OcclusionResult = Arc<Option<OcclusionMap>>;
 
 /// A detector's identity: its custom model (if any) and thread count.
 type DetectorKey = (Option<PathBuf>, usize);
@@ -170,6 +173,9 @@ type DetectorKey = (Option<PathBuf>, usize);
 #[derive(Debug, Default)]
 pub struct PropCache {
     props: Mutex<HashMap<PathBuf, PropResult>>,
+    /// The props' contact-shadow maps (CPU work: made in the CPU stage, where the single command
+    /// overlaps it with the GPU start-up, not in the GPU stage).
+    occlusion: Mutex<HashMap<PathBuf, OcclusionResult>>,
     /// Detectors loaded once per (custom model, threads).
     detectors: Mutex<HashMap<DetectorKey, Arc<Detector>>>,
     /// The person-segmentation network, loaded on first use ([`super::compose`]).
@@ -211,6 +217,22 @@ impl PropCache {
             .or_insert(r)
             .clone()
             .map_err(Error::Prop)
+    }
+
+    /// The contact-shadow map of the prop loaded from `path`, made once.
+    pub fn occlusion_map(&self, path: &Path, prop: &Prop) -> Result<OcclusionResult> {
+        if let Some(m) = self.occlusion.lock().map_err(poisoned)?.get(path) {
+            return Ok(Arc::clone(m));
+        }
+        // Outside the lock, as for the props themselves.
+        let m = Arc::new(timing::time("occlusion-map", || occlusion_map(prop)));
+        Ok(Arc::clone(
+            self.occlusion
+                .lock()
+                .map_err(poisoned)?
+                .entry(path.to_owned())
+                .or_insert(m),
+        ))
     }
 
     /// The detector for these options, loaded once.
@@ -300,6 +322,7 @@ impl PropCache {
         )?;
         let estimate_ms = ms(t0);
         let prop = timing::time("prop-load", || self.load_prop(prop_path))?;
+        self.occlusion_map(prop_path, &prop)?;
         let size = prop_size(&prop, args.height)?;
         let mut cam = est.estimate.camera.camera;
         if s != 1.0 {
@@ -446,7 +469,11 @@ impl Inserter {
         if let Some(g) = cache.get(path) {
             return Ok(Arc::clone(g));
         }
-        let g = Arc::new(self.renderer.upload(prop)?);
+        let occlusion = self.cache.occlusion_map(path, prop)?;
+        let g = Arc::new(
+            self.renderer
+                .upload_with_occlusion(prop, occlusion.as_ref().as_ref())?,
+        );
         cache.insert(path.to_owned(), Arc::clone(&g));
         Ok(g)
     }

@@ -320,6 +320,18 @@ impl Renderer {
 
     /// Upload a prop once; draw it in any number of frames and instances.
     pub fn upload(&self, prop: &Prop) -> Result<GpuProp, RenderError> {
+        let occlusion = crate::timing::time("occlusion-map", || occlusion::occlusion_map(prop));
+        self.upload_with_occlusion(prop, occlusion.as_ref())
+    }
+
+    /// [`Renderer::upload`] with the prop's contact-shadow map made beforehand
+    /// ([`occlusion::occlusion_map`] of the same prop: CPU work that callers may overlap with
+    /// other work).
+    pub fn upload_with_occlusion(
+        &self,
+        prop: &Prop,
+        occlusion: Option<&occlusion::OcclusionMap>,
+    ) -> Result<GpuProp, RenderError> {
         // Same lock as `render`, so that error scopes never interleave between threads.
         let _guard = self
             .targets
@@ -341,8 +353,8 @@ impl Renderer {
             prop,
         )
         .map(|mut g| {
-            g.occlusion = crate::timing::time("occlusion-map", || occlusion::occlusion_map(prop))
-                .map(|m| self.ground.upload_occlusion(device, &self.ctx.queue, &m));
+            g.occlusion =
+                occlusion.map(|m| self.ground.upload_occlusion(device, &self.ctx.queue, m));
             g
         });
         pop_scopes(validation_scope, oom_scope).map_err(|e| self.lost_or(e))?;
