@@ -622,4 +622,79 @@ mod tests {
         assert_eq!(std::mem::size_of::<GlobalsRaw>(), size_of("Globals"));
         assert_eq!(std::mem::size_of::<FootprintRaw>(), size_of("Footprint"));
     }
+
+    #[test]
+    fn targets_grow_in_steps_and_never_shrink() {
+        assert!(!holds(None, (1, 1)));
+        assert_eq!(grown(None, (100, 30)), (128, 64));
+        assert!(holds(Some((128, 64)), (100, 30)) && holds(Some((128, 64)), (128, 64)));
+        assert!(!holds(Some((128, 64)), (129, 10)));
+        // Wider but lower: the height kept.
+        assert_eq!(grown(Some((128, 64)), (130, 10)), (192, 64));
+    }
+
+    #[test]
+    fn props_rectangle_is_clipped_to_the_frames() {
+        let rect = PixelRect {
+            x: 10,
+            y: 20,
+            width: 100,
+            height: 50,
+        };
+        let inside = PixelRect {
+            x: 30,
+            y: 25,
+            width: 20,
+            height: 10,
+        };
+        assert_eq!(prop_rect_within(inside, &rect), inside);
+        let over = PixelRect {
+            x: 0,
+            y: 60,
+            width: 40,
+            height: 40,
+        };
+        let clipped = PixelRect {
+            x: 10,
+            y: 60,
+            width: 30,
+            height: 10,
+        };
+        assert_eq!(prop_rect_within(over, &rect), clipped);
+        // No prop in view (only shadows): one pixel at the frame's corner.
+        let corner = PixelRect {
+            x: 10,
+            y: 20,
+            width: 1,
+            height: 1,
+        };
+        assert_eq!(prop_rect_within(PixelRect::default(), &rect), corner);
+    }
+
+    #[test]
+    fn each_instance_is_shaded_over_the_image_of_its_own_points() {
+        let cam = Camera::new(640.0, 480.0, 500.0, 0.2, 0.0, 1.6).unwrap();
+        let near = vec![DVec3::new(-1.0, 0.0, -4.0), DVec3::new(-0.5, 0.8, -4.5)];
+        let far = vec![DVec3::new(1.0, 0.0, -8.0), DVec3::new(1.4, 0.5, -8.2)];
+        let behind = vec![DVec3::new(0.0, 0.0, 5.0)];
+        let (rects, n) = shaded_rects(&cam, &[near.clone(), far.clone(), behind], 2);
+        assert_eq!(n, 3.0);
+        for (r, pts) in rects.iter().zip([&near, &far]) {
+            for p in pts {
+                let q = cam.project(*p).unwrap();
+                let (x, y) = (q.x as f32, q.y as f32);
+                assert!(
+                    x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3],
+                    "{q:?} {r:?}"
+                );
+            }
+        }
+        // The two rectangles are apart: the ground between them is not shaded.
+        assert!(rects[0][2] < rects[1][0]);
+        // Out of view: no pixel centre is in it.
+        assert!(rects[2][2] < 0.0 && rects[2][3] < 0.0);
+        // More instances than the shader holds: the whole frame's rectangle is shaded.
+        let many = vec![near; MAX_CONTACT_SHADOWS + 1];
+        assert_eq!(shaded_rects(&cam, &many, 1).1, 0.0);
+    }
 }
