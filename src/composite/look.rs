@@ -107,10 +107,24 @@ fn edge_widths_par(
     region: [u32; 4],
     keep: &(dyn Fn(u32, u32) -> bool + Sync),
 ) -> Vec<f64> {
+    edge_widths_rows_par(grey, w, h, region, keep)
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// [`edge_widths_rows`] with the rows of `region` split over the cores.
+fn edge_widths_rows_par(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &(dyn Fn(u32, u32) -> bool + Sync),
+) -> Vec<Vec<f64>> {
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
     let rows = region[3].saturating_sub(region[1]);
     if threads < 2 || rows < 2 * threads as u32 {
-        return edge_widths(grey, w, h, region, keep);
+        return edge_widths_rows(grey, w, h, region, keep);
     }
     let per = rows.div_ceil(threads as u32);
     std::thread::scope(|scope| {
@@ -120,7 +134,9 @@ fn edge_widths_par(
                     region[1] + t * per,
                     (region[1] + (t + 1) * per).min(region[3]),
                 );
-                scope.spawn(move || edge_widths(grey, w, h, [region[0], y0, region[2], y1], keep))
+                scope.spawn(move || {
+                    edge_widths_rows(grey, w, h, [region[0], y0, region[2], y1], keep)
+                })
             })
             .collect();
         parts
@@ -140,15 +156,45 @@ pub fn edge_widths(
     region: [u32; 4],
     keep: &dyn Fn(u32, u32) -> bool,
 ) -> Vec<f64> {
+    edge_widths_rows(grey, w, h, region, keep)
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// [`edge_widths`] row by row: one list per row `region[1] .. region[3]` (empty for the rows
+/// too near the image's top or bottom to measure).
+fn edge_widths_rows(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &dyn Fn(u32, u32) -> bool,
+) -> Vec<Vec<f64>> {
     let at = |x: usize, y: usize| grey[y * w + x];
     let r = MAX_EDGE_HALF_WIDTH_PX;
-    let mut out = Vec::new();
     let (x0, y0) = (region[0] as usize, region[1] as usize);
     let (x1, y1) = ((region[2] as usize).min(w), (region[3] as usize).min(h));
+    let mut rows = vec![Vec::new(); y1.saturating_sub(y0)];
+    let weakest = 0.25 * MIN_EDGE_CONTRAST;
+    let (xa, xb) = (x0.max(r + 1), x1.min(w.saturating_sub(r + 1)));
     for y in y0.max(r + 1)..y1.min(h.saturating_sub(r + 1)) {
-        for x in x0.max(r + 1)..x1.min(w.saturating_sub(r + 1)) {
-            let gx = at(x + 1, y) - at(x - 1, y);
-            let gy = at(x, y + 1) - at(x, y - 1);
+        if xa >= xb {
+            break;
+        }
+        let out = &mut rows[y - y0];
+        // The three rows the gradients read, as slices (no index arithmetic per pixel).
+        let up = &grey[(y - 1) * w..y * w];
+        let row = &grey[y * w..(y + 1) * w];
+        let down = &grey[(y + 1) * w..(y + 2) * w];
+        for x in xa..xb {
+            let gx = row[x + 1] - row[x - 1];
+            let gy = down[x] - up[x];
+            // Both gradients weak: whichever axis were chosen below, its gradient is too weak
+            // (the same test, first; most pixels of a photo end here).
+            if gx.abs() < weakest && gy.abs() < weakest {
+                continue;
+            }
             // A straight edge across one axis: the other gradient small.
             let (along_x, g) = if gx.abs() > 3.0 * gy.abs() {
                 (true, gx)
@@ -157,24 +203,41 @@ pub fn edge_widths(
             } else {
                 continue;
             };
-            if g.abs() < 0.25 * MIN_EDGE_CONTRAST || !keep(x as u32, y as u32) {
+            if g.abs() < weakest {
                 continue;
             }
-            let profile: Vec<f32> = (0..=2 * r)
-                .map(|k| {
-                    if along_x {
-                        at(x + k - r, y)
-                    } else {
-                        at(x, y + k - r)
-                    }
-                })
-                .collect();
+            let sample = |k: usize| {
+                if along_x {
+                    at(x + k - r, y)
+                } else {
+                    at(x, y + k - r)
+                }
+            };
+            // `rise_width`'s first test (the centre is the steepest step) from the five central
+            // samples, before the rest: most candidates in a noisy photo fail it.
+            let centre: [f32; 5] = std::array::from_fn(|k| sample(r - 2 + k));
+            if !steepest_at_centre(&centre, 2) || !keep(x as u32, y as u32) {
+                continue;
+            }
+            // On the stack: this runs for every candidate pixel of the photo.
+            let mut profile = [0.0f32; 2 * MAX_EDGE_HALF_WIDTH_PX + 1];
+            for (k, v) in profile.iter_mut().enumerate() {
+                *v = sample(k);
+            }
             if let Some(wd) = rise_width(&profile, r) {
                 out.push(wd);
             }
         }
     }
-    out
+    rows
+}
+
+/// Whether the central difference of `p` at `c` is the steepest of it and its two neighbours'
+/// (in the direction of the rise at `c`); reads `p[c − 2 ..= c + 2]`.
+fn steepest_at_centre(p: &[f32], c: usize) -> bool {
+    let s = (p[c + 1] - p[c - 1]).signum();
+    let g = |i: usize| (p[i + 1] - p[i - 1]) * s;
+    !(g(c) < g(c - 1) || g(c) < g(c + 1))
 }
 
 /// 10–90 % width of the monotonic rise through the centre of `p` (centre index `c`), if the centre
@@ -182,9 +245,8 @@ pub fn edge_widths(
 fn rise_width(p: &[f32], c: usize) -> Option<f64> {
     let s = (p[c + 1] - p[c - 1]).signum();
     let step = |i: usize| (p[i + 1] - p[i]) * s;
-    // Steepest here: the central difference beats its neighbours'.
     let g = |i: usize| (p[i + 1] - p[i - 1]) * s;
-    if g(c) < g(c - 1) || g(c) < g(c + 1) {
+    if !steepest_at_centre(p, c) {
         return None;
     }
     // The rise ends where its steps fall below a small share of the steepest (a plateau).
@@ -339,9 +401,18 @@ pub fn measure(photo: &RgbImage, frame: &Frame, boxes: &[[f64; 4]]) -> Look {
         let y = y + ya;
         frame.prop_at(x, y)[3] <= 0.0 && frame.shadow_at(x, y) <= 0.0
     };
+    // The bands span the photo's width, and the props' bands overlap: each row is measured
+    // once, and every band takes the widths of its rows (the same widths, as many times, as
+    // measuring each band on its own: the median is of the same values).
+    let bands: Vec<[u32; 4]> = areas.iter().map(|(b, _)| up(*b)).collect();
+    let ra = bands.iter().map(|b| b[1]).min().unwrap_or(0);
+    let rb = bands.iter().map(|b| b[3]).max().unwrap_or(0);
+    let per_row = edge_widths_rows_par(&grey, w, hs, [0, ra, w as u32, rb], &off_prop);
     let (mut widths, mut noises) = (Vec::new(), Vec::new());
-    for &(band, ground) in &areas {
-        widths.extend(edge_widths_par(&grey, w, hs, up(band), &off_prop));
+    for (band, &(_, ground)) in bands.iter().zip(&areas) {
+        for row in &per_row[(band[1] - ra) as usize..(band[3] - ra) as usize] {
+            widths.extend_from_slice(row);
+        }
         let n = noise_sigma(&grey, w, hs, up(ground), &off_prop);
         if n > 0.0 {
             noises.push(n);
@@ -753,5 +824,45 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn overlapping_bands_measured_row_by_row_give_each_bands_own_widths() {
+        // Ramps of several widths across the image, rows shifted, plus a little noise.
+        let (w, h) = (160usize, 90usize);
+        let mut seed = 7u32;
+        let grey: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let noise = (seed >> 24) as f32 / 64.0;
+                let ramp = |c: f32, width: f32| ((x - c - 0.1 * y) / width).clamp(0.0, 1.0);
+                40.0 + 80.0 * ramp(40.0, 2.0) + 70.0 * ramp(100.0, 4.0) + noise
+            })
+            .collect();
+        let keep = |x: u32, y: u32| !(x > 60 && x < 70 && y > 30 && y < 40);
+        let bands = [
+            [0, 5, w as u32, 50],
+            [0, 30, w as u32, 80],
+            [0, 40, w as u32, 60],
+        ];
+        let mut each: Vec<f64> = bands
+            .iter()
+            .flat_map(|&b| edge_widths(&grey, w, h, b, &keep))
+            .collect();
+        let rows = edge_widths_rows_par(&grey, w, h, [0, 5, w as u32, 80], &keep);
+        let mut shared: Vec<f64> = bands
+            .iter()
+            .flat_map(|b| {
+                rows[(b[1] - 5) as usize..(b[3] - 5) as usize]
+                    .iter()
+                    .flatten()
+            })
+            .copied()
+            .collect();
+        assert!(each.len() > 100, "{}", each.len());
+        each.sort_by(f64::total_cmp);
+        shared.sort_by(f64::total_cmp);
+        assert_eq!(each, shared);
     }
 }
