@@ -18,7 +18,8 @@
 //!   lens shift (`shift_x`, `shift_y`: fractions of the larger image side, sensor fit *Auto*;
 //!   `shift_x = (W/2 − cx)/max(W, H)`, `shift_y = (cy − H/2)/max(W, H)`), and the photo as
 //!   `background` (a `/`-separated path relative to the `.gltf`, absolute when no relative path
-//!   exists; not percent-encoded).
+//!   exists; not percent-encoded), and `look_blur_sigma_px`, the camera look's blur on the
+//!   composited props and shadows ([`SceneInputs::look_blur_sigma_px`]).
 //! * **Ground** (node and mesh `"ground"`): a square of side `2 ·` [`GROUND_HALF_SIZE_M`] on
 //!   `y = 0` centred under the camera, normal `+y`, `extras.shadow_catcher = true`; its base
 //!   colour is the renderer's ground albedo (the light it bounces onto the props).
@@ -26,12 +27,19 @@
 //!   node's `−z`; the node's `+z` is the direction toward the sun of the renderer
 //!   ([`crate::render::view::sun_direction`]: azimuth 0 behind the camera, 90° on its left).
 //!   `intensity` is the renderer's linear sun irradiance (not lux); `extras` hold elevation and
-//!   azimuth (degrees), ambient (linear RGB), the shadow softness and opacity, and `sun_angle_deg`,
-//!   the sun disc's angular diameter that gives the renderer's penumbra ([`crate::render::sun_angle`]).
+//!   azimuth (degrees), `ambient` (the sky's mean radiance, linear RGB), `ground_radiance` (the
+//!   sunlit ground's, [`Lighting::ground_radiance`]), `ambient_sh` (the props' ambient light: the
+//!   radiance's spherical-harmonic coefficients, [`Lighting::ambient_coefficients`]: the two
+//!   hemispheres of `ambient` and `ground_radiance` plus the photo's variation around them),
+//!   `exposure` (the gains on the props' radiance: the photo's exposure times its white balance),
+//!   the shadow softness and opacity, and `sun_angle_deg`, the sun disc's angular diameter that
+//!   gives the renderer's penumbra ([`crate::render::sun_angle`]).
 //! * **Props** (nodes `"prop 1"`, …): each with the renderer's model matrix
 //!   ([`crate::prop::model_matrix`]) and the prop's triangles in its own frame (positions,
-//!   normals, texture coordinates, base colour factor and base-colour texture as PNG), one mesh
-//!   shared by all; `extras.prop` references the prop file (path as for `background`).
+//!   normals, texture coordinates, and the material the renderer shades: base colour factor and
+//!   texture, metallic and roughness factors and texture, normal and occlusion textures, as PNG;
+//!   a diffuse-only prop — OBJ, plain — as metallic 0, roughness 1), one mesh shared by all;
+//!   `extras.prop` references the prop file (path as for `background`).
 
 use std::path::{Component, Path, PathBuf};
 
@@ -147,6 +155,10 @@ pub struct SceneInputs<'a> {
     pub photo: &'a Path,
     /// The prop file (referenced in each prop node's extras).
     pub prop_file: &'a Path,
+    /// The Gaussian blur σ (pixels) the camera's look put on the props and their shadows in the
+    /// composite and the `--layers` ([`crate::composite::look`]; 0 for none): a reference render
+    /// compared with those layers needs the same.
+    pub look_blur_sigma_px: f64,
 }
 
 /// Check a destination before any work: a `.gltf` name in an existing folder.
@@ -267,16 +279,38 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
             None => None,
         };
         let c = p.base_color;
+        let mat = &p.material;
+        // The material the renderer shades (a diffuse-only prop, OBJ or plain, as fully rough).
+        let (metallic, roughness) = if mat.specular {
+            (mat.metallic, mat.roughness)
+        } else {
+            (0.0, 1.0)
+        };
         let mut pbr = json!({
             "baseColorFactor": [c[0], c[1], c[2], c[3]],
-            "metallicFactor": 0.0,
-            "roughnessFactor": 1.0
+            "metallicFactor": metallic,
+            "roughnessFactor": roughness
         });
         if let Some(t) = texture {
             pbr["baseColorTexture"] = json!({ "index": t });
         }
+        let mut maps = false;
+        if let (true, Some(t)) = (mat.specular, &mat.metallic_roughness) {
+            pbr["metallicRoughnessTexture"] = json!({ "index": b.texture(t)? });
+            maps = true;
+        }
         let mut material =
             json!({ "name": format!("prop material {}", i + 1), "pbrMetallicRoughness": pbr });
+        if let Some(t) = &mat.normal {
+            material["normalTexture"] =
+                json!({ "index": b.texture(t)?, "scale": mat.normal_scale });
+            maps = true;
+        }
+        if let Some(t) = &mat.occlusion {
+            material["occlusionTexture"] =
+                json!({ "index": b.texture(t)?, "strength": mat.occlusion_strength });
+            maps = true;
+        }
         let translucent_texels = p
             .texture
             .as_ref()
@@ -285,7 +319,7 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
             material["alphaMode"] = json!("BLEND");
         }
         let m = b.material(material);
-        let uvs = p.texture.as_ref().map(|_| p.uvs.as_slice());
+        let uvs = (p.texture.is_some() || maps).then_some(p.uvs.as_slice());
         prims.push(b.primitive(&p.positions, &p.normals, uvs, &p.indices, m));
     }
     let prop_mesh = b.mesh(json!({ "name": "prop", "primitives": prims }));
@@ -302,6 +336,8 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
         },
         "extras": extras
     });
+    let mut camera = camera;
+    camera["extras"]["look_blur_sigma_px"] = json!(inputs.look_blur_sigma_px.max(0.0));
     let l = inputs.lighting;
     let to_sun = sun_direction(l.sun_elevation, l.sun_azimuth);
     let mut nodes = vec![
@@ -316,6 +352,7 @@ pub fn scene_document(inputs: &SceneInputs<'_>, photo_ref: &str, prop_ref: &str)
                 "elevation_deg": l.sun_elevation.to_degrees(),
                 "azimuth_deg": l.sun_azimuth.to_degrees(),
                 "ambient": l.ambient,
+                "ground_radiance": l.ground_radiance(),
                 "ambient_sh": l.ambient_coefficients(),
                 "exposure": l.exposure,
                 "softness": l.softness,

@@ -151,6 +151,7 @@ fn round_trip_reproduces_the_projection_of_the_props_corners() {
                 models: &models,
                 photo: &photo,
                 prop_file: &prop_file,
+                look_blur_sigma_px: 0.0,
             },
         )
         .unwrap();

@@ -95,6 +95,7 @@ def setup_scene(path):
                 obj.is_shadow_catcher = True
             else:
                 obj.cycles.is_shadow_catcher = True
+            lambertian_ground(obj)
 
     # The renderer's sun irradiance and ambient (linear), instead of the importer's lux
     # conversion (see SUN_STRENGTH_PER_INTENSITY).
@@ -106,15 +107,128 @@ def setup_scene(path):
             obj.data.energy = light["intensity"] * SUN_STRENGTH_PER_INTENSITY
             if "sun_angle_deg" in sun_extras:  # the disc that makes the renderer's penumbra
                 obj.data.angle = math.radians(sun_extras["sun_angle_deg"])
-    ambient = sun_extras["ambient"]
     world = scene.world or bpy.data.worlds.new("World")
     scene.world = world
     world.use_nodes = True
     world_bg = world.node_tree.nodes.get("Background")
     if world_bg is not None:
-        world_bg.inputs["Color"].default_value = (*ambient, 1.0)
         world_bg.inputs["Strength"].default_value = 1.0
+        if "ambient_sh" in sun_extras and "ground_radiance" in sun_extras:
+            sky_world(world.node_tree, world_bg, sun_extras)
+        else:  # an export before the photo's environment: a uniform sky
+            world_bg.inputs["Color"].default_value = (*sun_extras["ambient"], 1.0)
     return doc, scene
+
+
+def lambertian_ground(obj):
+    """Give the ground a Lambertian (Diffuse BSDF, roughness 0) material of its exported albedo,
+    as the renderer models the ground (its radiance is albedo times irradiance / pi): the
+    importer's Principled BSDF adds a specular layer (specular 0.5) and Disney diffuse, which
+    light a grazing sun's ground ~20 % brighter (measured with Blender 3.4 at a 15 degree sun)
+    and so deepen every shadow on it."""
+    if not obj.material_slots or obj.material_slots[0].material is None:
+        return
+    mat = obj.material_slots[0].material
+    bsdf = next((n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED"), None)
+    out = next((n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL"), None)
+    if bsdf is None or out is None:
+        return
+    diffuse = mat.node_tree.nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Color"].default_value = bsdf.inputs["Base Color"].default_value
+    diffuse.inputs["Roughness"].default_value = 0.0
+    mat.node_tree.links.new(diffuse.outputs["BSDF"], out.inputs["Surface"])
+
+
+# Normalisations of the real spherical harmonics of order <= 2 (src/lighting/environment.rs).
+SH_Y00 = 0.28209479177387814
+SH_Y1 = 0.4886025119029199
+SH_Y2 = 1.0925484305920792
+SH_Y20 = 0.31539156525252
+SH_Y22 = 0.5462742152960396
+
+
+def sky_world(tree, background, extras):
+    """The renderer's sky as the world: above the horizon the sky's mean radiance (`ambient`)
+    plus the photo's variation around the renderer's two hemispheres (the exported radiance
+    coefficients `ambient_sh` less those of a uniform `ambient` sky over a uniform
+    `ground_radiance` ground), below it the sunlit ground's radiance (hidden by the ground
+    plane, which bounces the light itself, out to its edge).
+
+    The sky is not the coefficients' own order-2 radiance: that smooths the step at the horizon
+    (half the sky's radiance there, 1.25 times it at the zenith), which would light the props' sides
+    with less sky than the renderer's hemispheres give; the hemispheres' means are exact and only
+    the photo's (smaller) variation is order 2."""
+    sky = extras["ambient"]
+    ground = extras["ground_radiance"]
+    sh = extras["ambient_sh"]
+    # Coefficients of the two uniform hemispheres (environment::hemispheres).
+    dc = math.sqrt(4.0 * math.pi)
+    dy = 2.0 * math.pi * SH_Y1
+    var = [list(c) for c in sh]
+    for ch in range(3):
+        var[0][ch] -= dc * 0.5 * (sky[ch] + ground[ch])
+        var[1][ch] -= dy * 0.5 * (sky[ch] - ground[ch])
+
+    nodes, links = tree.nodes, tree.links
+
+    def math_node(op, a, b=None):
+        n = nodes.new("ShaderNodeMath")
+        n.operation = op
+        for i, v in enumerate((a, b)):
+            if v is None:
+                continue
+            if isinstance(v, (int, float)):
+                n.inputs[i].default_value = v
+            else:
+                links.new(v, n.inputs[i])
+        return n.outputs[0]
+
+    def vec_node(op, a, b=None, scale=None):
+        n = nodes.new("ShaderNodeVectorMath")
+        n.operation = op
+        for i, v in enumerate((a, b)):
+            if v is None:
+                continue
+            if isinstance(v, (list, tuple)):
+                n.inputs[i].default_value = v
+            else:
+                links.new(v, n.inputs[i])
+        if scale is not None:
+            links.new(scale, n.inputs["Scale"])
+        return n.outputs[0]
+
+    # A world shader's generated coordinate is the ray's direction (Blender: z up); the glTF
+    # importer maps glTF (x, y, z) to Blender (x, -z, y).
+    coord = nodes.new("ShaderNodeTexCoord")
+    sep = nodes.new("ShaderNodeSeparateXYZ")
+    links.new(coord.outputs["Generated"], sep.inputs[0])
+    x = sep.outputs["X"]
+    y = sep.outputs["Z"]
+    z = math_node("MULTIPLY", sep.outputs["Y"], -1.0)
+    basis = [
+        None,
+        math_node("MULTIPLY", y, SH_Y1),
+        math_node("MULTIPLY", z, SH_Y1),
+        math_node("MULTIPLY", x, SH_Y1),
+        math_node("MULTIPLY", math_node("MULTIPLY", x, y), SH_Y2),
+        math_node("MULTIPLY", math_node("MULTIPLY", y, z), SH_Y2),
+        math_node("MULTIPLY", math_node("SUBTRACT", math_node("MULTIPLY",
+                  math_node("MULTIPLY", y, y), 3.0), 1.0), SH_Y20),
+        math_node("MULTIPLY", math_node("MULTIPLY", x, z), SH_Y2),
+        math_node("MULTIPLY", math_node("SUBTRACT", math_node("MULTIPLY", x, x),
+                  math_node("MULTIPLY", z, z)), SH_Y22),
+    ]
+    acc = vec_node("ADD", [sky[c] + var[0][c] * SH_Y00 for c in range(3)], [0.0, 0.0, 0.0])
+    for k in range(1, 9):
+        acc = vec_node("ADD", acc, vec_node("SCALE", list(var[k]), scale=basis[k]))
+    acc = vec_node("MAXIMUM", acc, [0.0, 0.0, 0.0])
+    # Above the horizon the sky, below it the ground.
+    mix = nodes.new("ShaderNodeMixRGB")
+    mix.blend_type = "MIX"
+    links.new(math_node("GREATER_THAN", y, 0.0), mix.inputs["Fac"])
+    mix.inputs["Color1"].default_value = (*ground, 1.0)
+    links.new(acc, mix.inputs["Color2"])
+    links.new(mix.outputs["Color"], background.inputs["Color"])
 
 
 def main():

@@ -45,6 +45,8 @@ MASK_ALPHA = 0.5
 FULL_ALPHA = 0.99
 # Pixels within this alpha of a prop (in either) are excluded from the shadow comparison.
 PROP_EXCLUDE_ALPHA = 0.01
+# Width of Cycles' box pixel filter (pixels): one pixel, as the renderer's MSAA resolve.
+PIXEL_FILTER_WIDTH_PX = 1.0
 # Rec. 709 luminance.
 LUMA = (0.2126, 0.7152, 0.0722)
 
@@ -121,6 +123,49 @@ def box3(w, h, v):
     return out
 
 
+def gaussian_kernel(sigma):
+    """The renderer's look blur kernel (src/composite/look.rs `kernel`): radius ceil(3 sigma),
+    normalised."""
+    r = math.ceil(3.0 * sigma)
+    k = [math.exp(-0.5 * (i / sigma) ** 2) for i in range(-r, r + 1)]
+    s = sum(k)
+    return [v / s for v in k]
+
+
+def blur_planes(w, h, planes, sigma, box):
+    """Blur one-channel lists by a Gaussian of `sigma` pixels (zero outside the image), as the
+    camera's look blurs our layers; only rows/columns of `box` = (x0, y0, x1, y1) are computed
+    (the render border: zero outside it)."""
+    if not sigma or sigma <= 0.0:
+        return planes
+    k = gaussian_kernel(sigma)
+    r = len(k) // 2
+    x0, y0, x1, y1 = box
+    out = []
+    for v in planes:
+        tmp = [0.0] * (w * h)
+        for y in range(y0, y1):
+            row = y * w
+            for x in range(max(x0 - r, 0), min(x1 + r, w)):
+                acc = 0.0
+                for i, kv in enumerate(k):
+                    xx = x + i - r
+                    if x0 <= xx < x1:
+                        acc += kv * v[row + xx]
+                tmp[row + x] = acc
+        res = [0.0] * (w * h)
+        for y in range(max(y0 - r, 0), min(y1 + r, h)):
+            for x in range(max(x0 - r, 0), min(x1 + r, w)):
+                acc = 0.0
+                for i, kv in enumerate(k):
+                    yy = y + i - r
+                    if y0 <= yy < y1:
+                        acc += kv * tmp[yy * w + x]
+                res[y * w + x] = acc
+        out.append(res)
+    return out
+
+
 def render(scene, path):
     scene.render.filepath = path
     bpy.ops.render.render(write_still=True)
@@ -136,7 +181,7 @@ def linear_to_srgb(c):
     return c * 12.92 if c <= 0.0031308 else 1.055 * c ** (1 / 2.4) - 0.055
 
 
-def write_comparison(path, w, h, rs, s_o, s_c, prop, props_c):
+def write_comparison(path, w, h, rs, s_o, s_c, prop, props_c, gains):
     """A 2x2 image of the rendered rectangle: our shadow matte | Cycles' (top, white = opaque),
     our prop | Cycles' (bottom, over grey)."""
     x0, x1 = int(rs.border_min_x * w), int(rs.border_max_x * w)
@@ -157,18 +202,67 @@ def write_comparison(path, w, h, rs, s_o, s_c, prop, props_c):
             a = prop[j * 4 + 3]
             ours = [srgb_to_linear(prop[j * 4 + c]) * a + 0.2 * (1 - a) for c in range(3)]
             ac = props_c[j * 4 + 3]
-            theirs = [props_c[j * 4 + c] + 0.2 * (1 - ac) for c in range(3)]
+            theirs = [gains[c] * props_c[j * 4 + c] + 0.2 * (1 - ac) for c in range(3)]
             put(0, 0, x, y, [linear_to_srgb(v) for v in ours])
             put(1, 0, x, y, [linear_to_srgb(v) for v in theirs])
     img.pixels[:] = px
     img.filepath_raw = path
     img.file_format = "PNG"
     img.save()
+    bpy.data.images.remove(img)
+
+
+# The differences image's full scale: a shadow-opacity difference of this much, a prop brightness
+# ratio of 1 + this (or its inverse), is full red or blue.
+DIFF_FULL_SCALE = 0.25
+
+
+def write_differences(path, w, h, rs, s_o, s_c, excluded, prop, props_c, gains):
+    """A 2x1 image of the rendered rectangle: left the shadow mattes' difference, right the
+    props' luminance ratio (both: red where ours is darker or more opaque, blue where Cycles'
+    is, black where they agree; grey where a prop hides the shadow, or where only one has a
+    prop)."""
+    x0, x1 = int(rs.border_min_x * w), int(rs.border_max_x * w)
+    y0, y1 = int(rs.border_min_y * h), int(rs.border_max_y * h)
+    cw, ch = max(x1 - x0, 1), max(y1 - y0, 1)
+    img = bpy.data.images.new("differences", 2 * cw, ch, alpha=True)
+    px = [0.0, 0.0, 0.0, 1.0] * (2 * cw * ch)
+
+    def put(tx, x, y, t):
+        # t in [-1, 1]: negative red (ours darker / more opaque), positive blue; None grey.
+        i = ((y * 2 * cw) + tx * cw + x) * 4
+        rgb = [0.3, 0.3, 0.3] if t is None else [max(-t, 0.0), 0.0, max(t, 0.0)]
+        px[i:i + 4] = [rgb[0], rgb[1], rgb[2], 1.0]
+
+    def clamp1(v):
+        return max(-1.0, min(1.0, v))
+
+    for y in range(ch):
+        for x in range(cw):
+            j = (y0 + y) * w + x0 + x
+            put(0, x, y, None if excluded[j] else clamp1((s_c[j] - s_o[j]) / DIFF_FULL_SCALE))
+            a, ac = prop[j * 4 + 3], props_c[j * 4 + 3]
+            if a >= FULL_ALPHA and ac >= FULL_ALPHA:
+                lo = sum(LUMA[c] * srgb_to_linear(prop[j * 4 + c]) for c in range(3))
+                lc = sum(LUMA[c] * gains[c] * props_c[j * 4 + c] / ac for c in range(3))
+                t = math.log(max(lo, 1e-6) / max(lc, 1e-6)) / math.log(1 + DIFF_FULL_SCALE)
+                put(1, x, y, clamp1(t))
+            elif a >= MASK_ALPHA or ac >= MASK_ALPHA:
+                put(1, x, y, None)
+    img.pixels[:] = px
+    img.filepath_raw = path
+    img.file_format = "PNG"
+    img.save()
+    bpy.data.images.remove(img)
 
 
 def main():
     scene_path, layers, opts = parse_args()
     doc, scene = blender_import.setup_scene(scene_path)
+    # The photo's exposure and white balance, which the renderer puts on the props' radiance:
+    # the camera's response, applied to Cycles' render as the photo's camera would.
+    sun_extras = next(n for n in doc["nodes"] if n.get("name") == "sun")["extras"]
+    gains = sun_extras.get("exposure", [1.0, 1.0, 1.0])
     k = 100 // opts["percent"]
 
     pw, ph, prop = downsample(*load_layer(os.path.join(layers, "prop.png")), k)
@@ -202,6 +296,12 @@ def main():
     render_settings.image_settings.color_depth = "32"
     scene.cycles.samples = opts["samples"]
     scene.cycles.use_denoising = False
+    # The renderer's pixels are box-filtered (its MSAA resolve averages the samples inside each
+    # pixel; its textures are mip-mapped to the pixel's footprint): Cycles' default 1.5-pixel
+    # Blackman-Harris filter would blur the prop's edges and its texture's grain over the
+    # neighbours instead, a difference of the film, not of the light.
+    scene.cycles.pixel_filter_type = "BOX"
+    scene.cycles.filter_width = PIXEL_FILTER_WIDTH_PX
     scene.view_settings.view_transform = "Standard"
 
     ground = next(o for o in scene.objects if o.name.split(".")[0] == "ground")
@@ -213,6 +313,19 @@ def main():
     cw2, ch2, catcher = render(scene, os.path.join(out, "cycles-shadow.exr"))
     if (cw, ch) != (w, h) or (cw2, ch2) != (w, h):
         sys.exit(f"Cycles rendered {cw}x{ch}, the layers are {w}x{h}")
+    # The camera's look blurred our props and shadows to the photo's sharpness before the layers
+    # were written: Cycles' render gets the same blur (premultiplied colour and alpha, the
+    # catcher's alpha), so that both go through the same camera.
+    sigma = doc["cameras"][0]["extras"].get("look_blur_sigma_px", 0.0) / k
+    box = (int(render_settings.border_min_x * w), int(render_settings.border_min_y * h),
+           int(math.ceil(render_settings.border_max_x * w)),
+           int(math.ceil(render_settings.border_max_y * h)))
+    if sigma > 0.0:
+        planes = blur_planes(w, h, [props_c[c::4] for c in range(4)] + [catcher[3::4]], sigma,
+                             box)
+        for c in range(4):
+            props_c[c::4] = planes[c]
+        catcher[3::4] = planes[4]
 
     # Prop mask and colour.
     inter = union = 0
@@ -230,12 +343,26 @@ def main():
             exclude[j] = True
         if ao >= FULL_ALPHA and ac >= FULL_ALPHA:
             co = [srgb_to_linear(prop[i + c]) for c in range(3)]
-            cc = [props_c[i + c] / ac for c in range(3)]
+            cc = [gains[c] * props_c[i + c] / ac for c in range(3)]
             diff += sum(abs(co[c] - cc[c]) for c in range(3))
             ref += sum(cc)
             lum_o += sum(LUMA[c] * co[c] for c in range(3))
             lum_c += sum(LUMA[c] * cc[c] for c in range(3))
             n_col += 1
+    # The same over 3x3 box means of both props (premultiplied colour and alpha), where both
+    # cover the whole 3x3 neighbourhood: what is left of the difference without the texture's
+    # grain and the outline's sub-pixel placement, i.e. the shading's (a diagnostic).
+    a_o = box3(w, h, [prop[j * 4 + 3] for j in range(w * h)])
+    a_c = box3(w, h, [props_c[j * 4 + 3] for j in range(w * h)])
+    c_o = [box3(w, h, [srgb_to_linear(prop[j * 4 + c]) * prop[j * 4 + 3] for j in range(w * h)])
+           for c in range(3)]
+    c_c = [box3(w, h, [gains[c] * props_c[j * 4 + c] for j in range(w * h)]) for c in range(3)]
+    diff_s = ref_s = 0.0
+    for j in range(w * h):
+        if a_o[j] >= FULL_ALPHA and a_c[j] >= FULL_ALPHA:
+            for c in range(3):
+                diff_s += abs(c_o[c][j] / a_o[j] - c_c[c][j] / a_c[j])
+                ref_s += c_c[c][j] / a_c[j]
     # Grow the excluded prop area by one pixel (anti-aliased edges).
     grown = exclude[:]
     for y in range(h):
@@ -264,7 +391,9 @@ def main():
             s_n += 1
 
     write_comparison(os.path.join(out, "compare.png"), w, h, render_settings, s_o, s_c,
-                     prop, props_c)
+                     prop, props_c, gains)
+    write_differences(os.path.join(out, "differences.png"), w, h, render_settings, s_o, s_c,
+                      grown, prop, props_c, gains)
 
     def ratio(a, b):
         return a / b if b else float("nan")
@@ -277,7 +406,8 @@ def main():
     print(f"| {ratio(s_inter, s_union):.3f} | {ratio(s_diff, s_n):.3f} | "
           f"{ratio(inter, union):.3f} | {100 * ratio(diff, ref):.1f} % | "
           f"{ratio(lum_o, lum_c):.3f} |")
-    print(f"(shadow pixels compared: {s_n}; prop pixels compared: {n_col}; renders in {out})")
+    print(f"(shadow pixels compared: {s_n}; prop pixels compared: {n_col}; colour difference "
+          f"of the 3x3-smoothed props: {100 * ratio(diff_s, ref_s):.1f} %; renders in {out})")
 
 
 main()

@@ -506,6 +506,7 @@ impl Inserter {
                     models: &models,
                     photo: &args.photo,
                     prop_file: &p.prop_path,
+                    look_blur_sigma_px: composited.look.blur_sigma_px,
                 },
             )?;
         }

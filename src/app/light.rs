@@ -268,6 +268,10 @@ fn respond(
     };
     l.ground_albedo = r.albedo;
     l.exposure = r.gains();
+    // The sky the props and the ground receive is the photo's colour of it: `ambient` is that
+    // sky (same luminance, so the shadow density above is unchanged), for the JSON, the ground's
+    // radiance and the scene export (a path tracer's world must be this sky, not the grey one).
+    l.ambient = sky;
     let ground: [f32; 3] = std::array::from_fn(|c| r.albedo[c] * light[c]);
     l.ambient_sh = env.map(|e| e.radiance(sky, ground));
     r

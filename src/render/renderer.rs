@@ -25,6 +25,11 @@ use crate::prop::Prop;
 
 /// Image side (pixels) of the [`Renderer::warm_up`] frame.
 const WARM_UP_SIZE_PX: f64 = 64.0;
+/// Most samples along a texture footprint's long axis (anisotropic filtering; 16 is the usual
+/// hardware maximum and what WebGPU allows): a seat seen at a grazing angle covers a long, thin
+/// stretch of its texture, which one isotropic mip level blurs across its short axis too, where
+/// a path tracer's pixel averages just that stretch.
+const MAX_ANISOTROPY: u16 = 16;
 
 /// The long-lived renderer. Create once; render many frames.
 pub struct Renderer {
@@ -154,6 +159,7 @@ impl Renderer {
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            anisotropy_clamp: MAX_ANISOTROPY,
             ..Default::default()
         });
         let globals_bg = device.create_bind_group(&wgpu::BindGroupDescriptor {
