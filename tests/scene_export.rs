@@ -186,6 +186,21 @@ fn round_trip_reproduces_the_projection_of_the_props_corners() {
             .as_array()
             .unwrap()
             .contains(&"KHR_lights_punctual".into()));
+        // The props' material is the one the renderer shades (both props: glTF roughness 0.8).
+        let mat = &prop.primitives[0].material;
+        let exported = json["materials"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["name"] == "prop material 1")
+            .unwrap();
+        let pbr = &exported["pbrMetallicRoughness"];
+        assert!((pbr["roughnessFactor"].as_f64().unwrap() - f64::from(mat.roughness)).abs() < 1e-6);
+        assert!((pbr["metallicFactor"].as_f64().unwrap() - f64::from(mat.metallic)).abs() < 1e-6);
+        assert!(
+            mat.roughness < 1.0,
+            "{name}: the test needs a prop that is not fully rough"
+        );
     }
 }
 
@@ -222,6 +237,28 @@ fn main_command_exports_the_scene_and_bad_destinations_fail_in_one_line() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
     let h = json["cameras"][0]["extras"]["height_m"].as_f64().unwrap();
     assert!((h - est["camera"]["height_m"].as_f64().unwrap()).abs() < 1e-9);
+    // The light and the camera a reference render needs: the sky (as the JSON's), the sunlit
+    // ground's radiance, the gains on the props (exposure times white balance) and the look's
+    // blur of the layers.
+    let sun = json["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|n| n["name"] == "sun")
+        .unwrap();
+    let l = &est["lighting"];
+    for c in 0..3 {
+        let sky = sun["extras"]["ambient"][c].as_f64().unwrap();
+        assert!((sky - l["sky"][c].as_f64().unwrap()).abs() < 1e-6);
+        let gain = sun["extras"]["exposure"][c].as_f64().unwrap();
+        let want = l["exposure"].as_f64().unwrap() * l["white_balance"][c].as_f64().unwrap();
+        assert!((gain - want).abs() < 1e-5, "{gain} vs {want}");
+        assert!(sun["extras"]["ground_radiance"][c].as_f64().unwrap() > 0.0);
+    }
+    let blur = json["cameras"][0]["extras"]["look_blur_sigma_px"]
+        .as_f64()
+        .unwrap();
+    assert!(blur >= 0.0, "{blur}");
 
     // A missing folder, a .glb name: refused before any work, one line, exit 2, no file.
     for bad in [dir.join("no/such/scene.gltf"), dir.join("scene.glb")] {

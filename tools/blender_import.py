@@ -5,8 +5,12 @@ Usage:  blender --python tools/blender_import.py -- scene.gltf
 It empties the start-up scene, imports the .gltf (Blender's bundled glTF importer), makes its
 camera the scene camera with the exported intrinsics (focal, principal-point shift, the photo's
 resolution), shows the photo as the camera's background image, marks the ground as a Cycles
-shadow catcher, turns on a transparent film, and sets the sun's strength and the world's colour
-from the renderer's lighting. Render (F12) gives the props and their shadows over transparency,
+shadow catcher with a Lambertian material of the exported albedo, turns on a transparent film,
+and sets the sun's strength and the world (the renderer's sky, with the photo's variation) from
+the renderer's lighting. The photo's exposure and white-balance gains (the sun's
+`extras.exposure`) and the look's blur (the camera's `extras.look_blur_sigma_px`), which the
+renderer puts on its props, are not applied: multiply the render by the gains in the compositor
+to match it. Render (F12) gives the props and their shadows over transparency,
 to composite over the photo (the camera's `extras.background`).
 
 The numbers come from the camera's `extras` (see src/scene_export.rs): `focal_px`,

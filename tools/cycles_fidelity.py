@@ -20,6 +20,13 @@ wrote, `prop.png` (straight-alpha sRGB) and `shadow.png` (the matte), and prints
 - mean colour difference on the prop: sum |ours - Cycles| / sum Cycles over the three linear
   channels of the pixels both cover fully (alpha >= 0.99), and the brightness ratio.
 
+Cycles renders with a 1-pixel box pixel filter (the renderer's MSAA resolve); its render then goes
+through the run's camera as our layers did: the photo's exposure and white-balance gains (the sun
+node's `extras.exposure`) on the prop colour and the look's Gaussian blur (the camera's
+`extras.look_blur_sigma_px`) on the props and the catcher's alpha. It also prints the colour
+difference of 3x3 box means of both props (a diagnostic: the shading without the texture's grain)
+and writes `differences.png` (mattes' difference | props' luminance ratio; red where ours is
+more opaque or darker, blue where Cycles' is).
 Both mattes are smoothed with a 3x3 box before comparing (Cycles' per-pixel sampling noise).
 `--percent` renders at a fraction of the photo's resolution (50 or 25; our layers are box-filtered
 to match). Not run in CI: Debian's Blender 3.4.1 (`apt-get install -y blender`), no numpy needed.
