@@ -42,8 +42,12 @@ pub const DEFAULT_SUN_ELEVATION_DEG: f64 = 45.0;
 pub const DEFAULT_SUN_AZIMUTH_DEG: f64 = 45.0;
 /// Shadow softness (0 hard … 1 soft) where neither the user nor the photo's shadows set it.
 pub const DEFAULT_SHADOW_SOFTNESS: f32 = 0.5;
-/// Default libtorch threads for detection.
-pub const DEFAULT_THREADS: usize = 1;
+/// Default libtorch threads for detection: 2, the cores of the machines the project is measured on.
+/// With OpenMP's passive wait ([`crate::torch::prefer_passive_openmp`]) two threads are no slower
+/// than one when the cores are busy, and faster when they are free: whole command with detection,
+/// five alternating pairs at load average 1.4–2.0, median 1.95 → 1.90 s at 12 MP (faster in 5 of
+/// 5) and 1.52 → 1.43 s at 1080p (3 of 5); README, issue 18.
+pub const DEFAULT_THREADS: usize = 2;
 
 /// A bad option value.
 #[derive(Debug, Error)]
