@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{annotation_bbox, test_photos_dir};
+use common::{annotated_test_photos, annotation_bbox, test_photos_dir};
 
 use svm_insert::detect::{iou, Detection, Detector, DetectorOptions, ObjectClass};
 
@@ -36,8 +36,6 @@ fn best<'a>(
 
 #[test]
 fn detections_agree_with_hand_annotations() {
-    let text = std::fs::read_to_string(test_photos_dir().join("annotations.json")).unwrap();
-    let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
     let det = Detector::new(&DetectorOptions {
         threads: 2,
         ..DetectorOptions::default()
@@ -45,13 +43,7 @@ fn detections_agree_with_hand_annotations() {
     .unwrap();
     let mut failures = Vec::new();
     let (mut adults, mut found) = (0, 0);
-    for (name, a) in ann
-        .as_object()
-        .unwrap()
-        .iter()
-        .filter(|(k, _)| k.ends_with(".jpg"))
-    {
-        let img = image::open(test_photos_dir().join(name)).unwrap().to_rgb8();
+    for (name, a, img) in annotated_test_photos() {
         let dets = det.detect(&img).unwrap();
         let people: Vec<[f64; 4]> = a["people"]
             .as_array()

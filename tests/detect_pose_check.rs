@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{annotation_bbox, test_photos_dir};
+use common::{annotated_test_photos, annotation_bbox};
 
 use svm_insert::detect::{iou, nanodet::PoseCheck, tiling::Tiling, Detector, DetectorOptions};
 
@@ -28,18 +28,10 @@ fn detector(pose_check: Option<PoseCheck>) -> Detector {
 
 #[test]
 fn only_whole_upright_skeletons_confirm_doubtful_people() {
-    let text = std::fs::read_to_string(test_photos_dir().join("annotations.json")).unwrap();
-    let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
     let with = detector(DetectorOptions::default().pose_check);
     let without = detector(None);
     let (mut confirmed, mut failures) = (0, Vec::new());
-    for (name, a) in ann
-        .as_object()
-        .unwrap()
-        .iter()
-        .filter(|(k, _)| k.ends_with(".jpg"))
-    {
-        let img = image::open(test_photos_dir().join(name)).unwrap().to_rgb8();
+    for (name, a, img) in annotated_test_photos() {
         assert!(
             without.detect(&img).unwrap().is_empty(),
             "{name}: a box passed the raised thresholds"

@@ -86,3 +86,18 @@ pub fn annotation_bbox(v: &serde_json::Value) -> [f64; 4] {
         .collect();
     [a[0], a[1], a[2], a[3]]
 }
+
+/// The annotated test photos: (file name, its entry of `annotations.json`, the decoded photo).
+pub fn annotated_test_photos() -> Vec<(String, serde_json::Value, image::RgbImage)> {
+    let text = std::fs::read_to_string(test_photos_dir().join("annotations.json")).unwrap();
+    let ann: serde_json::Value = serde_json::from_str(&text).unwrap();
+    ann.as_object()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| k.ends_with(".jpg"))
+        .map(|(name, a)| {
+            let img = image::open(test_photos_dir().join(name)).unwrap().to_rgb8();
+            (name.clone(), a.clone(), img)
+        })
+        .collect()
+}
