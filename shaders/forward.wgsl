@@ -7,6 +7,9 @@ struct VertexOut {
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
+    // Position and normal in the prop's own frame (the sky volume's).
+    @location(3) local: vec3<f32>,
+    @location(4) local_normal: vec3<f32>,
 };
 
 @vertex
@@ -22,6 +25,8 @@ fn vs_main(
     out.world = world.xyz;
     out.normal = instance_normal(inst) * normal;
     out.uv = uv;
+    out.local = position;
+    out.local_normal = normal;
     return out;
 }
 
@@ -31,8 +36,10 @@ const NORMAL_OFFSET_M: f32 = 0.01;
 @fragment
 fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
     var n = normalize(in.normal);
+    var ln = normalize(in.local_normal);
     if (!front) {
         n = -n;
+        ln = -ln;
     }
     let s = material_surface(in.uv, in.world, n);
     let alpha = material_alpha(s.base.a);
@@ -50,7 +57,8 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     // Sky light from above and light bounced off the sunlit ground from below: the photo's
     // environment as spherical harmonics (without a photo, two uniform hemispheres, each over
     // the half of the surface's view it fills).
-    let ambient = ambient_irradiance(s.n);
+    // Less what the prop itself hides of them (under the seat, between the legs).
+    let ambient = ambient_irradiance(s.n) * material_sky_visibility(in.local, ln);
     let v = normalize(globals.cam_to_world[3].xyz - in.world);
     // The photo's exposure and white balance.
     let rgb = material_shade(s, l, v, globals.sun_dir.w, vis, ambient) * globals.exposure.rgb;

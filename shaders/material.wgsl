@@ -16,6 +16,12 @@ struct Material {
     mode: vec4<f32>,
     // x: has a metallic-roughness texture, y: a normal texture, z: an occlusion texture (0/1)
     maps: vec4<f32>,
+    // The prop's sky volume (src/render/occlusion.rs, SkyVolume): its box in the prop's frame
+    // (sky_min.w: the offset off the surface it is read at; sky_max.w: 1 when there is one)
+    // and its texels per axis.
+    sky_min: vec4<f32>,
+    sky_max: vec4<f32>,
+    sky_size: vec4<f32>,
 };
 
 @group(1) @binding(0) var<uniform> material: Material;
@@ -24,6 +30,7 @@ struct Material {
 @group(1) @binding(3) var metallic_roughness_texture: texture_2d<f32>;
 @group(1) @binding(4) var normal_texture: texture_2d<f32>;
 @group(1) @binding(5) var occlusion_texture: texture_2d<f32>;
+@group(1) @binding(6) var sky_volume: texture_3d<f32>;
 
 // Dielectric reflectance at normal incidence (glTF 2.0 Appendix B: F0 = 0.04).
 const DIELECTRIC_F0: f32 = 0.04;
@@ -73,6 +80,23 @@ fn material_surface(uv: vec2<f32>, world: vec3<f32>, n: vec3<f32>) -> Surface {
     }
     s.n = mapped;
     return s;
+}
+
+// The share of the ambient light (sky and ground) that reaches a surface of the prop at `p`
+// with normal `n` (both in the prop's own frame) past the prop itself: the sky volume read a
+// texel off the surface (no texel from inside the prop in the filter), `a + b · n` (1 without
+// a volume).
+fn material_sky_visibility(p: vec3<f32>, n: vec3<f32>) -> f32 {
+    if (material.sky_max.w < 0.5) {
+        return 1.0;
+    }
+    let size = material.sky_size.xyz;
+    let span = max(material.sky_max.xyz - material.sky_min.xyz, vec3<f32>(1e-6));
+    let q = clamp((p + n * material.sky_min.w - material.sky_min.xyz) / span, vec3<f32>(0.0), vec3<f32>(1.0));
+    // Texel centres span the box: texel i at i / (size − 1) of it.
+    let uvw = (0.5 + q * (size - 1.0)) / size;
+    let t = textureSampleLevel(sky_volume, base_sampler, uvw, 0.0);
+    return clamp(t.a + dot(t.rgb * 2.0 - 1.0, n), 0.0, 1.0);
 }
 
 // Alpha of the surface under the material's alpha mode; negative = discard the fragment.

@@ -10,6 +10,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use wgpu::util::DeviceExt;
 
+use super::occlusion::SkyVolume;
 use super::RenderError;
 use crate::prop::{AlphaMode, Primitive, Prop, Texture};
 
@@ -46,6 +47,14 @@ struct MaterialUniform {
     mode: [f32; 4],
     /// has a metallic-roughness, a normal, an occlusion texture
     maps: [f32; 4],
+    /// The prop's sky volume ([`SkyVolume`]): the box's lower corner (prop frame) and the
+    /// offset off the surface it is read at (one texel: the filter then mixes no texel from
+    /// inside the surface, whose rays start within the prop).
+    sky_min: [f32; 4],
+    /// The box's upper corner and whether there is a volume (0/1).
+    sky_max: [f32; 4],
+    /// Its texels per axis.
+    sky_size: [f32; 4],
 }
 
 impl MaterialUniform {
@@ -72,8 +81,66 @@ impl MaterialUniform {
                 flag(m.occlusion.is_some()),
                 0.0,
             ],
+            sky_min: [0.0; 4],
+            sky_max: [1.0, 1.0, 1.0, 0.0],
+            sky_size: [1.0; 4],
         }
     }
+
+    /// With the prop's sky volume.
+    fn with_sky(mut self, sky: Option<&SkyVolume>) -> Self {
+        if let Some(v) = sky {
+            let size = v.size.map(|s| s as f32);
+            let texel = (v.max - v.min) / (Vec3::from_array(size) - 1.0).max(Vec3::ONE);
+            self.sky_min = [v.min.x, v.min.y, v.min.z, texel.max_element()];
+            self.sky_max = [v.max.x, v.max.y, v.max.z, 1.0];
+            self.sky_size = [size[0], size[1], size[2], 0.0];
+        }
+        self
+    }
+}
+
+/// The sky volume as an `Rgba8Unorm` 3D texture: `b` (−1..1) as `0.5 + 0.5 b` in rgb, `a` in
+/// alpha; a 1×1×1 texture of open sky without a volume.
+fn upload_sky(ctx: &UploadContext<'_>, sky: Option<&SkyVolume>) -> wgpu::TextureView {
+    let unit = |x: f32| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+    let (size, data) = match sky {
+        Some(v) => (
+            v.size.map(|s| s as u32),
+            v.data
+                .iter()
+                .flat_map(|t| {
+                    [
+                        unit(0.5 + 0.5 * t[0]),
+                        unit(0.5 + 0.5 * t[1]),
+                        unit(0.5 + 0.5 * t[2]),
+                        unit(t[3]),
+                    ]
+                })
+                .collect::<Vec<u8>>(),
+        ),
+        None => ([1, 1, 1], vec![128, 128, 128, 255]),
+    };
+    let tex = ctx.device.create_texture_with_data(
+        ctx.queue,
+        &wgpu::TextureDescriptor {
+            label: Some("sky volume"),
+            size: wgpu::Extent3d {
+                width: size[0],
+                height: size[1],
+                depth_or_array_layers: size[2],
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        &data,
+    );
+    tex.create_view(&wgpu::TextureViewDescriptor::default())
 }
 
 /// A texture with its mip chain on the GPU: sRGB (base colour) or linear (data maps).
@@ -153,6 +220,16 @@ pub fn material_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
             texture_entry(3),
             texture_entry(4),
             texture_entry(5),
+            wgpu::BindGroupLayoutEntry {
+                binding: 6,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D3,
+                    multisampled: false,
+                },
+                count: None,
+            },
         ],
     })
 }
@@ -183,9 +260,14 @@ pub struct UploadContext<'a> {
     pub max_texture_dimension: u32,
 }
 
-/// Upload a prop. Errors on an empty prop, inconsistent arrays, out-of-range indices or a
-/// malformed texture.
-pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderError> {
+/// Upload a prop, with its sky volume (from its [`super::occlusion::OcclusionMap`]) if any.
+/// Errors on an empty prop, inconsistent arrays, out-of-range indices or a malformed texture.
+pub fn upload(
+    ctx: &UploadContext<'_>,
+    prop: &Prop,
+    sky: Option<&SkyVolume>,
+) -> Result<GpuProp, RenderError> {
+    let sky_view = upload_sky(ctx, sky);
     let mut bounds_min = Vec3::splat(f32::INFINITY);
     let mut bounds_max = Vec3::splat(f32::NEG_INFINITY);
     let mut primitives = Vec::with_capacity(prop.primitives.len());
@@ -224,7 +306,7 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("material"),
-                contents: bytemuck::bytes_of(&MaterialUniform::of(prim)),
+                contents: bytemuck::bytes_of(&MaterialUniform::of(prim).with_sky(sky)),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
         let m = &prim.material;
@@ -265,6 +347,10 @@ pub fn upload(ctx: &UploadContext<'_>, prop: &Prop) -> Result<GpuProp, RenderErr
                 wgpu::BindGroupEntry {
                     binding: 5,
                     resource: view(3),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: wgpu::BindingResource::TextureView(&sky_view),
                 },
             ],
         });

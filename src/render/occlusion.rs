@@ -1,7 +1,9 @@
 //! The sky occlusion of the ground around a prop, from its real geometry: how much of the sky a
 //! point on the ground cannot see because the prop is in the way (cosine-weighted, 0 = open
 //! sky, 1 = none), computed once per prop on the CPU ([`occlusion_map`]) in the prop's own frame,
-//! uploaded with it and sampled by the ground pass for every instance.
+//! uploaded with it and sampled by the ground pass for every instance. From the same voxels and
+//! that map, the [`SkyVolume`]: how much of the ambient light the prop's own surfaces receive
+//! past the prop (under the seat, between the legs), read by the forward pass.
 //!
 //! # The method
 //! The prop's surface is sampled into voxels: a grid over its x/z extent with 32 height slices
@@ -45,7 +47,36 @@ pub struct OcclusionMap {
     /// The prop's mean albedo (linear luminance, area-weighted): what the occluding surfaces
     /// reflect back onto the ground of the light the ground sends up to them.
     pub albedo: f32,
+    /// The sky the prop hides from its own surfaces ([`SkyVolume`]); `None` for a prop
+    /// without occupied voxels.
+    pub sky: Option<SkyVolume>,
 }
+
+/// The ambient light a point near the prop receives, against the open ground's, as a volume
+/// over the prop's bounds (prop frame): per texel `[bx, by, bz, a]`, the visibility of the
+/// surroundings for a surface of normal `n` there being `a + b · n` (clamped to 0..1). It is
+/// the order-1 spherical-harmonic projection of what rays from the texel meet, convolved with
+/// the cosine lobe (Ramamoorthi & Hanrahan 2001: the order-1 band's cosine factor is 2/3 of
+/// the constant's, so `a` = the mean and `b` = 2 × the direction-weighted mean over the
+/// sphere): 1 for the open sky, 1 − the ground's contact shadow for the ground (its sky light
+/// there), the prop's albedo for its own surfaces (lit, as the ground's occluders are, like
+/// the open).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkyVolume {
+    /// Texels per axis (x, y, z).
+    pub size: [usize; 3],
+    /// Row-major, x fastest, then y, then z.
+    pub data: Vec<[f32; 4]>,
+    /// The covered box (prop frame).
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+/// Texels of the sky volume along the prop's longest side (a 1 m chair: ~4 cm texels, the
+/// scale of its legs and rails).
+pub const SKY_VOLUME_TEXELS: usize = 24;
+/// Rays per sky-volume texel, Fibonacci-spread over the sphere.
+const SKY_RAYS: usize = 64;
 
 /// Area-weighted mean luminance of the prop's base colour (times its texture's mean).
 pub fn mean_albedo(prop: &Prop) -> f32 {
@@ -322,11 +353,136 @@ pub fn occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
             }
         });
     }
+    let albedo = mean_albedo(prop);
+    let sky = sky_volume(&vox, &data, albedo, prop);
     Some(OcclusionMap {
         data,
         centre,
         half_side,
-        albedo: mean_albedo(prop),
+        albedo,
+        sky,
+    })
+}
+
+/// `SKY_RAYS` directions evenly spread over the sphere (a Fibonacci lattice).
+fn sphere_directions() -> Vec<Vec3> {
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    (0..SKY_RAYS)
+        .map(|k| {
+            let y = 1.0 - 2.0 * (k as f32 + 0.5) / SKY_RAYS as f32;
+            let r = (1.0 - y * y).max(0.0).sqrt();
+            let a = golden * k as f32;
+            Vec3::new(r * a.cos(), y, r * a.sin())
+        })
+        .collect()
+}
+
+/// The sky volume of a prop (see [`SkyVolume`]) from its voxels and its ground occlusion map
+/// (`ground`: [`OcclusionMap::data`] over the voxels' square); `None` for a prop without
+/// bounds.
+fn sky_volume(vox: &Voxels, ground: &[f32], albedo: f32, prop: &Prop) -> Option<SkyVolume> {
+    let b = prop.bounds()?;
+    let base = b.min.y;
+    let size_v = b.size();
+    let longest = size_v.max_element();
+    if !(longest.is_finite() && longest > 0.0) {
+        return None;
+    }
+    let texel = longest / SKY_VOLUME_TEXELS as f32;
+    let size = [size_v.x, size_v.y, size_v.z].map(|s| ((s / texel).ceil() as usize).max(2));
+    // The volume's texel centres span the bounds (its edges half a texel outside).
+    let min = b.min;
+    let max = b.max;
+    let height = vox.dz * SLICES as f32;
+    let dirs = sphere_directions();
+    // Three steps per two voxels: a ray crosses no voxel unseen but at a corner.
+    let step = 0.75 * vox.cell.min(vox.dz);
+    // A ray leaves the surface it starts on (within a texel of it) before it can be blocked:
+    // the texels sampled just off a surface must not see that surface itself.
+    let skip = texel;
+    let ground_at = |x: f32, z: f32| -> f32 { vox.cell_of(x, z).map_or(0.0, |c| ground[c]) };
+    let occupied = |q: Vec3| -> bool {
+        if q.y < 0.0 || q.y >= height {
+            return false;
+        }
+        let s = ((q.y / vox.dz) as u32).min(SLICES - 1);
+        vox.cell_of(q.x, q.z)
+            .is_some_and(|c| vox.mask[c] >> s & 1 != 0)
+    };
+    let [occ_lo, occ_hi] = vox.occupied_bounds()?;
+    // Distance along `d` from `p` (inside the box) to where it leaves the occupied cells' box.
+    let exit = |p: Vec3, d: Vec3| -> f32 {
+        let mut t = f32::INFINITY;
+        for (o, v, lo, hi) in [
+            (p.x, d.x, occ_lo.x, occ_hi.x),
+            (p.y, d.y, 0.0, height),
+            (p.z, d.z, occ_lo.y, occ_hi.y),
+        ] {
+            if v > 1e-9 {
+                t = t.min((hi - o) / v);
+            } else if v < -1e-9 {
+                t = t.min((lo - o) / v);
+            }
+        }
+        t.max(0.0)
+    };
+    let texel_of = |k: usize| -> [f32; 4] {
+        let (i, j, l) = (
+            k % size[0],
+            (k / size[0]) % size[1],
+            k / (size[0] * size[1]),
+        );
+        let f = |t: usize, m: usize, lo: f32, hi: f32| lo + (hi - lo) * t as f32 / (m - 1) as f32;
+        let p = Vec3::new(
+            f(i, size[0], min.x, max.x),
+            f(j, size[1], min.y, max.y) - base,
+            f(l, size[2], min.z, max.z),
+        );
+        let (mut a, mut bsum) = (0.0f32, Vec3::ZERO);
+        for d in &dirs {
+            // Where the ray meets the ground (none upwards) and what it sees there.
+            let t_ground = if d.y < 0.0 { -p.y / d.y } else { f32::INFINITY };
+            let t_end = t_ground.min(exit(p, *d));
+            let mut v = if t_ground.is_finite() {
+                let g = p + *d * t_ground;
+                1.0 - ground_at(g.x, g.z)
+            } else {
+                1.0
+            };
+            let mut t = skip;
+            while t < t_end {
+                if occupied(p + *d * t) {
+                    v = albedo;
+                    break;
+                }
+                t += step;
+            }
+            a += v;
+            bsum += *d * v;
+        }
+        let m = dirs.len() as f32;
+        let bv = 2.0 * bsum / m;
+        [bv.x, bv.y, bv.z, a / m]
+    };
+    let count = size[0] * size[1] * size[2];
+    let mut data = vec![[0.0f32; 4]; count];
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
+    let per = count.div_ceil(threads);
+    std::thread::scope(|scope| {
+        for (c, chunk) in data.chunks_mut(per).enumerate() {
+            let texel_of = &texel_of;
+            scope.spawn(move || {
+                for (k, v) in chunk.iter_mut().enumerate() {
+                    *v = texel_of(c * per + k);
+                }
+            });
+        }
+    });
+    Some(SkyVolume {
+        size,
+        data,
+        min,
+        max,
     })
 }
 
@@ -391,6 +547,52 @@ mod tests {
         // 0.2 m out from the top's corner: it still hides part of the sky on that side.
         assert!(open < 0.3 && open < centre, "{open}");
         assert!(m.data.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    /// The sky volume's visibility at the texel nearest `p` for normal `n` (as the shader reads
+    /// it, without the filtering).
+    fn sky_at(v: &SkyVolume, p: Vec3, n: Vec3) -> f32 {
+        let q = (p - v.min) / (v.max - v.min);
+        let idx =
+            |k: usize, q: f32| ((q * (v.size[k] - 1) as f32).round() as usize).min(v.size[k] - 1);
+        let (i, j, l) = (idx(0, q.x), idx(1, q.y), idx(2, q.z));
+        let t = v.data[(l * v.size[1] + j) * v.size[0] + i];
+        (t[3] + Vec3::new(t[0], t[1], t[2]).dot(n)).clamp(0.0, 1.0)
+    }
+
+    #[test]
+    fn under_a_table_top_gets_less_ambient_light_than_on_it() {
+        // A 0.8 m table: a 1 m square top 4 cm thick on four 4 cm legs.
+        let mut prims = vec![cuboid(
+            Vec3::new(-0.5, 0.76, -0.5),
+            Vec3::new(0.5, 0.8, 0.5),
+        )];
+        for (x, z) in [(-0.46, -0.46), (0.46, -0.46), (-0.46, 0.46), (0.46, 0.46)] {
+            prims.push(cuboid(
+                Vec3::new(x - 0.02, 0.0, z - 0.02),
+                Vec3::new(x + 0.02, 0.76, z + 0.02),
+            ));
+        }
+        for p in &mut prims {
+            p.base_color = [0.3, 0.3, 0.3, 1.0];
+        }
+        let m = occlusion_map(&Prop { primitives: prims }).unwrap();
+        let v = m.sky.as_ref().unwrap();
+        let top = sky_at(v, Vec3::new(0.0, 0.8, 0.0), Vec3::Y);
+        let under = sky_at(v, Vec3::new(0.0, 0.74, 0.0), -Vec3::Y);
+        // Under the top: the ground it faces is in the table's contact shadow.
+        let floor = 1.0 - at(&m, 0.0, 0.0);
+        // The top's upper side sees the open sky (only its own plane in the way).
+        assert!(top > 0.9, "{top}");
+        assert!(under < 0.8 * top, "{under} vs {top}");
+        assert!(
+            under < floor + 0.15 && under > 0.5 * floor,
+            "{under} vs ground {floor}"
+        );
+        // Right under the top, facing up: the dark top (albedo 0.3) fills most of its view.
+        let below = sky_at(v, Vec3::new(0.0, 0.7, 0.0), Vec3::Y);
+        assert!(below < 0.5, "{below}");
+        assert!(v.data.iter().all(|t| (0.0..=1.0).contains(&t[3])));
     }
 
     #[test]

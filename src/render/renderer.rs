@@ -357,6 +357,7 @@ impl Renderer {
                 max_texture_dimension: self.ctx.max_texture_dimension,
             },
             prop,
+            occlusion.and_then(|m| m.sky.as_ref()),
         )
         .map(|mut g| {
             g.occlusion =
