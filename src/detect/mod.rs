@@ -284,14 +284,15 @@ impl Default for DetectorOptions {
     }
 }
 
-/// NanoDet-m 416×416, fp16-stored TorchScript (assets/models/PROVENANCE.md).
+/// NanoDet-m 416×416, frozen f32 TorchScript (assets/models/PROVENANCE.md).
 #[cfg(svm_torch)]
 static NANODET_PT: &[u8] = include_bytes!("../../assets/models/nanodet-416.pt");
-/// MoveNet MultiPose Lightning 256×256, fp16-stored TorchScript (assets/models/PROVENANCE.md).
+/// MoveNet MultiPose Lightning 256×256, frozen f32 TorchScript (assets/models/PROVENANCE.md).
 #[cfg(svm_torch)]
 static MOVENET_PT: &[u8] = include_bytes!("../../assets/models/movenet-multipose-256.pt");
 
-/// Loads a fp16-stored TorchScript module from memory and upcasts it to f32 on the CPU.
+/// Loads a TorchScript module from memory onto the CPU in f32 (the detector models are frozen f32
+/// already, `tools/freeze_models.sh`; a module with fp16 parameters is upcast).
 #[cfg(svm_torch)]
 pub(crate) fn load_module(what: &str, bytes: &[u8]) -> Result<CModule> {
     let mut m = CModule::load_data_on_device(&mut std::io::Cursor::new(bytes), Device::Cpu)

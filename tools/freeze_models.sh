@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Freeze the two detector models in place: assets/models/nanodet-416.pt and
+# movenet-multipose-256.pt become frozen f32 TorchScript (tools/freeze_torchscript.cpp: one inlined
+# graph, parameters as constants; outputs bit-identical to the unfrozen modules on seeded inputs).
+# A model frozen already is left as it is. Needs g++ and LIBTORCH (libtorch 2.13.0, as for the
+# build; tools/install-libtorch.sh). Runs once after tools/convert.sh; its outputs are committed.
+#
+#   WORK  scratch directory for the compiled tool (default: a new mktemp -d)
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+: "${LIBTORCH:?set LIBTORCH to libtorch 2.13.0 (export LIBTORCH=\"\$(tools/install-libtorch.sh | tail -n1)\")}"
+WORK="${WORK:-$(mktemp -d)}"
+MODELS="$ROOT/assets/models"
+
+g++ -O2 -std=c++20 -w "$ROOT/tools/freeze_torchscript.cpp" -o "$WORK/freeze_torchscript" \
+    -I"$LIBTORCH/include" -I"$LIBTORCH/include/torch/csrc/api/include" \
+    -L"$LIBTORCH/lib" -Wl,-rpath,"$LIBTORCH/lib" -ltorch_cpu -lc10
+
+freeze() { # NAME KIND D0 D1 D2 D3: freeze MODELS/NAME through a temporary file, then rename
+    local tmp="$WORK/$1"
+    rm -f "$tmp"
+    "$WORK/freeze_torchscript" "$MODELS/$1" "$tmp" "${@:2}"
+    if [ -f "$tmp" ]; then mv "$tmp" "$MODELS/$1"; fi
+}
+freeze nanodet-416.pt float 1 3 416 416
+freeze movenet-multipose-256.pt int32 1 256 256 3
+sha256sum "$MODELS/nanodet-416.pt" "$MODELS/movenet-multipose-256.pt"
