@@ -126,10 +126,14 @@ struct Voxels {
 
 impl Voxels {
     fn cell_of(&self, x: f32, z: f32) -> Option<usize> {
-        let i = ((x - self.origin.x) / self.cell).floor();
-        let j = ((z - self.origin.y) / self.cell).floor();
+        // `u` lies in [0, n) exactly when its floor lies in 0..n, and for such `u` the cast's
+        // truncation is the floor: the cell of the floors without calling `floorf` (a libm call
+        // on baseline x86-64, ~10 % of a prop's occlusion-map time; the ray marches call this
+        // at every step). NaN fails the test as it failed the floors'.
         let n = self.n as f32;
-        (i >= 0.0 && j >= 0.0 && i < n && j < n).then(|| j as usize * self.n + i as usize)
+        let u = (x - self.origin.x) / self.cell;
+        let v = (z - self.origin.y) / self.cell;
+        (u >= 0.0 && v >= 0.0 && u < n && v < n).then(|| v as usize * self.n + u as usize)
     }
 
     /// The x/z rectangle (prop frame, `[min, max]`) of the occupied cells, grown by one cell so
