@@ -117,9 +117,19 @@ impl NanoDet {
     /// is fixed at 1 (its channel shuffles reshape with batch 1: a `[B, 3, 416, 416]` batch gives
     /// wrong scores), so views go side by side in one tensor instead.
     pub fn forward_strip(&self, input: &Tensor, views: usize) -> Result<(Vec<f32>, Vec<f32>)> {
+        // Channels-last (NHWC strides behind the NCHW shape; tch has no memory-format API, a
+        // permuted contiguous copy is that layout): oneDNN's convolutions then run without
+        // reordering every activation to and from their blocked layout, and the max pool takes
+        // ATen's vectorised channels-last kernel. The same boxes (differences ~1e-5 px); the
+        // detect step 1920×1080 426 → 244 ms on one thread (examples/bench_detect.rs, README).
+        let cl = input
+            .f_permute([0, 2, 3, 1])
+            .and_then(|t| t.f_contiguous())
+            .and_then(|t| t.f_permute([0, 3, 1, 2]))
+            .map_err(torch_err("NanoDet channels-last"))?;
         let out = self
             .module
-            .forward_is(&[tch::IValue::Tensor(input.shallow_clone())])
+            .forward_is(&[tch::IValue::Tensor(cl)])
             .map_err(torch_err("NanoDet forward"))?;
         let (s, b) = match out {
             tch::IValue::Tuple(v) if v.len() == 2 => {
