@@ -176,6 +176,27 @@ impl Browser {
         }
     }
 
+    /// Waits until a second page of the same origin (`url`, opened in a new target) reads
+    /// `expr` as `want`, then closes it. Chromium hands a page's localStorage writes to its
+    /// browser process asynchronously, and a reloaded page can read them from there before the
+    /// last write has arrived (seen once under CPU load: the reloaded study page had the state
+    /// of before its last two answers); a page that sees them has read them after they arrived.
+    fn wait_for_in_other_page(&mut self, url: &str, expr: &str, want: Value) {
+        let target =
+            self.browser_call("Target.createTarget", json!({"url": url}))["targetId"].clone();
+        let att = self.browser_call(
+            "Target.attachToTarget",
+            json!({"targetId": target, "flatten": true}),
+        );
+        let mine = std::mem::replace(
+            &mut self.session,
+            Some(att["sessionId"].as_str().unwrap().to_owned()),
+        );
+        self.wait_for(expr, want);
+        self.session = mine;
+        self.browser_call("Target.closeTarget", json!({"targetId": target}));
+    }
+
     fn key(&mut self, key: &str) {
         let (code, vk, text) = match key {
             "ArrowLeft" => ("ArrowLeft", 37, ""),
@@ -336,6 +357,12 @@ fn study_page_answers_export_and_report() {
     b.wait_for("document.body.dataset.pair", json!("p002"));
     b.key("1");
     b.wait_for("document.body.dataset.pair", json!("p003"));
+    let url = format!("file://{}", study.join("index.html").display());
+    b.wait_for_in_other_page(
+        &url,
+        "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered",
+        json!("2"),
+    );
     b.call("Page.reload", json!({}));
     b.wait_for(
         "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered",
