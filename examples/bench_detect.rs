@@ -13,7 +13,9 @@
 //! references by class and height band (found: a detection of the same class at IoU ≥ 0.5; found
 //! and usable: that detection also judged usable), the precision against every labelled object
 //! (a detection matches one labelled object of a compatible class one-to-one at IoU ≥ 0.5; one
-//! lying mostly in a `DontCare` region counts neither way; any other counts against), the frames
+//! lying mostly in `DontCare` regions counts neither way, by two rules printed side by side: half of
+//! it in a single region, as KITTI's devkit, or half of it in their union; any other counts
+//! against), the frames
 //! with at least one correct usable detection and the time per frame (`Detector::detect`), then
 //! every miss and wrong box (and, with `BENCH_DETECT_VERBOSE` set, every correct one).
 use std::path::Path;
@@ -300,8 +302,39 @@ mod labels {
 
     /// The usual detection criterion (PASCAL VOC, KITTI's 2D benchmark for pedestrians).
     const MATCH_IOU: f64 = 0.5;
-    /// A detection lies in a `DontCare` region when this fraction of its area is inside one.
+    /// A detection lies in `DontCare` regions when more than this fraction of its area is inside
+    /// them: KITTI's devkit (`evaluate_object.cpp`, `boxoverlap(det, dc, 0) > 0.5`, the
+    /// intersection over the detection's area) asks it of a single region; the union rule of the
+    /// same fraction is printed beside it ([`DontCareRule`]).
     const DONT_CARE_FRACTION: f64 = 0.5;
+
+    /// How a detection that matches no labelled object is found to lie in `DontCare` regions.
+    /// KITTI's annotators mark a row of distant or hidden cars as several adjacent `DontCare`
+    /// boxes, one per car or group; a detection of one car-sized stretch of such a row can lie
+    /// across two of them with neither holding half of it. The issue's "DontCare regions neither
+    /// count for nor against" reads naturally as the regions' area, their union; KITTI's own
+    /// per-region rule is kept as the first number. (KITTI also ignores detections under its
+    /// minimum height, 25 px at its moderate level; not done here: the detector reports cars
+    /// from 12 px and uses them as references, so their wrong boxes count.)
+    #[derive(Clone, Copy)]
+    enum DontCareRule {
+        /// More than [`DONT_CARE_FRACTION`] of the detection inside one region (KITTI's devkit).
+        PerRegion,
+        /// More than [`DONT_CARE_FRACTION`] of the detection inside the union of the regions.
+        Union,
+    }
+
+    impl DontCareRule {
+        fn ignores(self, d: &[f64; 4], regions: &[[f64; 4]]) -> bool {
+            let limit = DONT_CARE_FRACTION * svm_insert_torch::detect::area(d);
+            match self {
+                Self::PerRegion => regions
+                    .iter()
+                    .any(|c| svm_insert_torch::detect::intersection(d, c) > limit),
+                Self::Union => svm_insert_torch::detect::covered_by_union(d, regions) > limit,
+            }
+        }
+    }
     /// Smallest usable references the targets count (the issue's bands): cars 25 px, people 40 px.
     const MIN_CAR_PX: f64 = 25.0;
     /// See [`MIN_CAR_PX`].
@@ -396,6 +429,8 @@ mod labels {
         let (mut target, mut all) = (Counts::default(), Counts::default());
         let (mut tp, mut fp, mut ignored) = (0usize, 0usize, 0usize);
         let (mut usable_tp, mut usable_fp) = (0usize, 0usize);
+        // the same by the union rule
+        let (mut fp_union, mut ignored_union, mut usable_fp_union) = (0usize, 0usize, 0usize);
         let (mut frames_ref, mut frames_any) = (0usize, 0usize);
         let mut times = Vec::new();
         let mut lines = Vec::new();
@@ -445,22 +480,39 @@ mod labels {
                     correct[di] = true;
                     tp += 1;
                     usable_tp += usize::from(d.usable);
-                } else if dc.iter().any(|c| {
-                    svm_insert_torch::detect::intersection(&d.bbox_px, c)
-                        >= DONT_CARE_FRACTION * svm_insert_torch::detect::area(&d.bbox_px)
-                }) {
-                    ignored += 1;
                 } else {
-                    fp += 1;
-                    usable_fp += usize::from(d.usable);
-                    lines.push(format!(
-                        "  {}: unmatched {:?} {:?} score {:.2} ({})",
-                        f.file,
-                        d.class,
-                        d.bbox_px.map(|v| v.round()),
-                        d.score,
-                        d.reason
-                    ));
+                    let per_region = DontCareRule::PerRegion.ignores(&d.bbox_px, &dc);
+                    let union = DontCareRule::Union.ignores(&d.bbox_px, &dc);
+                    if per_region {
+                        ignored += 1;
+                    } else {
+                        fp += 1;
+                        usable_fp += usize::from(d.usable);
+                    }
+                    if union {
+                        ignored_union += 1;
+                    } else {
+                        fp_union += 1;
+                        usable_fp_union += usize::from(d.usable);
+                    }
+                    if !per_region {
+                        let area = svm_insert_torch::detect::area(&d.bbox_px);
+                        lines.push(format!(
+                            "  {}: unmatched {:?} {:?} score {:.2} ({}); in DontCare: {:.2} in one region, {:.2} in their union{}",
+                            f.file,
+                            d.class,
+                            d.bbox_px.map(|v| v.round()),
+                            d.score,
+                            d.reason,
+                            dc.iter()
+                                .map(|c| svm_insert_torch::detect::intersection(&d.bbox_px, c))
+                                .fold(0.0, f64::max)
+                                / area.max(1e-9),
+                            svm_insert_torch::detect::covered_by_union(&d.bbox_px, &dc)
+                                / area.max(1e-9),
+                            if union { " (ignored by the union rule)" } else { "" }
+                        ));
+                    }
                 }
             }
             frames_any += usize::from(dets.iter().any(|d| d.usable));
@@ -548,10 +600,21 @@ mod labels {
         println!();
         println!("| detections | correct | wrong | in DontCare | precision |");
         println!("| --- | --- | --- | --- | --- |");
-        println!("| all | {tp} | {fp} | {ignored} | {} |", pct(tp, tp + fp));
         println!(
-            "| judged usable | {usable_tp} | {usable_fp} | | {} |",
+            "| all, DontCare per region (KITTI devkit) | {tp} | {fp} | {ignored} | {} |",
+            pct(tp, tp + fp)
+        );
+        println!(
+            "| all, DontCare union | {tp} | {fp_union} | {ignored_union} | {} |",
+            pct(tp, tp + fp_union)
+        );
+        println!(
+            "| judged usable, per region | {usable_tp} | {usable_fp} | | {} |",
             pct(usable_tp, usable_tp + usable_fp)
+        );
+        println!(
+            "| judged usable, union | {usable_tp} | {usable_fp_union} | | {} |",
+            pct(usable_tp, usable_tp + usable_fp_union)
         );
         println!();
         times.sort_by(f64::total_cmp);

@@ -540,9 +540,74 @@ pub fn intersection(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     w * h
 }
 
+/// Area of box `a` covered by the union of `regions` (each counted once where they overlap): the
+/// exact area, by cutting `a` into vertical strips at the regions' left and right edges and
+/// merging the regions' spans within each strip.
+pub fn covered_by_union(a: &[f64; 4], regions: &[[f64; 4]]) -> f64 {
+    let clip: Vec<[f64; 4]> = regions
+        .iter()
+        .map(|r| {
+            [
+                r[0].max(a[0]),
+                r[1].max(a[1]),
+                r[2].min(a[2]),
+                r[3].min(a[3]),
+            ]
+        })
+        .filter(|r| r[2] > r[0] && r[3] > r[1])
+        .collect();
+    let mut xs: Vec<f64> = clip.iter().flat_map(|r| [r[0], r[2]]).collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let mut total = 0.0;
+    for w in xs.windows(2) {
+        let (x0, x1) = (w[0], w[1]);
+        let mut spans: Vec<(f64, f64)> = clip
+            .iter()
+            .filter(|r| r[0] <= x0 && r[2] >= x1)
+            .map(|r| (r[1], r[3]))
+            .collect();
+        spans.sort_by(|p, q| p.0.total_cmp(&q.0));
+        let mut covered = 0.0;
+        let mut cur: Option<(f64, f64)> = None;
+        for (s0, s1) in spans {
+            cur = match cur {
+                Some((c0, c1)) if s0 <= c1 => Some((c0, c1.max(s1))),
+                Some((c0, c1)) => {
+                    covered += c1 - c0;
+                    Some((s0, s1))
+                }
+                None => Some((s0, s1)),
+            };
+        }
+        if let Some((c0, c1)) = cur {
+            covered += c1 - c0;
+        }
+        total += covered * (x1 - x0);
+    }
+    total
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn union_coverage_counts_overlaps_once() {
+        let a = [0.0, 0.0, 10.0, 10.0];
+        // two regions side by side, each under half of the box, together 0.8 of it
+        let left = [-5.0, 0.0, 4.0, 10.0];
+        let right = [6.0, -3.0, 20.0, 10.0];
+        assert_eq!(intersection(&a, &left), 40.0);
+        assert_eq!(intersection(&a, &right), 40.0);
+        assert!((covered_by_union(&a, &[left, right]) - 80.0).abs() < 1e-9);
+        // overlapping regions are not counted twice
+        let mid = [2.0, 2.0, 8.0, 8.0];
+        assert!((covered_by_union(&a, &[left, right, mid]) - 92.0).abs() < 1e-9);
+        assert!((covered_by_union(&a, &[a, a]) - 100.0).abs() < 1e-9);
+        assert_eq!(covered_by_union(&a, &[]), 0.0);
+        assert_eq!(covered_by_union(&a, &[[20.0, 20.0, 30.0, 30.0]]), 0.0);
+    }
 
     #[test]
     fn detector_is_send_and_sync() {
