@@ -56,6 +56,10 @@ pub struct UsabilityOptions {
     /// [`SMALL_REFERENCE_BOX_NOISE_PX`] ([`Detection::box_noise_px`]).
     #[serde(default = "yes")]
     pub small_cars: bool,
+    /// Car boxes lying more than [`HIDDEN_CAR_FRACTION`] inside the box of a nearer car are not
+    /// reported ([`hidden_car`]).
+    #[serde(default = "yes")]
+    pub drop_hidden_cars: bool,
 }
 
 fn yes() -> bool {
@@ -117,6 +121,7 @@ impl Default for UsabilityOptions {
             require_keypoints: true,
             box_only_people: false,
             small_cars: true,
+            drop_hidden_cars: true,
         }
     }
 }
@@ -190,7 +195,51 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
             d.box_noise_px = None;
         }
     }
+    // cars mostly hidden behind a nearer car are dropped last, so that the others' verdicts
+    // (overlapping) still saw them
+    if o.drop_hidden_cars {
+        let hidden: Vec<bool> = (0..boxes.len()).map(|i| hidden_car(i, boxes)).collect();
+        let mut k = 0;
+        dets.retain(|_| {
+            k += 1;
+            !hidden[k - 1]
+        });
+    }
     dets
+}
+
+/// A car box lying more than this fraction of its area inside the box of a nearer car is dropped
+/// ([`hidden_car`]): "mostly inside", the same half as KITTI's test of a detection in a `DontCare`
+/// region. Such a box shows at most half of the car it claims, the rest being behind the nearer
+/// car; or it is a part of that nearer car (a wheel, a window) or a second box on it. NanoDet-m
+/// learnt COCO's visible extents, so its extent is neither the car's whole extent (what a scale
+/// reference needs) nor reliably the visible part; it is never a reference (more than
+/// [`DEFAULT_MAX_COVERED_FRACTION`] hidden: "overlapping") and marks no free ground. On the KITTI
+/// dev frames (examples/bench_detect.rs `--labels`) the three such boxes of the dev frames that
+/// lay 0.62–0.66 inside a nearer car box matched no labelled car, and the one at 0.56 matched
+/// a car KITTI marks as largely occluded (no usable reference) at IoU 0.50; the found usable
+/// references lie at most 0.40 inside one. The usability limit of 0.3 itself would drop that
+/// one (README "Detection").
+pub const HIDDEN_CAR_FRACTION: f64 = 0.5;
+
+/// Whether car box `i` lies more than [`HIDDEN_CAR_FRACTION`] inside the box of a nearer car:
+/// one reaching lower in the image (in front on a common ground plane, as for
+/// [`covered_fraction`]), or as low with a higher score (of two boxes on one car, the less
+/// confident goes). People are not judged so: in a group a person mostly behind another is a
+/// second person (tests/detect_photos.rs, `vtest-0060.jpg`), whose skeleton decides.
+pub fn hidden_car(i: usize, boxes: &[RawBox]) -> bool {
+    let Some(b) = boxes.get(i) else {
+        return false;
+    };
+    let own = area(&b.bbox);
+    b.class == ObjectClass::Car
+        && own > 0.0
+        && boxes.iter().enumerate().any(|(j, c)| {
+            j != i
+                && c.class == ObjectClass::Car
+                && (c.bbox[3] > b.bbox[3] || (c.bbox[3] == b.bbox[3] && c.score > b.score))
+                && intersection(&b.bbox, &c.bbox) > HIDDEN_CAR_FRACTION * own
+        })
 }
 
 /// Why a usable small car is left out ([`judge`]): a reference of full size is in view. A row of
@@ -539,6 +588,49 @@ mod tests {
         assert!(d[3].reason.contains("no keypoints") && d[3].reason.contains("right"));
         assert!(d[4].usable, "{}", d[4].reason);
         assert!(d[0].amodal_bbox_px.is_some() && d[4].amodal_bbox_px.is_none());
+    }
+
+    #[test]
+    fn cars_mostly_inside_a_nearer_car_box_are_dropped() {
+        let car = |bbox, score| RawBox {
+            class: ObjectClass::Car,
+            bbox,
+            score,
+            keypoints: None,
+        };
+        let boxes = vec![
+            // a near car
+            car([100.0, 100.0, 300.0, 220.0], 0.7),
+            // two thirds of it inside the near car, its bottom higher: behind it (or a part of it)
+            car([260.0, 110.0, 320.0, 190.0], 0.6),
+            // 0.4 inside: a car beside it, partly hidden, stays (not usable: overlapping)
+            car([280.0, 120.0, 330.0, 200.0], 0.6),
+            // in front of the near car (lower bottom): not hidden by it
+            car([250.0, 150.0, 290.0, 240.0], 0.5),
+            // two boxes on one car, bottoms level: the less confident goes
+            car([400.0, 100.0, 460.0, 150.0], 0.6),
+            car([405.0, 100.0, 462.0, 150.0], 0.5),
+            // a person inside the near car's box is no car
+            RawBox {
+                class: ObjectClass::Person,
+                bbox: [150.0, 120.0, 170.0, 190.0],
+                score: 0.6,
+                keypoints: None,
+            },
+        ];
+        let o = UsabilityOptions::default();
+        let d = judge(&boxes, 640, 400, &o);
+        let kept: Vec<[f64; 4]> = d.iter().map(|d| d.bbox_px).collect();
+        let want: Vec<[f64; 4]> = [0, 2, 3, 4, 6].iter().map(|&i| boxes[i].bbox).collect();
+        assert_eq!(kept, want);
+        // the hidden box still counted for the others' verdicts: the partly hidden car is
+        // overlapping
+        assert_eq!(d[1].reason, "overlapping");
+        let off = UsabilityOptions {
+            drop_hidden_cars: false,
+            ..UsabilityOptions::default()
+        };
+        assert_eq!(judge(&boxes, 640, 400, &off).len(), boxes.len());
     }
 
     #[test]
