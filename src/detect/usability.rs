@@ -13,6 +13,9 @@
 //! - `overlapping`: a large part of the box is covered by an object in front of it (whose box
 //!   reaches lower in the image, i.e. nearer the camera on a common ground plane).
 //!
+//! A car box lying mostly inside the box of a nearer car is not reported at all ([`hidden_car`],
+//! [`UsabilityOptions::drop_hidden_cars`]), after the other boxes' verdicts.
+//!
 //! # Conventions
 //! Boxes and keypoints in image pixels, as in [`super`]. A keypoint counts as visible when its score
 //! is at least [`UsabilityOptions::min_keypoint_score`].
@@ -215,11 +218,11 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
 /// learnt COCO's visible extents, so its extent is neither the car's whole extent (what a scale
 /// reference needs) nor reliably the visible part; it is never a reference (more than
 /// [`DEFAULT_MAX_COVERED_FRACTION`] hidden: "overlapping") and marks no free ground. On the KITTI
-/// dev frames (examples/bench_detect.rs `--labels`) the three such boxes of the dev frames that
-/// lay 0.62–0.66 inside a nearer car box matched no labelled car, and the one at 0.56 matched
-/// a car KITTI marks as largely occluded (no usable reference) at IoU 0.50; the found usable
-/// references lie at most 0.40 inside one. The usability limit of 0.3 itself would drop that
-/// one (README "Detection").
+/// dev frames (examples/bench_detect.rs `--labels`) the three boxes lying 0.62–0.66 inside a
+/// nearer car box matched no labelled car, one at 0.54 lay in a `DontCare` region, and the one at
+/// 0.56 matched a car KITTI marks as largely occluded (no usable reference) at IoU 0.50; the
+/// found usable references lie at most 0.40 inside one, so the usability limit of 0.3 would drop
+/// one of them (README "Detection").
 pub const HIDDEN_CAR_FRACTION: f64 = 0.5;
 
 /// Whether car box `i` lies more than [`HIDDEN_CAR_FRACTION`] inside the box of a nearer car:
