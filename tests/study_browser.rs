@@ -188,10 +188,9 @@ impl Browser {
             "Target.attachToTarget",
             json!({"targetId": target, "flatten": true}),
         );
-        let mine = std::mem::replace(
-            &mut self.session,
-            Some(att["sessionId"].as_str().unwrap().to_owned()),
-        );
+        let mine = self
+            .session
+            .replace(att["sessionId"].as_str().unwrap().to_owned());
         self.wait_for(expr, want);
         self.session = mine;
         self.browser_call("Target.closeTarget", json!({"targetId": target}));
