@@ -48,7 +48,8 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     }
     let l = globals.sun_dir.xyz;
     var vis = 1.0;
-    if (dot(s.n, l) > 0.0) {
+    // Without sunlight (sun_dir.w = 0) the visibility multiplies 0: not looked up.
+    if (globals.sun_dir.w > 0.0 && dot(s.n, l) > 0.0) {
         // The pixel in the frame's rectangle, as the ground pass numbers it (the forward
         // target is the props' own rectangle inside it): the same sampling-disc turn per pixel.
         let pixel = in.clip.xy + globals.prop_rect.xy;

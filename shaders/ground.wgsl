@@ -82,7 +82,11 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let t = origin.y / -ray.y;
     let p = origin + ray * t;
     let sun = globals.shadow.w;
-    let vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y, frag.xy);
+    // Without a sun share (no sun) the sun's visibility multiplies 0: not looked up.
+    var vis = 1.0;
+    if (sun > 0.0) {
+        vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y, frag.xy);
+    }
     let sky = 1.0 - sky_occlusion(p.xz);
     var opacity = 1.0 - (sun * vis + (1.0 - sun) * sky);
     if (opacity < MATTE_FLOOR) {

@@ -46,13 +46,24 @@ struct Surface {
     ao: f32,
 };
 
-// The surface at a fragment: textures sampled (all of them, in uniform control flow), the
-// normal perturbed by the normal map. `n` is the interpolated normal, already facing the viewer.
+// The surface at a fragment: textures sampled (in uniform control flow: the maps' flags are
+// uniforms), the normal perturbed by the normal map. `n` is the interpolated normal, already
+// facing the viewer. A map the material lacks is not sampled (its placeholder texture's value
+// is multiplied by 0 or not used below, and each anisotropic sample is costly on llvmpipe).
 fn material_surface(uv: vec2<f32>, world: vec3<f32>, n: vec3<f32>) -> Surface {
     let base_tex = textureSample(base_texture, base_sampler, uv);
-    let mr_tex = textureSample(metallic_roughness_texture, base_sampler, uv);
-    let normal_tex = textureSample(normal_texture, base_sampler, uv);
-    let occ_tex = textureSample(occlusion_texture, base_sampler, uv);
+    var mr_tex = vec4<f32>(1.0);
+    if (material.maps.x > 0.5) {
+        mr_tex = textureSample(metallic_roughness_texture, base_sampler, uv);
+    }
+    var normal_tex = vec4<f32>(0.5, 0.5, 1.0, 1.0);
+    if (material.maps.y > 0.5) {
+        normal_tex = textureSample(normal_texture, base_sampler, uv);
+    }
+    var occ_tex = vec4<f32>(1.0);
+    if (material.maps.z > 0.5) {
+        occ_tex = textureSample(occlusion_texture, base_sampler, uv);
+    }
     let dp1 = dpdx(world);
     let dp2 = dpdy(world);
     let duv1 = dpdx(uv);

@@ -225,8 +225,11 @@ impl Renderer {
         let penumbra_per_depth = fit.depth_range_m * half_angle_tan / fit.texel_m;
         // Ground shadow of each caster corner (along −to_sun), grown by the widest penumbra.
         let grow = penumbra_per_depth.min(MAX_PENUMBRA_TEXELS) * fit.texel_m + fit.texel_m * 2.0;
-        // Eight corners per instance, in the instances' order.
-        for (i, g) in landing.iter().enumerate() {
+        // Eight corners per instance, in the instances' order. Without a sun share on the
+        // ground (no sun) the ground pass casts no sun shadow: only the props and their contact
+        // shadows grow the frame.
+        let sun_on_ground = lighting.shadow_opacity > 0.0;
+        for (i, g) in landing.iter().enumerate().filter(|_| sun_on_ground) {
             for (dx, dz) in [(-grow, -grow), (-grow, grow), (grow, -grow), (grow, grow)] {
                 let p = DVec3::new(g.x + dx, 0.0, g.z + dz);
                 cover.push(p);
@@ -358,8 +361,12 @@ impl Renderer {
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("frame"),
         });
-        self.shadow
-            .encode(&mut encoder, &self.shadow_globals_bg, &instance_buf, &items);
+        // The shadow map is read only where the sun lights something (the ground's sun share,
+        // the props' sun): without a sun it is neither drawn nor cleared.
+        if sun_on_ground || lighting.sun_intensity > 0.0 {
+            self.shadow
+                .encode(&mut encoder, &self.shadow_globals_bg, &instance_buf, &items);
+        }
         self.forward.encode(
             &mut encoder,
             &forward::ForwardTargets {
