@@ -3,17 +3,22 @@
 //!
 //! # Conventions
 //! Colour target [`super::COLOR_FORMAT`] (linear, premultiplied alpha, cleared to transparent);
-//! depth [`super::DEPTH_FORMAT`] with reverse-Z (cleared to 0, `Greater`). Faces are not culled
-//! (props may be open or single-sided); back faces are shaded with the flipped normal.
+//! depth [`super::DEPTH_FORMAT`] with reverse-Z (cleared to 0, `Greater`). Double-sided
+//! materials' back faces are shaded with the flipped normal; single-sided ones' back faces are
+//! culled (the shader discards a back face of a single-sided material: culled, it is not shaded
+//! first — the same pixels, for a closed prop half the fragments).
 
 use super::mesh::vertex_layout;
-use super::shadow::{draw_geometry, instance_runs};
+use super::shadow::{draw_geometry, instance_runs, Pipelines};
 use super::{instance_layout, shaders, DrawItem, COLOR_FORMAT, DEPTH_FORMAT};
 
 /// The forward pipeline.
 #[derive(Debug)]
 pub struct ForwardPass {
+    /// For double-sided materials: no face culled.
     pipeline: wgpu::RenderPipeline,
+    /// For single-sided materials: back faces culled.
+    culled: wgpu::RenderPipeline,
 }
 
 /// Attachments of one forward pass.
@@ -40,41 +45,49 @@ impl ForwardPass {
             bind_group_layouts: &[Some(globals_layout), Some(material_layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("forward"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout()), Some(instance_layout())],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Greater),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: COLOR_FORMAT,
-                    blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        Self { pipeline }
+        let pipeline = |cull_mode: Option<wgpu::Face>| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("forward"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout()), Some(instance_layout())],
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Greater),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        Self {
+            pipeline: pipeline(None),
+            culled: pipeline(Some(wgpu::Face::Back)),
+        }
     }
 
     /// Record the forward pass.
@@ -118,19 +131,22 @@ impl ForwardPass {
         let (w, h) = targets.size;
         pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
         pass.set_scissor_rect(0, 0, w, h);
-        pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, globals, &[]);
         pass.set_vertex_buffer(1, instances.slice(..));
+        let pipelines = Pipelines {
+            double_sided: &self.pipeline,
+            culled: &self.culled,
+        };
         // Opaque and masked props: the nearest fragment wins whatever the order, so each run of
         // instances is one instanced draw per primitive; blended ones keep one draw per instance
         // (the order of their layers is the result).
         for (prop, range) in instance_runs(items) {
             if prop.primitives.iter().any(|p| p.blended) {
                 for index in range {
-                    draw_geometry(&mut pass, prop, index..index + 1, true);
+                    draw_geometry(&mut pass, prop, index..index + 1, Some(&pipelines));
                 }
             } else {
-                draw_geometry(&mut pass, prop, range, true);
+                draw_geometry(&mut pass, prop, range, Some(&pipelines));
             }
         }
     }

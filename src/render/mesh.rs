@@ -181,6 +181,9 @@ pub struct GpuPrimitive {
     pub material: wgpu::BindGroup,
     /// Blended by alpha (`AlphaMode::Blend`): the result depends on the drawing order.
     pub blended: bool,
+    /// Both faces shaded (glTF `doubleSided`); otherwise the forward pass culls back faces,
+    /// which its shader would discard.
+    pub double_sided: bool,
 }
 
 /// A prop on the GPU, ready to be drawn any number of times. Create with
@@ -360,6 +363,7 @@ pub fn upload(
             index_count: prim.indices.len() as u32,
             material,
             blended: matches!(prim.material.alpha_mode, AlphaMode::Blend),
+            double_sided: prim.material.double_sided,
         });
     }
     if primitives.is_empty() {

@@ -105,7 +105,7 @@ impl ShadowPass {
         pass.set_vertex_buffer(1, instances.slice(..));
         // Depth only: the order of the draws does not change the map.
         for (prop, range) in instance_runs(items) {
-            draw_geometry(&mut pass, prop, range, false);
+            draw_geometry(&mut pass, prop, range, None);
         }
     }
 }
@@ -126,16 +126,30 @@ pub fn instance_runs<'a>(items: &[DrawItem<'a>]) -> Vec<(&'a GpuProp, std::ops::
     runs
 }
 
-/// Draw every primitive of `prop` as instance `index`; with `materials`, bind each primitive's
-/// material at group 1.
+/// The forward pass's two pipelines, one per kind of material.
+pub struct Pipelines<'a> {
+    /// Double-sided materials (no face culled).
+    pub double_sided: &'a wgpu::RenderPipeline,
+    /// Single-sided materials (back faces culled).
+    pub culled: &'a wgpu::RenderPipeline,
+}
+
+/// Draw every primitive of `prop` as instances `instances`; with `materials` (the forward
+/// pass), set each primitive's pipeline by its material's sidedness and bind the material at
+/// group 1. Without, the pass's own pipeline draws every face.
 pub fn draw_geometry(
     pass: &mut wgpu::RenderPass<'_>,
     prop: &GpuProp,
     instances: std::ops::Range<u32>,
-    materials: bool,
+    materials: Option<&Pipelines<'_>>,
 ) {
     for prim in &prop.primitives {
-        if materials {
+        if let Some(p) = materials {
+            pass.set_pipeline(if prim.double_sided {
+                p.double_sided
+            } else {
+                p.culled
+            });
             pass.set_bind_group(1, &prim.material, &[]);
         }
         pass.set_vertex_buffer(0, prim.vertices.slice(..));
