@@ -48,8 +48,8 @@ struct Surface {
 
 // The surface at a fragment: textures sampled (in uniform control flow: the maps' flags are
 // uniforms), the normal perturbed by the normal map. `n` is the interpolated normal, already
-// facing the viewer. A map the material lacks is not sampled (its placeholder texture's value
-// is multiplied by 0 or not used below, and each anisotropic sample is costly on llvmpipe).
+// facing the viewer. A map the material lacks is not sampled: its placeholder texture's value
+// would be multiplied by 0 or not used below.
 fn material_surface(uv: vec2<f32>, world: vec3<f32>, n: vec3<f32>) -> Surface {
     let base_tex = textureSample(base_texture, base_sampler, uv);
     var mr_tex = vec4<f32>(1.0);

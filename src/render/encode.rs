@@ -102,8 +102,9 @@ fn grown(have: Option<(u32, u32)>, need: (u32, u32)) -> (u32, u32) {
 }
 
 /// The rectangles the ground pass shades, one per instance (the image of its box, its
-/// footprint's contact-shadow reach and its shadow's landing grown by the widest penumbra, the
-/// points the frame's rectangle covers for all of them), as full-image `[x0, y0, x1, y1]` grown
+/// footprint's contact-shadow reach and — with a sun share on the ground — its shadow's landing
+/// grown by the widest penumbra, the points the frame's rectangle covers for all of them), as
+/// full-image `[x0, y0, x1, y1]` grown
 /// by one matte texel (`scale` pixels: a texel's centre may lie outside a rectangle its area
 /// reaches), and how many there are: 0 (shade the whole frame's rectangle) above
 /// [`MAX_CONTACT_SHADOWS`] instances.
