@@ -122,6 +122,8 @@ impl NanoDet {
         // reordering every activation to and from their blocked layout, and the max pool takes
         // ATen's vectorised channels-last kernel. The same boxes (differences ~1e-5 px); the
         // detect step 1920×1080 426 → 244 ms on one thread (examples/bench_detect.rs, README).
+        // An input in that layout already (the tiled strip) is not copied: its permuted view is
+        // contiguous.
         let cl = input
             .f_permute([0, 2, 3, 1])
             .and_then(|t| t.f_contiguous())
@@ -217,10 +219,13 @@ impl NanoDet {
         let input = if views.len() == 1 {
             normalize(&resize(full, INPUT_SIZE, INPUT_SIZE)?)?
         } else {
+            // Laid out channels-last from the start (NHWC memory, NCHW view), so that
+            // `forward_strip` needs no copy to that layout.
             let strip = Tensor::f_zeros(
-                [1, 3, INPUT_SIZE, strip_width(views.len()) as i64],
+                [1, INPUT_SIZE, strip_width(views.len()) as i64, 3],
                 (Kind::Float, tch::Device::Cpu),
             )
+            .and_then(|t| t.f_permute([0, 3, 1, 2]))
             .map_err(e)?;
             for (k, v) in views.iter().enumerate() {
                 let region = full

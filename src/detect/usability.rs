@@ -201,12 +201,8 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
     // cars mostly hidden behind a nearer car are dropped last, so that the others' verdicts
     // (overlapping) still saw them
     if o.drop_hidden_cars {
-        let hidden: Vec<bool> = (0..boxes.len()).map(|i| hidden_car(i, boxes)).collect();
-        let mut k = 0;
-        dets.retain(|_| {
-            k += 1;
-            !hidden[k - 1]
-        });
+        let mut hidden = (0..boxes.len()).map(|i| hidden_car(i, boxes));
+        dets.retain(|_| !hidden.next().unwrap_or(false));
     }
     dets
 }
