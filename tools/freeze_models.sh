@@ -2,8 +2,9 @@
 # Freeze the two detector models in place: assets/models/nanodet-416.pt and
 # movenet-multipose-256.pt become frozen f32 TorchScript (tools/freeze_torchscript.cpp: one inlined
 # graph, parameters as constants; outputs bit-identical to the unfrozen modules on seeded inputs).
-# A model frozen already is left as it is. Needs g++ and LIBTORCH (libtorch 2.13.0, as for the
-# build; tools/install-libtorch.sh). Runs once after tools/convert.sh; its outputs are committed.
+# Explicit symmetric zero pads are folded into the convolutions (NanoDet; bit-identical outputs).
+# A model frozen already only has its pads folded, and is left as it is when there is none. Needs
+# g++ and LIBTORCH (libtorch 2.13.0, as for the build; tools/install-libtorch.sh). Runs once after tools/convert.sh; its outputs are committed.
 #
 #   WORK  scratch directory for the compiled tool (default: a new mktemp -d)
 set -euo pipefail

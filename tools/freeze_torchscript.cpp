@@ -4,20 +4,34 @@
 //
 // Loads IN.pt, upcasts its parameters to f32, freezes it (`torch::jit::freeze`: parameters and
 // attributes become constants of one inlined `forward` graph, submodules and their per-class code
-// are gone, the frozen-graph optimisations fold what they can), saves OUT.pt, reloads it and runs
-// both modules on three seeded inputs of shape [D0, D1, D2, D3] (float: uniform in [-2, 2];
-// int32: integers in [0, 255], an RGB photo) and prints the largest absolute difference of their
-// outputs. Exits 1 on a difference above 1e-3 or any error. A module without parameters is taken
-// for frozen already and left alone (exit 0, nothing written), so that the script is idempotent.
+// are gone, the frozen-graph optimisations fold what they can), folds its explicit zero pads into
+// the convolutions (below), saves OUT.pt, reloads it and runs both modules on three seeded inputs
+// of shape [D0, D1, D2, D3] (float: uniform in [-2, 2]; int32: integers in [0, 255], an RGB photo)
+// and prints the largest absolute difference of their outputs. Exits 1 on a difference above 1e-3
+// or any error. A module without parameters is taken for frozen already: only its pads are
+// folded, and where there is none to fold it is left alone (exit 0, nothing written), so that the
+// script is idempotent.
+//
+// Pads: onnx2torch writes an ONNX convolution's padding as an `aten::pad` before an unpadded
+// convolution (NanoDet: 29 of them, one before every 3×3 convolution and the max pool), and each
+// copies the whole activation into a new, larger tensor. A constant pad that is symmetric in H
+// and in W, whose only user is a convolution without padding (value 0) or a max pool without
+// padding (value −inf), is that operator's own padding: the pad goes and the operator pads.
+// MoveNet's pads are asymmetric (TensorFlow's SAME for stride 2) and stay.
 //
 // Why: the models converted by onnx2torch are traced modules of hundreds of submodules, each with
 // its own TorchScript class whose code libtorch compiles on every load (MoveNet: 734 code files,
 // 1.1 MB), and the graph executor runs each submodule's method as a call. Frozen, MoveNet loads in
 // ~45 instead of ~130 ms (README, "Detection").
+#include <torch/csrc/jit/ir/constants.h>
+#include <torch/csrc/jit/ir/ir.h>
+#include <torch/csrc/jit/passes/dead_code_elimination.h>
 #include <torch/csrc/jit/passes/freeze_module.h>
 #include <torch/script.h>
 
+#include <cmath>
 #include <cstdlib>
+#include <optional>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -51,6 +65,68 @@ double max_diff(const c10::IValue& a, const c10::IValue& b) {
   throw std::runtime_error("unsupported output type " + a.tagKind());
 }
 
+// The integers of a constant int list (a constant, or a list construct of constants).
+std::optional<std::vector<int64_t>> constant_ints(torch::jit::Value* v) {
+  if (auto iv = torch::jit::toIValue(v)) {
+    if (iv->isIntList()) return iv->toIntVector();
+    return std::nullopt;
+  }
+  torch::jit::Node* n = v->node();
+  if (n->kind() != torch::jit::prim::ListConstruct) return std::nullopt;
+  std::vector<int64_t> out;
+  for (torch::jit::Value* i : n->inputs()) {
+    auto iv = torch::jit::toIValue(i);
+    if (!iv || !iv->isInt()) return std::nullopt;
+    out.push_back(iv->toInt());
+  }
+  return out;
+}
+
+// Folds the foldable `aten::pad`s of the module's forward graph (see the top); returns how many.
+int fold_pads(torch::jit::Module& module) {
+  using namespace torch::jit;
+  auto graph = module.get_method("forward").graph();
+  int folded = 0;
+  for (auto it = graph->nodes().begin(); it != graph->nodes().end();) {
+    Node* pad = *it;
+    ++it;
+    if (pad->kind() != aten::pad) continue;
+    // aten::pad(input, pad = [W left, W right, H top, H bottom, C…, N…], mode, value)
+    auto p = constant_ints(pad->input(1));
+    auto mode = toIValue(pad->input(2));
+    auto value = toIValue(pad->input(3));
+    if (!p || !mode || !mode->isString() || mode->toStringRef() != "constant") continue;
+    if (!value || !value->isDouble()) continue;
+    const auto& q = *p;
+    if (q.size() < 4 || q[0] != q[1] || q[2] != q[3]) continue;
+    bool inner = true;
+    for (size_t i = 4; i < q.size(); ++i) inner = inner && q[i] == 0;
+    if (!inner || pad->output()->uses().size() != 1) continue;
+    const Use use = pad->output()->uses()[0];
+    Node* op = use.user;
+    if (use.offset != 0) continue;
+    const double v = value->toDouble();
+    size_t padding_input;
+    if (op->kind() == aten::_convolution && v == 0.0) {
+      padding_input = 4;  // (input, weight, bias, stride, padding, …)
+    } else if (op->kind() == aten::max_pool2d && std::isinf(v) && v < 0.0) {
+      padding_input = 3;  // (input, kernel_size, stride, padding, …)
+    } else {
+      continue;
+    }
+    auto current = constant_ints(op->input(padding_input));
+    if (!current || current->size() != 2 || (*current)[0] != 0 || (*current)[1] != 0) continue;
+    WithInsertPoint guard(op);
+    Value* padding = graph->insertConstant(IValue(std::vector<int64_t>{q[2], q[0]}));
+    op->replaceInput(padding_input, padding);
+    op->replaceInput(0, pad->input(0));
+    pad->destroy();
+    ++folded;
+  }
+  EliminateDeadCode(graph);
+  return folded;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -68,13 +144,21 @@ int main(int argc, char** argv) {
   try {
     torch::NoGradGuard no_grad;
     auto original = torch::jit::load(in);
+    torch::jit::Module frozen;
     if (original.parameters().size() == 0) {
-      std::cout << in << ": has no parameters (frozen already); left as it is\n";
-      return 0;
+      frozen = torch::jit::load(in);
+      const int folded = fold_pads(frozen);
+      if (folded == 0) {
+        std::cout << in << ": frozen already, no pad to fold; left as it is\n";
+        return 0;
+      }
+      std::cout << in << ": frozen already; " << folded << " pads folded\n";
+    } else {
+      original.to(torch::kFloat);
+      original.eval();
+      frozen = torch::jit::freeze(original);
+      std::cout << in << ": " << fold_pads(frozen) << " pads folded\n";
     }
-    original.to(torch::kFloat);
-    original.eval();
-    auto frozen = torch::jit::freeze(original);
     frozen.save(out);
     auto reloaded = torch::jit::load(out);
     double worst = 0.0;

@@ -8,6 +8,7 @@
 
 pub mod exif;
 pub mod jpeg_quality;
+pub mod jpeg_strips;
 
 use std::fs;
 use std::io::Write;
@@ -254,10 +255,9 @@ pub fn encode_image_at(
         let too_large = || format!("{}×{} exceeds JPEG's 65535 px", img.width(), img.height());
         let w = u16::try_from(img.width()).map_err(|_| too_large())?;
         let h = u16::try_from(img.height()).map_err(|_| too_large())?;
-        let mut enc = jpeg_encoder::Encoder::new(&mut bytes, quality.clamp(1, 100));
-        enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_4_4);
-        enc.encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
-            .map_err(|e| e.to_string())?;
+        // In strips on the machine's cores, joined with restart markers: the same pixels as one
+        // encode (jpeg_strips).
+        bytes = jpeg_strips::encode_rgb(img.as_raw(), w, h, quality, 0)?;
     } else {
         img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
             .map_err(|e| e.to_string())?;
