@@ -27,7 +27,7 @@ use crate::composite::look::{self, Look};
 use crate::composite::occlusion::{
     box_corners, ground_distance_at, Occluder, Occlusion, PropExtent,
 };
-use crate::detect::segment::{mask_rect, Segmenter};
+use crate::detect::segment::{mask_rect, PersonMask, Segmenter};
 use crate::objects::ObjectClass;
 use crate::render::Frame;
 use crate::timing;
@@ -85,17 +85,12 @@ fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
     })
 }
 
-/// The occlusion of `frame` by the nearer people of the photo, or `None` when no person can
-/// stand in front of it (the network is then not run).
-pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Option<Occlusion>> {
-    let r = frame.rect;
-    if r.is_empty() {
-        return Ok(None);
-    }
-    let props = prop_extents(p)?;
+/// The people that can stand in front of a prop: nearer than a prop whose image box meets their
+/// mask's rectangle (their boxes, ground distances and mask rectangles). The frame's own test
+/// (it draws some of a prop there) comes after, in [`occlusion_with`].
+fn candidates(p: &Prepared, props: &[PropExtent]) -> Vec<([f64; 4], f64, [u32; 4])> {
     let (w, h) = (p.photo.width(), p.photo.height());
-    let candidates: Vec<([f64; 4], f64)> = p
-        .estimate
+    p.estimate
         .objects
         .iter()
         .filter(|o| o.class == ObjectClass::Person)
@@ -112,20 +107,76 @@ pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Optio
                     && f64::from(m[1]) < q[3]
                     && f64::from(m[3]) > q[1]
             });
-            (behind && draws_within(frame, m)).then_some((b, d))
+            behind.then_some((b, d, m))
         })
+        .collect()
+}
+
+/// People's masks segmented before the frame exists ([`segment_ahead`]), for the boxes they were
+/// made for.
+#[derive(Debug)]
+pub struct EarlyMasks {
+    boxes: Vec<[f64; 4]>,
+    masks: Vec<PersonMask>,
+}
+
+/// The masks of every person that can stand in front of a prop, made before the frame is rendered
+/// (the main command runs this beside the render: the segmentation is CPU work and the render
+/// leaves a core idle for much of its time). `None` when there is no candidate (the network is
+/// then not loaded). [`occlusion_with`] uses them when the frame keeps the same people, the
+/// usual case, and segments its own otherwise, so the composite is the same either way.
+pub fn segment_ahead(cache: &PropCache, p: &Prepared) -> Result<Option<EarlyMasks>> {
+    let props = prop_extents(p)?;
+    let boxes: Vec<[f64; 4]> = candidates(p, &props).iter().map(|c| c.0).collect();
+    if boxes.is_empty() {
+        return Ok(None);
+    }
+    let masks = segment(cache, p, &boxes)?;
+    Ok(Some(EarlyMasks { boxes, masks }))
+}
+
+fn segment(cache: &PropCache, p: &Prepared, boxes: &[[f64; 4]]) -> Result<Vec<PersonMask>> {
+    cache
+        .segmenter(p.args.camera.input.threads)?
+        .segment(&p.photo, boxes)
+        .map_err(|source| Error::Detect {
+            path: p.args.photo.clone(),
+            source,
+        })
+}
+
+/// The occlusion of `frame` by the nearer people of the photo, or `None` when no person can
+/// stand in front of it (the network is then not run).
+pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Option<Occlusion>> {
+    occlusion_with(cache, p, frame, None)
+}
+
+/// [`occlusion`], with the masks of [`segment_ahead`] if they were made (used when they are for
+/// the same people; else the network runs on this frame's candidates).
+pub fn occlusion_with(
+    cache: &PropCache,
+    p: &Prepared,
+    frame: &Frame,
+    early: Option<EarlyMasks>,
+) -> Result<Option<Occlusion>> {
+    let r = frame.rect;
+    if r.is_empty() {
+        return Ok(None);
+    }
+    let props = prop_extents(p)?;
+    let candidates: Vec<([f64; 4], f64)> = candidates(p, &props)
+        .into_iter()
+        .filter(|&(_, _, m)| draws_within(frame, m))
+        .map(|(b, d, _)| (b, d))
         .collect();
     if candidates.is_empty() {
         return Ok(None);
     }
     let boxes: Vec<[f64; 4]> = candidates.iter().map(|c| c.0).collect();
-    let masks = cache
-        .segmenter(p.args.camera.input.threads)?
-        .segment(&p.photo, &boxes)
-        .map_err(|source| Error::Detect {
-            path: p.args.photo.clone(),
-            source,
-        })?;
+    let masks = match early {
+        Some(e) if e.boxes == boxes => e.masks,
+        _ => segment(cache, p, &boxes)?,
+    };
     let occluders: Vec<Occluder> = masks
         .into_iter()
         .zip(&candidates)
@@ -162,10 +213,20 @@ pub struct Composited {
 /// by nearer people, over the photo (the shadow tinted as the job's light says), with the photo's
 /// grain on the props.
 pub fn composite_job(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Composited> {
+    composite_job_with(cache, p, frame, None)
+}
+
+/// [`composite_job`] with the people's masks of [`segment_ahead`], if they were made.
+pub fn composite_job_with(
+    cache: &PropCache,
+    p: &Prepared,
+    frame: &Frame,
+    early: Option<EarlyMasks>,
+) -> Result<Composited> {
     let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
     let look = timing::time("look-measure", || look::measure(&p.photo, frame, &boxes));
     let frame = timing::time("look-blur", || look::blur_frame(frame, look.blur_sigma_px));
-    let occlusion = timing::time("occlusion", || occlusion(cache, p, &frame))?;
+    let occlusion = timing::time("occlusion", || occlusion_with(cache, p, &frame, early))?;
     let mut image = timing::time("blend", || {
         composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())
     })?;

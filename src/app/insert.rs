@@ -290,8 +290,9 @@ impl PropCache {
         }
 
         // The detector (libtorch and two models: the slowest start-up step) loads on a second
-        // thread while the photo decodes.
-        let (loaded, detector) = std::thread::scope(|s| {
+        // thread while the photo decodes and is calibrated (its lines: CPU work that would
+        // otherwise share the cores with the detection).
+        let (loaded, calibration, detector) = std::thread::scope(|s| {
             let detector = args.camera.objects.is_none().then(|| {
                 s.spawn(|| {
                     timing::time("detector-load", || {
@@ -303,7 +304,16 @@ impl PropCache {
                 })
             });
             let loaded = io::load_photo(photo_path, args.camera.input.max_pixels);
-            (loaded, detector.map(|h| h.join()))
+            let calibration = match (&detector, &loaded) {
+                (Some(_), Ok((photo, exif))) => Some(super::photo::calibrate_photo(
+                    photo_path,
+                    photo,
+                    exif.as_ref(),
+                    &args.camera,
+                )),
+                _ => None,
+            };
+            (loaded, calibration, detector.map(|h| h.join()))
         });
         let (photo, exif) = loaded?;
         let detector =
@@ -313,13 +323,33 @@ impl PropCache {
                     Error::Internal("the detector start-up thread panicked".into())
                 })??),
             };
-        let mut est = estimate_photo_with(
-            photo_path,
-            &photo,
-            exif.as_ref(),
-            &args.camera,
-            detector.as_deref(),
-        )?;
+        let (w, h) = (f64::from(photo.width()), f64::from(photo.height()));
+        let mut est = match calibration {
+            Some(cal) => {
+                let objects = super::photo::objects_of(
+                    photo_path,
+                    &photo,
+                    &args.camera,
+                    detector.as_deref(),
+                    w,
+                    h,
+                );
+                super::photo::estimate_photo_calibrated(
+                    photo_path,
+                    &photo,
+                    &args.camera,
+                    cal,
+                    objects,
+                )?
+            }
+            None => estimate_photo_with(
+                photo_path,
+                &photo,
+                exif.as_ref(),
+                &args.camera,
+                detector.as_deref(),
+            )?,
+        };
         let estimate_ms = ms(t0);
         let prop = timing::time("prop-load", || self.load_prop(prop_path))?;
         self.occlusion_map(prop_path, &prop)?;
@@ -494,6 +524,25 @@ impl Inserter {
         Ok((frame, ms(t0)))
     }
 
+    /// [`Inserter::render`], with the masks of the people who may stand in front of the props
+    /// segmented meanwhile on a second thread ([`super::compose::segment_ahead`]: CPU work, while
+    /// the render leaves a core idle much of the time). A failed segmentation is left for the
+    /// composite to redo and report.
+    pub fn render_and_segment(
+        &self,
+        p: &Prepared,
+    ) -> Result<((Frame, f64), Option<super::compose::EarlyMasks>)> {
+        let (rendered, early) = std::thread::scope(|s| {
+            let early = s.spawn(|| {
+                timing::time("segment-ahead", || {
+                    super::compose::segment_ahead(&self.cache, p)
+                })
+            });
+            (self.render(p), early.join())
+        });
+        Ok((rendered?, early.ok().and_then(|r| r.ok()).flatten()))
+    }
+
     /// The composite of a prepared job's frame as [`Inserter::finish`] makes it (the camera's
     /// look, occlusion by nearer people), without writing anything.
     pub fn composite(&self, p: &Prepared, frame: &Frame) -> Result<super::compose::Composited> {
@@ -502,11 +551,23 @@ impl Inserter {
 
     /// The last CPU stage: composite, encode and write the output (and layers, overlay, JSON).
     pub fn finish(&self, p: Prepared, frame: &Frame, render_ms: f64) -> Result<Finished> {
+        self.finish_with(p, frame, render_ms, None)
+    }
+
+    /// [`Inserter::finish`] with the people's masks made beside the render
+    /// ([`Inserter::render_and_segment`]).
+    pub fn finish_with(
+        &self,
+        p: Prepared,
+        frame: &Frame,
+        render_ms: f64,
+        early: Option<super::compose::EarlyMasks>,
+    ) -> Result<Finished> {
         let t0 = Instant::now();
         let args = &p.args;
         let est = &p.estimate;
         let composited = timing::time("composite", || {
-            super::compose::composite_job(&self.cache, &p, frame)
+            super::compose::composite_job_with(&self.cache, &p, frame, early)
         })?;
         let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
         // A JPEG output is re-encoded at the input's quality (estimated from its tables).
@@ -595,9 +656,9 @@ pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertO
         .map_err(|_| Error::Internal("the GPU start-up thread panicked".into()))?;
     let p = prepared?;
     let inserter = Inserter::with_renderer(renderer?, cache);
-    let (frame, render_ms) = inserter.render(&p)?;
+    let ((frame, render_ms), early) = inserter.render_and_segment(&p)?;
     timing::record("render", render_ms);
-    let finished = inserter.finish(p, &frame, render_ms)?;
+    let finished = inserter.finish_with(p, &frame, render_ms, early)?;
     Ok(InsertOutcome {
         finished,
         adapter: inserter.adapter_description(),

@@ -108,7 +108,7 @@ fn measured(m: &calibrate::Measured) -> Knowledge {
 }
 
 /// The objects of a photo: from the objects file, or detected (with `detector`, or one loaded now).
-fn objects_of(
+pub fn objects_of(
     path: &Path,
     photo: &image::RgbImage,
     opts: &CameraOptions,
@@ -136,6 +136,35 @@ fn objects_of(
     Ok(objects_from_detections(&dets, wf, hf))
 }
 
+/// The calibration of a decoded (upright) photo from its lines and EXIF, what the user gave
+/// winning — the one [`estimate_photo_with`] makes; for callers that make it early
+/// ([`estimate_photo_calibrated`]).
+pub fn calibrate_photo(
+    path: &Path,
+    photo: &image::RgbImage,
+    exif: Option<&calibrate::ExifInfo>,
+    opts: &CameraOptions,
+) -> Result<calibrate::Calibration> {
+    let (w, h) = photo.dimensions();
+    let known = opts.knowledge(f64::from(w), f64::from(h))?;
+    let fixed = |k: Knowledge| match k {
+        Knowledge::Fixed { value, .. } => Some(value),
+        _ => None,
+    };
+    let user = calibrate::UserCamera {
+        pitch: fixed(known.pitch),
+        roll: opts.roll.map(f64::to_radians),
+        focal_px: fixed(known.focal_px),
+        principal_point: opts.principal_point.map(|(x, y)| DVec2::new(x, y)),
+    };
+    timing::time("calibrate", || calibrate::calibrate(photo, exif, &user)).map_err(|source| {
+        Error::Calibrate {
+            path: path.to_owned(),
+            source,
+        }
+    })
+}
+
 /// Estimate the camera of a decoded (upright) photo, with an already loaded detector if any
 /// (otherwise one is loaded when the options give no objects file).
 pub fn estimate_photo_with(
@@ -147,36 +176,32 @@ pub fn estimate_photo_with(
 ) -> Result<PhotoEstimate> {
     let (w, h) = photo.dimensions();
     let (wf, hf) = (f64::from(w), f64::from(h));
-    let mut known = opts.knowledge(wf, hf)?;
-    let fixed = |k: Knowledge| match k {
-        Knowledge::Fixed { value, .. } => Some(value),
-        _ => None,
-    };
-    // Calibrate from the pixels and EXIF; what the user gave wins.
-    let user = calibrate::UserCamera {
-        pitch: fixed(known.pitch),
-        roll: opts.roll.map(f64::to_radians),
-        focal_px: fixed(known.focal_px),
-        principal_point: opts.principal_point.map(|(x, y)| DVec2::new(x, y)),
-    };
+    // Bad options fail before any detection.
+    opts.knowledge(wf, hf)?;
     // The calibration (the photo's lines) and the objects (detection, or the objects file) are
-    // independent: the calibration runs on a second thread meanwhile (the detector's libtorch
-    // calls use one thread, `DetectorOptions::threads`).
+    // independent: the calibration runs on a second thread meanwhile.
     let (cal, objects) = std::thread::scope(|s| {
-        let cal = s.spawn(|| {
-            timing::time("calibrate", || {
-                calibrate::calibrate(&image::DynamicImage::ImageRgb8(photo.clone()), exif, &user)
-            })
-        });
+        let cal = s.spawn(|| calibrate_photo(path, photo, exif, opts));
         let objects = objects_of(path, photo, opts, detector, wf, hf);
         (cal.join(), objects)
     });
-    let mut cal = cal
-        .map_err(|_| Error::Internal("the calibration thread panicked".into()))?
-        .map_err(|source| Error::Calibrate {
-            path: path.to_owned(),
-            source,
-        })?;
+    let cal = cal.map_err(|_| Error::Internal("the calibration thread panicked".into()))?;
+    estimate_photo_calibrated(path, photo, opts, cal, objects)
+}
+
+/// [`estimate_photo_with`] from the photo's calibration ([`calibrate_photo`]) and its objects
+/// ([`objects_of`]), each as it came out (the calibration's error first).
+pub fn estimate_photo_calibrated(
+    path: &Path,
+    photo: &image::RgbImage,
+    opts: &CameraOptions,
+    cal: Result<calibrate::Calibration>,
+    objects: Result<Vec<Object>>,
+) -> Result<PhotoEstimate> {
+    let (w, h) = photo.dimensions();
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let mut known = opts.knowledge(wf, hf)?;
+    let mut cal = cal?;
     let objects = objects?;
     if known.horizon_row.is_none() {
         known.pitch = measured(&cal.pitch);

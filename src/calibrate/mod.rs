@@ -243,8 +243,8 @@ pub fn decode_oriented(bytes: &[u8]) -> Result<(DynamicImage, Option<ExifInfo>),
 }
 
 /// Grey working copy: box-averaged by an integer factor `k`; returns it and `k`.
-fn grey_downscaled(img: &DynamicImage) -> (lsd::GrayImage, u32) {
-    let (w, h) = (img.width(), img.height());
+fn grey_downscaled(img: Pixels<'_>) -> (lsd::GrayImage, u32) {
+    let (w, h) = img.dimensions();
     let k = w.max(h).div_ceil(MAX_WORK_SIDE).max(1);
     let (ow, oh) = ((w / k) as usize, (h / k) as usize);
     let mut acc = vec![0.0f32; ow * oh];
@@ -282,10 +282,18 @@ fn grey_downscaled(img: &DynamicImage) -> (lsd::GrayImage, u32) {
     }
     let wu = w as usize;
     match img {
-        DynamicImage::ImageLuma8(b) => accumulate(&mut acc, b.as_raw(), 1, wu, ow, oh, ku),
-        DynamicImage::ImageRgb8(b) => accumulate(&mut acc, b.as_raw(), 3, wu, ow, oh, ku),
-        DynamicImage::ImageRgba8(b) => accumulate(&mut acc, b.as_raw(), 4, wu, ow, oh, ku),
-        other => accumulate(&mut acc, other.to_luma8().as_raw(), 1, wu, ow, oh, ku),
+        Pixels::Rgb(b) | Pixels::Dynamic(DynamicImage::ImageRgb8(b)) => {
+            accumulate(&mut acc, b.as_raw(), 3, wu, ow, oh, ku)
+        }
+        Pixels::Dynamic(DynamicImage::ImageLuma8(b)) => {
+            accumulate(&mut acc, b.as_raw(), 1, wu, ow, oh, ku)
+        }
+        Pixels::Dynamic(DynamicImage::ImageRgba8(b)) => {
+            accumulate(&mut acc, b.as_raw(), 4, wu, ow, oh, ku)
+        }
+        Pixels::Dynamic(other) => {
+            accumulate(&mut acc, other.to_luma8().as_raw(), 1, wu, ow, oh, ku)
+        }
     }
     let inv = 1.0 / (k * k) as f32;
     for v in acc.iter_mut() {
@@ -371,7 +379,7 @@ fn gaussian_sampling(img: &lsd::GrayImage, scale: f64) -> lsd::GrayImage {
 
 /// Detect line segments in an image, in the image's pixel coordinates.
 pub fn detect_segments(img: &DynamicImage) -> Vec<Segment> {
-    let (grey, k) = grey_downscaled(img);
+    let (grey, k) = grey_downscaled(img.into());
     segments_of_grey(&grey, k)
 }
 
@@ -406,13 +414,44 @@ fn check_user(name: &'static str, v: Option<f64>, lo: f64, hi: f64) -> Result<()
     }
 }
 
+/// The pixels a calibration reads: any decoded image, or an RGB buffer (borrowed, not copied into
+/// a [`DynamicImage`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Pixels<'a> {
+    Dynamic(&'a DynamicImage),
+    Rgb(&'a image::RgbImage),
+}
+
+impl<'a> From<&'a DynamicImage> for Pixels<'a> {
+    fn from(image: &'a DynamicImage) -> Self {
+        Pixels::Dynamic(image)
+    }
+}
+
+impl<'a> From<&'a image::RgbImage> for Pixels<'a> {
+    fn from(image: &'a image::RgbImage) -> Self {
+        Pixels::Rgb(image)
+    }
+}
+
+impl Pixels<'_> {
+    /// `(width, height)` in pixels.
+    pub fn dimensions(&self) -> (u32, u32) {
+        match self {
+            Pixels::Dynamic(i) => (i.width(), i.height()),
+            Pixels::Rgb(i) => i.dimensions(),
+        }
+    }
+}
+
 /// Calibrate one photo (already EXIF-oriented, see [`load_oriented`]).
-pub fn calibrate(
-    image: &DynamicImage,
+pub fn calibrate<'a>(
+    image: impl Into<Pixels<'a>>,
     exif: Option<&ExifInfo>,
     user: &UserCamera,
 ) -> Result<Calibration, CalibrateError> {
-    let (w, h) = (image.width(), image.height());
+    let image: Pixels<'a> = image.into();
+    let (w, h) = image.dimensions();
     if w < 8 || h < 8 {
         return Err(CalibrateError::EmptyImage(w, h));
     }

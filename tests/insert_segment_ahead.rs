@@ -1,0 +1,56 @@
+//! The main command segments the people who may stand in front of the props beside the render
+//! (`Inserter::render_and_segment`); its composite is the one the composite's own segmentation
+//! gives, byte for byte.
+
+mod common;
+
+use common::{root, scratch};
+use svm_insert::app::insert::{Inserter, JobOptions};
+use svm_insert::app::options::InsertOptions;
+use svm_insert::prop::PropScale;
+
+#[test]
+fn masks_made_beside_the_render_give_the_same_composite() {
+    let dir = scratch("segment-ahead");
+    let photo = root().join("assets/demo/vtest.jpg");
+    let mut opts = InsertOptions::new(&photo, &root().join("assets/props/chair.glb"));
+    opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
+    opts.height = PropScale::Height(1.0);
+    // Behind the demo's nearest person (feet above theirs, overlapping their body), and one in
+    // the open.
+    opts.at = vec![(695.0, 331.0), (300.0, 400.0)];
+    let inserter = Inserter::new().unwrap();
+
+    let ahead = dir.join("ahead.png");
+    opts.output = Some(ahead.clone());
+    let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
+    let ((frame, ms), early) = inserter.render_and_segment(&p).unwrap();
+    assert!(early.is_some(), "a person stands in front of a chair");
+    let occluded = inserter.composite(&p, &frame).unwrap().occlusion.is_some();
+    assert!(occluded, "the composite occludes the chair");
+    inserter.finish_with(p, &frame, ms, early).unwrap();
+
+    let after = dir.join("after.png");
+    opts.output = Some(after.clone());
+    let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
+    let (frame, ms) = inserter.render(&p).unwrap();
+    inserter.finish(p, &frame, ms).unwrap();
+
+    assert!(std::fs::read(&ahead).unwrap() == std::fs::read(&after).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn nobody_in_front_of_the_props_loads_no_network() {
+    let dir = scratch("segment-ahead-none");
+    let photo = root().join("assets/demo/vtest.jpg");
+    let mut opts = InsertOptions::new(&photo, &root().join("assets/props/chair.glb"));
+    opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
+    opts.height = PropScale::Height(1.0);
+    opts.output = Some(dir.join("out.png"));
+    let inserter = Inserter::new().unwrap();
+    let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
+    let (_, early) = inserter.render_and_segment(&p).unwrap();
+    assert!(early.is_none(), "chairs beside people: no candidate");
+    let _ = std::fs::remove_dir_all(&dir);
+}
