@@ -44,6 +44,7 @@ fn segmentation_matches_tensorflow_js_reference() {
         .zip(&reference)
         .map(|(a, b)| (a - b).abs())
         .fold(0f32, f32::max);
+    eprintln!("segmentation vs TensorFlow.js: max |diff| {worst:.2e}");
     assert!(worst < TOL, "max |diff| {worst}");
     // Not a trivial output: the photo's person is there.
     assert!(reference.iter().filter(|&&v| v > 0.5).count() > 1000);

@@ -8,16 +8,18 @@
 // the convolutions (below), saves OUT.pt, reloads it and runs both modules on three seeded inputs
 // of shape [D0, D1, D2, D3] (float: uniform in [-2, 2]; int32: integers in [0, 255], an RGB photo)
 // and prints the largest absolute difference of their outputs. Exits 1 on a difference above 1e-3
-// or any error. A module without parameters is taken for frozen already: only its pads are
-// folded, and where there is none to fold it is left alone (exit 0, nothing written), so that the
-// script is idempotent.
+// or any error. A module without parameters (frozen already, or a trace whose weights are
+// constants) is frozen again and its pads folded; one whose graph comes out the same is left
+// alone (exit 0, nothing written), so that the script is idempotent.
 //
 // Pads: onnx2torch writes an ONNX convolution's padding as an `aten::pad` before an unpadded
-// convolution (NanoDet: 29 of them, one before every 3×3 convolution and the max pool), and each
-// copies the whole activation into a new, larger tensor. A constant pad that is symmetric in H
+// convolution (NanoDet: 29 of them, one before every 3×3 convolution and the max pool), and the
+// traced TFJS segmentation network has an `aten::constant_pad_nd` before most of its convolutions
+// (16 of its 28 pad nothing); each copies the whole activation into a new tensor. A constant pad that is symmetric in H
 // and in W, whose only user is a convolution without padding (value 0) or a max pool without
 // padding (value −inf), is that operator's own padding: the pad goes and the operator pads.
-// MoveNet's pads are asymmetric (TensorFlow's SAME for stride 2) and stay.
+// MoveNet's pads, and 4 of the segmentation network's, are asymmetric (TensorFlow's SAME for
+// stride 2) and stay.
 //
 // Why: the models converted by onnx2torch are traced modules of hundreds of submodules, each with
 // its own TorchScript class whose code libtorch compiles on every load (MoveNet: 734 code files,
@@ -30,8 +32,10 @@
 #include <torch/script.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <optional>
+#include <sstream>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -87,16 +91,24 @@ int fold_pads(torch::jit::Module& module) {
   using namespace torch::jit;
   auto graph = module.get_method("forward").graph();
   int folded = 0;
+  // A pad of zeros is a copy: folded the same way (the operator's padding stays 0).
   for (auto it = graph->nodes().begin(); it != graph->nodes().end();) {
     Node* pad = *it;
     ++it;
-    if (pad->kind() != aten::pad) continue;
-    // aten::pad(input, pad = [W left, W right, H top, H bottom, C…, N…], mode, value)
+    // aten::pad(input, pad = [W left, W right, H top, H bottom, C…, N…], mode, value), or
+    // aten::constant_pad_nd(input, pad, value) (the traced segmentation network's).
+    std::optional<c10::IValue> value;
+    if (pad->kind() == aten::pad) {
+      auto mode = toIValue(pad->input(2));
+      if (!mode || !mode->isString() || mode->toStringRef() != "constant") continue;
+      value = toIValue(pad->input(3));
+    } else if (pad->kind() == aten::constant_pad_nd) {
+      value = toIValue(pad->input(2));
+    } else {
+      continue;
+    }
     auto p = constant_ints(pad->input(1));
-    auto mode = toIValue(pad->input(2));
-    auto value = toIValue(pad->input(3));
-    if (!p || !mode || !mode->isString() || mode->toStringRef() != "constant") continue;
-    if (!value || !value->isDouble()) continue;
+    if (!p || !value || !(value->isDouble() || value->isInt())) continue;
     const auto& q = *p;
     if (q.size() < 4 || q[0] != q[1] || q[2] != q[3]) continue;
     bool inner = true;
@@ -105,7 +117,7 @@ int fold_pads(torch::jit::Module& module) {
     const Use use = pad->output()->uses()[0];
     Node* op = use.user;
     if (use.offset != 0) continue;
-    const double v = value->toDouble();
+    const double v = value->isDouble() ? value->toDouble() : double(value->toInt());
     size_t padding_input;
     if (op->kind() == aten::_convolution && v == 0.0) {
       padding_input = 4;  // (input, weight, bias, stride, padding, …)
@@ -127,6 +139,20 @@ int fold_pads(torch::jit::Module& module) {
   return folded;
 }
 
+// The forward graph as text, without its first line (the module's mangled class name, which
+// every load and freeze renumbers) and without the source comments (`# file:line`).
+std::string graph_text(torch::jit::Module& module) {
+  std::ostringstream os;
+  os << *module.get_method("forward").graph();
+  std::istringstream lines(os.str());
+  std::string line, out;
+  std::getline(lines, line);
+  while (std::getline(lines, line)) {
+    out += line.substr(0, line.find(" # ")) + "\n";
+  }
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -145,14 +171,16 @@ int main(int argc, char** argv) {
     torch::NoGradGuard no_grad;
     auto original = torch::jit::load(in);
     torch::jit::Module frozen;
+    bool refrozen = false;
     if (original.parameters().size() == 0) {
-      frozen = torch::jit::load(in);
-      const int folded = fold_pads(frozen);
-      if (folded == 0) {
-        std::cout << in << ": frozen already, no pad to fold; left as it is\n";
-        return 0;
-      }
-      std::cout << in << ": frozen already; " << folded << " pads folded\n";
+      // Frozen already, or a trace whose weights are constants (the segmentation network's):
+      // frozen again, constant work (the traced weights' layout changes) folds away; a module
+      // that comes out the same is left alone.
+      auto again = torch::jit::load(in);
+      again.eval();
+      frozen = torch::jit::freeze(again);
+      refrozen = true;
+      std::cout << in << ": frozen again; " << fold_pads(frozen) << " pads folded\n";
     } else {
       original.to(torch::kFloat);
       original.eval();
@@ -161,6 +189,12 @@ int main(int argc, char** argv) {
     }
     frozen.save(out);
     auto reloaded = torch::jit::load(out);
+    // Compared as saved and reloaded (a reload renumbers the graph's values).
+    if (refrozen && graph_text(reloaded) == graph_text(original)) {
+      std::remove(out.c_str());
+      std::cout << in << ": the same graph; left as it is\n";
+      return 0;
+    }
     double worst = 0.0;
     for (int seed = 0; seed < 3; ++seed) {
       torch::manual_seed(seed);
