@@ -265,21 +265,38 @@ fn ray_steps(
     }
     // Sample s lies at t = (s + 0.5) · cell: the first at or after t0, the last at or before t1
     // (one step of slack each way for rounding).
-    let s0 = ((t0 / cell - 0.5).floor().max(0.0) as usize).saturating_sub(1);
+    let s0 = floor_nonneg((t0 / cell - 0.5).max(0.0)).saturating_sub(1);
     let s1 = if t1.is_finite() {
-        ((t1 / cell - 0.5).ceil().max(0.0) as usize + 2).min(max_steps)
+        (ceil_nonneg((t1 / cell - 0.5).max(0.0)) + 2).min(max_steps)
     } else {
         max_steps
     };
     (s0 < s1).then_some((s0, s1))
 }
 
+/// `x.floor() as usize` for `x` ≥ 0 (and NaN: 0): the cast's truncation is the floor of a
+/// non-negative number. Baseline x86-64 has no rounding instruction, so `f32::floor` is a call
+/// into libm; the ray marches below round at every step.
+#[inline]
+fn floor_nonneg(x: f32) -> usize {
+    x as usize
+}
+
+/// `x.ceil() as usize` for `x` ≥ 0 (and NaN: 0), without libm's `ceilf` (see [`floor_nonneg`]):
+/// the truncation, one more where it fell short of `x` (an `f32` above 2²⁴ is an integer and
+/// casts exactly; the cast saturates).
+#[inline]
+fn ceil_nonneg(x: f32) -> usize {
+    let t = x as usize;
+    t.saturating_add(usize::from((t as f32) < x))
+}
+
 /// The sky bins (of [`BINS`]) hidden by a column from `lo` to `hi` at horizontal distance `r`.
 fn hidden_bits(lo: f32, hi: f32, r: f32) -> u32 {
     let s2 = |h: f32| h * h / (h * h + r * r);
     let b = BINS as f32;
-    let first = ((s2(lo.max(0.0)) * b).floor() as u32).min(BINS - 1);
-    let last = (((s2(hi.max(0.0)) * b).ceil() as u32).saturating_sub(1)).clamp(first, BINS - 1);
+    let first = (floor_nonneg(s2(lo.max(0.0)) * b) as u32).min(BINS - 1);
+    let last = ((ceil_nonneg(s2(hi.max(0.0)) * b) as u32).saturating_sub(1)).clamp(first, BINS - 1);
     let width = last - first + 1;
     let ones = if width >= 32 {
         u32::MAX
@@ -493,6 +510,28 @@ fn sky_volume(vox: &Voxels, ground: &[f32], albedo: f32, prop: &Prop) -> Option<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rounding_without_libm_matches_floor_and_ceil() {
+        let mut xs = vec![
+            0.0f32,
+            -0.0,
+            0.5,
+            1.0,
+            1.5,
+            31.999_998,
+            32.0,
+            16_777_215.5,
+            3e9,
+            1e30,
+        ];
+        xs.extend((0..20_000).map(|i| i as f32 * 0.001_7));
+        xs.extend([f32::NAN, f32::INFINITY]);
+        for x in xs {
+            assert_eq!(floor_nonneg(x), x.floor() as usize, "floor {x}");
+            assert_eq!(ceil_nonneg(x), x.ceil() as usize, "ceil {x}");
+        }
+    }
     use crate::prop::Primitive;
 
     /// A box from `lo` to `hi` (12 triangles).
