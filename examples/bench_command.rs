@@ -2,11 +2,13 @@
 //! photo's decode + encode.
 //!
 //! ```sh
-//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]… [--exe PATH] [--keep]
+//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]… [--exe PATH] [--versus PATH] [--keep]
 //! ```
 //! `--only TEXT` keeps the configurations whose name contains TEXT; each `--extra ARG` is appended
 //! to every photo command (e.g. `--extra --threads --extra 2` to compare a setting); `--exe PATH`
 //! times another `svm-insert` binary (an older build, for a before/after under the same load);
+//! `--versus PATH` times another binary too, its runs alternating with this build's run by run
+//! (rows marked `[versus]`), so that both see the same moments of a shared machine's load;
 //! `--keep` keeps the generated photos and outputs (for profiling one command by hand).
 //!
 //! Generates a 1920×1080 and a 4000×3000 (12 MP) JPEG from the demo photo (`assets/demo/vtest.jpg`,
@@ -215,23 +217,41 @@ struct Row {
     floor_ms: Option<f64>,
 }
 
-fn bench(exe: &Path, name: String, args: &[String], runs: usize, floor_ms: Option<f64>) -> Row {
+/// `runs` timed runs of each of `exes` (after one warm-up run each), alternating run by run; one
+/// row per binary, the first named `name`, the others `name [versus]`.
+fn bench(
+    exes: &[&Path],
+    name: String,
+    args: &[String],
+    runs: usize,
+    floor_ms: Option<f64>,
+) -> Vec<Row> {
     eprintln!("bench_command: {name}");
-    run_once(exe, args); // warm the file cache and the driver's shader cache
-    let mut row = Row {
-        name,
-        wall: Vec::new(),
-        stages: BTreeMap::new(),
-        floor_ms,
-    };
+    let mut rows: Vec<Row> = (0..exes.len())
+        .map(|i| Row {
+            name: if i == 0 {
+                name.clone()
+            } else {
+                format!("{name} [versus]")
+            },
+            wall: Vec::new(),
+            stages: BTreeMap::new(),
+            floor_ms,
+        })
+        .collect();
+    for exe in exes {
+        run_once(exe, args); // warm the file cache and the driver's shader cache
+    }
     for _ in 0..runs {
-        let (wall, stages) = run_once(exe, args);
-        row.wall.push(wall);
-        for (k, v) in stages {
-            row.stages.entry(k).or_default().push(v);
+        for (exe, row) in exes.iter().zip(&mut rows) {
+            let (wall, stages) = run_once(exe, args);
+            row.wall.push(wall);
+            for (k, v) in stages {
+                row.stages.entry(k).or_default().push(v);
+            }
         }
     }
-    row
+    rows
 }
 
 /// Decode + encode of `input` into `format` as the command does it, median ms over `runs`.
@@ -310,6 +330,7 @@ fn main() {
     let mut only: Option<String> = None;
     let mut extra: Vec<String> = Vec::new();
     let mut exe: Option<PathBuf> = None;
+    let mut versus: Option<PathBuf> = None;
     let mut keep = false;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
@@ -330,9 +351,11 @@ fn main() {
             "--only" => only = Some(value()),
             "--extra" => extra.push(value()),
             "--exe" => exe = Some(PathBuf::from(value())),
+            "--versus" => versus = Some(PathBuf::from(value())),
             "--keep" => keep = true,
             s => fail(format!(
-                "unknown argument {s} (--runs N, --only TEXT, --extra ARG, --exe PATH, --keep)"
+                "unknown argument {s} (--runs N, --only TEXT, --extra ARG, --exe PATH, \
+                 --versus PATH, --keep)"
             )),
         }
     }
@@ -347,6 +370,14 @@ fn main() {
         .unwrap_or_else(|| {
             fail("no svm-insert beside this example: run `cargo build --release` first".into())
         });
+    if let Some(v) = &versus {
+        if !v.is_file() {
+            fail(format!("--versus {}: no such file", v.display()));
+        }
+    }
+    let exes: Vec<&Path> = std::iter::once(exe.as_path())
+        .chain(versus.as_deref())
+        .collect();
     let dir = std::env::temp_dir().join(format!("svm-bench-command-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| fail(e.to_string()));
     let prop = root.join("assets/props/chair.glb");
@@ -358,7 +389,7 @@ fn main() {
     let mut encoders = Vec::new();
     let name = "svm-insert --version".to_owned();
     if wanted(&name) {
-        rows.push(bench(&exe, name, &["--version".into()], runs, None));
+        rows.extend(bench(&exes, name, &["--version".into()], runs, None));
     }
     for (w, h) in SIZES {
         let (img, objects) = make_photo(&root, w, h);
@@ -412,7 +443,7 @@ fn main() {
                     args.extend(["--method".into(), "map".into()]);
                 }
                 args.extend(extra.iter().cloned());
-                rows.push(bench(&exe, name.clone(), &args, runs, Some(floor_ms)));
+                rows.extend(bench(&exes, name.clone(), &args, runs, Some(floor_ms)));
                 let command_size = std::fs::metadata(&output).map_or(0, |m| m.len());
                 sizes.push(format!(
                     "{name}: input {} kB, the floor's encode {} kB, the command's output {} kB",
