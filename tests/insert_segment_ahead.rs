@@ -9,13 +9,19 @@ use svm_insert::app::insert::{Inserter, JobOptions};
 use svm_insert::app::options::InsertOptions;
 use svm_insert::prop::PropScale;
 
-#[test]
-fn masks_made_beside_the_render_give_the_same_composite() {
-    let dir = scratch("segment-ahead");
+/// The demo photo with its objects file and a 1 m chair.
+fn demo() -> InsertOptions {
     let photo = root().join("assets/demo/vtest.jpg");
     let mut opts = InsertOptions::new(&photo, &root().join("assets/props/chair.glb"));
     opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
     opts.height = PropScale::Height(1.0);
+    opts
+}
+
+#[test]
+fn masks_made_beside_the_render_give_the_same_composite() {
+    let dir = scratch("segment-ahead");
+    let mut opts = demo();
     // Behind the demo's nearest person (feet above theirs, overlapping their body), and one in
     // the open.
     opts.at = vec![(695.0, 331.0), (300.0, 400.0)];
@@ -43,10 +49,7 @@ fn masks_made_beside_the_render_give_the_same_composite() {
 #[test]
 fn nobody_in_front_of_the_props_loads_no_network() {
     let dir = scratch("segment-ahead-none");
-    let photo = root().join("assets/demo/vtest.jpg");
-    let mut opts = InsertOptions::new(&photo, &root().join("assets/props/chair.glb"));
-    opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
-    opts.height = PropScale::Height(1.0);
+    let mut opts = demo();
     opts.output = Some(dir.join("out.png"));
     let inserter = Inserter::new().unwrap();
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
