@@ -87,7 +87,7 @@ fn draws_within(frame: &Frame, [x0, y0, x1, y1]: [u32; 4]) -> bool {
 
 /// The people that can stand in front of a prop: nearer than a prop whose image box meets their
 /// mask's rectangle (their boxes, ground distances and mask rectangles). The frame's own test
-/// (it draws some of a prop there) comes after, in [`occlusion_with`].
+/// (it draws some of a prop there) comes after, in [`occlusion`].
 fn candidates(p: &Prepared, props: &[PropExtent]) -> Vec<([f64; 4], f64, [u32; 4])> {
     let (w, h) = (p.photo.width(), p.photo.height());
     p.estimate
@@ -123,7 +123,7 @@ pub struct EarlyMasks {
 /// The masks of every person that can stand in front of a prop, made before the frame is rendered
 /// (the main command runs this beside the render: the segmentation is CPU work and the render
 /// leaves a core idle for much of its time). `None` when there is no candidate (the network is
-/// then not loaded). [`occlusion_with`] uses them when the frame keeps the same people, the
+/// then not loaded). [`occlusion`] uses them when the frame keeps the same people, the
 /// usual case, and segments its own otherwise, so the composite is the same either way.
 pub fn segment_ahead(cache: &PropCache, p: &Prepared) -> Result<Option<EarlyMasks>> {
     let props = prop_extents(p)?;
@@ -146,14 +146,10 @@ fn segment(cache: &PropCache, p: &Prepared, boxes: &[[f64; 4]]) -> Result<Vec<Pe
 }
 
 /// The occlusion of `frame` by the nearer people of the photo, or `None` when no person can
-/// stand in front of it (the network is then not run).
-pub fn occlusion(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Option<Occlusion>> {
-    occlusion_with(cache, p, frame, None)
-}
-
-/// [`occlusion`], with the masks of [`segment_ahead`] if they were made (used when they are for
-/// the same people; else the network runs on this frame's candidates).
-pub fn occlusion_with(
+/// stand in front of it (the network is then not run). The masks of [`segment_ahead`], if they
+/// were made, are used when they are for the same people; else the network runs on this frame's
+/// candidates.
+pub fn occlusion(
     cache: &PropCache,
     p: &Prepared,
     frame: &Frame,
@@ -226,7 +222,7 @@ pub fn composite_job_with(
     let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
     let look = timing::time("look-measure", || look::measure(&p.photo, frame, &boxes));
     let frame = timing::time("look-blur", || look::blur_frame(frame, look.blur_sigma_px));
-    let occlusion = timing::time("occlusion", || occlusion_with(cache, p, &frame, early))?;
+    let occlusion = timing::time("occlusion", || occlusion(cache, p, &frame, early))?;
     let mut image = timing::time("blend", || {
         composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())
     })?;

@@ -21,7 +21,7 @@ use glam::{DVec2, Vec2};
 
 use super::light::{job_light, JobLight};
 use super::options::{InsertOptions, OptionsError};
-use super::photo::{estimate_photo_with, make_detector, PhotoEstimate};
+use super::photo::{make_detector, PhotoEstimate};
 use super::{ms, Error, Result};
 use crate::camera::Camera;
 use crate::composite;
@@ -292,7 +292,7 @@ impl PropCache {
         // The detector (libtorch and two models: the slowest start-up step) loads on a second
         // thread while the photo decodes and is calibrated (its lines: CPU work that would
         // otherwise share the cores with the detection).
-        let (loaded, calibration, detector) = std::thread::scope(|s| {
+        let (loaded, detector) = std::thread::scope(|s| {
             let detector = args.camera.objects.is_none().then(|| {
                 s.spawn(|| {
                     timing::time("detector-load", || {
@@ -303,19 +303,20 @@ impl PropCache {
                     })
                 })
             });
-            let loaded = io::load_photo(photo_path, args.camera.input.max_pixels);
-            let calibration = match (&detector, &loaded) {
-                (Some(_), Ok((photo, exif))) => Some(super::photo::calibrate_photo(
-                    photo_path,
-                    photo,
-                    exif.as_ref(),
-                    &args.camera,
-                )),
-                _ => None,
-            };
-            (loaded, calibration, detector.map(|h| h.join()))
+            let loaded =
+                io::load_photo(photo_path, args.camera.input.max_pixels).map(|(photo, exif)| {
+                    let cal = super::photo::calibrate_photo(
+                        photo_path,
+                        &photo,
+                        exif.as_ref(),
+                        &args.camera,
+                    );
+                    (photo, cal)
+                });
+            (loaded, detector.map(|h| h.join()))
         });
-        let (photo, exif) = loaded?;
+        let (photo, cal) = loaded?;
+        let cal = cal?;
         let detector =
             match detector {
                 None => None,
@@ -324,32 +325,15 @@ impl PropCache {
                 })??),
             };
         let (w, h) = (f64::from(photo.width()), f64::from(photo.height()));
-        let mut est = match calibration {
-            Some(cal) => {
-                let objects = super::photo::objects_of(
-                    photo_path,
-                    &photo,
-                    &args.camera,
-                    detector.as_deref(),
-                    w,
-                    h,
-                );
-                super::photo::estimate_photo_calibrated(
-                    photo_path,
-                    &photo,
-                    &args.camera,
-                    cal,
-                    objects,
-                )?
-            }
-            None => estimate_photo_with(
-                photo_path,
-                &photo,
-                exif.as_ref(),
-                &args.camera,
-                detector.as_deref(),
-            )?,
-        };
+        let objects =
+            super::photo::objects_of(photo_path, &photo, &args.camera, detector.as_deref(), w, h)?;
+        let mut est = super::photo::estimate_photo_calibrated(
+            photo_path,
+            &photo,
+            &args.camera,
+            cal,
+            objects,
+        )?;
         let estimate_ms = ms(t0);
         let prop = timing::time("prop-load", || self.load_prop(prop_path))?;
         self.occlusion_map(prop_path, &prop)?;

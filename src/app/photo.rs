@@ -185,24 +185,23 @@ pub fn estimate_photo_with(
         let objects = objects_of(path, photo, opts, detector, wf, hf);
         (cal.join(), objects)
     });
-    let cal = cal.map_err(|_| Error::Internal("the calibration thread panicked".into()))?;
-    estimate_photo_calibrated(path, photo, opts, cal, objects)
+    // The calibration's error first.
+    let cal = cal.map_err(|_| Error::Internal("the calibration thread panicked".into()))??;
+    estimate_photo_calibrated(path, photo, opts, cal, objects?)
 }
 
 /// [`estimate_photo_with`] from the photo's calibration ([`calibrate_photo`]) and its objects
-/// ([`objects_of`]), each as it came out (the calibration's error first).
+/// ([`objects_of`]).
 pub fn estimate_photo_calibrated(
     path: &Path,
     photo: &image::RgbImage,
     opts: &CameraOptions,
-    cal: Result<calibrate::Calibration>,
-    objects: Result<Vec<Object>>,
+    mut cal: calibrate::Calibration,
+    objects: Vec<Object>,
 ) -> Result<PhotoEstimate> {
     let (w, h) = photo.dimensions();
     let (wf, hf) = (f64::from(w), f64::from(h));
     let mut known = opts.knowledge(wf, hf)?;
-    let mut cal = cal?;
-    let objects = objects?;
     if known.horizon_row.is_none() {
         known.pitch = measured(&cal.pitch);
     }
