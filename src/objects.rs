@@ -92,9 +92,10 @@ pub struct Object {
     /// model). True unless a detector saw otherwise.
     #[serde(default = "default_true", skip_serializing_if = "is_true")]
     pub feet_visible: bool,
-    /// Box-edge noise (σ, pixels) beyond the estimator's relative term, for boxes less precise
-    /// than their size suggests (a detector's small cars and box-only people,
-    /// [`crate::detect::Detection::box_noise_px`]); `None`: the relative term only.
+    /// Box-edge noise (σ of the top and of the bottom edge, pixels) added in quadrature to the
+    /// estimator's relative term: a detector's own localisation error
+    /// ([`crate::detect::Detection::box_noise_px`]); `None`: the relative term only (boxes drawn
+    /// or labelled by hand).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub box_noise_px: Option<f64>,
 }

@@ -172,10 +172,10 @@ fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
         .collect();
     assert_eq!(cars.len(), 1, "one box for the car {truth:?}: {cars:?}");
     assert!(cars[0].usable, "{}", cars[0].reason);
-    assert_eq!(
-        cars[0].box_noise_px,
-        Some(svm_insert::detect::usability::SMALL_REFERENCE_BOX_NOISE_PX)
-    );
+    // the detector's edge noise at the row of tiles' resolution (375 photo rows in 416)
+    let noise = cars[0].box_noise_px.unwrap();
+    let expected = svm_insert::detect::usability::DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0;
+    assert!((noise - expected).abs() < 1e-9, "{noise} vs {expected}");
     let unzoomed = Detector::new(&DetectorOptions {
         threads: 2,
         ..DetectorOptions::default()

@@ -1,12 +1,14 @@
-//! Small references (issue 15): cars under 25 px and box-only people are usable with a larger
-//! box-edge noise ([`svm_insert::detect::usability::SMALL_REFERENCE_BOX_NOISE_PX`]) that the
-//! estimator adds to its relative term; small cars are a fallback where no full-size reference is
-//! in view. Zoomed-band boxes that are parts of a nearer car or mostly hidden are dropped.
+//! Small references (issue 15): cars under 25 px and box-only people are usable; every detected box
+//! carries the detector's box-edge noise at the resolution of its view
+//! ([`svm_insert::detect::usability::edge_noise_px`]), which the estimator adds to its relative
+//! term; small cars are a fallback where no full-size reference is in view. Zoomed-band boxes that
+//! are parts of a nearer car or mostly hidden are dropped.
 
 use svm_insert::camera::{self, Camera};
 use svm_insert::detect::tiling::{merge, ViewBox};
 use svm_insert::detect::usability::{
-    judge, UsabilityOptions, SMALL_CAR_FALLBACK_REASON, SMALL_REFERENCE_BOX_NOISE_PX,
+    edge_noise_px, judge, judge_in_views, UsabilityOptions, View, DETECTOR_EDGE_NOISE_NET_PX,
+    SMALL_CAR_FALLBACK_REASON,
 };
 use svm_insert::detect::{ObjectClass, RawBox};
 use svm_insert::estimate::{estimate, CameraKnowledge, EstimateOptions, Knowledge, Source};
@@ -28,11 +30,10 @@ fn small_cars_are_usable_with_the_larger_noise_as_a_fallback() {
     let small = rb(ObjectClass::Car, [600.0, 180.0, 628.0, 198.0], 0.6);
     let d = judge(std::slice::from_ref(&small), 1242, 375, &o);
     assert!(d[0].usable, "{}", d[0].reason);
-    assert_eq!(d[0].box_noise_px, Some(SMALL_REFERENCE_BOX_NOISE_PX));
-    assert_eq!(
-        d[0].to_object().box_noise_px,
-        Some(SMALL_REFERENCE_BOX_NOISE_PX)
-    );
+    // the whole frame stretched into 416 rows: 375 / 416 photo px per network px
+    let at_frame = DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0;
+    assert_eq!(d[0].box_noise_px, Some(at_frame));
+    assert_eq!(d[0].to_object().box_noise_px, Some(at_frame));
     // below the small-car minimum: too small
     let tiny = rb(ObjectClass::Car, [600.0, 180.0, 615.0, 190.0], 0.6);
     let d = judge(&[tiny], 1242, 375, &o);
@@ -40,8 +41,8 @@ fn small_cars_are_usable_with_the_larger_noise_as_a_fallback() {
     // with a full-size car in view the small one is left out
     let big = rb(ObjectClass::Car, [100.0, 180.0, 200.0, 240.0], 0.7);
     let d = judge(&[big, small.clone()], 1242, 375, &o);
-    assert!(d[0].usable && d[0].box_noise_px.is_none());
-    assert!(!d[1].usable && d[1].box_noise_px.is_none());
+    assert!(d[0].usable && d[0].box_noise_px == Some(at_frame));
+    assert!(!d[1].usable && d[1].box_noise_px == Some(at_frame));
     assert_eq!(d[1].reason, SMALL_CAR_FALLBACK_REASON);
     // off: not usable
     let off = UsabilityOptions {
@@ -61,7 +62,46 @@ fn box_only_people_carry_the_larger_noise() {
     };
     let d = judge(&[p], 640, 400, &on);
     assert!(d[0].usable && d[0].box_only, "{}", d[0].reason);
-    assert_eq!(d[0].box_noise_px, Some(SMALL_REFERENCE_BOX_NOISE_PX));
+    assert_eq!(
+        d[0].box_noise_px,
+        Some(DETECTOR_EDGE_NOISE_NET_PX * 400.0 / 416.0)
+    );
+}
+
+#[test]
+fn a_box_takes_the_edge_noise_of_the_finest_view_that_holds_it() {
+    // a 4000 × 3000 photo: the whole photo in 416 rows (7.2 photo px per network px) and a
+    // 2222 px tile (5.3)
+    let whole = View {
+        rect: [0.0, 0.0, 4000.0, 3000.0],
+        rows: 416.0,
+    };
+    let tile = View {
+        rect: [0.0, 0.0, 2222.0, 2222.0],
+        rows: 416.0,
+    };
+    let views = [whole, tile];
+    let inside = [100.0, 1500.0, 400.0, 2200.0];
+    let across = [2000.0, 1500.0, 2400.0, 2200.0];
+    let n = DETECTOR_EDGE_NOISE_NET_PX;
+    assert!((edge_noise_px(&inside, &views) - n * 2222.0 / 416.0).abs() < 1e-9);
+    assert!((edge_noise_px(&across, &views) - n * 3000.0 / 416.0).abs() < 1e-9);
+    // a user's detector (no views): the σ in photo pixels
+    assert_eq!(edge_noise_px(&inside, &[]), n);
+    // every detection carries it, usable or not
+    let boxes = [
+        rb(ObjectClass::Car, inside, 0.7),
+        rb(ObjectClass::Car, [3990.0, 100.0, 4000.0, 400.0], 0.7),
+    ];
+    let d = judge_in_views(&boxes, 4000, 3000, &views, &UsabilityOptions::default());
+    assert!(
+        d[0].usable && !d[1].usable,
+        "{} / {}",
+        d[0].reason,
+        d[1].reason
+    );
+    assert_eq!(d[0].box_noise_px, Some(edge_noise_px(&inside, &views)));
+    assert_eq!(d[1].box_noise_px, Some(n * 3000.0 / 416.0));
 }
 
 #[test]
@@ -145,7 +185,7 @@ fn small_references_enter_the_estimate_with_the_larger_noise() {
     let noisy: Vec<Object> = boxes
         .iter()
         .map(|o| Object {
-            box_noise_px: Some(SMALL_REFERENCE_BOX_NOISE_PX),
+            box_noise_px: Some(DETECTOR_EDGE_NOISE_NET_PX),
             ..o.clone()
         })
         .collect();
@@ -170,4 +210,54 @@ fn small_references_enter_the_estimate_with_the_larger_noise() {
         ..boxes[0].clone()
     };
     assert!(bad.validate(1242.0, 375.0).is_err());
+}
+
+#[test]
+fn the_edge_noise_keeps_two_inconsistent_boxes_from_dragging_the_horizon() {
+    // A dash-cam frame (KITTI-like: 1242 × 375, f 720 px, level, 1.65 m), the calibration's horizon
+    // at its true row with σ 1.5°. Two cars side by side 30 m ahead; the second box sits 13 px
+    // too high (its wheels hidden by a kerb, as on KITTI dev frame 009). With the relative term
+    // alone the estimate raises the horizon until both boxes agree; with the detector's edge
+    // noise they are less certain evidence and the horizon stays nearer the calibration's
+    // (here 11.5 against 13.5 px off).
+    let f = 720.0;
+    let cam = Camera::new(1242.0, 375.0, f, 0.0, 0.0, 1.65).unwrap();
+    let car = |x: f64, shift: f64| {
+        let foot = cam.project(glam::DVec3::new(x, 0.0, -30.0)).unwrap();
+        let top = cam.project(glam::DVec3::new(x, 1.59, -30.0)).unwrap();
+        let w = 1.1 * (foot.y - top.y);
+        Object::new(
+            objects::ObjectClass::Car,
+            [foot.x - w, top.y - shift, foot.x + w, foot.y - shift],
+        )
+    };
+    let boxes = vec![car(-6.0, 0.0), car(-9.0, 13.0)];
+    let known = CameraKnowledge {
+        pitch: Knowledge::Prior {
+            mean: 0.0,
+            sigma: 1.5f64.to_radians(),
+            source: Source::VanishingPoints,
+        },
+        roll: fixed(0.0),
+        focal_px: fixed(f),
+        ..Default::default()
+    };
+    let opts = EstimateOptions::default();
+    let horizon_error = |boxes: &[Object]| {
+        let e = estimate(1242.0, 375.0, boxes, &known, &opts).unwrap();
+        (e.camera.camera.horizon_row() - cam.horizon_row()).abs()
+    };
+    let plain = horizon_error(&boxes);
+    let noisy: Vec<Object> = boxes
+        .iter()
+        .map(|o| Object {
+            box_noise_px: Some(DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0),
+            ..o.clone()
+        })
+        .collect();
+    let with_noise = horizon_error(&noisy);
+    assert!(
+        with_noise + 1.0 < plain,
+        "horizon {with_noise:.1} px off with the edge noise, {plain:.1} px without"
+    );
 }

@@ -50,13 +50,13 @@ pub struct UsabilityOptions {
     /// People without keypoints are not usable (the paper requires visible head and ankles).
     pub require_keypoints: bool,
     /// Small, distant people without keypoints whose box alone passes every check
-    /// ([`Detection::box_only`]) are usable, with the larger box noise
-    /// [`SMALL_REFERENCE_BOX_NOISE_PX`] that the estimator (`crate::estimate`) now adds. Still off
-    /// by default: not yet measured end to end on real photos.
+    /// ([`Detection::box_only`]) are usable, their boxes carrying the detector's edge noise
+    /// ([`Detection::box_noise_px`]) like every detection. Still off by default: not yet measured
+    /// end to end on real photos.
     pub box_only_people: bool,
     /// Cars from [`SMALL_CAR_MIN_HEIGHT_PX`] up to [`UsabilityOptions::min_car_height_px`] tall
-    /// that pass every other check are usable, with the larger box noise
-    /// [`SMALL_REFERENCE_BOX_NOISE_PX`] ([`Detection::box_noise_px`]).
+    /// that pass every other check are usable, as a fallback (see [`SMALL_CAR_FALLBACK_REASON`]);
+    /// their edge noise ([`Detection::box_noise_px`]) is a large part of their height.
     #[serde(default = "yes")]
     pub small_cars: bool,
     /// Car boxes lying more than [`HIDDEN_CAR_FRACTION`] inside the box of a nearer car are not
@@ -72,17 +72,56 @@ fn yes() -> bool {
 /// Smallest small-car reference ([`UsabilityOptions::small_cars`]): 12 px. A distant car on a
 /// dash-cam frame is 12–25 px tall: on the KITTI dev frames the only usable cars of three frames
 /// are 17–19 px tall by their labels, and NanoDet-m's boxes of them are 13–17 px (their tops lower
-/// than the labels'). Below 12 px a 3 px edge error ([`SMALL_REFERENCE_BOX_NOISE_PX`]) is over a
-/// quarter of the height, twice the car height prior's own spread (0.21 / 1.59 m = 13 %).
+/// than the labels'). Below 12 px a 3 px edge error (the detector's [`DETECTOR_EDGE_NOISE_NET_PX`]
+/// in the tiles of such a frame, [`edge_noise_px`]) is over a quarter of the height, twice the car
+/// height prior's own spread (0.21 / 1.59 m = 13 %).
 pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
-/// Box-edge noise (σ, pixels) of a small reference: a car under
-/// [`UsabilityOptions::min_car_height_px`] or a box-only person ([`Detection::box_only`]); the
-/// estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the height,
-/// 0.4 px on a 20 px box). 3 px: on the KITTI dev frames the tops of the correct car boxes under
-/// 50 px are off the labels by a median 1.6–2.0 px (90th percentile 3.9–4.4 px; the bottoms
-/// 0.3–2.2 px), so σ ≈ 1.48 × 2 px (the median absolute error of a Gaussian is 0.67 σ)
-/// (examples/bench_detect.rs `--labels`, box-edge table).
-pub const SMALL_REFERENCE_BOX_NOISE_PX: f64 = 3.0;
+/// Box-edge noise (σ of the top and of the bottom edge) of the built-in detector, in pixels of its
+/// input (NanoDet-m's 416² views): 3.4. On the KITTI dev frames the correct car boxes 25–50 px
+/// tall are off the labels by a median 2.0 px at the top and 2.2 px at the bottom (under 25 px:
+/// 1.6 and 0.3 px; 50 px and over: 2.9 and 1.9 px, with longer tails), in tiles showing the frame
+/// at 416 / 375 = 1.11 network px per photo px: a median of ~2.3 network px, and σ = 1.48 × 2.3
+/// (the median absolute error of a Gaussian is 0.67 σ) (examples/bench_detect.rs `--labels`,
+/// box-edge table). The regression works on stride-8 cells whatever the photo, so the error scales
+/// with the view's own resolution ([`edge_noise_px`]): ~3 px on a dash-cam frame, ~8.8 px at
+/// 1080p, where the photo is shrunk 2.6× into the network. The estimator (`crate::estimate`)
+/// adds it in quadrature to its relative term (2 % of the height).
+pub const DETECTOR_EDGE_NOISE_NET_PX: f64 = 3.4;
+
+/// A box detector's view of the photo: a rectangle of it (photo pixels `[x0, y0, x1, y1]`) shown to
+/// the network in `rows` input rows (NanoDet-m: the whole photo stretched to 416², or a tile).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// The rectangle of the photo.
+    pub rect: [f64; 4],
+    /// Network input rows it is resized to.
+    pub rows: f64,
+}
+
+/// The box-edge noise (σ, photo pixels) of a detected box: [`DETECTOR_EDGE_NOISE_NET_PX`] times
+/// the photo rows per network row of the finest view that holds the whole box (the tiles'
+/// boxes are merged keeping the finest view's extent, `super::tiling::merge`). Without views (a
+/// user's detector, whose input scale is unknown): the same σ in photo pixels.
+pub fn edge_noise_px(bbox: &[f64; 4], views: &[View]) -> f64 {
+    /// Slack for boxes decoded a fraction of a pixel past their view's edge.
+    const SLACK_PX: f64 = 1.0;
+    let holds = |v: &View| {
+        bbox[0] >= v.rect[0] - SLACK_PX
+            && bbox[1] >= v.rect[1] - SLACK_PX
+            && bbox[2] <= v.rect[2] + SLACK_PX
+            && bbox[3] <= v.rect[3] + SLACK_PX
+    };
+    let photo_rows_per_net_row = views
+        .iter()
+        .filter(|v| v.rows > 0.0 && holds(v))
+        .map(|v| (v.rect[3] - v.rect[1]) / v.rows)
+        .fold(f64::INFINITY, f64::min);
+    if photo_rows_per_net_row.is_finite() {
+        DETECTOR_EDGE_NOISE_NET_PX * photo_rows_per_net_row
+    } else {
+        DETECTOR_EDGE_NOISE_NET_PX
+    }
+}
 
 /// Smallest box-only person reference ([`Detection::box_only`]): 40 px, issue 15's smallest band of
 /// usable people.
@@ -129,8 +168,25 @@ impl Default for UsabilityOptions {
     }
 }
 
-/// Turns raw boxes into [`Detection`]s with usability, amodal box and upright ratio.
+/// Turns raw boxes into [`Detection`]s with usability, amodal box and upright ratio, the boxes
+/// seen by the built-in detector's whole-photo view alone (their edge noise, [`edge_noise_px`]).
 pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) -> Vec<Detection> {
+    let whole = View {
+        rect: [0.0, 0.0, f64::from(width), f64::from(height)],
+        rows: super::tiling::NET_SIDE,
+    };
+    judge_in_views(boxes, width, height, &[whole], o)
+}
+
+/// [`judge`] for boxes the detector saw in these views (each box's edge noise from the finest view
+/// holding it, [`edge_noise_px`]; none: a user's detector).
+pub fn judge_in_views(
+    boxes: &[RawBox],
+    width: u32,
+    height: u32,
+    views: &[View],
+    o: &UsabilityOptions,
+) -> Vec<Detection> {
     let (w, h) = (f64::from(width), f64::from(height));
     let mut dets: Vec<Detection> = boxes
         .iter()
@@ -161,11 +217,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
                     }
                 }
             }
-            let small_car = o.small_cars
-                && b.class == ObjectClass::Car
-                && b.bbox[3] - b.bbox[1] < o.min_height_px.max(o.min_car_height_px);
-            let box_noise_px = (reasons.is_empty() && (small_car || box_only))
-                .then_some(SMALL_REFERENCE_BOX_NOISE_PX);
+            let box_noise_px = Some(edge_noise_px(&b.bbox, views));
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),
                 _ => (None, None),
@@ -190,12 +242,13 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
         })
         .collect();
     // small cars are a fallback: with a larger reference in view they are left out
-    let full_reference = dets.iter().any(|d| d.usable && d.box_noise_px.is_none());
+    let full_reference = dets
+        .iter()
+        .any(|d| d.usable && !d.box_only && !is_small_car(d, o));
     if full_reference {
         for d in dets.iter_mut().filter(|d| d.usable && is_small_car(d, o)) {
             d.usable = false;
             d.reason = SMALL_CAR_FALLBACK_REASON.into();
-            d.box_noise_px = None;
         }
     }
     // cars mostly hidden behind a nearer car are dropped last, so that the others' verdicts
