@@ -172,10 +172,17 @@ fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
         .collect();
     assert_eq!(cars.len(), 1, "one box for the car {truth:?}: {cars:?}");
     assert!(cars[0].usable, "{}", cars[0].reason);
-    // the detector's edge noise at the row of tiles' resolution (375 photo rows in 416)
+    // its edge noise is the box model's own σ of its edges (a few pixels on a car this small)
     let noise = cars[0].box_noise_px.unwrap();
-    let expected = svm_insert::detect::usability::DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0;
-    assert!((noise - expected).abs() < 1e-9, "{noise} vs {expected}");
+    let raw: Vec<_> = det
+        .detect_raw(&img)
+        .unwrap()
+        .into_iter()
+        .filter(|b| b.bbox == cars[0].bbox_px)
+        .collect();
+    assert_eq!(raw.len(), 1, "{raw:?}");
+    assert_eq!(raw[0].edge_sigma_px, Some(noise));
+    assert!((0.5..10.0).contains(&noise), "{noise}");
     let unzoomed = Detector::new(&DetectorOptions {
         threads: 2,
         ..DetectorOptions::default()

@@ -20,6 +20,7 @@ fn rb(class: ObjectClass, bbox: [f64; 4], score: f64) -> RawBox {
         bbox,
         score,
         keypoints: None,
+        edge_sigma_px: None,
     }
 }
 

@@ -152,9 +152,10 @@ pub struct Detection {
     /// larger noise term in the estimator than a keypoint-checked person's.
     pub box_only: bool,
     /// Box-edge noise (σ of the top and of the bottom edge, pixels) the estimator adds to its
-    /// relative term: the detector's own ([`usability::edge_noise_px`]: the built-in detector's
-    /// [`usability::DETECTOR_EDGE_NOISE_NET_PX`] at the resolution of the view that found the box).
-    /// `None` only for boxes that no detector made.
+    /// relative term: the box model's own σ of the box's edges ([`RawBox::edge_sigma_px`]), or
+    /// for a model that gives none [`usability::DETECTOR_EDGE_NOISE_NET_PX`] at the resolution of
+    /// the view that saw the box ([`usability::edge_noise_px`]). `None` only for boxes that no
+    /// detector made.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub box_noise_px: Option<f64>,
 }
@@ -354,6 +355,12 @@ pub struct RawBox {
     pub score: f64,
     /// Keypoints if the box model gave them.
     pub keypoints: Option<Vec<[f64; 3]>>,
+    /// The box model's own uncertainty of the box's top and bottom edges (σ, image pixels, the
+    /// mean of the two) where it gives one: NanoDet-m regresses each edge as a distribution over
+    /// bins (the Generalized Focal Loss's Distribution Focal Loss, Li et al. 2020), and this is
+    /// its standard deviation ([`nanodet::dfl_sigma`]). `None`: the model gives none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_sigma_px: Option<f64>,
 }
 
 #[cfg(svm_torch)]

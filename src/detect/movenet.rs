@@ -492,6 +492,7 @@ mod tests {
             bbox: [x, 0.0, x + 10.0, 30.0],
             score: 0.9,
             keypoints: None,
+            edge_sigma_px: None,
         };
         let p = |x: f64| Pose {
             keypoints: vec![[0.0; 3]; 17],
@@ -523,6 +524,7 @@ mod tests {
             bbox: [x, y2 - tall, x + 0.4 * tall, y2],
             score: 0.9,
             keypoints: None,
+            edge_sigma_px: None,
         };
         let o = super::super::usability::UsabilityOptions::default();
         // 0: truncated at the bottom (largest), 1–4: candidate references, 5: too small

@@ -257,7 +257,7 @@ impl NanoDet {
         let decoded = decode_classes(&scores, NUM_CLASSES, &raw, &regions, low, &wanted)?;
         let (mut boxes, mut zoomed, mut confusers) = (Vec::new(), Vec::new(), Vec::new());
         let mut unsure = Vec::new();
-        for (k, class, bbox, score) in decoded {
+        for (k, class, bbox, score, edge_sigma) in decoded {
             let threshold = if k == 0 {
                 thresholds.score
             } else {
@@ -277,6 +277,7 @@ impl NanoDet {
                             bbox,
                             score,
                             keypoints: None,
+                            edge_sigma_px: Some(edge_sigma),
                         };
                         unsure.push(match k {
                             0 => tiling::ViewBox::whole(raw, w, h),
@@ -304,6 +305,7 @@ impl NanoDet {
                         bbox,
                         score,
                         keypoints: None,
+                        edge_sigma_px: Some(edge_sigma),
                     };
                     match k {
                         0 => boxes.push(tiling::ViewBox::whole(raw, w, h)),
@@ -493,7 +495,7 @@ pub fn decode_views(
     Ok(
         decode_classes(scores, classes, boxes, regions, score_threshold, &kept)?
             .into_iter()
-            .filter_map(|(k, class, bbox, score)| {
+            .filter_map(|(k, class, bbox, score, edge_sigma)| {
                 class.map(|class| {
                     (
                         k,
@@ -502,6 +504,7 @@ pub fn decode_views(
                             bbox,
                             score,
                             keypoints: None,
+                            edge_sigma_px: Some(edge_sigma),
                         },
                     )
                 })
@@ -511,8 +514,9 @@ pub fn decode_views(
 }
 
 /// One decoded box of [`decode_classes`]: view index, the class (`None` for a confuser class),
-/// box in image pixels, score.
-type Decoded = (usize, Option<ObjectClass>, [f64; 4], f64);
+/// box in image pixels, score, the σ of its top and bottom edges in image pixels
+/// ([`dfl_sigma`], the mean of the two).
+type Decoded = (usize, Option<ObjectClass>, [f64; 4], f64, f64);
 
 /// The decoder of [`decode_views`] for the COCO indices of `wanted`, each with the class it is
 /// reported as (`None`: a class kept only to rule out confusions, [`CONFUSERS`]).
@@ -562,8 +566,13 @@ fn decode_classes(
                     continue;
                 }
                 let d = &boxes[i * 4 * BINS..(i + 1) * 4 * BINS];
-                let dist = |k: usize| dfl_expectation(&d[k * BINS..(k + 1) * BINS]) * stride as f64;
+                let side_bins = |k: usize| &d[k * BINS..(k + 1) * BINS];
+                let dist = |k: usize| dfl_expectation(side_bins(k)) * stride as f64;
                 let (l, t, r, b) = (dist(0), dist(1), dist(2), dist(3));
+                // sides 1 and 3 are the top and bottom, in bins of `stride` input rows of `sy`
+                // image rows each
+                let edge_sigma =
+                    0.5 * (dfl_sigma(side_bins(1)) + dfl_sigma(side_bins(3))) * stride as f64 * sy;
                 let bbox = [
                     rx + ((cx - l) * sx).clamp(0.0, rw),
                     ry + ((cy - t) * sy).clamp(0.0, rh),
@@ -571,13 +580,38 @@ fn decode_classes(
                     ry + ((cy + b) * sy).clamp(0.0, rh),
                 ];
                 if bbox[2] > bbox[0] && bbox[3] > bbox[1] {
-                    out.push((k, class, bbox, score));
+                    out.push((k, class, bbox, score, edge_sigma));
                 }
             }
         }
         anchor += gw * gh;
     }
     Ok(out)
+}
+
+/// Standard deviation of one side's bin distribution (the softmax of its logits), in bins: the
+/// network's own uncertainty of that edge (Li et al. 2020, "Generalized Focal Loss", §3.3: the
+/// Distribution Focal Loss learns a flat distribution where the edge is ambiguous, a sharp one
+/// where it is clear). On the KITTI dev frames it grows with the box (3–5 image px on 15–50 px
+/// cars, 7–8 px at 60–100 px, 10–16 px at 160 px) and follows the edges' errors against the labels
+/// (correlation 0.81 at the top, 0.31 at the bottom; errors over σ: RMS 0.7 on the boxes that
+/// match a label, which leaves out the misplaced ones), README "Real photos".
+pub fn dfl_sigma(logits: &[f32]) -> f64 {
+    let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let (mut sum, mut first, mut second) = (0.0f64, 0.0f64, 0.0f64);
+    for (k, &v) in logits.iter().enumerate() {
+        let e = f64::from(v - m).exp();
+        let k = k as f64;
+        sum += e;
+        first += e * k;
+        second += e * k * k;
+    }
+    if sum > 0.0 {
+        let mean = first / sum;
+        (second / sum - mean * mean).max(0.0).sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// Softmax expectation of one side's bin logits, in bins.
@@ -614,6 +648,26 @@ pub fn nms(mut dets: Vec<RawBox>, iou_threshold: f64) -> Vec<RawBox> {
 
 #[cfg(test)]
 mod tests {
+    use super::BINS;
+
+    #[test]
+    fn an_edge_distributions_sigma_is_its_spread_in_bins() {
+        // one bin: certain
+        let mut sharp = [-50.0f32; BINS];
+        sharp[3] = 10.0;
+        assert!(super::dfl_sigma(&sharp) < 1e-6);
+        // all bins alike: the uniform distribution over 0..BINS-1
+        let flat = [0.0f32; BINS];
+        let n = BINS as f64;
+        let uniform = ((n * n - 1.0) / 12.0).sqrt();
+        assert!((super::dfl_sigma(&flat) - uniform).abs() < 1e-9);
+        // two neighbouring bins alike: ±0.5
+        let mut two = [-50.0f32; BINS];
+        two[2] = 0.0;
+        two[3] = 0.0;
+        assert!((super::dfl_sigma(&two) - 0.5).abs() < 1e-6);
+    }
+
     use super::*;
 
     #[test]
@@ -656,6 +710,7 @@ mod tests {
             bbox: [x, 0.0, x + 10.0, 10.0],
             score,
             keypoints: None,
+            edge_sigma_px: None,
         };
         let kept = nms(
             vec![

@@ -437,6 +437,11 @@ fn fuse(a: &ViewBox, b: &ViewBox) -> ViewBox {
             bbox: s.map(|(v, _)| v),
             score: a.raw.score.max(b.raw.score),
             keypoints: None,
+            // the less certain part's
+            edge_sigma_px: match (a.raw.edge_sigma_px, b.raw.edge_sigma_px) {
+                (Some(x), Some(y)) => Some(x.max(y)),
+                (x, y) => x.or(y),
+            },
         },
         cut: s.map(|(_, c)| c),
         scale: a.scale.min(b.scale),
@@ -486,6 +491,7 @@ pub fn merge_keeping(
                 k.zoomed &= d.zoomed;
                 if d.scale > k.scale * FINER_VIEW {
                     k.raw.bbox = d.raw.bbox;
+                    k.raw.edge_sigma_px = d.raw.edge_sigma_px;
                     k.scale = d.scale;
                 }
             }
@@ -525,6 +531,7 @@ mod tests {
             bbox,
             score,
             keypoints: None,
+            edge_sigma_px: None,
         }
     }
 

@@ -258,6 +258,7 @@ pub fn parse_output(out: IValue, score_threshold: f64) -> Result<Vec<RawBox>> {
             ],
             score,
             keypoints,
+            edge_sigma_px: None,
         });
     }
     out.sort_by(|a, b| b.score.total_cmp(&a.score));

@@ -76,16 +76,19 @@ fn yes() -> bool {
 /// in the tiles of such a frame, [`edge_noise_px`]) is over a quarter of the height, twice the car
 /// height prior's own spread (0.21 / 1.59 m = 13 %).
 pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
-/// Box-edge noise (σ of the top and of the bottom edge) of the built-in detector, in pixels of its
-/// input (NanoDet-m's 416² views): 3.4. On the KITTI dev frames the correct car boxes 25–50 px
+/// Box-edge noise (σ of the top and of the bottom edge) of a box detector that gives no σ of its
+/// own ([`super::RawBox::edge_sigma_px`]: a user's TorchScript model), in pixels of its input, as
+/// measured for NanoDet-m's 416² views: 3.4. On the KITTI dev frames the correct car boxes 25–50 px
 /// tall are off the labels by a median 2.0 px at the top and 2.2 px at the bottom (under 25 px:
 /// 1.6 and 0.3 px; 50 px and over: 2.9 and 1.9 px, with longer tails), in tiles showing the frame
 /// at 416 / 375 = 1.11 network px per photo px: a median of ~2.3 network px, and σ = 1.48 × 2.3
 /// (the median absolute error of a Gaussian is 0.67 σ) (examples/bench_detect.rs `--labels`,
 /// box-edge table). The regression works on stride-8 cells whatever the photo, so the error scales
 /// with the view's own resolution ([`edge_noise_px`]): ~3 px on a dash-cam frame, ~8.8 px at
-/// 1080p, where the photo is shrunk 2.6× into the network. The estimator (`crate::estimate`)
-/// adds it in quadrature to its relative term (2 % of the height).
+/// 1080p, where the photo is shrunk 2.6× into the network. NanoDet-m's own boxes carry the σ of
+/// their edge distributions instead (`super::nanodet::dfl_sigma`, the same 3–5 px on these cars).
+/// The estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the
+/// height).
 pub const DETECTOR_EDGE_NOISE_NET_PX: f64 = 3.4;
 
 /// A box detector's view of the photo: a rectangle of it (photo pixels `[x0, y0, x1, y1]`) shown to
@@ -98,7 +101,8 @@ pub struct View {
     pub rows: f64,
 }
 
-/// The box-edge noise (σ, photo pixels) of a detected box: [`DETECTOR_EDGE_NOISE_NET_PX`] times
+/// The box-edge noise (σ, photo pixels) of a detected box without a σ of its own:
+/// [`DETECTOR_EDGE_NOISE_NET_PX`] times
 /// the photo rows per network row of the finest view that holds the whole box (the tiles'
 /// boxes are merged keeping the finest view's extent, `super::tiling::merge`). Without views (a
 /// user's detector, whose input scale is unknown): the same σ in photo pixels.
@@ -217,7 +221,12 @@ pub fn judge_in_views(
                     }
                 }
             }
-            let box_noise_px = Some(edge_noise_px(&b.bbox, views));
+            // the box model's own σ, else the detector's typical one at the view's resolution
+            let box_noise_px = Some(
+                b.edge_sigma_px
+                    .filter(|s| s.is_finite() && *s > 0.0)
+                    .unwrap_or_else(|| edge_noise_px(&b.bbox, views)),
+            );
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),
                 _ => (None, None),
@@ -616,6 +625,7 @@ mod tests {
             bbox,
             score: 0.8,
             keypoints,
+            edge_sigma_px: None,
         };
         let boxes = vec![
             p([80.0, 30.0, 120.0, 200.0], Some(skeleton(false))),
@@ -628,6 +638,7 @@ mod tests {
                 bbox: [70.0, 110.0, 200.0, 230.0],
                 score: 0.7,
                 keypoints: None,
+                edge_sigma_px: None,
             },
         ];
         let d = judge(&boxes, 640, 400, &o);
@@ -649,6 +660,7 @@ mod tests {
             bbox,
             score,
             keypoints: None,
+            edge_sigma_px: None,
         };
         let boxes = vec![
             // a near car
@@ -668,6 +680,7 @@ mod tests {
                 bbox: [150.0, 120.0, 170.0, 190.0],
                 score: 0.6,
                 keypoints: None,
+                edge_sigma_px: None,
             },
         ];
         let o = UsabilityOptions::default();
@@ -692,6 +705,7 @@ mod tests {
             bbox,
             score: 0.6,
             keypoints: None,
+            edge_sigma_px: None,
         };
         let boxes = vec![
             p([100.0, 100.0, 120.0, 160.0]), // 60 px, 3:1: a candidate
