@@ -592,10 +592,11 @@ fn decode_classes(
 /// Standard deviation of one side's bin distribution (the softmax of its logits), in bins: the
 /// network's own uncertainty of that edge (Li et al. 2020, "Generalized Focal Loss", §3.3: the
 /// Distribution Focal Loss learns a flat distribution where the edge is ambiguous, a sharp one
-/// where it is clear). On the KITTI dev frames it grows with the box (3–5 image px on 15–50 px
-/// cars, 7–8 px at 60–100 px, 10–16 px at 160 px) and follows the edges' errors against the labels
-/// (correlation 0.81 at the top, 0.31 at the bottom; errors over σ: RMS 0.7 on the boxes that
-/// match a label, which leaves out the misplaced ones), README "Real photos".
+/// where it is clear). On the KITTI dev frames it grows with the box (medians 3.3 image px on cars
+/// under 25 px, 4.0 px at 25–50 px, 7.3 px at 50 px and over) and follows the edges' errors
+/// against the labels (31 correct boxes: correlation with the error 0.77 at the top, 0.25 at the
+/// bottom; RMS of error / σ 0.82 and 0.65, on boxes that match a label, which leaves out the
+/// misplaced ones): `examples/bench_detect.rs --labels`, box-edge table.
 pub fn dfl_sigma(logits: &[f32]) -> f64 {
     let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let (mut sum, mut first, mut second) = (0.0f64, 0.0f64, 0.0f64);
