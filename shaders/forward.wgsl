@@ -30,6 +30,11 @@ fn vs_main(
     return out;
 }
 
+// Pipeline constant (src/render/forward.rs, a pipeline each way): whether the frame has sunlight
+// on the props. As in ground.wgsl: llvmpipe runs code behind a false uniform condition under a
+// lane mask, so the sun-less frames' pipeline leaves the shadow lookup out of the shader.
+override SUN_ON_PROPS: bool = true;
+
 // Offset of the shadow lookup along the normal (metres), against self-shadow acne.
 const NORMAL_OFFSET_M: f32 = 0.01;
 
@@ -49,7 +54,7 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     let l = globals.sun_dir.xyz;
     var vis = 1.0;
     // Without sunlight (sun_dir.w = 0) the visibility multiplies 0: not looked up.
-    if (globals.sun_dir.w > 0.0 && dot(s.n, l) > 0.0) {
+    if (SUN_ON_PROPS && globals.sun_dir.w > 0.0 && dot(s.n, l) > 0.0) {
         // The pixel in the frame's rectangle, as the ground pass numbers it (the forward
         // target is the props' own rectangle inside it): the same sampling-disc turn per pixel.
         let pixel = in.clip.xy + globals.prop_rect.xy;

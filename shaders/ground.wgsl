@@ -10,13 +10,25 @@
 // brightest) leaves the photo's pixels as they are rather than nudging them by a level.
 const MATTE_FLOOR: f32 = 0.01;
 
+// Pipeline constants (src/render/ground.rs, one pipeline per combination): whether the frame
+// has a sun share on the ground, and whether some footprint has no occlusion map (a plain
+// contact shadow). llvmpipe runs both sides of a branch under a lane mask, a uniform branch
+// included, so code behind a false uniform condition still costs its time; a false pipeline
+// constant removes it from the compiled shader. The defaults are the shader with everything.
+override SUN_ON_GROUND: bool = true;
+override PLAIN_FOOTPRINTS: bool = true;
+
 @group(1) @binding(0) var occlusion_map: texture_2d<f32>;
 @group(1) @binding(1) var occlusion_sampler: sampler;
 
 // The sky the props hide from ground point (x, z), 0..1: the occlusion maps of the props that
 // have one (each in its footprint's frame), and the footprint contact shadow of the others.
 fn sky_occlusion(xz: vec2<f32>) -> f32 {
-    var keep = 1.0 - contact_occlusion(xz);
+    // Without plain footprints contact_occlusion returns exactly 0.
+    var keep = 1.0;
+    if (PLAIN_FOOTPRINTS) {
+        keep = 1.0 - contact_occlusion(xz);
+    }
     let n = u32(globals.counts.x);
     for (var k = 0u; k < min(n, MAX_FOOTPRINTS); k = k + 1u) {
         let fp = globals.footprints[k];
@@ -82,9 +94,10 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let t = origin.y / -ray.y;
     let p = origin + ray * t;
     let sun = globals.shadow.w;
-    // Without a sun share (no sun) the sun's visibility multiplies 0: not looked up.
+    // Without a sun share (no sun) the sun's visibility multiplies 0: not looked up (and, in
+    // the pipeline for such frames, not compiled).
     var vis = 1.0;
-    if (sun > 0.0) {
+    if (SUN_ON_GROUND && sun > 0.0) {
         vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y, frag.xy);
     }
     let sky = 1.0 - sky_occlusion(p.xz);

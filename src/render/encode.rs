@@ -16,6 +16,7 @@ use glam::DVec3;
 use wgpu::util::DeviceExt;
 
 use super::frame::{matte_scale, upsample_matte, Frame, MatteReadback};
+use super::ground::GroundVariant;
 use super::instance::{footprint, instance_raw, DrawItem, FootprintRaw};
 use super::lighting::check_lighting;
 use super::renderer::pop_scopes;
@@ -370,6 +371,7 @@ impl Renderer {
         }
         self.forward.encode(
             &mut encoder,
+            &self.forward.pipelines(device, lighting.sun_intensity > 0.0),
             &forward::ForwardTargets {
                 msaa_color: pt.msaa_color.as_ref(),
                 resolve: &pt.resolve_view,
@@ -384,8 +386,15 @@ impl Renderer {
             .occlusion
             .as_ref()
             .map_or(&self.ground.no_occlusion, |o| &o.bind_group);
+        let variant = GroundVariant {
+            sun: sun_on_ground,
+            plain_footprints: footprints[..instances.len().min(MAX_CONTACT_SHADOWS)]
+                .iter()
+                .any(FootprintRaw::is_plain),
+        };
         self.ground.encode(
             &mut encoder,
+            self.ground.pipeline(device, variant),
             &mt.matte_view,
             (mw, mh),
             &self.globals_bg,

@@ -8,17 +8,31 @@
 //! culled (the shader discards a back face of a single-sided material: culled, it is not shaded
 //! first — the same pixels, for a closed prop half the fragments).
 
+use std::sync::OnceLock;
+
 use super::mesh::vertex_layout;
 use super::shadow::{draw_geometry, instance_runs, Pipelines};
 use super::{instance_layout, shaders, DrawItem, COLOR_FORMAT, DEPTH_FORMAT};
 
-/// The forward pipeline.
+/// Name of the forward shader's pipeline constant: whether the frame has sunlight on the props
+/// (`shaders/forward.wgsl`).
+const SUN_CONSTANT: &str = "SUN_ON_PROPS";
+
+/// The forward pipelines: one per combination of sunlight on the props (the shader with or
+/// without its shadow lookup) and face culling, each made at its first use (a batch without a
+/// sun never compiles the sun's).
 #[derive(Debug)]
 pub struct ForwardPass {
-    /// For double-sided materials: no face culled.
-    pipeline: wgpu::RenderPipeline,
-    /// For single-sided materials: back faces culled.
-    culled: wgpu::RenderPipeline,
+    module: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    samples: u32,
+    /// Indexed by [`pipeline_index`].
+    pipelines: [OnceLock<wgpu::RenderPipeline>; 4],
+}
+
+/// Index of the pipeline for sunlight on the props (`sun`) and back faces culled (`culled`).
+fn pipeline_index(sun: bool, culled: bool) -> usize {
+    usize::from(sun) * 2 + usize::from(culled)
 }
 
 /// Attachments of one forward pass.
@@ -45,18 +59,34 @@ impl ForwardPass {
             bind_group_layouts: &[Some(globals_layout), Some(material_layout)],
             immediate_size: 0,
         });
-        let pipeline = |cull_mode: Option<wgpu::Face>| {
+        Self {
+            module,
+            layout,
+            samples,
+            pipelines: Default::default(),
+        }
+    }
+
+    /// The pipeline for sunlight on the props (`sun`) and back faces culled (`culled`), made
+    /// now if this is its first use.
+    fn pipeline(&self, device: &wgpu::Device, sun: bool, culled: bool) -> &wgpu::RenderPipeline {
+        self.pipelines[pipeline_index(sun, culled)].get_or_init(|| {
+            let constants = [(SUN_CONSTANT, f64::from(u8::from(sun)))];
+            let options = wgpu::PipelineCompilationOptions {
+                constants: &constants,
+                ..Default::default()
+            };
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("forward"),
-                layout: Some(&layout),
+                layout: Some(&self.layout),
                 vertex: wgpu::VertexState {
-                    module: &module,
+                    module: &self.module,
                     entry_point: Some("vs_main"),
                     compilation_options: Default::default(),
                     buffers: &[Some(vertex_layout()), Some(instance_layout())],
                 },
                 primitive: wgpu::PrimitiveState {
-                    cull_mode,
+                    cull_mode: culled.then_some(wgpu::Face::Back),
                     ..Default::default()
                 },
                 depth_stencil: Some(wgpu::DepthStencilState {
@@ -67,13 +97,13 @@ impl ForwardPass {
                     bias: Default::default(),
                 }),
                 multisample: wgpu::MultisampleState {
-                    count: samples,
+                    count: self.samples,
                     ..Default::default()
                 },
                 fragment: Some(wgpu::FragmentState {
-                    module: &module,
+                    module: &self.module,
                     entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
+                    compilation_options: options,
                     targets: &[Some(wgpu::ColorTargetState {
                         format: COLOR_FORMAT,
                         blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
@@ -83,17 +113,23 @@ impl ForwardPass {
                 multiview_mask: None,
                 cache: None,
             })
-        };
-        Self {
-            pipeline: pipeline(None),
-            culled: pipeline(Some(wgpu::Face::Back)),
+        })
+    }
+
+    /// The pipelines of a frame with (`sun`) or without sunlight on the props (without: the
+    /// shader without the shadow lookup, which would be multiplied by 0).
+    pub fn pipelines(&self, device: &wgpu::Device, sun: bool) -> Pipelines<'_> {
+        Pipelines {
+            double_sided: self.pipeline(device, sun, false),
+            culled: self.pipeline(device, sun, true),
         }
     }
 
-    /// Record the forward pass.
+    /// Record the forward pass with `pipelines` (of [`ForwardPass::pipelines`]).
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
+        pipelines: &Pipelines<'_>,
         targets: &ForwardTargets<'_>,
         globals: &wgpu::BindGroup,
         instances: &wgpu::Buffer,
@@ -133,20 +169,16 @@ impl ForwardPass {
         pass.set_scissor_rect(0, 0, w, h);
         pass.set_bind_group(0, globals, &[]);
         pass.set_vertex_buffer(1, instances.slice(..));
-        let pipelines = Pipelines {
-            double_sided: &self.pipeline,
-            culled: &self.culled,
-        };
         // Opaque and masked props: the nearest fragment wins whatever the order, so each run of
         // instances is one instanced draw per primitive; blended ones keep one draw per instance
         // (the order of their layers is the result).
         for (prop, range) in instance_runs(items) {
             if prop.primitives.iter().any(|p| p.blended) {
                 for index in range {
-                    draw_geometry(&mut pass, prop, index..index + 1, Some(&pipelines));
+                    draw_geometry(&mut pass, prop, index..index + 1, Some(pipelines));
                 }
             } else {
-                draw_geometry(&mut pass, prop, range, Some(&pipelines));
+                draw_geometry(&mut pass, prop, range, Some(pipelines));
             }
         }
     }

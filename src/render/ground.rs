@@ -9,6 +9,8 @@
 //! shadow is soft, it needs no anti-aliasing), at half resolution for photos larger than
 //! 2560 px (bilinearly up-sampled on read-back). Pixels whose ray misses the ground get 0.
 
+use std::sync::OnceLock;
+
 use super::occlusion::{OcclusionMap, MAP_SIZE};
 use super::{shaders, MATTE_FORMAT};
 
@@ -22,10 +24,35 @@ pub struct GpuOcclusion {
     pub albedo: f32,
 }
 
-/// The ground pipeline and the layout of its occlusion maps.
+/// Names of the ground shader's pipeline constants (`shaders/ground.wgsl`): whether the frame
+/// has a sun share on the ground, and whether some footprint has no occlusion map.
+const SUN_CONSTANT: &str = "SUN_ON_GROUND";
+const PLAIN_CONSTANT: &str = "PLAIN_FOOTPRINTS";
+
+/// Which parts of the ground shader a frame needs (the pipeline constants of the same names);
+/// the others would add exact zeros.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GroundVariant {
+    /// A sun share on the ground: the sun's shadow through the shadow map (PCSS).
+    pub sun: bool,
+    /// Some footprint without an occlusion map: its plain contact shadow.
+    pub plain_footprints: bool,
+}
+
+impl GroundVariant {
+    fn index(self) -> usize {
+        usize::from(self.sun) * 2 + usize::from(self.plain_footprints)
+    }
+}
+
+/// The ground pipelines (one per [`GroundVariant`], each made at its first use) and the layout
+/// of its occlusion maps.
 #[derive(Debug)]
 pub struct GroundPass {
-    pipeline: wgpu::RenderPipeline,
+    module: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    /// Indexed by [`GroundVariant::index`].
+    pipelines: [OnceLock<wgpu::RenderPipeline>; 4],
     occlusion_layout: wgpu::BindGroupLayout,
     occlusion_sampler: wgpu::Sampler,
     /// A map of no occlusion, for frames whose props have none.
@@ -69,31 +96,6 @@ impl GroundPass {
             bind_group_layouts: &[Some(globals_layout), Some(&occlusion_layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("ground"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_ground"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_ground"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: MATTE_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
         // A new texture reads as zeros: no occlusion.
         let empty = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("no occlusion"),
@@ -116,11 +118,54 @@ impl GroundPass {
             &occlusion_sampler,
         );
         Self {
-            pipeline,
+            module,
+            layout,
+            pipelines: Default::default(),
             occlusion_layout,
             occlusion_sampler,
             no_occlusion,
         }
+    }
+
+    /// The pipeline of `variant`, made now if this is its first use.
+    pub fn pipeline(&self, device: &wgpu::Device, variant: GroundVariant) -> &wgpu::RenderPipeline {
+        self.pipelines[variant.index()].get_or_init(|| {
+            let constants = [
+                (SUN_CONSTANT, f64::from(u8::from(variant.sun))),
+                (
+                    PLAIN_CONSTANT,
+                    f64::from(u8::from(variant.plain_footprints)),
+                ),
+            ];
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("ground"),
+                layout: Some(&self.layout),
+                vertex: wgpu::VertexState {
+                    module: &self.module,
+                    entry_point: Some("vs_ground"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &self.module,
+                    entry_point: Some("fs_ground"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &constants,
+                        ..Default::default()
+                    },
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: MATTE_FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        })
     }
 
     /// Upload a prop's occlusion map (R8Unorm, [`MAP_SIZE`]² texels).
@@ -169,10 +214,12 @@ impl GroundPass {
         }
     }
 
-    /// Record the ground pass into `matte`, with the occlusion map of one of the props.
+    /// Record the ground pass into `matte` with `pipeline` (of [`GroundPass::pipeline`]) and the
+    /// occlusion map of one of the props.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::RenderPipeline,
         matte: &wgpu::TextureView,
         size: (u32, u32),
         globals: &wgpu::BindGroup,
@@ -195,7 +242,7 @@ impl GroundPass {
         let (w, h) = size;
         pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
         pass.set_scissor_rect(0, 0, w, h);
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, globals, &[]);
         pass.set_bind_group(1, occlusion, &[]);
         pass.draw(0..3, 0..1);

@@ -63,6 +63,14 @@ pub(super) struct FootprintRaw {
     params: [f32; 4],
 }
 
+impl FootprintRaw {
+    /// Whether the ground pass gives this footprint the plain contact shadow (no occlusion map
+    /// of its own: `shaders/common.wgsl` `contact_occlusion`, which skips a half side > 0).
+    pub(super) fn is_plain(&self) -> bool {
+        self.params[1].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+    }
+}
+
 /// The instance-buffer row of a model matrix; it must be finite and invertible.
 pub(super) fn instance_raw(model: &Mat4) -> Result<InstanceRaw, RenderError> {
     let m3 = Mat3::from_mat4(*model);

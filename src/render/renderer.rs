@@ -305,12 +305,18 @@ impl Renderer {
         )
         .map_err(RenderError::Camera)?;
         let model = Mat4::from_translation(glam::Vec3::new(0.0, 0.0, -3.0));
-        // Not counted as a frame for the test-only faults.
-        self.render_frame(
-            &cam,
-            &[Instance { prop: &gpu, model }],
-            &Lighting::default(),
-        )?;
+        // Not counted as frames for the test-only faults. Once with a sun and once without: the
+        // passes' shaders differ (pipeline constants, `forward.rs` and `ground.rs`), and the
+        // real frame's lighting is not known yet.
+        let sunny = Lighting::default();
+        let sunless = Lighting {
+            sun_intensity: 0.0,
+            shadow_opacity: 0.0,
+            ..sunny
+        };
+        for lighting in [&sunny, &sunless] {
+            self.render_frame(&cam, &[Instance { prop: &gpu, model }], lighting)?;
+        }
         Ok(())
     }
 
