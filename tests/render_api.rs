@@ -196,7 +196,8 @@ fn kept_larger_targets_change_no_pixel() {
 
     let kept = renderer();
     let gpu = kept.upload(&chair()).unwrap();
-    // A near chair first: a taller rectangle than the scene's (the targets grow to hold both).
+    // A near chair first: a taller rectangle than the scene's (targets the scene's frame fits in,
+    // or replaced by its own when much larger).
     let near = [Instance {
         prop: &gpu,
         model: Mat4::from_translation(Vec3::new(0.0, 0.0, -1.6)),

@@ -3,9 +3,10 @@
 //! shadow, forward and ground passes encoded into one command buffer, the copies to the read-back
 //! buffers, and the read-back into a [`Frame`]. The forward pass (multisampled) covers only the
 //! props' own rectangle inside the frame's (the shadows reach further); the ground pass the whole
-//! rectangle. The render targets ([`Targets`]) are kept between frames and grow, in steps of
-//! [`TARGET_STEP_PX`], only when a frame needs more: each pass draws into the top-left corner of
-//! its targets (viewport and scissor of the frame's size).
+//! rectangle. The render targets ([`Targets`]) are kept between frames and replaced, in steps of
+//! [`TARGET_STEP_PX`], only when a frame needs more or much less
+//! ([`SHRINK_ABOVE_AREA_RATIO`]): each pass draws into the top-left corner of its targets
+//! (viewport and scissor of the frame's size).
 //!
 //! # Conventions
 //! As in [`super`]. Read-back rows are padded to [`wgpu::COPY_BYTES_PER_ROW_ALIGNMENT`]; the
@@ -38,6 +39,13 @@ const RECEIVER_BIAS_M: f64 = 0.01;
 /// frames of slightly different sizes reuse them instead of allocating (and the driver zeroing)
 /// new ones for every photo; a larger target only costs its clear.
 const TARGET_STEP_PX: u32 = 64;
+/// Kept targets larger than this times a frame's own area (in [`TARGET_STEP_PX`] steps) are
+/// replaced by the frame's own: lavapipe clears and resolves the whole attachment whatever the
+/// viewport, and a batch's largest frame made the targets ~2× the area of a typical one
+/// (`bench_batch`'s 50 photos: 1856 × 448 kept against ~1300 × 300 used). 1.5 measured ~10 ms
+/// less rasteriser CPU per 1080p photo than never shrinking, and no more than replacing them
+/// on every size change (README, "Batch, sixth pass").
+const SHRINK_ABOVE_AREA_RATIO: f64 = 1.5;
 
 /// Mirror of `Globals` in `shaders/common.wgsl`.
 #[repr(C)]
@@ -92,14 +100,33 @@ fn holds(have: Option<(u32, u32)>, need: (u32, u32)) -> bool {
     have.is_some_and(|(w, h)| w >= need.0 && h >= need.1)
 }
 
-/// The size to allocate for `need`: at least what is there (`have`), in steps of
-/// [`TARGET_STEP_PX`].
+/// Pixel area of a (width, height).
+fn area((w, h): (u32, u32)) -> f64 {
+    f64::from(w) * f64::from(h)
+}
+
+/// Whether targets of `have` serve a frame of `need`: they hold it and are not more than
+/// [`SHRINK_ABOVE_AREA_RATIO`] times the area [`grown`] would allocate for it alone.
+fn fits(have: Option<(u32, u32)>, need: (u32, u32)) -> bool {
+    holds(have, need)
+        && have.is_some_and(|h| area(h) <= SHRINK_ABOVE_AREA_RATIO * area(grown(None, need)))
+}
+
+/// The size to allocate for `need`, in steps of [`TARGET_STEP_PX`]: at least what is there
+/// (`have`) when that is not too large for it (a frame needing more in one direction keeps
+/// the other), else `need`'s own.
 fn grown(have: Option<(u32, u32)>, need: (u32, u32)) -> (u32, u32) {
+    let own = (
+        align_up(need.0, TARGET_STEP_PX),
+        align_up(need.1, TARGET_STEP_PX),
+    );
     let (w, h) = have.unwrap_or((0, 0));
-    (
-        align_up(need.0.max(w), TARGET_STEP_PX),
-        align_up(need.1.max(h), TARGET_STEP_PX),
-    )
+    let kept = (own.0.max(w), own.1.max(h));
+    if area(kept) <= SHRINK_ABOVE_AREA_RATIO * area(own) {
+        kept
+    } else {
+        own
+    }
 }
 
 /// The rectangles the ground pass shades, one per instance (the image of its box, its
@@ -345,12 +372,12 @@ impl Renderer {
         let (mw, mh) = (rect.width.div_ceil(scale), rect.height.div_ceil(scale));
         let t = guard.get_or_insert_with(Targets::default);
         let have = t.prop.as_ref().map(|p| (p.width, p.height));
-        if !holds(have, (pw, ph)) {
+        if !fits(have, (pw, ph)) {
             let (w, h) = grown(have, (pw, ph));
             t.prop = Some(self.create_prop_targets(w, h));
         }
         let have = t.matte.as_ref().map(|m| (m.width, m.height));
-        if !holds(have, (mw, mh)) {
+        if !fits(have, (mw, mh)) {
             let (w, h) = grown(have, (mw, mh));
             t.matte = Some(self.create_matte_targets(w, h));
         }
@@ -641,13 +668,20 @@ mod tests {
     }
 
     #[test]
-    fn targets_grow_in_steps_and_never_shrink() {
-        assert!(!holds(None, (1, 1)));
+    fn targets_grow_in_steps_and_shrink_only_when_much_larger() {
+        assert!(!holds(None, (1, 1)) && !fits(None, (1, 1)));
         assert_eq!(grown(None, (100, 30)), (128, 64));
         assert!(holds(Some((128, 64)), (100, 30)) && holds(Some((128, 64)), (128, 64)));
-        assert!(!holds(Some((128, 64)), (129, 10)));
-        // Wider but lower: the height kept.
+        assert!(fits(Some((128, 64)), (100, 30)));
+        assert!(!holds(Some((128, 64)), (129, 10)) && !fits(Some((128, 64)), (129, 10)));
+        // Wider but lower: the height kept (the frame's own steps are 192 × 64 too).
         assert_eq!(grown(Some((128, 64)), (130, 10)), (192, 64));
+        // Wider, and the kept height would make them over 1.5× the frame's own: its own.
+        assert_eq!(grown(Some((128, 192)), (130, 10)), (192, 64));
+        // Much larger than a frame needs: replaced by its own size; up to 1.5× kept.
+        assert!(!fits(Some((1856, 448)), (1300, 300)));
+        assert_eq!(grown(Some((1856, 448)), (1300, 300)), (1344, 320));
+        assert!(fits(Some((1344, 384)), (1300, 300)));
     }
 
     #[test]
