@@ -213,4 +213,24 @@ fn kept_larger_targets_change_no_pixel() {
     assert!(again.prop.iter().filter(|p| p[3] > 0.99).count() > 1_000);
     assert!(again.shadow.iter().filter(|&&s| s > 0.2).count() > 1_000);
     assert!(again == expected, "a frame after a larger one differs");
+    // A slightly larger frame (the same chairs a little nearer): targets kept at its size.
+    let nearer: Vec<Instance<'_>> = scene(&gpu)
+        .into_iter()
+        .map(|i| Instance {
+            model: Mat4::from_translation(Vec3::new(0.0, 0.0, 0.3)) * i.model,
+            ..i
+        })
+        .collect();
+    let slightly = kept.render(&cam, &nearer, &lighting).unwrap();
+    assert!(
+        slightly.rect.width >= expected.rect.width && slightly.rect.height > expected.rect.height,
+        "{:?} {:?}",
+        slightly.rect,
+        expected.rect
+    );
+    let after = kept.render(&cam, &scene(&gpu), &lighting).unwrap();
+    assert!(
+        after == expected,
+        "a frame after a slightly larger one differs"
+    );
 }
