@@ -2,7 +2,10 @@
 //! shadow map, plus a shadow matte of the (invisible) ground, read back to the CPU.
 //!
 //! Structure (after rerun's `re_renderer`): a long-lived [`Renderer`] owns the device, queue,
-//! pipelines, samplers and the shadow map, created once; [`Renderer::upload`] turns a
+//! pipelines, samplers and the shadow map, created once (the forward and ground passes'
+//! pipelines one per combination of their shaders' pipeline constants, each at its first use:
+//! llvmpipe runs the code behind a false uniform branch, so a frame without a sun gets a shader
+//! without the sun's lookups); [`Renderer::upload`] turns a
 //! [`Prop`](crate::prop::Prop) into a reusable [`GpuProp`]; [`Renderer::render`] takes the
 //! per-frame data (camera, instances, lighting) and returns a [`Frame`]. One file per pass:
 //! [`shadow`], [`forward`], [`ground`]; matrices in [`view`]; WGSL in `shaders/` ([`shaders`]).
