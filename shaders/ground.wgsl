@@ -68,11 +68,31 @@ fn may_be_shaded(px: vec2<f32>) -> bool {
     return false;
 }
 
+// Without `shaded` rectangles (counts.w = 0): one full-screen triangle (vertices 0..3). With
+// them: one quad (vertices 0..6) per rectangle (instance k), grown by a texel on every side so
+// that every texel centre `may_be_shaded` accepts is covered whatever the rasteriser's edge
+// rule; the texels no quad covers keep the clear value, 0, which is what the fragment shader
+// returns for them.
 @vertex
-fn vs_ground(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
-    let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
-    let y = f32(i & 2u) * 2.0 - 1.0;
-    return vec4<f32>(x, y, 0.0, 1.0);
+fn vs_ground(@builtin(vertex_index) i: u32, @builtin(instance_index) k: u32) -> @builtin(position) vec4<f32> {
+    if (u32(globals.counts.w) == 0u) {
+        let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
+        let y = f32(i & 2u) * 2.0 - 1.0;
+        return vec4<f32>(x, y, 0.0, 1.0);
+    }
+    let r = globals.shaded[min(k, MAX_FOOTPRINTS - 1u)];
+    let scale = globals.intrinsics.w;
+    // The matte's size in texels (the viewport): the frame's rectangle over the scale, rounded up.
+    let size = ceil(globals.rect.zw / scale);
+    let lo = (r.xy - globals.rect.xy) / scale - 1.0;
+    let hi = (r.zw - globals.rect.xy) / scale + 1.0;
+    // Corners of two triangles: (lo, lo), (hi, lo), (lo, hi), (lo, hi), (hi, lo), (hi, hi).
+    let corner = array<vec2<f32>, 6>(
+        vec2<f32>(0.0, 0.0), vec2<f32>(1.0, 0.0), vec2<f32>(0.0, 1.0),
+        vec2<f32>(0.0, 1.0), vec2<f32>(1.0, 0.0), vec2<f32>(1.0, 1.0),
+    );
+    let t = mix(lo, hi, corner[min(i, 5u)]);
+    return vec4<f32>(2.0 * t.x / size.x - 1.0, 1.0 - 2.0 * t.y / size.y, 0.0, 1.0);
 }
 
 @fragment

@@ -17,7 +17,7 @@ use glam::DVec3;
 use wgpu::util::DeviceExt;
 
 use super::frame::{matte_scale, upsample_matte, Frame, MatteReadback};
-use super::ground::GroundVariant;
+use super::ground::{GroundVariant, MatteTarget};
 use super::instance::{footprint, instance_raw, DrawItem, FootprintRaw};
 use super::lighting::check_lighting;
 use super::renderer::pop_scopes;
@@ -422,8 +422,11 @@ impl Renderer {
         self.ground.encode(
             &mut encoder,
             self.ground.pipeline(device, variant),
-            &mt.matte_view,
-            (mw, mh),
+            &MatteTarget {
+                matte: &mt.matte_view,
+                size: (mw, mh),
+                shaded: shaded_count as u32,
+            },
             &self.globals_bg,
             occlusion,
         );

@@ -24,6 +24,16 @@ pub struct GpuOcclusion {
     pub albedo: f32,
 }
 
+/// Where a frame's ground pass draws.
+pub struct MatteTarget<'a> {
+    pub matte: &'a wgpu::TextureView,
+    /// The frame's matte in texels: the top-left corner of a target that may be larger.
+    pub size: (u32, u32),
+    /// The number of rectangles in the globals' `shaded` (0: the whole matte is drawn), each
+    /// drawn as its own quad.
+    pub shaded: u32,
+}
+
 /// Names of the ground shader's pipeline constants (`shaders/ground.wgsl`): whether the frame
 /// has a sun share on the ground, and whether some footprint has no occlusion map.
 const SUN_CONSTANT: &str = "SUN_ON_GROUND";
@@ -214,21 +224,20 @@ impl GroundPass {
         }
     }
 
-    /// Record the ground pass into `matte` with `pipeline` (of [`GroundPass::pipeline`]) and the
-    /// occlusion map of one of the props.
+    /// Record the ground pass into `target` with `pipeline` (of [`GroundPass::pipeline`]) and
+    /// the occlusion map of one of the props.
     pub fn encode(
         &self,
         encoder: &mut wgpu::CommandEncoder,
         pipeline: &wgpu::RenderPipeline,
-        matte: &wgpu::TextureView,
-        size: (u32, u32),
+        target: &MatteTarget<'_>,
         globals: &wgpu::BindGroup,
         occlusion: &wgpu::BindGroup,
     ) {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("ground"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: matte,
+                view: target.matte,
                 depth_slice: None,
                 resolve_target: None,
                 ops: wgpu::Operations {
@@ -239,13 +248,18 @@ impl GroundPass {
             ..Default::default()
         });
         // The matte's texels of this frame: the top-left corner of a target that may be larger.
-        let (w, h) = size;
+        let (w, h) = target.size;
         pass.set_viewport(0.0, 0.0, w as f32, h as f32, 0.0, 1.0);
         pass.set_scissor_rect(0, 0, w, h);
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, globals, &[]);
         pass.set_bind_group(1, occlusion, &[]);
-        pass.draw(0..3, 0..1);
+        // `shaders/ground.wgsl` `vs_ground`: a full-screen triangle, or a quad per rectangle.
+        if target.shaded == 0 {
+            pass.draw(0..3, 0..1);
+        } else {
+            pass.draw(0..6, 0..target.shaded);
+        }
     }
 }
 
