@@ -10,13 +10,25 @@
 // brightest) leaves the photo's pixels as they are rather than nudging them by a level.
 const MATTE_FLOOR: f32 = 0.01;
 
+// Pipeline constants (src/render/ground.rs, one pipeline per combination): whether the frame
+// has a sun share on the ground, and whether some footprint has no occlusion map (a plain
+// contact shadow). llvmpipe runs both sides of a branch under a lane mask, a uniform branch
+// included, so code behind a false uniform condition still costs its time; a false pipeline
+// constant removes it from the compiled shader. The defaults are the shader with everything.
+override SUN_ON_GROUND: bool = true;
+override PLAIN_FOOTPRINTS: bool = true;
+
 @group(1) @binding(0) var occlusion_map: texture_2d<f32>;
 @group(1) @binding(1) var occlusion_sampler: sampler;
 
 // The sky the props hide from ground point (x, z), 0..1: the occlusion maps of the props that
 // have one (each in its footprint's frame), and the footprint contact shadow of the others.
 fn sky_occlusion(xz: vec2<f32>) -> f32 {
-    var keep = 1.0 - contact_occlusion(xz);
+    // Without plain footprints contact_occlusion returns exactly 0.
+    var keep = 1.0;
+    if (PLAIN_FOOTPRINTS) {
+        keep = 1.0 - contact_occlusion(xz);
+    }
     let n = u32(globals.counts.x);
     for (var k = 0u; k < min(n, MAX_FOOTPRINTS); k = k + 1u) {
         let fp = globals.footprints[k];
@@ -56,11 +68,31 @@ fn may_be_shaded(px: vec2<f32>) -> bool {
     return false;
 }
 
+// Without `shaded` rectangles (counts.w = 0): one full-screen triangle (vertices 0..3). With
+// them: one quad (vertices 0..6) per rectangle (instance k), grown by a texel on every side so
+// that every texel centre `may_be_shaded` accepts is covered whatever the rasteriser's edge
+// rule; the texels no quad covers keep the clear value, 0, which is what the fragment shader
+// returns for them.
 @vertex
-fn vs_ground(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
-    let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
-    let y = f32(i & 2u) * 2.0 - 1.0;
-    return vec4<f32>(x, y, 0.0, 1.0);
+fn vs_ground(@builtin(vertex_index) i: u32, @builtin(instance_index) k: u32) -> @builtin(position) vec4<f32> {
+    if (u32(globals.counts.w) == 0u) {
+        let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
+        let y = f32(i & 2u) * 2.0 - 1.0;
+        return vec4<f32>(x, y, 0.0, 1.0);
+    }
+    let r = globals.shaded[min(k, MAX_FOOTPRINTS - 1u)];
+    let scale = globals.intrinsics.w;
+    // The matte's size in texels (the viewport): the frame's rectangle over the scale, rounded up.
+    let size = ceil(globals.rect.zw / scale);
+    let lo = (r.xy - globals.rect.xy) / scale - 1.0;
+    let hi = (r.zw - globals.rect.xy) / scale + 1.0;
+    // Corners of two triangles: (lo, lo), (hi, lo), (lo, hi), (lo, hi), (hi, lo), (hi, hi).
+    let corner = array<vec2<f32>, 6>(
+        vec2<f32>(0.0, 0.0), vec2<f32>(1.0, 0.0), vec2<f32>(0.0, 1.0),
+        vec2<f32>(0.0, 1.0), vec2<f32>(1.0, 0.0), vec2<f32>(1.0, 1.0),
+    );
+    let t = mix(lo, hi, corner[min(i, 5u)]);
+    return vec4<f32>(2.0 * t.x / size.x - 1.0, 1.0 - 2.0 * t.y / size.y, 0.0, 1.0);
 }
 
 @fragment
@@ -82,9 +114,10 @@ fn fs_ground(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let t = origin.y / -ray.y;
     let p = origin + ray * t;
     let sun = globals.shadow.w;
-    // Without a sun share (no sun) the sun's visibility multiplies 0: not looked up.
+    // Without a sun share (no sun) the sun's visibility multiplies 0: not looked up (and, in
+    // the pipeline for such frames, not compiled).
     var vis = 1.0;
-    if (sun > 0.0) {
+    if (SUN_ON_GROUND && sun > 0.0) {
         vis = sun_visibility(vec3<f32>(p.x, 0.0, p.z), globals.shadow.y, frag.xy);
     }
     let sky = 1.0 - sky_occlusion(p.xz);
