@@ -1,6 +1,7 @@
 //! The study page in a real browser: Debian's `chromium`, headless, driven over the DevTools
 //! protocol (`--remote-debugging-pipe`, through two FIFOs). The test generates a study with
-//! `ab-pairs`, answers pairs with key presses (with an undo and a reload in between), exports the
+//! `ab-pairs`, answers pairs with key presses (with an undo in between, and a second page that
+//! continues from the stored answers), exports the
 //! CSV with the `E` key, and checks `ab-report --json` against the key. Without chromium the test
 //! FAILS: CI installs it (`apt-get install -y chromium`).
 
@@ -177,10 +178,9 @@ impl Browser {
     }
 
     /// Waits until a second page of the same origin (`url`, opened in a new target) reads
-    /// `expr` as `want`, then closes it. Chromium hands a page's localStorage writes to its
-    /// browser process asynchronously, and a reloaded page can read them from there before the
-    /// last write has arrived (seen once under CPU load: the reloaded study page had the state
-    /// of before its last two answers); a page that sees them has read them after they arrived.
+    /// `expr` as `want`, then closes it: what a new page of the same study reads from local
+    /// storage. (Chromium hands a page's localStorage writes to its browser process
+    /// asynchronously; a page opened after them reads what was stored.)
     fn wait_for_in_other_page(&mut self, url: &str, expr: &str, want: Value) {
         let target =
             self.browser_call("Target.createTarget", json!({"url": url}))["targetId"].clone();
@@ -346,8 +346,9 @@ fn study_page_answers_export_and_report() {
     b.key("3");
     b.wait_for("document.body.dataset.pair", json!("p001"));
 
-    // Answer: p001 left (arrow), p002 right (arrow) then undo and answer left with "1",
-    // reload (answers are kept in local storage), p003 right with "2".
+    // Answer: p001 left (arrow), p002 right (arrow) then undo and answer left with "1"; a new
+    // page of the study (a reload, a browser reopened) continues from local storage at p003,
+    // answered there right with "2".
     b.key("ArrowLeft");
     b.wait_for("document.body.dataset.pair", json!("p002"));
     b.key("ArrowRight");
@@ -357,15 +358,13 @@ fn study_page_answers_export_and_report() {
     b.key("1");
     b.wait_for("document.body.dataset.pair", json!("p003"));
     let url = format!("file://{}", study.join("index.html").display());
+    // The new page is a second tab rather than a reload of this one: twice under CPU load a
+    // reloaded page read an older state than the one its last writes had stored (once from
+    // before its last two answers, once empty) while a second page read the stored one.
     b.wait_for_in_other_page(
         &url,
-        "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered",
-        json!("2"),
-    );
-    b.call("Page.reload", json!({}));
-    b.wait_for(
-        "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered",
-        json!("2"),
+        "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered + ':' + document.body.dataset.pair",
+        json!("2:p003"),
     );
     b.wait_for("document.body.dataset.pair", json!("p003"));
     b.key("2");
