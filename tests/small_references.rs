@@ -1,13 +1,13 @@
 //! Small references (issue 15): cars under 25 px and box-only people are usable; every detected box
-//! carries the detector's box-edge noise at the resolution of its view
-//! ([`svm_insert::detect::usability::edge_noise_px`]), which the estimator adds to its relative
-//! term; small cars are a fallback where no full-size reference is in view. Zoomed-band boxes that
-//! are parts of a nearer car or mostly hidden are dropped.
+//! carries a box-edge noise (its model's own σ, or
+//! [`svm_insert::detect::usability::fallback_edge_noise_px`]), which the estimator adds to its
+//! relative term; small cars are a fallback where no full-size reference is in view. Zoomed-band
+//! boxes that are parts of a nearer car or mostly hidden are dropped.
 
 use svm_insert::camera::{self, Camera};
 use svm_insert::detect::tiling::{merge, ViewBox};
 use svm_insert::detect::usability::{
-    edge_noise_px, judge, judge_in_views, UsabilityOptions, View, DETECTOR_EDGE_NOISE_NET_PX,
+    fallback_edge_noise_px, judge, UsabilityOptions, DETECTOR_EDGE_NOISE_NET_PX,
     SMALL_CAR_FALLBACK_REASON,
 };
 use svm_insert::detect::{ObjectClass, RawBox};
@@ -31,7 +31,7 @@ fn small_cars_are_usable_with_the_larger_noise_as_a_fallback() {
     let small = rb(ObjectClass::Car, [600.0, 180.0, 628.0, 198.0], 0.6);
     let d = judge(std::slice::from_ref(&small), 1242, 375, &o);
     assert!(d[0].usable, "{}", d[0].reason);
-    // the whole frame stretched into 416 rows: 375 / 416 photo px per network px
+    // no σ of its own: the whole frame's 416-row view, 375 / 416 photo px per network px
     let at_frame = DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0;
     assert_eq!(d[0].box_noise_px, Some(at_frame));
     assert_eq!(d[0].to_object().box_noise_px, Some(at_frame));
@@ -70,39 +70,41 @@ fn box_only_people_carry_the_larger_noise() {
 }
 
 #[test]
-fn a_box_takes_the_edge_noise_of_the_finest_view_that_holds_it() {
-    // a 4000 × 3000 photo: the whole photo in 416 rows (7.2 photo px per network px) and a
-    // 2222 px tile (5.3)
-    let whole = View {
-        rect: [0.0, 0.0, 4000.0, 3000.0],
-        rows: 416.0,
+fn a_box_carries_its_models_edge_sigma_else_the_fallback() {
+    // a box with its model's own σ keeps it, usable or not
+    let own = RawBox {
+        edge_sigma_px: Some(4.2),
+        ..rb(ObjectClass::Car, [100.0, 1500.0, 400.0, 2200.0], 0.7)
     };
-    let tile = View {
-        rect: [0.0, 0.0, 2222.0, 2222.0],
-        rows: 416.0,
+    let cut = RawBox {
+        edge_sigma_px: Some(6.5),
+        ..rb(ObjectClass::Car, [3990.0, 100.0, 4000.0, 400.0], 0.7)
     };
-    let views = [whole, tile];
-    let inside = [100.0, 1500.0, 400.0, 2200.0];
-    let across = [2000.0, 1500.0, 2400.0, 2200.0];
-    let n = DETECTOR_EDGE_NOISE_NET_PX;
-    assert!((edge_noise_px(&inside, &views) - n * 2222.0 / 416.0).abs() < 1e-9);
-    assert!((edge_noise_px(&across, &views) - n * 3000.0 / 416.0).abs() < 1e-9);
-    // a user's detector (no views): the σ in photo pixels
-    assert_eq!(edge_noise_px(&inside, &[]), n);
-    // every detection carries it, usable or not
-    let boxes = [
-        rb(ObjectClass::Car, inside, 0.7),
-        rb(ObjectClass::Car, [3990.0, 100.0, 4000.0, 400.0], 0.7),
-    ];
-    let d = judge_in_views(&boxes, 4000, 3000, &views, &UsabilityOptions::default());
+    // none (a user's model), or not a usable number: the fallback, at the photo's resolution
+    let none = rb(ObjectClass::Car, [1000.0, 1500.0, 1300.0, 2200.0], 0.7);
+    let bad = RawBox {
+        edge_sigma_px: Some(f64::NAN),
+        ..rb(ObjectClass::Car, [2000.0, 1500.0, 2300.0, 2200.0], 0.7)
+    };
+    let d = judge(
+        &[own, cut, none, bad],
+        4000,
+        3000,
+        &UsabilityOptions::default(),
+    );
     assert!(
         d[0].usable && !d[1].usable,
         "{} / {}",
         d[0].reason,
         d[1].reason
     );
-    assert_eq!(d[0].box_noise_px, Some(edge_noise_px(&inside, &views)));
-    assert_eq!(d[1].box_noise_px, Some(n * 3000.0 / 416.0));
+    let fallback = DETECTOR_EDGE_NOISE_NET_PX * 3000.0 / 416.0;
+    assert!((fallback_edge_noise_px(3000) - fallback).abs() < 1e-9);
+    let noise: Vec<_> = d.iter().map(|d| d.box_noise_px).collect();
+    assert_eq!(
+        noise,
+        [Some(4.2), Some(6.5), Some(fallback), Some(fallback)]
+    );
 }
 
 #[test]

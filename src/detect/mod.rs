@@ -153,9 +153,8 @@ pub struct Detection {
     pub box_only: bool,
     /// Box-edge noise (σ of the top and of the bottom edge, pixels) the estimator adds to its
     /// relative term: the box model's own σ of the box's edges ([`RawBox::edge_sigma_px`]), or
-    /// for a model that gives none [`usability::DETECTOR_EDGE_NOISE_NET_PX`] at the resolution of
-    /// the view that saw the box ([`usability::edge_noise_px`]). `None` only for boxes that no
-    /// detector made.
+    /// for a model that gives none [`usability::fallback_edge_noise_px`]. `None` only for boxes
+    /// that no detector made.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub box_noise_px: Option<f64>,
 }
@@ -283,26 +282,6 @@ impl Default for DetectorOptions {
             }),
             min_box_height_px: DEFAULT_MIN_BOX_HEIGHT_PX,
         }
-    }
-}
-
-impl DetectorOptions {
-    /// The views the box detector sees a `width × height` photo in (the whole photo and its tiles,
-    /// [`tiling`]), for the boxes' edge noise ([`usability::edge_noise_px`]); none for a user's
-    /// model, whose input scale is unknown. The zoomed horizon band is left out: a box inside it
-    /// may be the row of tiles' (a conservative noise for the boxes it alone found).
-    pub fn views(&self, width: u32, height: u32) -> Vec<usability::View> {
-        if self.custom_model.is_some() {
-            return Vec::new();
-        }
-        let whole = [0, 0, i64::from(width), i64::from(height)];
-        std::iter::once(whole)
-            .chain(tiling::plan_tiles(width, height, &self.tiling))
-            .map(|r| usability::View {
-                rect: r.map(|c| c as f64),
-                rows: tiling::NET_SIDE,
-            })
-            .collect()
     }
 }
 
@@ -462,11 +441,10 @@ impl Detector {
     /// Detects people and cars, attaches skeletons to people and judges each object's usability.
     pub fn detect(&self, img: &image::RgbImage) -> Result<Vec<Detection>> {
         let (w, h) = img.dimensions();
-        Ok(usability::judge_in_views(
+        Ok(usability::judge(
             &self.detect_raw(img)?,
             w,
             h,
-            &self.opts.views(w, h),
             &self.opts.usability,
         ))
     }

@@ -92,11 +92,10 @@ impl Detector {
     /// Detects people and cars, attaches skeletons to people and judges each object's usability.
     pub fn detect(&self, img: &image::RgbImage) -> Result<Vec<Detection>> {
         let (w, h) = img.dimensions();
-        Ok(usability::judge_in_views(
+        Ok(usability::judge(
             &self.detect_raw(img)?,
             w,
             h,
-            &self.opts.views(w, h),
             &self.opts.usability,
         ))
     }

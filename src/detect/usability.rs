@@ -73,7 +73,7 @@ fn yes() -> bool {
 /// dash-cam frame is 12–25 px tall: on the KITTI dev frames the only usable cars of three frames
 /// are 17–19 px tall by their labels, and NanoDet-m's boxes of them are 13–17 px (their tops lower
 /// than the labels'). Below 12 px a 3 px edge error (the detector's [`DETECTOR_EDGE_NOISE_NET_PX`]
-/// in the tiles of such a frame, [`edge_noise_px`]) is over a quarter of the height, twice the car
+/// in the tiles of such a frame) is over a quarter of the height, twice the car
 /// height prior's own spread (0.21 / 1.59 m = 13 %).
 pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
 /// Box-edge noise (σ of the top and of the bottom edge) of a box detector that gives no σ of its
@@ -84,47 +84,19 @@ pub const SMALL_CAR_MIN_HEIGHT_PX: f64 = 12.0;
 /// at 416 / 375 = 1.11 network px per photo px: a median of ~2.3 network px, and σ = 1.48 × 2.3
 /// (the median absolute error of a Gaussian is 0.67 σ) (examples/bench_detect.rs `--labels`,
 /// box-edge table). The regression works on stride-8 cells whatever the photo, so the error scales
-/// with the view's own resolution ([`edge_noise_px`]): ~3 px on a dash-cam frame, ~8.8 px at
-/// 1080p, where the photo is shrunk 2.6× into the network. NanoDet-m's own boxes carry the σ of
+/// with the view's own resolution: ~3 px on a dash-cam frame, ~8.8 px at 1080p, where the photo
+/// is shrunk 2.6× into the network ([`fallback_edge_noise_px`]). NanoDet-m's own boxes carry the σ of
 /// their edge distributions instead (`super::nanodet::dfl_sigma`, the same 3–5 px on these cars).
 /// The estimator (`crate::estimate`) adds it in quadrature to its relative term (2 % of the
 /// height).
 pub const DETECTOR_EDGE_NOISE_NET_PX: f64 = 3.4;
 
-/// A box detector's view of the photo: a rectangle of it (photo pixels `[x0, y0, x1, y1]`) shown to
-/// the network in `rows` input rows (NanoDet-m: the whole photo stretched to 416², or a tile).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct View {
-    /// The rectangle of the photo.
-    pub rect: [f64; 4],
-    /// Network input rows it is resized to.
-    pub rows: f64,
-}
-
-/// The box-edge noise (σ, photo pixels) of a detected box without a σ of its own:
-/// [`DETECTOR_EDGE_NOISE_NET_PX`] times
-/// the photo rows per network row of the finest view that holds the whole box (the tiles'
-/// boxes are merged keeping the finest view's extent, `super::tiling::merge`). Without views (a
-/// user's detector, whose input scale is unknown): the same σ in photo pixels.
-pub fn edge_noise_px(bbox: &[f64; 4], views: &[View]) -> f64 {
-    /// Slack for boxes decoded a fraction of a pixel past their view's edge.
-    const SLACK_PX: f64 = 1.0;
-    let holds = |v: &View| {
-        bbox[0] >= v.rect[0] - SLACK_PX
-            && bbox[1] >= v.rect[1] - SLACK_PX
-            && bbox[2] <= v.rect[2] + SLACK_PX
-            && bbox[3] <= v.rect[3] + SLACK_PX
-    };
-    let photo_rows_per_net_row = views
-        .iter()
-        .filter(|v| v.rows > 0.0 && holds(v))
-        .map(|v| (v.rect[3] - v.rect[1]) / v.rows)
-        .fold(f64::INFINITY, f64::min);
-    if photo_rows_per_net_row.is_finite() {
-        DETECTOR_EDGE_NOISE_NET_PX * photo_rows_per_net_row
-    } else {
-        DETECTOR_EDGE_NOISE_NET_PX
-    }
+/// The box-edge noise (σ, photo pixels) of a detected box whose model gives no σ of its own
+/// ([`super::RawBox::edge_sigma_px`]): [`DETECTOR_EDGE_NOISE_NET_PX`] at the resolution of a
+/// 416-row view of the whole photo (the view NanoDet-m sees every photo in): a user's model's
+/// input scale is unknown, so its boxes are taken to be as precise as that.
+pub fn fallback_edge_noise_px(height: u32) -> f64 {
+    DETECTOR_EDGE_NOISE_NET_PX * f64::from(height.max(1)) / super::tiling::NET_SIDE
 }
 
 /// Smallest box-only person reference ([`Detection::box_only`]): 40 px, issue 15's smallest band of
@@ -172,25 +144,9 @@ impl Default for UsabilityOptions {
     }
 }
 
-/// Turns raw boxes into [`Detection`]s with usability, amodal box and upright ratio, the boxes
-/// seen by the built-in detector's whole-photo view alone (their edge noise, [`edge_noise_px`]).
+/// Turns raw boxes into [`Detection`]s with usability, amodal box, upright ratio and box-edge
+/// noise.
 pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) -> Vec<Detection> {
-    let whole = View {
-        rect: [0.0, 0.0, f64::from(width), f64::from(height)],
-        rows: super::tiling::NET_SIDE,
-    };
-    judge_in_views(boxes, width, height, &[whole], o)
-}
-
-/// [`judge`] for boxes the detector saw in these views (each box's edge noise from the finest view
-/// holding it, [`edge_noise_px`]; none: a user's detector).
-pub fn judge_in_views(
-    boxes: &[RawBox],
-    width: u32,
-    height: u32,
-    views: &[View],
-    o: &UsabilityOptions,
-) -> Vec<Detection> {
     let (w, h) = (f64::from(width), f64::from(height));
     let mut dets: Vec<Detection> = boxes
         .iter()
@@ -221,11 +177,11 @@ pub fn judge_in_views(
                     }
                 }
             }
-            // the box model's own σ, else the detector's typical one at the view's resolution
+            // the box model's own σ, else the built-in detector's typical one
             let box_noise_px = Some(
                 b.edge_sigma_px
                     .filter(|s| s.is_finite() && *s > 0.0)
-                    .unwrap_or_else(|| edge_noise_px(&b.bbox, views)),
+                    .unwrap_or_else(|| fallback_edge_noise_px(height)),
             );
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),

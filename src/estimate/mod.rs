@@ -11,8 +11,8 @@
 //! `h_cam · g`, `g = 1 − tan α_t / tan α_b` (the full perspective form of the paper's Eq. 2–3).
 //! Its detected rows carry Gaussian noise of [`DETECTOR_NOISE_FRAC`] of the box height, in
 //! quadrature with the box's own edge noise in pixels where it has one
-//! ([`crate::objects::Object::box_noise_px`]: the built-in detector's localisation error,
-//! `crate::detect::usability::edge_noise_px`); the object's
+//! ([`crate::objects::Object::box_noise_px`]: a detector's localisation error, the σ of
+//! NanoDet-m's own edge distributions); the object's
 //! true height follows its class prior (person 1.70 ± 0.09 m, car 1.59 ± 0.21 m). An object is an
 //! inlier with probability `1 − ε` ([`OUTLIER_PRIOR`]) or an outlier (sitting, a child, standing on a
 //! step, a false detection) whose implied height is uniform over `[0, OUTLIER_SPAN · μ]`. The
