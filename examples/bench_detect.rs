@@ -424,8 +424,8 @@ mod labels {
         })?;
         // box-edge errors of the correct boxes (|top − label top|, |bottom − label bottom|, px) by
         // class and label height band
-        // (and the box's own edge σ, `box_noise_px`, px)
-        let mut edges: BTreeMap<&str, Vec<[f64; 3]>> = BTreeMap::new();
+        // (and the box's own σ of its top and bottom edges, `box_noise_px`, px)
+        let mut edges: BTreeMap<&str, Vec<[f64; 4]>> = BTreeMap::new();
         let mut bands: BTreeMap<&str, Counts> = BTreeMap::new();
         let (mut target, mut all) = (Counts::default(), Counts::default());
         let (mut tp, mut fp, mut ignored) = (0usize, 0usize, 0usize);
@@ -476,7 +476,8 @@ mod labels {
                         .push([
                             (d.bbox_px[1] - o.bbox_px[1]).abs(),
                             (d.bbox_px[3] - o.bbox_px[3]).abs(),
-                            d.box_noise_px.unwrap_or(f64::NAN),
+                            d.box_noise_px.map_or(f64::NAN, |n| n.top),
+                            d.box_noise_px.map_or(f64::NAN, |n| n.bottom),
                         ]);
                     taken[oi] = true;
                     correct[di] = true;
@@ -629,8 +630,8 @@ mod labels {
             times.last().copied().unwrap_or(0.0),
         );
         println!();
-        println!("| box-edge error of the correct boxes, px | boxes | top: median (p90) | bottom: median (p90) | the boxes' own edge σ: median (p90) |");
-        println!("| --- | --- | --- | --- | --- |");
+        println!("| box-edge error of the correct boxes, px | boxes | top: median (p90) | bottom: median (p90) | the boxes' own σ, top: median (p90) | σ, bottom |");
+        println!("| --- | --- | --- | --- | --- | --- |");
         for (name, e) in &edges {
             let q = |k: usize| {
                 let mut v: Vec<f64> = e.iter().map(|p| p[k]).collect();
@@ -638,37 +639,62 @@ mod labels {
                 let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
                 format!("{:.1} ({:.1})", at(0.5), at(0.9))
             };
-            println!("| {name} | {} | {} | {} | {} |", e.len(), q(0), q(1), q(2));
+            println!(
+                "| {name} | {} | {} | {} | {} | {} |",
+                e.len(),
+                q(0),
+                q(1),
+                q(2),
+                q(3)
+            );
         }
-        // how well each box's σ predicts its edges' errors, over every correct box
-        let all_edges: Vec<[f64; 3]> = edges.values().flatten().copied().collect();
-        let corr = |k: usize| {
+        // how well each box's σ predicts its edges' errors, over every correct box: the edge's own
+        // σ, and the mean of the two (one σ for both edges)
+        let all_edges: Vec<[f64; 4]> = edges.values().flatten().copied().collect();
+        let sigma = |p: &[f64; 4], k: usize, own: bool| {
+            if own {
+                p[2 + k]
+            } else {
+                0.5 * (p[2] + p[3])
+            }
+        };
+        let corr = |k: usize, own: bool| {
             let n = all_edges.len() as f64;
             let (mx, my) = (
-                all_edges.iter().map(|p| p[2]).sum::<f64>() / n,
+                all_edges.iter().map(|p| sigma(p, k, own)).sum::<f64>() / n,
                 all_edges.iter().map(|p| p[k]).sum::<f64>() / n,
             );
             let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
             for p in &all_edges {
-                sxy += (p[2] - mx) * (p[k] - my);
-                sxx += (p[2] - mx).powi(2);
+                let x = sigma(p, k, own);
+                sxy += (x - mx) * (p[k] - my);
+                sxx += (x - mx).powi(2);
                 syy += (p[k] - my).powi(2);
             }
             sxy / (sxx * syy).sqrt()
         };
-        let rms_z = |k: usize| {
-            (all_edges.iter().map(|p| (p[k] / p[2]).powi(2)).sum::<f64>() / all_edges.len() as f64)
+        let rms_z = |k: usize, own: bool| {
+            (all_edges
+                .iter()
+                .map(|p| (p[k] / sigma(p, k, own)).powi(2))
+                .sum::<f64>()
+                / all_edges.len() as f64)
                 .sqrt()
         };
         if all_edges.len() > 2 {
-            println!(
-                "edge σ against the errors, {} correct boxes: correlation with |error| top {:.2}, bottom {:.2}; RMS of error / σ top {:.2}, bottom {:.2}",
-                all_edges.len(),
-                corr(0),
-                corr(1),
-                rms_z(0),
-                rms_z(1)
-            );
+            for (own, what) in [
+                (true, "each edge's own σ"),
+                (false, "the mean of the two σ"),
+            ] {
+                println!(
+                    "{what} against the errors, {} correct boxes: correlation with |error| top {:.2}, bottom {:.2}; RMS of error / σ top {:.2}, bottom {:.2}",
+                    all_edges.len(),
+                    corr(0, own),
+                    corr(1, own),
+                    rms_z(0, own),
+                    rms_z(1, own)
+                );
+            }
         }
         println!();
         println!("misses and wrong boxes:");

@@ -22,6 +22,83 @@ const COCO_CAR: u64 = 3;
 /// Number of COCO person keypoints.
 pub const COCO_KEYPOINTS: usize = 17;
 
+/// Box-edge noise: the σ (pixels) of a box's top edge (`v_t`) and of its bottom edge (`v_b`),
+/// which a detector knows apart (NanoDet-m's edge distributions: an edge hidden behind an occluder
+/// or blurred by motion is flatter than a clear one). In files it is either one number (both
+/// edges) or `{"top": σ_t, "bottom": σ_b}`; it is written as one number when the two are equal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "EdgeNoiseRepr", into = "EdgeNoiseRepr")]
+pub struct EdgeNoise {
+    /// σ of the top edge (pixels).
+    pub top: f64,
+    /// σ of the bottom edge (pixels).
+    pub bottom: f64,
+}
+
+impl EdgeNoise {
+    /// The same σ for both edges.
+    pub fn both(sigma: f64) -> Self {
+        Self {
+            top: sigma,
+            bottom: sigma,
+        }
+    }
+
+    /// Both σ finite and ≥ 0.
+    pub fn is_valid(&self) -> bool {
+        [self.top, self.bottom]
+            .iter()
+            .all(|s| s.is_finite() && *s >= 0.0)
+    }
+
+    /// Valid, and not both zero.
+    pub fn is_informative(&self) -> bool {
+        self.is_valid() && self.top.max(self.bottom) > 0.0
+    }
+
+    /// Edge by edge, the larger σ.
+    pub fn max(self, other: Self) -> Self {
+        Self {
+            top: self.top.max(other.top),
+            bottom: self.bottom.max(other.bottom),
+        }
+    }
+
+    /// The mean of the two σ.
+    pub fn mean(&self) -> f64 {
+        0.5 * (self.top + self.bottom)
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum EdgeNoiseRepr {
+    Both(f64),
+    Edges { top: f64, bottom: f64 },
+}
+
+impl From<EdgeNoiseRepr> for EdgeNoise {
+    fn from(r: EdgeNoiseRepr) -> Self {
+        match r {
+            EdgeNoiseRepr::Both(s) => Self::both(s),
+            EdgeNoiseRepr::Edges { top, bottom } => Self { top, bottom },
+        }
+    }
+}
+
+impl From<EdgeNoise> for EdgeNoiseRepr {
+    fn from(n: EdgeNoise) -> Self {
+        if n.top == n.bottom {
+            Self::Both(n.top)
+        } else {
+            Self::Edges {
+                top: n.top,
+                bottom: n.bottom,
+            }
+        }
+    }
+}
+
 /// Errors reading objects.
 #[derive(Debug, Error)]
 pub enum ObjectsError {
@@ -92,12 +169,12 @@ pub struct Object {
     /// model). True unless a detector saw otherwise.
     #[serde(default = "default_true", skip_serializing_if = "is_true")]
     pub feet_visible: bool,
-    /// Box-edge noise (σ of the top and of the bottom edge, pixels) added in quadrature to the
-    /// estimator's relative term: a detector's own localisation error
+    /// Box-edge noise (σ of the top and of the bottom edge, pixels; one number for both) added
+    /// in quadrature to the estimator's relative term: a detector's own localisation error
     /// ([`crate::detect::Detection::box_noise_px`]); `None`: the relative term only (boxes drawn
     /// or labelled by hand).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub box_noise_px: Option<f64>,
+    pub box_noise_px: Option<EdgeNoise>,
 }
 
 fn is_true(b: &bool) -> bool {
@@ -173,8 +250,11 @@ impl Object {
             }
         }
         if let Some(n) = self.box_noise_px {
-            if !(n.is_finite() && n >= 0.0) {
-                return Err(format!("box noise {n} px is not a finite value ≥ 0"));
+            if !n.is_valid() {
+                return Err(format!(
+                    "box noise (top {} px, bottom {} px) is not finite and ≥ 0",
+                    n.top, n.bottom
+                ));
             }
         }
         Ok(())
@@ -199,7 +279,7 @@ struct PlainObject {
     #[serde(default)]
     reason: String,
     #[serde(default)]
-    box_noise_px: Option<f64>,
+    box_noise_px: Option<EdgeNoise>,
 }
 
 #[derive(Deserialize)]
@@ -351,5 +431,37 @@ mod tests {
         assert!(parse_objects(inverted, 640.0, 480.0).is_err());
         let unknown = r#"[{"class":"dog","bbox":[10,20,30,100]}]"#;
         assert!(parse_objects(unknown, 640.0, 480.0).is_err());
+    }
+
+    #[test]
+    fn box_noise_is_one_number_or_one_per_edge() {
+        let t = r#"[{"class":"car","bbox":[10,20,50,40],"box_noise_px":3.5},
+            {"class":"car","bbox":[60,20,90,40],"box_noise_px":{"top":2.0,"bottom":6.0}},
+            {"class":"car","bbox":[100,20,130,40]}]"#;
+        let o = parse_objects(t, 640.0, 480.0).unwrap();
+        assert_eq!(o[0].box_noise_px, Some(EdgeNoise::both(3.5)));
+        let edges = EdgeNoise {
+            top: 2.0,
+            bottom: 6.0,
+        };
+        assert_eq!(o[1].box_noise_px, Some(edges));
+        assert_eq!(o[2].box_noise_px, None);
+        // written back: one number where the two agree, else both, and read the same
+        let json = serde_json::to_string(&o).unwrap();
+        assert!(json.contains(r#""box_noise_px":3.5"#), "{json}");
+        assert!(
+            json.contains(r#""box_noise_px":{"top":2.0,"bottom":6.0}"#),
+            "{json}"
+        );
+        assert_eq!(parse_objects(&json, 640.0, 480.0).unwrap(), o);
+        // a bad σ on either edge is refused
+        for bad in [
+            r#"{"top":-1.0,"bottom":2.0}"#,
+            r#"{"top":1.0}"#,
+            r#""wide""#,
+        ] {
+            let t = format!(r#"[{{"class":"car","bbox":[10,20,50,40],"box_noise_px":{bad}}}]"#);
+            assert!(parse_objects(&t, 640.0, 480.0).is_err(), "{bad}");
+        }
     }
 }

@@ -182,7 +182,9 @@ fn a_distant_car_is_found_in_the_zoomed_band_and_is_a_small_reference() {
         .collect();
     assert_eq!(raw.len(), 1, "{raw:?}");
     assert_eq!(raw[0].edge_sigma_px, Some(noise));
-    assert!((0.5..10.0).contains(&noise), "{noise}");
+    for s in [noise.top, noise.bottom] {
+        assert!((0.5..10.0).contains(&s), "{noise:?}");
+    }
     let unzoomed = Detector::new(&DetectorOptions {
         threads: 2,
         ..DetectorOptions::default()

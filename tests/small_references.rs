@@ -12,7 +12,7 @@ use svm_insert::detect::usability::{
 };
 use svm_insert::detect::{ObjectClass, RawBox};
 use svm_insert::estimate::{estimate, CameraKnowledge, EstimateOptions, Knowledge, Source};
-use svm_insert::objects::{self, Object};
+use svm_insert::objects::{self, EdgeNoise, Object};
 
 fn rb(class: ObjectClass, bbox: [f64; 4], score: f64) -> RawBox {
     RawBox {
@@ -32,7 +32,7 @@ fn small_cars_are_usable_with_the_larger_noise_as_a_fallback() {
     let d = judge(std::slice::from_ref(&small), 1242, 375, &o);
     assert!(d[0].usable, "{}", d[0].reason);
     // no σ of its own: the whole frame's 416-row view, 375 / 416 photo px per network px
-    let at_frame = DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0;
+    let at_frame = EdgeNoise::both(DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0);
     assert_eq!(d[0].box_noise_px, Some(at_frame));
     assert_eq!(d[0].to_object().box_noise_px, Some(at_frame));
     // below the small-car minimum: too small
@@ -65,7 +65,7 @@ fn box_only_people_carry_the_larger_noise() {
     assert!(d[0].usable && d[0].box_only, "{}", d[0].reason);
     assert_eq!(
         d[0].box_noise_px,
-        Some(DETECTOR_EDGE_NOISE_NET_PX * 400.0 / 416.0)
+        Some(EdgeNoise::both(DETECTOR_EDGE_NOISE_NET_PX * 400.0 / 416.0))
     );
 }
 
@@ -73,17 +73,23 @@ fn box_only_people_carry_the_larger_noise() {
 fn a_box_carries_its_models_edge_sigma_else_the_fallback() {
     // a box with its model's own σ keeps it, usable or not
     let own = RawBox {
-        edge_sigma_px: Some(4.2),
+        edge_sigma_px: Some(EdgeNoise {
+            top: 4.2,
+            bottom: 5.1,
+        }),
         ..rb(ObjectClass::Car, [100.0, 1500.0, 400.0, 2200.0], 0.7)
     };
     let cut = RawBox {
-        edge_sigma_px: Some(6.5),
+        edge_sigma_px: Some(EdgeNoise::both(6.5)),
         ..rb(ObjectClass::Car, [3990.0, 100.0, 4000.0, 400.0], 0.7)
     };
     // none (a user's model), or not a usable number: the fallback, at the photo's resolution
     let none = rb(ObjectClass::Car, [1000.0, 1500.0, 1300.0, 2200.0], 0.7);
     let bad = RawBox {
-        edge_sigma_px: Some(f64::NAN),
+        edge_sigma_px: Some(EdgeNoise {
+            top: 3.0,
+            bottom: f64::NAN,
+        }),
         ..rb(ObjectClass::Car, [2000.0, 1500.0, 2300.0, 2200.0], 0.7)
     };
     let d = judge(
@@ -100,10 +106,19 @@ fn a_box_carries_its_models_edge_sigma_else_the_fallback() {
     );
     let fallback = DETECTOR_EDGE_NOISE_NET_PX * 3000.0 / 416.0;
     assert!((fallback_edge_noise_px(3000) - fallback).abs() < 1e-9);
+    let fallback = EdgeNoise::both(fallback);
     let noise: Vec<_> = d.iter().map(|d| d.box_noise_px).collect();
     assert_eq!(
         noise,
-        [Some(4.2), Some(6.5), Some(fallback), Some(fallback)]
+        [
+            Some(EdgeNoise {
+                top: 4.2,
+                bottom: 5.1
+            }),
+            Some(EdgeNoise::both(6.5)),
+            Some(fallback),
+            Some(fallback)
+        ]
     );
 }
 
@@ -188,7 +203,7 @@ fn small_references_enter_the_estimate_with_the_larger_noise() {
     let noisy: Vec<Object> = boxes
         .iter()
         .map(|o| Object {
-            box_noise_px: Some(DETECTOR_EDGE_NOISE_NET_PX),
+            box_noise_px: Some(EdgeNoise::both(DETECTOR_EDGE_NOISE_NET_PX)),
             ..o.clone()
         })
         .collect();
@@ -209,7 +224,7 @@ fn small_references_enter_the_estimate_with_the_larger_noise() {
     );
     // a bad box noise is refused
     let bad = Object {
-        box_noise_px: Some(f64::NAN),
+        box_noise_px: Some(EdgeNoise::both(f64::NAN)),
         ..boxes[0].clone()
     };
     assert!(bad.validate(1242.0, 375.0).is_err());
@@ -254,7 +269,7 @@ fn the_edge_noise_keeps_two_inconsistent_boxes_from_dragging_the_horizon() {
     let noisy: Vec<Object> = boxes
         .iter()
         .map(|o| Object {
-            box_noise_px: Some(DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0),
+            box_noise_px: Some(EdgeNoise::both(DETECTOR_EDGE_NOISE_NET_PX * 375.0 / 416.0)),
             ..o.clone()
         })
         .collect();
@@ -263,4 +278,46 @@ fn the_edge_noise_keeps_two_inconsistent_boxes_from_dragging_the_horizon() {
         with_noise + 1.0 < plain,
         "horizon {with_noise:.1} px off with the edge noise, {plain:.1} px without"
     );
+}
+
+#[test]
+fn each_edge_noise_counts_by_how_much_its_edge_moves_the_height() {
+    // a car as tall as the camera is high has its top on the horizon whatever its distance: its
+    // implied height h·g = h·(1 − tan α_t / tan α_b) does not depend on the bottom row there, so
+    // noise on the bottom edge must leave the camera height's σ as it is, noise on the top must not
+    let f = camera::focal_from_vfov(50f64.to_radians(), 375.0).unwrap();
+    let cam = Camera::new(1242.0, 375.0, f, 0.0, 0.0, 1.59).unwrap();
+    let foot = cam.project(glam::DVec3::new(2.0, 0.0, -20.0)).unwrap();
+    let top = cam.project(glam::DVec3::new(2.0, 1.59, -20.0)).unwrap();
+    assert!((top.y - cam.horizon_row()).abs() < 1e-6);
+    let car = Object::new(
+        objects::ObjectClass::Car,
+        [foot.x - 40.0, top.y, foot.x + 40.0, foot.y],
+    );
+    let known = CameraKnowledge {
+        pitch: fixed(0.0),
+        roll: fixed(0.0),
+        focal_px: fixed(f),
+        ..Default::default()
+    };
+    let sigma = |noise: Option<EdgeNoise>| {
+        let o = Object {
+            box_noise_px: noise,
+            ..car.clone()
+        };
+        let e = estimate(1242.0, 375.0, &[o], &known, &EstimateOptions::default()).unwrap();
+        assert!((e.camera.camera.height_m - 1.59).abs() < 0.05);
+        e.camera.height_sigma_m
+    };
+    let plain = sigma(None);
+    let bottom = sigma(Some(EdgeNoise {
+        top: 0.0,
+        bottom: 8.0,
+    }));
+    let top_only = sigma(Some(EdgeNoise {
+        top: 8.0,
+        bottom: 0.0,
+    }));
+    assert!((bottom - plain).abs() < 1e-3 * plain, "{bottom} vs {plain}");
+    assert!(top_only > 1.2 * plain, "{top_only} vs {plain}");
 }

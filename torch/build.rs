@@ -63,7 +63,11 @@ fn write_module_list() {
     let src = manifest_dir.join("../src");
     let src = src.canonicalize().unwrap_or(src);
     let lib = src.join("lib.rs");
-    println!("cargo:rerun-if-changed={}", lib.display());
+    // Relative, so this checkout's sources (cargo resolves it against this package's folder and
+    // reruns the script when anything under it is newer than its last run): the list names
+    // absolute paths, and another checkout sharing the target folder (a clean clone, a git
+    // worktree) must not compile the plugin from the sources of the checkout that ran it last.
+    println!("cargo:rerun-if-changed=../src");
     let text = std::fs::read_to_string(&lib).unwrap_or_else(|e| panic!("{}: {e}", lib.display()));
     let mut out = String::new();
     for line in text.lines() {

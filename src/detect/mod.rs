@@ -156,7 +156,7 @@ pub struct Detection {
     /// for a model that gives none [`usability::fallback_edge_noise_px`]. `None` only for boxes
     /// that no detector made.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub box_noise_px: Option<f64>,
+    pub box_noise_px: Option<crate::objects::EdgeNoise>,
 }
 
 impl Detection {
@@ -334,12 +334,12 @@ pub struct RawBox {
     pub score: f64,
     /// Keypoints if the box model gave them.
     pub keypoints: Option<Vec<[f64; 3]>>,
-    /// The box model's own uncertainty of the box's top and bottom edges (σ, image pixels, the
-    /// mean of the two) where it gives one: NanoDet-m regresses each edge as a distribution over
-    /// bins (the Generalized Focal Loss's Distribution Focal Loss, Li et al. 2020), and this is
-    /// its standard deviation ([`nanodet::dfl_sigma`]). `None`: the model gives none.
+    /// The box model's own uncertainty of the box's top and of its bottom edge (σ, image pixels)
+    /// where it gives one: NanoDet-m regresses each edge as a distribution over bins (the
+    /// Generalized Focal Loss's Distribution Focal Loss, Li et al. 2020), and this is the standard
+    /// deviation of each ([`nanodet::dfl_sigma`]). `None`: the model gives none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub edge_sigma_px: Option<f64>,
+    pub edge_sigma_px: Option<crate::objects::EdgeNoise>,
 }
 
 #[cfg(svm_torch)]

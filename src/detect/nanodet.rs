@@ -26,6 +26,7 @@ use tch::{CModule, Kind, Tensor};
 #[cfg(svm_torch)]
 use super::{area, intersection, tiling, to_vec_f32, torch_err};
 use super::{iou, DetectError, ObjectClass, RawBox, Result};
+use crate::objects::EdgeNoise;
 
 /// Network input side (the TFJS model's fixed input, `nanodet.json` signature).
 pub const INPUT_SIZE: i64 = 416;
@@ -514,9 +515,9 @@ pub fn decode_views(
 }
 
 /// One decoded box of [`decode_classes`]: view index, the class (`None` for a confuser class),
-/// box in image pixels, score, the σ of its top and bottom edges in image pixels
-/// ([`dfl_sigma`], the mean of the two).
-type Decoded = (usize, Option<ObjectClass>, [f64; 4], f64, f64);
+/// box in image pixels, score, the σ of its top and of its bottom edge in image pixels
+/// ([`dfl_sigma`]).
+type Decoded = (usize, Option<ObjectClass>, [f64; 4], f64, EdgeNoise);
 
 /// The decoder of [`decode_views`] for the COCO indices of `wanted`, each with the class it is
 /// reported as (`None`: a class kept only to rule out confusions, [`CONFUSERS`]).
@@ -571,8 +572,11 @@ fn decode_classes(
                 let (l, t, r, b) = (dist(0), dist(1), dist(2), dist(3));
                 // sides 1 and 3 are the top and bottom, in bins of `stride` input rows of `sy`
                 // image rows each
-                let edge_sigma =
-                    0.5 * (dfl_sigma(side_bins(1)) + dfl_sigma(side_bins(3))) * stride as f64 * sy;
+                let to_px = stride as f64 * sy;
+                let edge_sigma = EdgeNoise {
+                    top: dfl_sigma(side_bins(1)) * to_px,
+                    bottom: dfl_sigma(side_bins(3)) * to_px,
+                };
                 let bbox = [
                     rx + ((cx - l) * sx).clamp(0.0, rw),
                     ry + ((cy - t) * sy).clamp(0.0, rh),
@@ -593,10 +597,11 @@ fn decode_classes(
 /// network's own uncertainty of that edge (Li et al. 2020, "Generalized Focal Loss", §3.3: the
 /// Distribution Focal Loss learns a flat distribution where the edge is ambiguous, a sharp one
 /// where it is clear). On the KITTI dev frames it grows with the box (medians 3.3 image px on cars
-/// under 25 px, 4.0 px at 25–50 px, 7.3 px at 50 px and over) and follows the edges' errors
-/// against the labels (31 correct boxes: correlation with the error 0.77 at the top, 0.25 at the
-/// bottom; RMS of error / σ 0.82 and 0.65, on boxes that match a label, which leaves out the
-/// misplaced ones): `examples/bench_detect.rs --labels`, box-edge table.
+/// under 25 px, 4.0 px at 25–50 px, 7.3 px at 50 px and over) and follows each edge's error
+/// against the labels (31 correct boxes: correlation with the error 0.78 at the top, 0.32 at the
+/// bottom; RMS of error / σ 0.78 and 0.64, on boxes that match a label, which leaves out the
+/// misplaced ones): `examples/bench_detect.rs --labels`, box-edge table. Each edge keeps its own
+/// σ ([`EdgeNoise`]): the mean of the two followed the errors less (0.77 and 0.25).
 pub fn dfl_sigma(logits: &[f32]) -> f64 {
     let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let (mut sum, mut first, mut second) = (0.0f64, 0.0f64, 0.0f64);

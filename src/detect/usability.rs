@@ -22,6 +22,7 @@
 
 use super::keypoints::NUM_KEYPOINTS;
 use super::{area, intersection, Detection, ObjectClass, RawBox};
+use crate::objects::EdgeNoise;
 
 /// COCO keypoint indices ([`super::keypoints`]).
 pub use super::keypoints as kp;
@@ -180,8 +181,8 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
             // the box model's own σ, else the built-in detector's typical one
             let box_noise_px = Some(
                 b.edge_sigma_px
-                    .filter(|s| s.is_finite() && *s > 0.0)
-                    .unwrap_or_else(|| fallback_edge_noise_px(height)),
+                    .filter(EdgeNoise::is_informative)
+                    .unwrap_or_else(|| EdgeNoise::both(fallback_edge_noise_px(height))),
             );
             let (amodal, upright) = match (&b.keypoints, b.class) {
                 (Some(k), ObjectClass::Person) => (amodal_box(&b.bbox, k, o), upright_ratio(k, o)),

@@ -62,9 +62,11 @@ pub(super) struct Ref {
     /// ln of the box height and of OUTLIER_SPAN box heights (pixels).
     pub(super) ln_box_px: f64,
     pub(super) ln_span_px: f64,
-    /// Box-edge noise (σ, pixels) added in quadrature to the relative term
-    /// (`EstimateOptions::noise_frac` of the box height): the object's `box_noise_px`, else 0.
-    pub(super) noise_px: f64,
+    /// Box-edge noise (σ of the top and of the bottom edge, pixels), each added in quadrature to
+    /// the relative term (`EstimateOptions::noise_frac` of the box height): the object's
+    /// `box_noise_px`, else 0.
+    pub(super) noise_top_px: f64,
+    pub(super) noise_bottom_px: f64,
 }
 
 /// Per-object terms that depend only on the camera angles (θ, f), not on its height.
@@ -124,7 +126,8 @@ impl Problem<'_> {
         out.clear();
         let noise = self.opts.noise_frac;
         for r in self.refs {
-            let s = (noise * (r.v_b - r.v_t)).hypot(r.noise_px);
+            let rel = noise * (r.v_b - r.v_t);
+            let (s_t, s_b) = (rel.hypot(r.noise_top_px), rel.hypot(r.noise_bottom_px));
             let t = if self.approximate {
                 let v0 = camera::horizon_row_from_pitch(pitch, focal, self.cy);
                 let d = r.v_b - v0;
@@ -136,7 +139,7 @@ impl Problem<'_> {
                     let dg_db = (r.v_t - v0) / (d * d);
                     AngleTerms {
                         g,
-                        sigma_g: s * dg_dt.hypot(dg_db),
+                        sigma_g: (s_t * dg_dt).hypot(s_b * dg_db),
                         log_jac: dg_dt.abs().ln(),
                         valid: true,
                     }
@@ -158,7 +161,7 @@ impl Problem<'_> {
                     let dg_db = tt * (1.0 + tb * tb) / (tb * tb) * dab_dv;
                     AngleTerms {
                         g,
-                        sigma_g: s * dg_dt.hypot(dg_db),
+                        sigma_g: (s_t * dg_dt).hypot(s_b * dg_db),
                         log_jac: dg_dt.abs().ln(),
                         valid: g > 0.0,
                     }

@@ -393,7 +393,8 @@ fn prepare_refs(
             ln_span_m: span_m.ln(),
             ln_box_px: box_px.ln(),
             ln_span_px: (OUTLIER_SPAN * box_px).ln(),
-            noise_px: o.box_noise_px.unwrap_or(0.0),
+            noise_top_px: o.box_noise_px.map_or(0.0, |n| n.top),
+            noise_bottom_px: o.box_noise_px.map_or(0.0, |n| n.bottom),
         });
     }
     Ok(refs)
