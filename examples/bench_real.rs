@@ -14,7 +14,9 @@
 //! the object-height error of the usable labelled objects (mean, metres; detections matched at
 //! IoU ≥ 0.5), the horizon AUC, the median focal and vertical-FOV errors and the time per frame. With labelled
 //! boxes, every labelled car and pedestrian is given, usable as `usable_reference` says.
-//! `--true-horizon` adds a row with the labelled boxes and the ground-truth horizon (its row at
+//! `--per-frame` also lists, per frame, how far the usable references stand above (+) or below (−)
+//! the ground-truth road plane where `DIR/label_2` has KITTI's 3-D labels
+//! (`labelled::ground_offsets`). `--true-horizon` adds a row with the labelled boxes and the ground-truth horizon (its row at
 //! the centre column and its roll given, as `--horizon-y`/`--roll` would): the floor that a
 //! perfect horizon leaves to the boxes and the height priors.
 
@@ -31,7 +33,7 @@ use svm_insert::objects::Object;
 
 #[path = "support/labelled.rs"]
 mod labelled;
-use labelled::{reference_class, Frame};
+use labelled::{ground_offsets, reference_class, Frame};
 
 /// Matching of detections to labelled objects (the usual detection criterion).
 const MATCH_IOU: f64 = 0.5;
@@ -268,8 +270,19 @@ fn main() {
                     Ok(pe) => {
                         let m = measure(frame, &pe, labelled, ms);
                         if per_frame {
+                            let off = ground_offsets(&dir, frame);
+                            let (lo, hi) = off
+                                .iter()
+                                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                                    (a.min(v), b.max(v))
+                                });
+                            let off = if off.is_empty() {
+                                "—".to_string()
+                            } else {
+                                format!("{lo:+.2} … {hi:+.2}")
+                            };
                             per_frame_rows.push(format!(
-                                "| {label:<8} | {:<10} | {:<16} | {:>6.2} | {:>6} | {:>5} | {:>8} |",
+                                "| {label:<8} | {:<10} | {:<16} | {:>6.2} | {:>6} | {:>5} | {:>8} | {off:>13} |",
                                 format!("{method:?}").to_lowercase(),
                                 frame.file,
                                 m.h_cam,
@@ -320,10 +333,10 @@ fn main() {
     if per_frame {
         println!();
         println!(
-            "| boxes    | method     | frame            | h_cam  | error  | from  | horizon px |"
+            "| boxes    | method     | frame            | h_cam  | error  | from  | horizon px | refs' ground vs road plane, m |"
         );
         println!(
-            "|----------|------------|------------------|-------:|-------:|-------|-----------:|"
+            "|----------|------------|------------------|-------:|-------:|-------|-----------:|--------------:|"
         );
         for r in per_frame_rows {
             println!("{r}");
