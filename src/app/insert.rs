@@ -20,6 +20,7 @@ use std::time::Instant;
 use glam::{DVec2, Vec2};
 
 use super::light::{job_light, JobLight};
+use super::memory;
 use super::options::{InsertOptions, OptionsError};
 use super::photo::{make_detector, PhotoEstimate};
 use super::{ms, Error, Result};
@@ -235,6 +236,14 @@ impl PropCache {
         ))
     }
 
+    /// Whether the detector for these options is loaded already.
+    fn has_detector(&self, model: Option<&Path>, threads: usize) -> bool {
+        let key = (model.map(Path::to_path_buf), threads);
+        self.detectors
+            .lock()
+            .is_ok_and(|detectors| detectors.contains_key(&key))
+    }
+
     /// The detector for these options, loaded once.
     pub fn detector(&self, model: Option<&Path>, threads: usize) -> Result<Arc<Detector>> {
         let key = (model.map(Path::to_path_buf), threads);
@@ -291,7 +300,15 @@ impl PropCache {
 
         // The detector (libtorch and two models: the slowest start-up step) loads on a second
         // thread while the photo decodes and is calibrated (its lines: CPU work that would
-        // otherwise share the cores with the detection).
+        // otherwise share the cores with the detection). The first load also faults in the heap
+        // the first detection will use (this thread's), as libtorch's `dlopen` leaves this core
+        // idle: it holds the dynamic loader's lock for ~0.15 s, and the GPU start-up, which opens
+        // its driver, waits behind it (README "The whole command against its floor").
+        let first_load = args.camera.objects.is_none()
+            && !self.has_detector(
+                args.camera.input.detector.as_deref(),
+                args.camera.input.threads,
+            );
         let (loaded, detector) = std::thread::scope(|s| {
             let detector = args.camera.objects.is_none().then(|| {
                 s.spawn(|| {
@@ -311,6 +328,9 @@ impl PropCache {
                         exif.as_ref(),
                         &args.camera,
                     );
+                    if first_load {
+                        let _ = memory::prefault_heap(memory::DETECTION_WORKING_SET_BYTES);
+                    }
                     (photo, cal)
                 });
             (loaded, detector.map(|h| h.join()))

@@ -12,6 +12,7 @@ pub mod batch;
 pub mod compose;
 pub mod insert;
 pub mod light;
+pub mod memory;
 pub mod options;
 pub mod photo;
 pub mod study;

@@ -194,7 +194,7 @@ pub fn parse_shard(s: &str) -> std::result::Result<(usize, usize), BatchError> {
 pub fn run(args: &BatchOptions) -> Result<BatchOutcome> {
     let t0 = Instant::now();
     // Without it the batch runs as well, only with more page faults.
-    let _ = scheduler::keep_freed_memory();
+    let _ = crate::app::memory::keep_freed_memory();
     let shard = match &args.shard {
         Some(s) => parse_shard(s)?,
         None => (0, 1),

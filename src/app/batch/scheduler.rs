@@ -307,47 +307,6 @@ pub(super) fn lower_this_thread(nice: i32) -> bool {
     }
 }
 
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-extern "C" {
-    /// glibc `mallopt(3)`: set a malloc parameter; 1 on success, 0 on error.
-    fn mallopt(param: std::ffi::c_int, value: std::ffi::c_int) -> std::ffi::c_int;
-}
-
-/// `M_TRIM_THRESHOLD` and `M_MMAP_THRESHOLD` of glibc's `<malloc.h>`.
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-const M_TRIM_THRESHOLD: std::ffi::c_int = -1;
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-const M_MMAP_THRESHOLD: std::ffi::c_int = -3;
-/// Blocks up to this size come from the heap instead of their own `mmap`: glibc's largest
-/// (`DEFAULT_MMAP_THRESHOLD_MAX`, 32 MiB on 64-bit), above a 1080p photo's buffers (6 MB RGB,
-/// a frame's rectangle of linear RGBA).
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-const KEEP_IN_HEAP_BYTES: std::ffi::c_int = 32 << 20;
-/// Free memory at a heap's top up to this size stays with the process instead of going back to
-/// the kernel (glibc's default is 128 KiB, adjusted up to 64 MiB): a batch's next photo reuses
-/// the same buffers without the kernel faulting in and zeroing fresh pages.
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-const KEEP_FREED_BYTES: std::ffi::c_int = 1 << 30;
-
-/// Keep the memory a row frees for the next row (glibc: no `mmap` per large buffer, no trimming
-/// of the heaps), so that every photo's buffers are not page-faulted and zeroed anew: a 50-photo
-/// 1080p batch took half as many page faults (476 k → 243 k) and 0.9 → 0.55 s of system time.
-/// Whether it was set (only glibc has these parameters).
-pub(super) fn keep_freed_memory() -> bool {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    {
-        // SAFETY: mallopt only reads its two integer arguments and changes malloc's tuning.
-        unsafe {
-            mallopt(M_MMAP_THRESHOLD, KEEP_IN_HEAP_BYTES) == 1
-                && mallopt(M_TRIM_THRESHOLD, KEEP_FREED_BYTES) == 1
-        }
-    }
-    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-    {
-        false
-    }
-}
-
 /// Run the rows of `pending` (indices into `tasks`) through the pipeline.
 /// Returns the reports of `pending`, the progress, and why the GPU device was lost if it was.
 pub(super) fn run_pipeline(
