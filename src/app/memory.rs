@@ -100,7 +100,10 @@ mod tests {
             assert!(prefault_heap(48 << 20));
             // 32 MiB of new blocks: 8192 pages had they come fresh from the kernel
             let faults = touch(4);
-            assert!(faults < 1024, "{faults} page faults after the heap was faulted in");
+            assert!(
+                faults < 1024,
+                "{faults} page faults after the heap was faulted in"
+            );
         })
         .join()
         .unwrap();
