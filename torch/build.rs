@@ -1,10 +1,10 @@
 //! Build script of the libtorch plugin: locate libtorch (needed by `tch`, the crate's
 //! neural-network runtime) and embed an rpath to `$LIBTORCH/lib` so that the plugin, its tests and
 //! examples find `libtorch*.so` at run time without `LD_LIBRARY_PATH`; turn on `cfg(svm_torch)`
-//! (the libtorch halves of the library's sources); and list the library's top-level modules
-//! (`../src/lib.rs`'s `pub mod NAME;` lines) as `#[path]` modules in `$OUT_DIR/modules.rs`, which
-//! `src/lib.rs` includes, so that the plugin compiles the very same sources and a module added to
-//! the library is in the plugin too.
+//! (the libtorch halves of the library's sources); and check that `src/lib.rs` lists, as `#[path]`
+//! modules, exactly the library's top-level modules (`../src/lib.rs`'s `pub mod NAME;` lines), so
+//! that the plugin compiles the very same sources and a module added to the library is not
+//! forgotten in the plugin.
 //!
 //! libtorch 2.13.0 (the version `tch` 0.26.0 expects) is installed by `tools/install-libtorch.sh`,
 //! which prints the directory to export as `LIBTORCH`.
@@ -23,7 +23,7 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-changed=../.libtorch");
     println!("cargo:rustc-cfg=svm_torch");
-    write_module_list();
+    check_module_list();
     let Some(libtorch) = std::env::var_os("LIBTORCH").map(PathBuf::from) else {
         // torch-sys has already failed with its own message in this case; keep ours for clarity.
         panic!(
@@ -51,47 +51,39 @@ fn main() {
     println!("cargo:libtorch_lib={}", lib.display());
 }
 
-/// `$OUT_DIR/modules.rs`: `#[path = "/…/src/NAME(.rs|/mod.rs)"] pub mod NAME;` for each
-/// `pub mod NAME;` of the library's root.
-fn write_module_list() {
-    // At run time, not `env!`: cargo may reuse this script's binary for a checkout at another
-    // path that shares the target folder (a clean clone with the same CARGO_TARGET_DIR), and the
-    // path compiled in would then name the other checkout's sources.
-    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| panic!("cargo sets CARGO_MANIFEST_DIR for build scripts"));
-    let src = manifest_dir.join("../src");
-    let src = src.canonicalize().unwrap_or(src);
-    let lib = src.join("lib.rs");
-    // Relative, so this checkout's sources (cargo resolves it against this package's folder and
-    // reruns the script when anything under it is newer than its last run): the list names
-    // absolute paths, and another checkout sharing the target folder (a clean clone, a git
-    // worktree) must not compile the plugin from the sources of the checkout that ran it last.
-    println!("cargo:rerun-if-changed=../src");
-    let text = std::fs::read_to_string(&lib).unwrap_or_else(|e| panic!("{}: {e}", lib.display()));
-    let mut out = String::new();
-    for line in text.lines() {
-        let Some(name) = line
-            .trim()
-            .strip_prefix("pub mod ")
-            .and_then(|r| r.strip_suffix(';'))
-        else {
-            continue;
-        };
-        let file = src.join(format!("{name}.rs"));
-        let path = if file.is_file() {
-            file
-        } else {
-            src.join(name).join("mod.rs")
-        };
-        out.push_str(&format!(
-            "#[path = {:?}]\npub mod {name};\n",
-            path.display().to_string()
-        ));
+/// The `pub mod NAME;` lines of a crate root.
+fn pub_mods(text: &str) -> Vec<&str> {
+    text.lines()
+        .filter_map(|line| {
+            line.trim()
+                .strip_prefix("pub mod ")
+                .and_then(|r| r.strip_suffix(';'))
+        })
+        .collect()
+}
+
+/// Fails the build when the plugin's module list (`src/lib.rs`) is not the library's
+/// (`../src/lib.rs`), naming what to add or remove. (The list was once written by this script
+/// with absolute paths into `$OUT_DIR`: a second checkout sharing the target folder then compiled
+/// the first one's sources.)
+fn check_module_list() {
+    println!("cargo:rerun-if-changed=src/lib.rs");
+    println!("cargo:rerun-if-changed=../src/lib.rs");
+    let read = |p: &str| {
+        std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{p}: {e} (from the torch/ folder)"))
+    };
+    let (library, plugin) = (read("../src/lib.rs"), read("src/lib.rs"));
+    let (mut want, mut have) = (pub_mods(&library), pub_mods(&plugin));
+    // rustfmt sorts the plugin's list; the order of module declarations means nothing
+    want.sort_unstable();
+    have.sort_unstable();
+    if want != have {
+        panic!(
+            "torch/src/lib.rs must list the library's modules (src/lib.rs), each as \
+             `#[path = \"../../src/NAME.rs\"] pub mod NAME;` (or NAME/mod.rs): the library has \
+             {want:?}, the plugin {have:?}"
+        );
     }
-    let dest =
-        PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR")).join("modules.rs");
-    std::fs::write(&dest, out).unwrap_or_else(|e| panic!("{}: {e}", dest.display()));
 }
 
 /// Reads the version from a pip torch tree (`version.py`) or a libtorch zip (`build-version`).

@@ -1,5 +1,5 @@
 //! svm-insert's libtorch plugin: the library's own sources (`../src`, every top-level module,
-//! listed by `build.rs`) compiled with `cfg(svm_torch)`, which turns on their libtorch halves (the
+//! listed below and checked by `build.rs`) compiled with `cfg(svm_torch)`, which turns on their libtorch halves (the
 //! TorchScript detectors, the learned cascade), behind the small C ABI that `svm-insert` loads on
 //! the first use of a model (`src/torch/mod.rs` describes the ABI and where the plugin is found).
 //!
@@ -12,7 +12,51 @@
 
 #![allow(clippy::missing_safety_doc)]
 
-include!(concat!(env!("OUT_DIR"), "/modules.rs"));
+// The library's top-level modules, by paths relative to this file
+// (so each checkout compiles its own sources, and cargo's own dependency tracking sees them);
+// `build.rs` fails the build when this list and `../src/lib.rs`'s `pub mod` lines differ.
+#[path = "../../src/app/mod.rs"]
+pub mod app;
+#[path = "../../src/calibrate/mod.rs"]
+pub mod calibrate;
+#[path = "../../src/camera.rs"]
+pub mod camera;
+#[path = "../../src/cli/mod.rs"]
+pub mod cli;
+#[path = "../../src/color.rs"]
+pub mod color;
+#[path = "../../src/composite/mod.rs"]
+pub mod composite;
+#[path = "../../src/detect/mod.rs"]
+pub mod detect;
+#[path = "../../src/estimate/mod.rs"]
+pub mod estimate;
+#[path = "../../src/io/mod.rs"]
+pub mod io;
+#[path = "../../src/lighting/mod.rs"]
+pub mod lighting;
+#[path = "../../src/objects.rs"]
+pub mod objects;
+#[path = "../../src/overlay.rs"]
+pub mod overlay;
+#[path = "../../src/prop/mod.rs"]
+pub mod prop;
+#[path = "../../src/render/mod.rs"]
+pub mod render;
+#[path = "../../src/report.rs"]
+pub mod report;
+#[path = "../../src/scene.rs"]
+pub mod scene;
+#[path = "../../src/scene_export.rs"]
+pub mod scene_export;
+#[path = "../../src/study/mod.rs"]
+pub mod study;
+#[path = "../../src/timing.rs"]
+pub mod timing;
+#[path = "../../src/torch/mod.rs"]
+pub mod torch;
+#[path = "../../src/verticals.rs"]
+pub mod verticals;
 
 use std::ffi::c_void;
 
