@@ -10,7 +10,8 @@
 //! For a camera `(θ, f, h_cam)` each box with rows `(v_t, v_b)` implies an object height
 //! `h_cam · g`, `g = 1 − tan α_t / tan α_b` (the full perspective form of the paper's Eq. 2–3).
 //! Its detected rows carry Gaussian noise of [`DETECTOR_NOISE_FRAC`] of the box height, in
-//! quadrature with the box's own edge noise in pixels where it has one
+//! quadrature with the box's own edge noise in pixels where it has one, the top's and the
+//! bottom's each through its own derivative of `g`
 //! ([`crate::objects::Object::box_noise_px`]: a detector's localisation error, the σ of
 //! NanoDet-m's own edge distributions); the object's
 //! true height follows its class prior (person 1.70 ± 0.09 m, car 1.59 ± 0.21 m). An object is an
