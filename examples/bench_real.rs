@@ -239,6 +239,23 @@ fn main() {
         "|----------|------------|---------:|----------:|---------------:|-------:|-------:|-------------:|------------:|--------------:|-------------:|---------:|"
     );
     let mut per_frame_rows = Vec::new();
+    // per frame, the range of its references' offsets from the road plane (its labels read once)
+    let ground: Vec<String> = frames
+        .iter()
+        .map(|frame| {
+            let off = ground_offsets(&dir, frame);
+            let (lo, hi) = off
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            if off.is_empty() {
+                "—".to_string()
+            } else {
+                format!("{lo:+.2} … {hi:+.2}")
+            }
+        })
+        .collect();
     for &(label, labelled, gt_horizon) in &sources {
         for &method in &methods {
             let mut results = Vec::new();
@@ -270,17 +287,7 @@ fn main() {
                     Ok(pe) => {
                         let m = measure(frame, &pe, labelled, ms);
                         if per_frame {
-                            let off = ground_offsets(&dir, frame);
-                            let (lo, hi) = off
-                                .iter()
-                                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                                    (a.min(v), b.max(v))
-                                });
-                            let off = if off.is_empty() {
-                                "—".to_string()
-                            } else {
-                                format!("{lo:+.2} … {hi:+.2}")
-                            };
+                            let off = &ground[n];
                             per_frame_rows.push(format!(
                                 "| {label:<8} | {:<10} | {:<16} | {:>6.2} | {:>6} | {:>5} | {:>8} | {off:>13} |",
                                 format!("{method:?}").to_lowercase(),

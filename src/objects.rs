@@ -26,8 +26,8 @@ pub const COCO_KEYPOINTS: usize = 17;
 /// which a detector knows apart (NanoDet-m's edge distributions: an edge hidden behind an occluder
 /// or blurred by motion is flatter than a clear one). In files it is either one number (both
 /// edges) or `{"top": σ_t, "bottom": σ_b}`; it is written as one number when the two are equal.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(from = "EdgeNoiseRepr", into = "EdgeNoiseRepr")]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(into = "EdgeNoiseRepr")]
 pub struct EdgeNoise {
     /// σ of the top edge (pixels).
     pub top: f64,
@@ -63,10 +63,17 @@ impl EdgeNoise {
             bottom: self.bottom.max(other.bottom),
         }
     }
+}
 
-    /// The mean of the two σ.
-    pub fn mean(&self) -> f64 {
-        0.5 * (self.top + self.bottom)
+impl<'de> Deserialize<'de> for EdgeNoise {
+    /// Either form of [`EdgeNoiseRepr`], with a message that says what is expected (serde's own
+    /// names the private enum).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        EdgeNoiseRepr::deserialize(d).map(Self::from).map_err(|_| {
+            serde::de::Error::custom(
+                "box_noise_px must be a number of pixels or {\"top\": px, \"bottom\": px}",
+            )
+        })
     }
 }
 
