@@ -177,23 +177,50 @@ impl Browser {
         }
     }
 
-    /// Waits until a second page of the same origin (`url`, opened in a new target) reads
-    /// `expr` as `want`, then closes it: what a new page of the same study reads from local
-    /// storage. (Chromium hands a page's localStorage writes to its browser process
-    /// asynchronously; a page opened after them reads what was stored.)
+    /// Polls `expr` until it reads `want` or `within` has passed; the last value read.
+    fn poll(&mut self, expr: &str, want: &Value, within: Duration) -> Value {
+        let t0 = Instant::now();
+        loop {
+            let v = self.eval(expr);
+            if &v == want || t0.elapsed() >= within {
+                return v;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Waits until a new page of the same origin (`url`) reads `expr` as `want`: what a new page
+    /// of the same study reads from local storage. Chromium hands a page's localStorage writes to
+    /// its browser process asynchronously, and a page reads its storage once, when it loads; so a
+    /// new tab that read none is closed and another opened. In about one run in ten, headless
+    /// Chromium's new tabs read an empty storage for the whole wait while the first tab's holds
+    /// the answers (`localStorage.length` 1 there, 0 in every new tab, same URL); after
+    /// [`NEW_TAB_TRIES`] such tabs the first tab itself loads the study anew, as a reload or a
+    /// reopened browser would, and must read them.
     fn wait_for_in_other_page(&mut self, url: &str, expr: &str, want: Value) {
-        let target =
-            self.browser_call("Target.createTarget", json!({"url": url}))["targetId"].clone();
-        let att = self.browser_call(
-            "Target.attachToTarget",
-            json!({"targetId": target, "flatten": true}),
-        );
-        let mine = self
-            .session
-            .replace(att["sessionId"].as_str().unwrap().to_owned());
+        /// How long one page is given to load and show the stored state.
+        const PAGE_WAIT: Duration = Duration::from_secs(3);
+        /// New tabs tried before the first tab loads the study anew.
+        const NEW_TAB_TRIES: usize = 3;
+        for _ in 0..NEW_TAB_TRIES {
+            let target =
+                self.browser_call("Target.createTarget", json!({"url": url}))["targetId"].clone();
+            let att = self.browser_call(
+                "Target.attachToTarget",
+                json!({"targetId": target, "flatten": true}),
+            );
+            let mine = self
+                .session
+                .replace(att["sessionId"].as_str().unwrap().to_owned());
+            let v = self.poll(expr, &want, PAGE_WAIT);
+            self.session = mine;
+            self.browser_call("Target.closeTarget", json!({"targetId": target}));
+            if v == want {
+                return;
+            }
+        }
+        self.call("Page.navigate", json!({"url": url}));
         self.wait_for(expr, want);
-        self.session = mine;
-        self.browser_call("Target.closeTarget", json!({"targetId": target}));
     }
 
     fn key(&mut self, key: &str) {
@@ -358,9 +385,10 @@ fn study_page_answers_export_and_report() {
     b.key("1");
     b.wait_for("document.body.dataset.pair", json!("p003"));
     let url = format!("file://{}", study.join("index.html").display());
-    // The new page is a second tab rather than a reload of this one: twice under CPU load a
-    // reloaded page read an older state than the one its last writes had stored (once from
-    // before its last two answers, once empty) while a second page read the stored one.
+    // The new page is a second tab first rather than a reload of this one: twice under CPU load
+    // a reloaded page read an older state than the one its last writes had stored (once from
+    // before its last two answers, once empty) while a second page read the stored one; and
+    // where new tabs read none, this tab loads the study anew (see `wait_for_in_other_page`).
     b.wait_for_in_other_page(
         &url,
         "document.readyState === 'complete' && !!window.svmStudy && document.body.dataset.answered + ':' + document.body.dataset.pair",
