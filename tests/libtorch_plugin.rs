@@ -111,3 +111,43 @@ fn a_missing_plugin_is_one_clear_line_and_a_failure() {
     assert!(!output.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_bad_photo_or_prop_is_refused_before_libtorch_or_the_gpu_driver_loads() {
+    // Detection is on (no objects file): before the quick checks, the command started the GPU
+    // driver and loaded libtorch and both models (~0.5 s) before reporting the bad input.
+    let dir = scratch("refused-early");
+    let (photo, _, prop) = demo();
+    let garbage = dir.join("not-a-photo.jpg");
+    std::fs::write(&garbage, b"not a JPEG").unwrap();
+    let garbage = garbage.to_string_lossy().into_owned();
+    let missing_prop = dir.join("missing.glb").to_string_lossy().into_owned();
+    let missing_photo = dir.join("missing.jpg").to_string_lossy().into_owned();
+    let output = dir.join("out.png").to_string_lossy().into_owned();
+    for (photo, prop, says) in [
+        (garbage.as_str(), prop.as_str(), "not a readable image"),
+        (missing_photo.as_str(), prop.as_str(), "missing.jpg"),
+        (photo.as_str(), missing_prop.as_str(), "missing.glb"),
+    ] {
+        let (out, log) = loaded_objects(&[photo, "--prop", prop, "-o", &output], &dir);
+        assert_eq!(out.status.code(), Some(2), "{photo} {prop}:\n{log}");
+        let error: Vec<&str> = log
+            .lines()
+            .filter(|l| l.starts_with("svm-insert: error: "))
+            .collect();
+        assert!(
+            error.len() == 1 && error[0].contains(says),
+            "{photo} {prop}: {error:?}"
+        );
+        assert!(
+            !log.contains("libtorch_cpu") && !log.contains("libsvm_insert_torch"),
+            "{photo} {prop}: libtorch or the plugin was loaded"
+        );
+        assert!(
+            !log.contains("libvulkan"),
+            "{photo} {prop}: the GPU driver was loaded"
+        );
+        assert!(!std::path::Path::new(&output).exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -107,6 +107,16 @@ impl Default for JobOptions {
     }
 }
 
+/// A job whose quick checks passed ([`PropCache::check`]).
+pub struct Checked {
+    /// Where the composite goes.
+    output: PathBuf,
+    /// The photo's bytes, read and its header checked, not yet decoded.
+    photo_bytes: Vec<u8>,
+    /// The prop, loaded (cached by path).
+    prop: Arc<Prop>,
+}
+
 /// A job after its CPU preparation, ready to render.
 pub struct Prepared {
     pub args: InsertOptions,
@@ -261,11 +271,19 @@ impl PropCache {
     }
 
     /// The CPU stage: check the options, estimate the camera, decode the photo, load the prop,
-    /// place the props and set the light. Thread-safe.
+    /// place the props and set the light. Thread-safe. [`PropCache::check`] then
+    /// [`PropCache::prepare_checked`].
     pub fn prepare(&self, args: &InsertOptions, options: JobOptions) -> Result<Prepared> {
         let t0 = Instant::now();
+        let checked = self.check(args, options)?;
+        self.prepare_checked(args, options, checked, t0)
+    }
+
+    /// The quick checks of a job, before anything slow starts: the outputs may be written, the
+    /// options are in range, the photo reads as a JPEG or PNG within the pixel limit
+    /// ([`io::read_photo`]; its bytes are kept for the decode) and the prop loads.
+    pub fn check(&self, args: &InsertOptions, options: JobOptions) -> Result<Checked> {
         let photo_path = args.photo.as_path();
-        let prop_path = args.prop.as_path();
         let output = args
             .output
             .clone()
@@ -297,6 +315,31 @@ impl PropCache {
             ))
             .into());
         }
+        let photo_bytes = io::read_photo(photo_path, args.camera.input.max_pixels)?;
+        let prop = timing::time("prop-load", || self.load_prop(&args.prop))?;
+        Ok(Checked {
+            output,
+            photo_bytes,
+            prop,
+        })
+    }
+
+    /// [`PropCache::prepare`] after [`PropCache::check`]; `t0` is when the job began.
+    pub fn prepare_checked(
+        &self,
+        args: &InsertOptions,
+        options: JobOptions,
+        checked: Checked,
+        t0: Instant,
+    ) -> Result<Prepared> {
+        let Checked {
+            output,
+            photo_bytes,
+            prop,
+        } = checked;
+        let photo_path = args.photo.as_path();
+        let prop_path = args.prop.as_path();
+        let s = options.camera_height_scale;
 
         // The detector (libtorch and two models: the slowest start-up step) loads on a second
         // thread while the photo decodes and is calibrated (its lines: CPU work that would
@@ -320,8 +363,8 @@ impl PropCache {
                     })
                 })
             });
-            let loaded =
-                io::load_photo(photo_path, args.camera.input.max_pixels).map(|(photo, exif)| {
+            let loaded = io::decode_photo(photo_path, &photo_bytes, args.camera.input.max_pixels)
+                .map(|(photo, exif)| {
                     let cal = super::photo::calibrate_photo(
                         photo_path,
                         &photo,
@@ -355,7 +398,6 @@ impl PropCache {
             objects,
         )?;
         let estimate_ms = ms(t0);
-        let prop = timing::time("prop-load", || self.load_prop(prop_path))?;
         self.occlusion_map(prop_path, &prop)?;
         let size = prop_size(&prop, args.height)?;
         let mut cam = est.estimate.camera.camera;
@@ -647,6 +689,10 @@ pub struct InsertOutcome {
 /// meanwhile); then render, composite and write.
 pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertOutcome> {
     let t0 = Instant::now();
+    let cache = PropCache::default();
+    // A missing or unreadable photo, an output that exists, a bad option: refused before the GPU
+    // start-up and the detector's load begin (they take ~0.3–0.5 s that a refusal would wait for).
+    let checked = cache.check(args, options)?;
     let gpu = std::thread::spawn(|| -> std::result::Result<Renderer, RenderError> {
         timing::time("gpu-start", || {
             let r = Renderer::new(&RendererOptions::default())?;
@@ -654,8 +700,9 @@ pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertO
             Ok(r)
         })
     });
-    let cache = PropCache::default();
-    let prepared = timing::time("prepare", || cache.prepare(args, options));
+    let prepared = timing::time("prepare", || {
+        cache.prepare_checked(args, options, checked, t0)
+    });
     let renderer = timing::time("gpu-wait", || gpu.join())
         .map_err(|_| Error::Internal("the GPU start-up thread panicked".into()))?;
     let p = prepared?;

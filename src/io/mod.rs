@@ -212,16 +212,34 @@ pub fn load_rgb(path: &Path, max_pixels: u64) -> Result<image::RgbImage, IoError
 
 /// Load a photo as 8-bit RGB with its EXIF orientation applied (all 8 codes), and its EXIF, with
 /// the pixel limit enforced before decoding. Boxes and points given by the user refer to this
-/// upright image.
+/// upright image. [`read_photo`] then [`decode_photo`].
 pub fn load_photo(
     path: &Path,
     max_pixels: u64,
 ) -> Result<(image::RgbImage, Option<exif::ExifInfo>), IoError> {
+    let bytes = read_photo(path, max_pixels)?;
+    decode_photo(path, &bytes, max_pixels)
+}
+
+/// A photo's bytes, read and checked without decoding them: the file exists and reads, its format
+/// is JPEG or PNG, a JPEG is complete, and its header's size is within `max_pixels`. What fails
+/// here fails in a millisecond, before any slow start-up step is begun.
+pub fn read_photo(path: &Path, max_pixels: u64) -> Result<Vec<u8>, IoError> {
     let bytes = crate::timing::time("read", || read(path))?;
+    dimensions_of(path, &bytes, max_pixels)?;
+    Ok(bytes)
+}
+
+/// The second half of [`load_photo`]: decode bytes [`read_photo`] read, upright, with their EXIF.
+pub fn decode_photo(
+    path: &Path,
+    bytes: &[u8],
+    max_pixels: u64,
+) -> Result<(image::RgbImage, Option<exif::ExifInfo>), IoError> {
     let t0 = std::time::Instant::now();
-    let mut img = image::DynamicImage::ImageRgb8(decode_rgb(path, &bytes, max_pixels)?);
+    let mut img = image::DynamicImage::ImageRgb8(decode_rgb(path, bytes, max_pixels)?);
     // A malformed EXIF block must not make the photo unreadable: treat it as absent.
-    let exif = exif::read_exif(&bytes).unwrap_or(None);
+    let exif = exif::read_exif(bytes).unwrap_or(None);
     if let Some(o) = exif
         .as_ref()
         .and_then(|i| image::metadata::Orientation::from_exif(i.orientation as u8))
