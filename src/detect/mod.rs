@@ -306,6 +306,18 @@ pub(crate) fn load_module(what: &str, bytes: &[u8]) -> Result<CModule> {
     Ok(m)
 }
 
+/// Turns the TorchScript graph executor's optimisation off on the calling thread. libtorch keeps
+/// that switch per thread (`thread_local` in `torch/csrc/jit/python/update_graph_executor_opt.cpp`),
+/// so setting it where the models load does not reach the thread that runs them: the main command
+/// loads the detector on a second thread and detects on the main one, where each model's first
+/// calls then paid the profiling run and the optimisation passes (~0.1 s of the first detection at
+/// 1080p, README "The whole command against its floor"). Every public entry that runs a model
+/// calls this first; it is a thread-local store.
+#[cfg(svm_torch)]
+pub(crate) fn plain_graph_executor() -> Result<()> {
+    tch::jit::f_set_graph_executor_optimize(false).map_err(torch_err("graph executor"))
+}
+
 /// The detector: models are loaded once by [`Detector::new`] (in the libtorch plugin; `svm-insert`
 /// itself holds a handle to it, [`remote::Detector`], with the same methods).
 #[cfg(svm_torch)]
@@ -351,8 +363,9 @@ impl Detector {
         }
         // The TorchScript graph executor's profiling passes cost ~0.5 s on the first calls of
         // these traced CPU graphs and buy nothing measurable at steady state (examples/bench_detect.rs);
-        // a one-photo run pays them in full, so they are off.
-        tch::jit::f_set_graph_executor_optimize(false).map_err(torch_err("graph executor"))?;
+        // a one-photo run pays them in full, so they are off (here for any loading-time run, and
+        // again on whichever thread runs a model: plain_graph_executor).
+        plain_graph_executor()?;
         // One after the other: side by side on two threads measured no faster (2 shared cores,
         // with the GPU start-up beside them; examples/bench_command.rs).
         let boxes = crate::timing::time("load-boxes", || match &opts.custom_model {
@@ -382,6 +395,7 @@ impl Detector {
     /// Person and car boxes (NMS'd) without keypoints or usability analysis.
     pub fn detect_boxes(&self, img: &image::RgbImage) -> Result<Vec<RawBox>> {
         check_image(img)?;
+        plain_graph_executor()?;
         let _guard = tch::no_grad_guard();
         let full = nanodet::image_tensor(img)?;
         Ok(self.boxes_of_tensor(&full, img)?.boxes)
@@ -431,6 +445,7 @@ impl Detector {
     /// Raw MoveNet skeletons on the whole image (letterboxed), in image pixels.
     pub fn poses_whole_image(&self, img: &image::RgbImage) -> Result<Vec<movenet::Pose>> {
         check_image(img)?;
+        plain_graph_executor()?;
         let _guard = tch::no_grad_guard();
         match &self.movenet {
             Some(m) => m.run(img, None),
@@ -452,6 +467,7 @@ impl Detector {
     /// The boxes of [`Detector::detect`] with their skeletons, before the usability verdict.
     pub fn detect_raw(&self, img: &image::RgbImage) -> Result<Vec<RawBox>> {
         check_image(img)?;
+        plain_graph_executor()?;
         let _guard = tch::no_grad_guard();
         let full = nanodet::image_tensor(img)?;
         let nanodet::TiledBoxes {

@@ -153,7 +153,7 @@ impl Segmenter {
         if threads > 0 {
             tch::set_num_threads(i32::try_from(threads).unwrap_or(i32::MAX));
         }
-        tch::jit::f_set_graph_executor_optimize(false).map_err(torch_err("graph executor"))?;
+        super::plain_graph_executor()?;
         Ok(Self {
             model: load_module("person segmentation", SELFIE_PT)?,
         })
@@ -162,6 +162,7 @@ impl Segmenter {
     /// Raw network output `[N, 1, 256, 256]` → probabilities for an `[N, 3, 256, 256]` input in
     /// 0..1 (exposed for the reference test).
     pub fn forward(&self, input: &Tensor) -> Result<Vec<f32>> {
+        super::plain_graph_executor()?;
         let _guard = tch::no_grad_guard();
         let y = self
             .model
