@@ -151,3 +151,30 @@ fn a_bad_photo_or_prop_is_refused_before_libtorch_or_the_gpu_driver_loads() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_models_run_without_the_graph_executors_profiling_on_every_thread() {
+    // libtorch keeps the graph executor's optimisation switch per thread: the main command loads
+    // the detector on a second thread and detects on the main one, and the segmentation runs on
+    // a third. With the switch on there, each model's first call is a profiling run ("Profiled
+    // Graph" in libtorch's own JIT log) and the next ones optimise; with it off, every graph is
+    // the no-optimisation one ("NoOpt Graph"), as in `svm-insert detect`.
+    let dir = scratch("graph-executor");
+    let (photo, _, prop) = demo();
+    let output = dir.join("out.png");
+    let out = bin()
+        .args([&photo, "--prop", &prop, "--height", "1.0", "-o"])
+        .arg(&output)
+        .current_dir(&dir)
+        .env("PYTORCH_JIT_LOG_LEVEL", "profiling_graph_executor_impl")
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(log.contains("NoOpt Graph"), "no JIT log: {log}");
+    assert!(
+        !log.contains("Profiled Graph") && !log.contains("Optimized Graph"),
+        "a model ran with the graph executor's profiling on"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
