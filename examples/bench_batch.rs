@@ -97,6 +97,9 @@ fn run_cli(argv: &[String]) -> Result<(), cli::CliError> {
 }
 
 fn main() {
+    // As `svm-insert`'s main does, before any thread: a private XDG_RUNTIME_DIR where the
+    // environment has none, so that the in-process batches' Vulkan stack prints nothing of its own.
+    let _runtime_dir = svm_insert::render::ensure_runtime_dir().unwrap_or(None);
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut n = DEFAULT_PHOTOS;
     let (mut w, mut h) = DEFAULT_SIZE;
