@@ -330,11 +330,9 @@ pub fn place_at_points(
     extra_yaw: f64,
 ) -> Result<Layout, SceneError> {
     check_size(size)?;
+    check_points_inside(points, camera.width, camera.height)?;
     let mut layout = Layout::default();
     for &p in points {
-        if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= camera.width && p.y <= camera.height) {
-            return Err(SceneError::AtOutside { x: p.x, y: p.y });
-        }
         let ground = camera
             .ground_point(p)
             .map_err(|_| SceneError::AtAboveHorizon { x: p.x, y: p.y })?;
@@ -348,6 +346,17 @@ pub fn place_at_points(
         });
     }
     Ok(layout)
+}
+
+/// Every point lies in the `width × height` image (its edges included).
+pub fn check_points_inside(points: &[DVec2], width: f64, height: f64) -> Result<(), SceneError> {
+    match points
+        .iter()
+        .find(|p| !(p.x >= 0.0 && p.y >= 0.0 && p.x <= width && p.y <= height))
+    {
+        Some(p) => Err(SceneError::AtOutside { x: p.x, y: p.y }),
+        None => Ok(()),
+    }
 }
 
 fn check_size(size: PropSize) -> Result<(), SceneError> {

@@ -113,9 +113,10 @@ fn a_missing_plugin_is_one_clear_line_and_a_failure() {
 }
 
 #[test]
-fn a_bad_photo_or_prop_is_refused_before_libtorch_or_the_gpu_driver_loads() {
+fn a_bad_photo_prop_or_output_is_refused_before_libtorch_or_the_gpu_driver_loads() {
     // Detection is on (no objects file): before the quick checks, the command started the GPU
-    // driver and loaded libtorch and both models (~0.5 s) before reporting the bad input.
+    // driver and loaded libtorch and both models (~0.5 s) before reporting the bad input, and an
+    // output in a missing folder or of an unknown format was found only when it was written.
     let dir = scratch("refused-early");
     let (photo, _, prop) = demo();
     let garbage = dir.join("not-a-photo.jpg");
@@ -124,12 +125,65 @@ fn a_bad_photo_or_prop_is_refused_before_libtorch_or_the_gpu_driver_loads() {
     let missing_prop = dir.join("missing.glb").to_string_lossy().into_owned();
     let missing_photo = dir.join("missing.jpg").to_string_lossy().into_owned();
     let output = dir.join("out.png").to_string_lossy().into_owned();
-    for (photo, prop, says) in [
-        (garbage.as_str(), prop.as_str(), "not a readable image"),
-        (missing_photo.as_str(), prop.as_str(), "missing.jpg"),
-        (photo.as_str(), missing_prop.as_str(), "missing.glb"),
+    let in_missing_folder = dir.join("missing/out.png").to_string_lossy().into_owned();
+    let bad_extension = dir.join("out.bmp").to_string_lossy().into_owned();
+    let bad_objects = dir.join("objects.json");
+    std::fs::write(&bad_objects, br#"[{"class": "person"}]"#).unwrap();
+    let bad_objects = bad_objects.to_string_lossy().into_owned();
+    for (photo, prop, output, says) in [
+        (
+            garbage.as_str(),
+            prop.as_str(),
+            output.as_str(),
+            "not a readable image",
+        ),
+        (
+            missing_photo.as_str(),
+            prop.as_str(),
+            output.as_str(),
+            "missing.jpg",
+        ),
+        (
+            photo.as_str(),
+            missing_prop.as_str(),
+            output.as_str(),
+            "missing.glb",
+        ),
+        (
+            photo.as_str(),
+            prop.as_str(),
+            in_missing_folder.as_str(),
+            "does not exist",
+        ),
+        (
+            photo.as_str(),
+            prop.as_str(),
+            bad_extension.as_str(),
+            "unknown output format",
+        ),
+        // `--at` off the 768 × 576 photo, and an objects file with a box missing (the options
+        // are added below).
+        (
+            photo.as_str(),
+            prop.as_str(),
+            output.as_str(),
+            "--at 900,100: the point is outside the image",
+        ),
+        (
+            photo.as_str(),
+            prop.as_str(),
+            output.as_str(),
+            "object 0: missing field `bbox`",
+        ),
     ] {
-        let (out, log) = loaded_objects(&[photo, "--prop", prop, "-o", &output], &dir);
+        let mut args = vec![photo, "--prop", prop, "-o", output];
+        if says.starts_with("--at") {
+            args.extend(["--at", "900,100"]);
+        }
+        if says.starts_with("object 0") {
+            args.extend(["--objects", &bad_objects]);
+        }
+        let (out, log) = loaded_objects(&args, &dir);
         assert_eq!(out.status.code(), Some(2), "{photo} {prop}:\n{log}");
         let error: Vec<&str> = log
             .lines()
@@ -147,7 +201,7 @@ fn a_bad_photo_or_prop_is_refused_before_libtorch_or_the_gpu_driver_loads() {
             !log.contains("libvulkan"),
             "{photo} {prop}: the GPU driver was loaded"
         );
-        assert!(!std::path::Path::new(&output).exists());
+        assert!(!std::path::Path::new(output).exists());
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

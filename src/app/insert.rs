@@ -115,6 +115,8 @@ pub struct Checked {
     photo_bytes: Vec<u8>,
     /// The prop, loaded (cached by path).
     prop: Arc<Prop>,
+    /// The objects file's people and cars, if one was given.
+    objects: Option<Vec<crate::objects::Object>>,
 }
 
 /// A job after its CPU preparation, ready to render.
@@ -315,12 +317,29 @@ impl PropCache {
             ))
             .into());
         }
+        // The images are encoded by their extension: one that names no format fails now, not
+        // after the render.
+        io::image_format_of(&output)?;
+        if let Some(overlay) = &args.overlay {
+            io::image_format_of(overlay)?;
+        }
         let photo_bytes = io::read_photo(photo_path, args.camera.input.max_pixels)?;
+        // The `--at` points and the objects file are checked against the upright photo's size.
+        let (w, h) =
+            io::upright_dimensions(photo_path, &photo_bytes, args.camera.input.max_pixels)?;
+        let (w, h) = (f64::from(w), f64::from(h));
+        let points: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+        scene::check_points_inside(&points, w, h).map_err(|source| Error::PlaceAt {
+            path: photo_path.to_owned(),
+            source,
+        })?;
+        let objects = args.camera.read_objects(w, h)?;
         let prop = timing::time("prop-load", || self.load_prop(&args.prop))?;
         Ok(Checked {
             output,
             photo_bytes,
             prop,
+            objects,
         })
     }
 
@@ -336,6 +355,7 @@ impl PropCache {
             output,
             photo_bytes,
             prop,
+            objects,
         } = checked;
         let photo_path = args.photo.as_path();
         let prop_path = args.prop.as_path();
@@ -388,8 +408,17 @@ impl PropCache {
                 })??),
             };
         let (w, h) = (f64::from(photo.width()), f64::from(photo.height()));
-        let objects =
-            super::photo::objects_of(photo_path, &photo, &args.camera, detector.as_deref(), w, h)?;
+        let objects = match objects {
+            Some(given) => given,
+            None => super::photo::objects_of(
+                photo_path,
+                &photo,
+                &args.camera,
+                detector.as_deref(),
+                w,
+                h,
+            )?,
+        };
         let mut est = super::photo::estimate_photo_calibrated(
             photo_path,
             &photo,

@@ -53,6 +53,9 @@ pub fn run_detect(a: &DetectArgs, out: Output) -> Result<(), CliError> {
             io::check_output(out, &a.photo, a.force)?;
         }
     }
+    if let Some(overlay) = &a.overlay {
+        io::image_format_of(overlay)?;
+    }
     let (img, _) = io::load_photo(&a.photo, a.input.max_pixels)?;
     let det = make_detector(a.input.detector.as_deref(), a.input.threads)?;
     let dets = det
@@ -157,6 +160,9 @@ pub fn run_estimate(a: &EstimateArgs, out: Output) -> Result<(), CliError> {
         if out != Path::new("-") {
             io::check_output(out, &a.photo, a.force)?;
         }
+    }
+    if let Some(overlay) = &a.overlay {
+        io::image_format_of(overlay)?;
     }
     let r = estimate_photo(&a.photo, &a.camera.to_options())?;
     for w in &r.warnings {

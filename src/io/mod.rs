@@ -48,6 +48,8 @@ pub enum IoError {
     Exists { path: PathBuf },
     #[error("{path}: unknown output format (use .png, .jpg or .jpeg)")]
     UnknownFormat { path: PathBuf },
+    #[error("{path}: cannot write: the folder {} does not exist", folder.display())]
+    MissingFolder { path: PathBuf, folder: PathBuf },
     #[error("{path}: cannot encode: {why}")]
     Encode { path: PathBuf, why: String },
 }
@@ -128,7 +130,34 @@ pub fn check_output(output: &Path, input: &Path, force: bool) -> Result<(), IoEr
             path: output.to_owned(),
         });
     }
+    let folder = output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !folder.is_dir() {
+        return Err(IoError::MissingFolder {
+            path: output.to_owned(),
+            folder: folder.to_owned(),
+        });
+    }
     Ok(())
+}
+
+/// The image format an output path's extension names: PNG (`.png`) or JPEG (`.jpg`, `.jpeg`),
+/// in any case.
+pub fn image_format_of(path: &Path) -> Result<image::ImageFormat, IoError> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
+        Some("png") => Ok(image::ImageFormat::Png),
+        Some("jpg") | Some("jpeg") => Ok(image::ImageFormat::Jpeg),
+        _ => Err(IoError::UnknownFormat {
+            path: path.to_owned(),
+        }),
+    }
 }
 
 /// Image dimensions from the header only (no pixel decoding), with the pixel limit enforced.
@@ -230,6 +259,20 @@ pub fn read_photo(path: &Path, max_pixels: u64) -> Result<Vec<u8>, IoError> {
     Ok(bytes)
 }
 
+/// The size of the upright photo (EXIF orientation applied: codes 5–8 turn it a quarter) whose
+/// bytes [`read_photo`] read, from the header alone.
+pub fn upright_dimensions(
+    path: &Path,
+    bytes: &[u8],
+    max_pixels: u64,
+) -> Result<(u32, u32), IoError> {
+    let (w, h) = dimensions_of(path, bytes, max_pixels)?;
+    let quarter_turn = exif::read_exif(bytes)
+        .unwrap_or(None)
+        .is_some_and(|i| (5..=8).contains(&i.orientation));
+    Ok(if quarter_turn { (h, w) } else { (w, h) })
+}
+
 /// The second half of [`load_photo`]: decode bytes [`read_photo`] read, upright, with their EXIF.
 pub fn decode_photo(
     path: &Path,
@@ -295,20 +338,7 @@ pub fn save_image_with_quality(
     img: &image::RgbImage,
     jpeg_quality: Option<u8>,
 ) -> Result<(), IoError> {
-    let format = match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-        .as_deref()
-    {
-        Some("png") => image::ImageFormat::Png,
-        Some("jpg") | Some("jpeg") => image::ImageFormat::Jpeg,
-        _ => {
-            return Err(IoError::UnknownFormat {
-                path: path.to_owned(),
-            })
-        }
-    };
+    let format = image_format_of(path)?;
     let quality = jpeg_quality.unwrap_or(JPEG_QUALITY);
     let bytes =
         crate::timing::time("encode", || encode_image_at(img, format, quality)).map_err(|why| {
@@ -363,8 +393,22 @@ mod tests {
         // No temporary file is left behind.
         let left: Vec<_> = fs::read_dir(&dir).unwrap().collect();
         assert_eq!(left.len(), 1);
-        // A write into a missing folder fails cleanly.
+        // A write into a missing folder fails cleanly, and the check says so before any work.
         assert!(write_atomic(&dir.join("missing/b.txt"), b"x").is_err());
+        assert!(matches!(
+            check_output(&dir.join("missing/b.png"), &dir.join("x"), true),
+            Err(IoError::MissingFolder { folder, .. }) if folder == dir.join("missing")
+        ));
+        // A bare file name is in the current folder, which exists.
+        assert!(check_output(Path::new("b.png"), &dir.join("x"), true).is_ok());
+        assert!(matches!(
+            image_format_of(Path::new("a.JPEG")),
+            Ok(image::ImageFormat::Jpeg)
+        ));
+        assert!(matches!(
+            image_format_of(Path::new("a.bmp")),
+            Err(IoError::UnknownFormat { .. })
+        ));
         fs::remove_dir_all(&dir).unwrap();
     }
 
