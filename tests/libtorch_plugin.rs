@@ -28,6 +28,24 @@ fn demo() -> (String, String, String) {
     )
 }
 
+/// The main command on the demo photo with detection (a 1 m chair into `output`), run in `dir`
+/// with one environment variable set.
+fn insert_demo_chair(
+    dir: &std::path::Path,
+    output: &std::path::Path,
+    key: &str,
+    value: &std::ffi::OsStr,
+) -> std::process::Output {
+    let (photo, _, prop) = demo();
+    bin()
+        .args([&photo, "--prop", &prop, "--height", "1.0", "-o"])
+        .arg(output)
+        .current_dir(dir)
+        .env(key, value)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn version_and_objects_with_map_do_not_load_libtorch_but_models_do() {
     let dir = scratch("libtorch-lazy");
@@ -88,17 +106,14 @@ fn version_and_objects_with_map_do_not_load_libtorch_but_models_do() {
 #[test]
 fn a_missing_plugin_is_one_clear_line_and_a_failure() {
     let dir = scratch("libtorch-missing");
-    let (photo, _, prop) = demo();
     let output = dir.join("out.png");
-    let out = bin()
-        .args([&photo, "--prop", &prop, "--height", "1.0", "-o"])
-        .arg(&output)
-        .env(
-            svm_insert::torch::PLUGIN_ENV,
-            dir.join("libsvm_insert_torch.so"),
-        )
-        .output()
-        .unwrap();
+    let missing = dir.join("libsvm_insert_torch.so");
+    let out = insert_demo_chair(
+        &dir,
+        &output,
+        svm_insert::torch::PLUGIN_ENV,
+        missing.as_os_str(),
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -214,15 +229,12 @@ fn the_models_run_without_the_graph_executors_profiling_on_every_thread() {
     // Graph" in libtorch's own JIT log) and the next ones optimise; with it off, every graph is
     // the no-optimisation one ("NoOpt Graph"), as in `svm-insert detect`.
     let dir = scratch("graph-executor");
-    let (photo, _, prop) = demo();
-    let output = dir.join("out.png");
-    let out = bin()
-        .args([&photo, "--prop", &prop, "--height", "1.0", "-o"])
-        .arg(&output)
-        .current_dir(&dir)
-        .env("PYTORCH_JIT_LOG_LEVEL", "profiling_graph_executor_impl")
-        .output()
-        .unwrap();
+    let out = insert_demo_chair(
+        &dir,
+        &dir.join("out.png"),
+        "PYTORCH_JIT_LOG_LEVEL",
+        std::ffi::OsStr::new("profiling_graph_executor_impl"),
+    );
     assert_ok(&out);
     let log = String::from_utf8_lossy(&out.stderr);
     assert!(log.contains("NoOpt Graph"), "no JIT log: {log}");
