@@ -281,9 +281,11 @@ impl PropCache {
         self.prepare_checked(args, options, checked, t0)
     }
 
-    /// The quick checks of a job, before anything slow starts: the outputs may be written, the
-    /// options are in range, the photo reads as a JPEG or PNG within the pixel limit
-    /// ([`io::read_photo`]; its bytes are kept for the decode) and the prop loads.
+    /// The quick checks of a job, before anything slow starts: the outputs may be written (their
+    /// folders exist, the images' extensions name a format), the options are in range, the photo
+    /// reads as a JPEG or PNG within the pixel limit ([`io::read_photo`]; its bytes are kept for
+    /// the decode), the `--at` points lie on it, and the prop and the objects file load (both
+    /// kept).
     pub fn check(&self, args: &InsertOptions, options: JobOptions) -> Result<Checked> {
         let photo_path = args.photo.as_path();
         let output = args
@@ -719,8 +721,9 @@ pub struct InsertOutcome {
 pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertOutcome> {
     let t0 = Instant::now();
     let cache = PropCache::default();
-    // A missing or unreadable photo, an output that exists, a bad option: refused before the GPU
-    // start-up and the detector's load begin (they take ~0.3–0.5 s that a refusal would wait for).
+    // A missing or unreadable photo or prop, a bad objects file, an output that exists or cannot
+    // be written, a bad option: refused before the GPU start-up and the detector's load begin
+    // (they take ~0.3–0.5 s that a refusal would wait for).
     let checked = cache.check(args, options)?;
     let gpu = std::thread::spawn(|| -> std::result::Result<Renderer, RenderError> {
         timing::time("gpu-start", || {
