@@ -25,6 +25,8 @@
 //! ([`PoseMode::Crops`], at most two passes by default).
 //!
 //! ```no_run
+//! # // The plugin crate (`torch/`) compiles these files too, as `svm_insert_torch`.
+//! # #[cfg(svm_torch)] extern crate svm_insert_torch as svm_insert;
 //! use svm_insert::detect::{Detector, DetectorOptions};
 //! let det = Detector::new(&DetectorOptions::default())?;
 //! let img = image::open("photo.jpg")?.to_rgb8();

@@ -13,6 +13,8 @@
 //! frame in `frame.rs`, instances and their footprints in `instance.rs`, lighting in `lighting.rs`.
 //!
 //! ```no_run
+//! # // The plugin crate (`torch/`) compiles these files too, as `svm_insert_torch`.
+//! # #[cfg(svm_torch)] extern crate svm_insert_torch as svm_insert;
 //! # use svm_insert::{camera::Camera, prop::Prop, render::*};
 //! # fn main() -> Result<(), RenderError> {
 //! # let prop = Prop::default();
