@@ -421,12 +421,8 @@ fn all_eight_orientations_are_applied() {
         assert_eq!((img.width(), img.height()), (wd, hd), "orientation {o}");
         // The header-only size the main command checks `--at` points against is the same.
         let path = assets().join(format!("orient{o}.jpg"));
-        let bytes = svm_insert::io::read_photo(&path, 1 << 20).unwrap();
-        assert_eq!(
-            svm_insert::io::upright_dimensions(&path, &bytes, 1 << 20).unwrap(),
-            (wd, hd),
-            "orientation {o}"
-        );
+        let photo = svm_insert::io::read_photo(&path, 1 << 20).unwrap();
+        assert_eq!((photo.width, photo.height), (wd, hd), "orientation {o}");
         // Sample the centre of each displayed quadrant (away from JPEG ringing at the seams).
         for (x, y) in [
             (wd / 4, hd / 4),

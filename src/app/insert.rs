@@ -325,11 +325,9 @@ impl PropCache {
         if let Some(overlay) = &args.overlay {
             io::image_format_of(overlay)?;
         }
-        let photo_bytes = io::read_photo(photo_path, args.camera.input.max_pixels)?;
+        let photo = io::read_photo(photo_path, args.camera.input.max_pixels)?;
         // The `--at` points and the objects file are checked against the upright photo's size.
-        let (w, h) =
-            io::upright_dimensions(photo_path, &photo_bytes, args.camera.input.max_pixels)?;
-        let (w, h) = (f64::from(w), f64::from(h));
+        let (w, h) = (f64::from(photo.width), f64::from(photo.height));
         let points: Vec<DVec2> = args.at.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
         scene::check_points_inside(&points, w, h).map_err(|source| Error::PlaceAt {
             path: photo_path.to_owned(),
@@ -339,7 +337,7 @@ impl PropCache {
         let prop = timing::time("prop-load", || self.load_prop(&args.prop))?;
         Ok(Checked {
             output,
-            photo_bytes,
+            photo_bytes: photo.bytes,
             prop,
             objects,
         })

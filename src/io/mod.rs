@@ -246,31 +246,37 @@ pub fn load_photo(
     path: &Path,
     max_pixels: u64,
 ) -> Result<(image::RgbImage, Option<exif::ExifInfo>), IoError> {
-    let bytes = read_photo(path, max_pixels)?;
-    decode_photo(path, &bytes, max_pixels)
+    let photo = read_photo(path, max_pixels)?;
+    decode_photo(path, &photo.bytes, max_pixels)
+}
+
+/// A photo file read by [`read_photo`], not yet decoded.
+#[derive(Debug, Clone)]
+pub struct PhotoFile {
+    /// The file's bytes.
+    pub bytes: Vec<u8>,
+    /// Width of the upright photo (EXIF orientation applied), pixels.
+    pub width: u32,
+    /// Height of the upright photo, pixels.
+    pub height: u32,
 }
 
 /// A photo's bytes, read and checked without decoding them: the file exists and reads, its format
-/// is JPEG or PNG, a JPEG is complete, and its header's size is within `max_pixels`. What fails
-/// here fails in a millisecond, before any slow start-up step is begun.
-pub fn read_photo(path: &Path, max_pixels: u64) -> Result<Vec<u8>, IoError> {
+/// is JPEG or PNG, a JPEG is complete, and its header's size is within `max_pixels`; with the
+/// upright size from the header (EXIF orientations 5–8 turn it a quarter). What fails here fails
+/// in a millisecond, before any slow start-up step is begun.
+pub fn read_photo(path: &Path, max_pixels: u64) -> Result<PhotoFile, IoError> {
     let bytes = crate::timing::time("read", || read(path))?;
-    dimensions_of(path, &bytes, max_pixels)?;
-    Ok(bytes)
-}
-
-/// The size of the upright photo (EXIF orientation applied: codes 5–8 turn it a quarter) whose
-/// bytes [`read_photo`] read, from the header alone.
-pub fn upright_dimensions(
-    path: &Path,
-    bytes: &[u8],
-    max_pixels: u64,
-) -> Result<(u32, u32), IoError> {
-    let (w, h) = dimensions_of(path, bytes, max_pixels)?;
-    let quarter_turn = exif::read_exif(bytes)
+    let (w, h) = dimensions_of(path, &bytes, max_pixels)?;
+    let quarter_turn = exif::read_exif(&bytes)
         .unwrap_or(None)
         .is_some_and(|i| (5..=8).contains(&i.orientation));
-    Ok(if quarter_turn { (h, w) } else { (w, h) })
+    let (width, height) = if quarter_turn { (h, w) } else { (w, h) };
+    Ok(PhotoFile {
+        bytes,
+        width,
+        height,
+    })
 }
 
 /// The second half of [`load_photo`]: decode bytes [`read_photo`] read, upright, with their EXIF.
