@@ -421,16 +421,59 @@ pub fn strip_anchors(views: usize) -> usize {
     STRIDES.iter().map(|s| (sw / s) * (sh / s)).sum()
 }
 
-/// `[1, 3, H, W]` uint8 tensor of an RGB image: a view of the pixels in channels-last layout (no
-/// copy of the image data beyond one into libtorch), which libtorch's antialiased uint8 resize reads
-/// directly.
+/// `[1, 3, H, W]` uint8 tensor over an RGB image's pixels in channels-last layout, without a copy
+/// (a 12 MP photo is 36 MB that would be allocated, faulted in and copied on the detection's
+/// critical path), which libtorch's antialiased uint8 resize reads directly. It borrows the image:
+/// see [`ImageTensor`].
 #[cfg(svm_torch)]
-pub fn image_tensor(img: &image::RgbImage) -> Result<Tensor> {
+pub fn image_tensor(img: &image::RgbImage) -> Result<ImageTensor<'_>> {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
-    Tensor::f_from_slice(img.as_raw())
-        .and_then(|t| t.f_view([1, h, w, 3]))
+    let pixels: &[u8] = img.as_raw();
+    if pixels.len() as u64 != (w * h * 3) as u64 {
+        return Err(DetectError::Torch {
+            what: "image to tensor",
+            detail: format!("{} bytes for {w}×{h} RGB", pixels.len()),
+        });
+    }
+    // SAFETY: the blob is `pixels`, `h·w·3` bytes (checked above), read as uint8 with the strides
+    // of packed rows of RGB. libtorch does not own or free it, and the tensor cannot outlive the
+    // borrow (`ImageTensor<'_>`); the crate's uses only read it and the tensors derived from it
+    // (views, resizes and crops whose results are new tensors), all dropped within the borrow.
+    let t = unsafe {
+        Tensor::f_from_blob(
+            pixels.as_ptr(),
+            &[1, h, w, 3],
+            &[h * w * 3, w * 3, 3, 1],
+            Kind::Uint8,
+            tch::Device::Cpu,
+        )
+    };
+    let tensor = t
         .and_then(|t| t.f_permute([0, 3, 1, 2]))
-        .map_err(torch_err("image to tensor"))
+        .map_err(torch_err("image to tensor"))?;
+    Ok(ImageTensor {
+        tensor,
+        _pixels: std::marker::PhantomData,
+    })
+}
+
+/// A tensor over an image's pixels ([`image_tensor`]): valid while the image is borrowed. It is
+/// only read: nothing may write to it or to a view of it (in-place operations would write to the
+/// image), and no tensor viewing it may be kept past the borrow.
+#[cfg(svm_torch)]
+#[derive(Debug)]
+pub struct ImageTensor<'a> {
+    tensor: Tensor,
+    _pixels: std::marker::PhantomData<&'a [u8]>,
+}
+
+#[cfg(svm_torch)]
+impl std::ops::Deref for ImageTensor<'_> {
+    type Target = Tensor;
+
+    fn deref(&self) -> &Tensor {
+        &self.tensor
+    }
 }
 
 /// NanoDet input from a `[1, 3, H, W]` f32 RGB 0..255 tensor: BGR order, minus [`MEAN_BGR`], over

@@ -44,8 +44,9 @@ const DRI: u8 = 0xDD;
 const RST0: u8 = 0xD0;
 
 /// Encodes `rgb` (`width × height`) as a baseline 4:4:4 JPEG at `quality`, in strips on up to
-/// `threads` threads (`0`: as many as the machine has, at most [`MAX_THREADS`]). One thread, or an
-/// image under [`MIN_PARALLEL_PIXELS`], is a plain single encode.
+/// `threads` threads (`0`: as many as the machine has, at most [`MAX_THREADS`]). An image under
+/// [`MIN_PARALLEL_PIXELS`] is a plain single encode; a larger one is always cut into the same
+/// strips (one thread encodes them one after another), so the bytes do not depend on `threads`.
 pub fn encode_rgb(
     rgb: &[u8],
     width: u16,
@@ -67,7 +68,7 @@ pub fn encode_rgb(
     }
     .min(MAX_THREADS);
     let plan = Plan::new(w, h);
-    if threads < 2 || plan.strips < 2 || (w as u64) * (h as u64) < MIN_PARALLEL_PIXELS {
+    if plan.strips < 2 || (w as u64) * (h as u64) < MIN_PARALLEL_PIXELS {
         return encode_one(rgb, width, height, quality);
     }
     let rows = plan.mcu_rows_per_strip * MCU_PX;
@@ -75,7 +76,7 @@ pub fn encode_rgb(
     let next = AtomicUsize::new(0);
     let mut parts: Vec<Option<Result<Vec<u8>, String>>> = (0..plan.strips).map(|_| None).collect();
     std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads.min(plan.strips))
+        let workers: Vec<_> = (0..threads.clamp(1, plan.strips))
             .map(|_| {
                 s.spawn(|| {
                     let mut done = Vec::new();
@@ -298,13 +299,20 @@ mod tests {
     }
 
     #[test]
-    fn one_thread_or_a_small_image_is_one_encode() {
-        let rgb = photo(640, 480);
-        let one = encode_one(&rgb, 640, 480, 75).expect("encodes");
-        assert_eq!(encode_rgb(&rgb, 640, 480, 75, 1).expect("encodes"), one);
+    fn a_small_image_is_one_encode_and_the_bytes_do_not_depend_on_the_threads() {
         let small = photo(200, 100);
         let one = encode_one(&small, 200, 100, 75).expect("encodes");
         assert_eq!(encode_rgb(&small, 200, 100, 75, 4).expect("encodes"), one);
+        // A 1-core machine writes the same file as a 2- or 8-core one.
+        let rgb = photo(640, 480);
+        let on_one = encode_rgb(&rgb, 640, 480, 75, 1).expect("encodes");
+        assert_ne!(on_one, encode_one(&rgb, 640, 480, 75).expect("encodes"));
+        for threads in [2, 3, 8] {
+            assert_eq!(
+                encode_rgb(&rgb, 640, 480, 75, threads).expect("encodes"),
+                on_one
+            );
+        }
     }
 
     #[test]
