@@ -524,28 +524,34 @@ pub fn blur_frame(frame: &Frame, sigma: f64) -> Frame {
         height: y1 - y0,
     };
     let (nw, nh) = (nr.width as usize, nr.height as usize);
-    // The prop (RGBA) and the shadow as two planes over the grown rectangle: each is blurred only
-    // where it is non-zero (the prop covers a small part of the rectangle its shadows span).
-    let mut prop = vec![0f32; nw * nh * 4];
-    let mut shadow = vec![0f32; nw * nh];
-    let (dx, dy) = ((r.x - x0) as usize, (r.y - y0) as usize);
-    let rw = r.width as usize;
-    for y in 0..r.height as usize {
-        let i = (y + dy) * nw + dx;
-        prop[4 * i..4 * (i + rw)].copy_from_slice(frame.prop[y * rw..][..rw].as_flattened());
-        shadow[i..i + rw].copy_from_slice(&frame.shadow[y * rw..][..rw]);
-    }
+    // The prop (RGBA) and the shadow are each blurred from the frame's own planes into the grown
+    // rectangle (no padded copy of them: 12 MP frames span megapixels, and every buffer is pages
+    // the kernel must fault in), only where they are non-zero (the prop covers a small part of
+    // the rectangle its shadows span).
+    let place = Placement {
+        width: r.width as usize,
+        height: r.height as usize,
+        dx: (r.x - x0) as usize,
+        dy: (r.y - y0) as usize,
+        out_width: nw,
+        out_height: nh,
+    };
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
-    let prop = blur_plane::<4>(&prop, nw, nh, &k, threads);
-    let shadow = blur_plane::<1>(&shadow, nw, nh, &k, threads);
+    let mut prop = vec![[0f32; 4]; nw * nh];
+    blur_plane::<4>(
+        frame.prop.as_flattened(),
+        place,
+        &k,
+        threads,
+        prop.as_flattened_mut(),
+    );
+    let mut shadow = vec![0f32; nw * nh];
+    blur_plane::<1>(&frame.shadow, place, &k, threads, &mut shadow);
     Frame {
         width: frame.width,
         height: frame.height,
         rect: nr,
-        prop: prop
-            .chunks_exact(4)
-            .map(|p| [p[0], p[1], p[2], p[3]])
-            .collect(),
+        prop,
         shadow,
     }
 }
@@ -568,39 +574,62 @@ fn nonzero_runs<const C: usize>(row: &[f32], gap: usize) -> Vec<(usize, usize)> 
 /// Zero pixels between two runs that a column pass reads as one (fewer, longer multiply-adds).
 const COLUMN_RUN_GAP_PX: usize = 16;
 
-/// A `nw × nh` plane of `C`-channel pixels (row-major, flat) blurred by the separable kernel `k`
-/// (odd length, centred), rows split over `threads`. Only outputs within the kernel's reach of
-/// a non-zero input are computed — the rest is zero, and a sum of zeros is exactly zero — and
-/// each output is its taps' products summed in the kernel's order, as pixel by pixel; the work
-/// is done as shifted multiply-adds over the flat channels (vectorised).
+/// Where a blurred plane's input lies in its output: a `width × height` input at `(dx, dy)` in a
+/// `out_width × out_height` output, zero around it.
+#[derive(Debug, Clone, Copy)]
+struct Placement {
+    width: usize,
+    height: usize,
+    dx: usize,
+    dy: usize,
+    out_width: usize,
+    out_height: usize,
+}
+
+/// A plane of `C`-channel pixels (row-major, flat; placed in the output as `place` says) blurred
+/// by the separable kernel `k` (odd length, centred) into `dst` (zeroed, the output's size), rows
+/// split over `threads`. Only outputs within the kernel's reach of a non-zero input are computed
+/// — the rest is zero, and a sum of zeros is exactly zero — and each output is its taps'
+/// products summed in the kernel's order, as pixel by pixel (taps that read the zeros around the
+/// input are left out: adding `+0.0` to a sum of non-negative products changes nothing); the
+/// work is done as shifted multiply-adds over the flat channels (vectorised).
 fn blur_plane<const C: usize>(
     src: &[f32],
-    nw: usize,
-    nh: usize,
+    place: Placement,
     k: &[f32],
     threads: usize,
-) -> Vec<f32> {
+    dst: &mut [f32],
+) {
     let rad = k.len() / 2;
+    let (nw, nh) = (place.out_width, place.out_height);
     let stride = nw * C;
+    let in_stride = place.width * C;
     let rows_per = nh.div_ceil(threads.max(1)).max(1);
     // Along the rows: the outputs of runs closer than the kernel's width overlap, so such runs
-    // are merged and every output is computed once.
+    // are merged and every output is computed once. Output column t reads input column
+    // t + q − rad − dx for tap q, which must lie in the input row.
     let mut mid = vec![0f32; nh * stride];
     std::thread::scope(|scope| {
         for (c, rows) in mid.chunks_mut(rows_per * stride).enumerate() {
             scope.spawn(move || {
                 for (r, out) in rows.chunks_mut(stride).enumerate() {
-                    let line = &src[(c * rows_per + r) * stride..][..stride];
+                    let Some(sy) = (c * rows_per + r)
+                        .checked_sub(place.dy)
+                        .filter(|&sy| sy < place.height)
+                    else {
+                        continue;
+                    };
+                    let line = &src[sy * in_stride..][..in_stride];
+                    let shift = rad + place.dx;
                     for (s, e) in nonzero_runs::<C>(line, 2 * rad) {
-                        let (t0, t1) = (s.saturating_sub(rad), (e + rad).min(nw));
+                        let (t0, t1) = ((s + place.dx).saturating_sub(rad), (e + shift).min(nw));
                         for (q, &kv) in k.iter().enumerate() {
-                            // Outputs t read input t + q − rad, which must lie in the row.
-                            let a = t0.max(rad.saturating_sub(q));
-                            let b = t1.min((nw + rad).saturating_sub(q));
+                            let a = t0.max(shift.saturating_sub(q));
+                            let b = t1.min((place.width + shift).saturating_sub(q));
                             if a >= b {
                                 continue;
                             }
-                            let input = &line[C * (a + q - rad)..C * (b + q - rad)];
+                            let input = &line[C * (a + q - shift)..C * (b + q - shift)];
                             for (o, v) in out[C * a..C * b].iter_mut().zip(input) {
                                 *o += kv * v;
                             }
@@ -617,7 +646,6 @@ fn blur_plane<const C: usize>(
         .chunks(stride)
         .map(|row| nonzero_runs::<C>(row, COLUMN_RUN_GAP_PX))
         .collect();
-    let mut dst = vec![0f32; nh * stride];
     std::thread::scope(|scope| {
         for (c, rows) in dst.chunks_mut(rows_per * stride).enumerate() {
             let (mid, runs) = (&mid, &runs);
@@ -640,7 +668,6 @@ fn blur_plane<const C: usize>(
             });
         }
     });
-    dst
 }
 
 /// Adds white luma noise of `sigma` (8-bit code values) to the composite where the prop shows
@@ -776,6 +803,95 @@ mod tests {
         assert!((total - 1.0).abs() < 1e-4, "{total}");
         assert!(b.prop_at(11, 11)[3] < 0.5 && b.prop_at(12, 11)[3] > 0.0);
         assert_eq!(blur_frame(&f, 0.0), f);
+    }
+
+    #[test]
+    fn blur_matches_a_plain_separable_convolution_bit_for_bit() {
+        // Sparse seeded content in a rectangle whose grown rectangle the image clips on the left
+        // and top (the rect starts 2 px in, the kernel reaches 5) but not on the right and bottom.
+        let (w, h) = (50u32, 40u32);
+        let rect = PixelRect {
+            x: 2,
+            y: 1,
+            width: 23,
+            height: 17,
+        };
+        let n = (rect.width * rect.height) as usize;
+        let mut seed = 11u32;
+        let mut next = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let (mut prop, mut shadow) = (vec![[0.0f32; 4]; n], vec![0.0f32; n]);
+        for i in 0..n {
+            if next() < 0.2 {
+                prop[i] = [next(), next(), next(), next()];
+            }
+            if next() < 0.3 {
+                shadow[i] = next();
+            }
+        }
+        let f = Frame {
+            width: w,
+            height: h,
+            rect,
+            prop,
+            shadow,
+        };
+        let sigma = 1.6;
+        let b = blur_frame(&f, sigma);
+        let k = kernel(sigma);
+        let rad = (k.len() / 2) as i64;
+        assert_eq!(
+            (b.rect.x, b.rect.y, b.rect.width, b.rect.height),
+            (0, 0, 2 + 23 + rad as u32, 1 + 17 + rad as u32)
+        );
+        // The frame's value of channel `c` at image pixel (x, y): prop channels 0–3, shadow 4.
+        let at = |x: i64, y: i64, c: usize| -> f32 {
+            let (rx, ry) = (x - i64::from(rect.x), y - i64::from(rect.y));
+            if rx < 0 || ry < 0 || rx >= i64::from(rect.width) || ry >= i64::from(rect.height) {
+                return 0.0;
+            }
+            let i = (ry * i64::from(rect.width) + rx) as usize;
+            if c < 4 {
+                f.prop[i][c]
+            } else {
+                f.shadow[i]
+            }
+        };
+        let (x0, y0) = (i64::from(b.rect.x), i64::from(b.rect.y));
+        let (x1, y1) = (x0 + i64::from(b.rect.width), y0 + i64::from(b.rect.height));
+        for c in 0..5 {
+            // Along the rows, then the columns, each sum in the kernel's order, within the grown
+            // rectangle.
+            let mid = |x: i64, y: i64| -> f32 {
+                let mut acc = 0.0f32;
+                for (q, &kv) in k.iter().enumerate() {
+                    let sx = x + q as i64 - rad;
+                    if sx >= x0 && sx < x1 {
+                        acc += kv * at(sx, y, c);
+                    }
+                }
+                acc
+            };
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let mut acc = 0.0f32;
+                    for (q, &kv) in k.iter().enumerate() {
+                        let sy = y + q as i64 - rad;
+                        if sy >= y0 && sy < y1 {
+                            acc += kv * mid(x, sy);
+                        }
+                    }
+                    let got = if c < 4 {
+                        b.prop_at(x as u32, y as u32)[c]
+                    } else {
+                        b.shadow_at(x as u32, y as u32)
+                    };
+                    assert_eq!(got.to_bits(), acc.to_bits(), "channel {c} at ({x}, {y})");
+                }
+            }
+        }
     }
 
     #[test]

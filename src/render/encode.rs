@@ -465,8 +465,15 @@ impl Renderer {
             return Err(e);
         }
 
-        let color = self.read_buffer(&pt.buf, u64::from(color_pitch) * u64::from(ph))?;
-        let matte = self.read_buffer(&mt.buf, u64::from(matte_pitch) * u64::from(mh))?;
+        // Read in place, mapped (a 12 MP frame's read-backs are megabytes that a copy would
+        // fault in again).
+        let color_len = u64::from(color_pitch) * u64::from(ph);
+        let matte_len = u64::from(matte_pitch) * u64::from(mh);
+        self.map_for_reading(&pt.buf, color_len)?;
+        if let Err(e) = self.map_for_reading(&mt.buf, matte_len) {
+            pt.buf.unmap();
+            return Err(e);
+        }
         if let Some(e) = self.ctx.take_uncaptured() {
             pt.buf.unmap();
             mt.buf.unmap();
@@ -474,6 +481,42 @@ impl Renderer {
             return Err(RenderError::Gpu(e));
         }
         crate::timing::record("render-gpu", t_gpu.elapsed().as_secs_f64() * 1e3);
+        let frame = self.frame_from_mapped(
+            (width, height),
+            rect,
+            prop_rect,
+            Mapped {
+                buf: &pt.buf,
+                len: color_len,
+                pitch: color_pitch,
+            },
+            (
+                Mapped {
+                    buf: &mt.buf,
+                    len: matte_len,
+                    pitch: matte_pitch,
+                },
+                scale,
+                (mw, mh),
+            ),
+        );
+        pt.buf.unmap();
+        mt.buf.unmap();
+        frame
+    }
+
+    /// The frame (`width × height`, drawn over `rect`) from the mapped read-backs of the props'
+    /// colour over `prop_rect` and of the shadow matte (its scale and size in texels).
+    fn frame_from_mapped(
+        &self,
+        (width, height): (u32, u32),
+        rect: PixelRect,
+        prop_rect: PixelRect,
+        color: Mapped<'_>,
+        (matte, scale, (mw, mh)): (Mapped<'_>, u32, (u32, u32)),
+    ) -> Result<Frame, RenderError> {
+        let (color_view, color_pitch) = (color.view()?, color.pitch as usize);
+        let (pw, ph) = (prop_rect.width, prop_rect.height);
         let (w, h) = (rect.width as usize, rect.height as usize);
         // Transparent outside the props' rectangle, as the forward pass clears its target.
         let mut prop = vec![[0.0f32; 4]; w * h];
@@ -483,7 +526,7 @@ impl Renderer {
         );
         let pw = pw as usize;
         for y in 0..ph as usize {
-            let row = &color[y * color_pitch as usize..][..pw * 8];
+            let row = &color_view[y * color_pitch..][..pw * 8];
             let out = &mut prop[(oy + y) * w + ox..][..pw];
             for (o, px) in out.iter_mut().zip(row.chunks_exact(8)) {
                 let c = |i: usize| {
@@ -492,10 +535,12 @@ impl Renderer {
                 *o = [c(0), c(1), c(2), c(3)];
             }
         }
+        drop(color_view);
+        let matte_view = matte.view()?;
         let shadow = upsample_matte(
             &MatteReadback {
-                bytes: &matte,
-                pitch: matte_pitch as usize,
+                bytes: &matte_view,
+                pitch: matte.pitch as usize,
                 scale,
                 width: mw as usize,
                 height: mh as usize,
@@ -503,8 +548,6 @@ impl Renderer {
             w,
             h,
         );
-        pt.buf.unmap();
-        mt.buf.unmap();
         Ok(Frame {
             width,
             height,
@@ -514,8 +557,9 @@ impl Renderer {
         })
     }
 
-    /// Map the first `len` bytes of a read-back buffer, wait for the GPU, copy them out.
-    fn read_buffer(&self, buf: &wgpu::Buffer, len: u64) -> Result<Vec<u8>, RenderError> {
+    /// Map the first `len` bytes of a read-back buffer for reading ([`Mapped`]) and wait for
+    /// the GPU.
+    fn map_for_reading(&self, buf: &wgpu::Buffer, len: u64) -> Result<(), RenderError> {
         let (tx, rx) = std::sync::mpsc::channel();
         buf.slice(..len).map_async(wgpu::MapMode::Read, move |r| {
             // The receiver outlives this callback (we wait for it below).
@@ -530,12 +574,7 @@ impl Renderer {
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         rx.recv()
             .map_err(|e| RenderError::Readback(e.to_string()))?
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let view = buf
-            .slice(..len)
-            .get_mapped_range()
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        Ok(view.to_vec())
+            .map_err(|e| RenderError::Readback(e.to_string()))
     }
 
     /// The forward pass's targets and read-back buffer for `width × height` pixels.
@@ -613,6 +652,23 @@ impl Renderer {
             usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
             mapped_at_creation: false,
         })
+    }
+}
+
+/// The first `len` bytes of a read-back buffer mapped for reading, rows `pitch` bytes apart.
+struct Mapped<'a> {
+    buf: &'a wgpu::Buffer,
+    len: u64,
+    pitch: u32,
+}
+
+impl Mapped<'_> {
+    /// The mapped bytes, read where they are (a copy would fault megabytes in again).
+    fn view(&self) -> Result<wgpu::BufferView, RenderError> {
+        self.buf
+            .slice(..self.len)
+            .get_mapped_range()
+            .map_err(|e| RenderError::Readback(e.to_string()))
     }
 }
 
