@@ -805,17 +805,37 @@ mod tests {
         assert_eq!(blur_frame(&f, 0.0), f);
     }
 
+    fn frame_of(
+        width: u32,
+        height: u32,
+        rect: PixelRect,
+        prop: Vec<[f32; 4]>,
+        shadow: Vec<f32>,
+    ) -> Frame {
+        Frame {
+            width,
+            height,
+            rect,
+            prop,
+            shadow,
+        }
+    }
+
+    fn px_rect(x: u32, y: u32, width: u32, height: u32) -> PixelRect {
+        PixelRect {
+            x,
+            y,
+            width,
+            height,
+        }
+    }
+
     #[test]
     fn blur_matches_a_plain_separable_convolution_bit_for_bit() {
         // Sparse seeded content in a rectangle whose grown rectangle the image clips on the left
         // and top (the rect starts 2 px in, the kernel reaches 5) but not on the right and bottom.
         let (w, h) = (50u32, 40u32);
-        let rect = PixelRect {
-            x: 2,
-            y: 1,
-            width: 23,
-            height: 17,
-        };
+        let rect = px_rect(2, 1, 23, 17);
         let n = (rect.width * rect.height) as usize;
         let mut seed = 11u32;
         let mut next = || {
@@ -831,13 +851,7 @@ mod tests {
                 shadow[i] = next();
             }
         }
-        let f = Frame {
-            width: w,
-            height: h,
-            rect,
-            prop,
-            shadow,
-        };
+        let f = frame_of(w, h, rect, prop, shadow);
         let sigma = 1.6;
         let b = blur_frame(&f, sigma);
         let k = kernel(sigma);
@@ -900,23 +914,12 @@ mod tests {
         // other: each blurs into the same 7 × 7 pattern (σ 1, radius 3), wherever it lies, and
         // the empty space between them stays exactly zero.
         let (w, h) = (60u32, 50u32);
-        let rect = PixelRect {
-            x: 0,
-            y: 0,
-            width: w,
-            height: h,
-        };
+        let rect = px_rect(0, 0, w, h);
         let mut prop = vec![[0.0; 4]; (w * h) as usize];
         let mut shadow = vec![0.0; (w * h) as usize];
         prop[(5 * w + 6) as usize] = [0.2, 0.4, 0.6, 1.0];
         shadow[(44 * w + 52) as usize] = 0.8;
-        let f = Frame {
-            width: w,
-            height: h,
-            rect,
-            prop,
-            shadow,
-        };
+        let f = frame_of(w, h, rect, prop, shadow);
         let b = blur_frame(&f, 1.0);
         for dy in -3i32..=3 {
             for dx in -3i32..=3 {
