@@ -128,6 +128,9 @@ pub struct Prepared {
     /// The camera used for placing and rendering (the estimate's, possibly perturbed).
     pub camera: Camera,
     pub photo: image::RgbImage,
+    /// The quality a JPEG output is encoded at: the input's, estimated from its tables when the
+    /// photo was read (`None`: [`io::JPEG_QUALITY`]).
+    pub jpeg_quality: Option<u8>,
     pub prop_path: PathBuf,
     pub prop: Arc<Prop>,
     pub size: PropSize,
@@ -360,6 +363,8 @@ impl PropCache {
         let photo_path = args.photo.as_path();
         let prop_path = args.prop.as_path();
         let s = options.camera_height_scale;
+        // A JPEG output is re-encoded at the input's quality (estimated from its tables).
+        let jpeg_quality = io::jpeg_quality::estimate_quality(&photo_bytes);
 
         // The detector (libtorch and two models: the slowest start-up step) loads on a second
         // thread while the photo decodes and is calibrated (its lines: CPU work that would
@@ -522,6 +527,7 @@ impl PropCache {
             estimate: est,
             camera: cam,
             photo,
+            jpeg_quality,
             prop_path: prop_path.to_owned(),
             prop,
             size,
@@ -645,11 +651,7 @@ impl Inserter {
             super::compose::composite_job_with(&self.cache, &p, frame, early)
         })?;
         let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
-        // A JPEG output is re-encoded at the input's quality (estimated from its tables).
-        let quality = std::fs::read(&args.photo)
-            .ok()
-            .and_then(|b| io::jpeg_quality::estimate_quality(&b));
-        io::save_image_with_quality(&p.output, out, quality)?;
+        io::save_image_with_quality(&p.output, out, p.jpeg_quality)?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
                 path: dir.clone(),
