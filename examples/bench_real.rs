@@ -3,7 +3,7 @@
 //! then the estimate (`svm_insert::app::photo::estimate_photo_with`).
 //!
 //! `cargo run --release --example bench_real -- DIR [--methods map,learned,auto] [--no-detect]
-//! [--no-labels] [--true-horizon] [--per-frame] [--threads N]`
+//! [--no-labels] [--true-horizon] [--true-camera] [--per-frame] [--threads N]`
 //!
 //! `DIR` holds `gt.json`: a list of frames with `file` (relative to `DIR`), `width`, `height`,
 //! `focal_px`, optionally `principal_point_px`, `horizon.{y_at_left_px, y_at_right_px}`,
@@ -18,7 +18,10 @@
 //! the ground-truth road plane where `DIR/label_2` has KITTI's 3-D labels
 //! (`labelled::ground_offsets`). `--true-horizon` adds a row with the labelled boxes and the ground-truth horizon (its row at
 //! the centre column and its roll given, as `--horizon-y`/`--roll` would): the floor that a
-//! perfect horizon leaves to the boxes and the height priors.
+//! perfect horizon leaves to the boxes and the height priors. `--true-camera` adds a row with the
+//! whole ground-truth camera given (horizon, roll, focal, principal point and camera height): its
+//! object-height error is what the boxes, the height priors and one ground plane leave when the
+//! camera is exactly right (its camera-height error is zero by construction).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -44,6 +47,17 @@ fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let inter = w * h;
     let area = |r: &[f64; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
     inter / (area(a) + area(b) - inter).max(1e-9)
+}
+
+/// What of the ground-truth camera a row gives the estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Given {
+    /// Nothing: the calibration and the boxes decide.
+    Nothing,
+    /// The horizon row at the centre column and its roll.
+    Horizon,
+    /// The horizon, roll, focal, principal point and camera height.
+    Camera,
 }
 
 /// One frame's result under one setting.
@@ -164,6 +178,7 @@ fn main() {
     let mut dir: Option<PathBuf> = None;
     let mut methods = vec![Method::Map, Method::Learned, Method::Auto];
     let (mut labels, mut detect, mut per_frame, mut true_horizon) = (true, true, false, false);
+    let mut true_camera = false;
     let mut threads = 1usize;
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -180,6 +195,7 @@ fn main() {
             "--no-labels" => labels = false,
             "--per-frame" => per_frame = true,
             "--true-horizon" => true_horizon = true,
+            "--true-camera" => true_camera = true,
             "--threads" => {
                 threads = args
                     .next()
@@ -214,16 +230,18 @@ fn main() {
         })
         .collect();
 
-    // (row label, labelled boxes, ground-truth horizon given)
-    let mut sources: Vec<(&str, bool, bool)> = Vec::new();
+    let mut sources: Vec<(&str, bool, Given)> = Vec::new();
     if labels {
-        sources.push(("labelled", true, false));
+        sources.push(("labelled", true, Given::Nothing));
     }
     if true_horizon {
-        sources.push(("lab+gt-hz", true, true));
+        sources.push(("lab+gt-hz", true, Given::Horizon));
+    }
+    if true_camera {
+        sources.push(("lab+gt-cam", true, Given::Camera));
     }
     if detect {
-        sources.push(("detected", false, false));
+        sources.push(("detected", false, Given::Nothing));
     }
     println!(
         "{} frames from {}; camera-height error = estimate − truth (m); object heights of the \
@@ -256,23 +274,37 @@ fn main() {
             }
         })
         .collect();
-    for &(label, labelled, gt_horizon) in &sources {
+    for &(label, labelled, truth) in &sources {
         for &method in &methods {
             let mut results = Vec::new();
             let mut failures = 0;
             for (n, (frame, (path, img, exif))) in frames.iter().zip(&photos).enumerate() {
-                let given = frame.horizon.as_ref().filter(|_| gt_horizon).map(|g| {
-                    let w = f64::from(img.width());
-                    let y_mid = 0.5 * (g.y_at_left_px + g.y_at_right_px);
-                    let roll_deg = ((g.y_at_left_px - g.y_at_right_px) / w).atan().to_degrees();
-                    (y_mid, roll_deg)
-                });
+                let given = frame
+                    .horizon
+                    .as_ref()
+                    .filter(|_| truth != Given::Nothing)
+                    .map(|g| {
+                        let w = f64::from(img.width());
+                        let y_mid = 0.5 * (g.y_at_left_px + g.y_at_right_px);
+                        let roll_deg = ((g.y_at_left_px - g.y_at_right_px) / w).atan().to_degrees();
+                        (y_mid, roll_deg)
+                    });
                 let opts = CameraOptions {
                     objects: labelled.then(|| objects_file(&scratch, n, frame)),
                     method,
                     horizon_y: given.map(|g| g.0),
                     roll: given.map(|g| g.1),
                     ..CameraOptions::default()
+                };
+                let opts = if truth == Given::Camera {
+                    CameraOptions {
+                        focal_px: Some(frame.focal_px),
+                        principal_point: frame.principal_point_px.map(|[x, y]| (x, y)),
+                        camera_height: frame.camera_height_m,
+                        ..opts
+                    }
+                } else {
+                    opts
                 };
                 let t0 = Instant::now();
                 let r = estimate_photo_with(
