@@ -22,7 +22,7 @@ use glam::{DVec2, DVec3};
 
 use super::insert::{Prepared, PropCache};
 use super::{Error, Result};
-use crate::composite::composite_with;
+use crate::composite::composite_in_place;
 use crate::composite::look::{self, Look};
 use crate::composite::occlusion::{
     box_corners, ground_distance_at, Occluder, Occlusion, PropExtent,
@@ -219,13 +219,67 @@ pub fn composite_job_with(
     frame: &Frame,
     early: Option<EarlyMasks>,
 ) -> Result<Composited> {
+    let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, early)?;
+    let image = timing::time("blend", || -> Result<_> {
+        let mut image = p.photo.clone();
+        blend(&mut image, p, &frame, occlusion.as_ref())?;
+        Ok(image)
+    })?;
+    Ok(grained(image, frame, occlusion, look))
+}
+
+/// [`composite_job_with`] composited into the job's own photo, which it takes (`p.photo` is left
+/// empty): for the caller that is done with the photo once it is composited ([`super::insert`]'s
+/// finish), one copy of it less (36 MB at 12 MP). The same image as [`composite_job_with`].
+pub fn composite_job_into(
+    cache: &PropCache,
+    p: &mut Prepared,
+    frame: &Frame,
+    early: Option<EarlyMasks>,
+) -> Result<Composited> {
+    let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, early)?;
+    let image = timing::time("blend", || -> Result<_> {
+        let mut image = std::mem::take(&mut p.photo);
+        blend(&mut image, p, &frame, occlusion.as_ref())?;
+        Ok(image)
+    })?;
+    Ok(grained(image, frame, occlusion, look))
+}
+
+/// What the composite reads of the photo before it changes any pixel: its look around the props
+/// (and the frame blurred to it) and what stands in front of them.
+fn measure_and_occlude(
+    cache: &PropCache,
+    p: &Prepared,
+    frame: &Frame,
+    early: Option<EarlyMasks>,
+) -> Result<(Look, Frame, Option<Occlusion>)> {
     let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
     let look = timing::time("look-measure", || look::measure(&p.photo, frame, &boxes));
     let frame = timing::time("look-blur", || look::blur_frame(frame, look.blur_sigma_px));
     let occlusion = timing::time("occlusion", || occlusion(cache, p, &frame, early))?;
-    let mut image = timing::time("blend", || {
-        composite_with(&p.photo, &frame, p.light.shadow_weights, occlusion.as_ref())
-    })?;
+    Ok((look, frame, occlusion))
+}
+
+/// The frame over `image` (the job's photo or a copy of it), the shadow tinted as the job's light
+/// says.
+fn blend(
+    image: &mut image::RgbImage,
+    p: &Prepared,
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<()> {
+    composite_in_place(image, frame, p.light.shadow_weights, occlusion)?;
+    Ok(())
+}
+
+/// The photo's grain added where the props show.
+fn grained(
+    mut image: image::RgbImage,
+    frame: Frame,
+    occlusion: Option<Occlusion>,
+    look: Look,
+) -> Composited {
     timing::time("grain", || {
         look::add_grain(
             &mut image,
@@ -235,10 +289,10 @@ pub fn composite_job_with(
             GRAIN_SEED,
         )
     });
-    Ok(Composited {
+    Composited {
         image,
         frame,
         occlusion,
         look,
-    })
+    }
 }

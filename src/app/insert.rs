@@ -645,11 +645,13 @@ impl Inserter {
         early: Option<super::compose::EarlyMasks>,
     ) -> Result<Finished> {
         let t0 = Instant::now();
+        let mut p = p;
+        // The photo is composited in place: nothing below reads its own pixels again.
+        let composited = timing::time("composite", || {
+            super::compose::composite_job_into(&self.cache, &mut p, frame, early)
+        })?;
         let args = &p.args;
         let est = &p.estimate;
-        let composited = timing::time("composite", || {
-            super::compose::composite_job_with(&self.cache, &p, frame, early)
-        })?;
         let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
         io::save_image_with_quality(&p.output, out, p.jpeg_quality)?;
         if let Some(dir) = &args.layers {

@@ -101,16 +101,40 @@ pub fn composite_with(
     shadow_weights: [f32; 3],
     occlusion: Option<&Occlusion>,
 ) -> Result<RgbImage, CompositeError> {
+    // Checked before the copy, so that a bad frame costs no copy of the photo.
+    check_inputs(photo, frame, occlusion)?;
+    let mut out = photo.clone();
+    composite_in_place(&mut out, frame, shadow_weights, occlusion)?;
+    Ok(out)
+}
+
+fn check_inputs(
+    photo: &RgbImage,
+    frame: &Frame,
+    occlusion: Option<&Occlusion>,
+) -> Result<(), CompositeError> {
     check(photo.width(), photo.height(), frame)?;
     if occlusion.is_some_and(|o| !o.fits(frame)) {
         return Err(CompositeError::BadFrame);
     }
+    Ok(())
+}
+
+/// [`composite_with`] written into the photo itself: only the pixels of the frame's rectangle
+/// that a prop or a shadow touches change (the caller that no longer needs the photo saves a copy
+/// of it: 36 MB at 12 MP). On an error the photo is unchanged.
+pub fn composite_in_place(
+    photo: &mut RgbImage,
+    frame: &Frame,
+    shadow_weights: [f32; 3],
+    occlusion: Option<&Occlusion>,
+) -> Result<(), CompositeError> {
+    check_inputs(photo, frame, occlusion)?;
     let lut = decode_lut();
     let enc = encode_lut();
-    let mut out = photo.clone();
     let r = frame.rect;
     let (rw, stride) = (r.width as usize, photo.width() as usize * 3);
-    let buf: &mut [u8] = &mut out;
+    let buf: &mut [u8] = photo;
     for y in 0..r.height as usize {
         let row = &mut buf[(r.y as usize + y) * stride + r.x as usize * 3..][..rw * 3];
         let props = &frame.prop[y * rw..][..rw];
@@ -131,7 +155,7 @@ pub fn composite_with(
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Linear luminance weights of Rec. 709 / sRGB primaries.
@@ -356,6 +380,27 @@ mod tests {
         let photo = RgbImage::new(4, 4);
         assert!(composite(&photo, &Frame::empty(5, 4)).is_err());
         assert_eq!(composite(&photo, &Frame::empty(4, 4)).unwrap(), photo);
+    }
+
+    #[test]
+    fn in_place_is_the_copy_and_a_bad_frame_leaves_the_photo() {
+        let photo = RgbImage::from_fn(9, 7, |x, y| Rgb([(x * 25) as u8, (y * 35) as u8, 90]));
+        let rect = PixelRect {
+            x: 3,
+            y: 2,
+            width: 4,
+            height: 3,
+        };
+        let f = frame(9, 7, rect, 0.6, 0.4);
+        let copied = composite_with(&photo, &f, [0.9, 1.0, 1.1], None).unwrap();
+        let mut in_place = photo.clone();
+        composite_in_place(&mut in_place, &f, [0.9, 1.0, 1.1], None).unwrap();
+        assert_eq!(in_place, copied);
+        assert_ne!(in_place, photo);
+        let mut kept = photo.clone();
+        let bad = frame(10, 7, rect, 0.6, 0.4);
+        assert!(composite_in_place(&mut kept, &bad, [1.0; 3], None).is_err());
+        assert_eq!(kept, photo);
     }
 
     #[test]
