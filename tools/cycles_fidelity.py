@@ -131,7 +131,7 @@ def box3(w, h, v):
 
 
 def gaussian_kernel(sigma):
-    """The renderer's look blur kernel (src/composite/look.rs `kernel`): radius ceil(3 sigma),
+    """The renderer's look blur kernel (src/composite/look/blur.rs `kernel`): radius ceil(3 sigma),
     normalised."""
     r = math.ceil(3.0 * sigma)
     k = [math.exp(-0.5 * (i / sigma) ** 2) for i in range(-r, r + 1)]

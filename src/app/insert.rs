@@ -213,6 +213,25 @@ impl std::fmt::Debug for Inserter {
     }
 }
 
+/// Where the on-disk cache keeps contact-shadow maps (`io::cache`).
+const OCCLUSION_CACHE_KIND: &str = "occlusion-maps";
+
+/// The prop's contact-shadow map from the on-disk cache if it holds this prop's (by content:
+/// [`OcclusionMap::cache_key`]), else made ([`occlusion_map`]: 40–70 ms of both cores for the
+/// demo chair) and stored there for the next run. The cache only ever saves time: the map is the
+/// same bytes either way.
+fn cached_occlusion_map(prop: &Prop) -> Option<OcclusionMap> {
+    let key = OcclusionMap::cache_key(prop);
+    if let Some(m) = io::cache::read(OCCLUSION_CACHE_KIND, &key)
+        .and_then(|bytes| OcclusionMap::from_bytes(&bytes, &key))
+    {
+        return Some(m);
+    }
+    let m = occlusion_map(prop)?;
+    io::cache::write(OCCLUSION_CACHE_KIND, &key, &m.to_bytes(&key));
+    Some(m)
+}
+
 fn poisoned<T>(_: T) -> Error {
     Error::Internal("a worker thread panicked while holding the prop cache".into())
 }
@@ -241,7 +260,7 @@ impl PropCache {
             return Ok(Arc::clone(m));
         }
         // Outside the lock, as for the props themselves.
-        let m = Arc::new(timing::time("occlusion-map", || occlusion_map(prop)));
+        let m = Arc::new(timing::time("occlusion-map", || cached_occlusion_map(prop)));
         Ok(Arc::clone(
             self.occlusion
                 .lock()

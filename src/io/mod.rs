@@ -6,6 +6,7 @@
 //! than [`DEFAULT_MAX_PIXELS`] are refused from their header, before any pixel is decoded.
 //! Output images are encoded by their extension (`.png`, `.jpg`/`.jpeg`).
 
+pub mod cache;
 pub mod exif;
 pub mod jpeg_quality;
 pub mod jpeg_strips;

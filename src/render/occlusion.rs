@@ -24,6 +24,8 @@ use glam::{Vec2, Vec3};
 
 use crate::prop::Prop;
 
+mod bytes;
+
 /// Texels per side of the occlusion map (a 1 m chair: ~1.5 cm texels).
 pub const MAP_SIZE: usize = 96;
 /// The map reaches this far beyond the prop's footprint, as a fraction of its height: beyond it
