@@ -415,22 +415,24 @@ fn the_cached_contact_shadow_map_gives_the_same_image() {
     let dir = scratch("cache");
     let cache = dir.join("cache");
     let (photo, objects) = demo();
-    let run = |cache_dir: &Path, out: &Path| {
+    let run = |env: &[(&str, &Path)], out: &str| {
+        let out = dir.join(out);
         let st = bin()
-            .env("SVM_INSERT_CACHE_DIR", cache_dir)
+            .envs(env.iter().copied())
             .arg(&photo)
             .arg("--objects")
             .arg(&objects)
             .arg("--prop")
             .arg(root().join("assets/props/chair.glb"))
             .args(["--height", "1.0", "--force", "-o"])
-            .arg(out)
+            .arg(&out)
             .output()
             .unwrap();
         assert_ok(&st);
         std::fs::read(out).unwrap()
     };
-    let first = run(&cache, &dir.join("first.png"));
+    let cached = [("SVM_INSERT_CACHE_DIR", cache.as_path())];
+    let first = run(&cached, "first.png");
     let entries: Vec<PathBuf> = std::fs::read_dir(cache.join("occlusion-maps"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -438,27 +440,18 @@ fn the_cached_contact_shadow_map_gives_the_same_image() {
     assert_eq!(entries.len(), 1, "{entries:?}");
     let stored = std::fs::read(&entries[0]).unwrap();
     assert!(stored.starts_with(b"SVMOCC"), "not a cached map");
-    assert_eq!(run(&cache, &dir.join("cached.png")), first);
+    assert_eq!(run(&cached, "cached.png"), first);
     // A torn file is not used, and is replaced by a whole one.
     std::fs::write(&entries[0], &stored[..stored.len() / 2]).unwrap();
-    assert_eq!(run(&cache, &dir.join("torn.png")), first);
+    assert_eq!(run(&cached, "torn.png"), first);
     assert_eq!(std::fs::read(&entries[0]).unwrap(), stored);
     // Off (an empty folder name): the same image, and the default folder is not used.
     let off = dir.join("off");
     std::fs::create_dir_all(&off).unwrap();
-    let st = bin()
-        .env("SVM_INSERT_CACHE_DIR", "")
-        .env("XDG_CACHE_HOME", &off)
-        .arg(&photo)
-        .arg("--objects")
-        .arg(&objects)
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .args(["--height", "1.0", "-o"])
-        .arg(dir.join("off.png"))
-        .output()
-        .unwrap();
-    assert_ok(&st);
-    assert_eq!(std::fs::read(dir.join("off.png")).unwrap(), first);
+    let env = [
+        ("SVM_INSERT_CACHE_DIR", Path::new("")),
+        ("XDG_CACHE_HOME", off.as_path()),
+    ];
+    assert_eq!(run(&env, "off.png"), first);
     assert!(!off.join("svm-insert").exists());
 }
