@@ -220,12 +220,8 @@ pub fn composite_job_with(
     early: Option<EarlyMasks>,
 ) -> Result<Composited> {
     let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, early)?;
-    let image = timing::time("blend", || -> Result<_> {
-        let mut image = p.photo.clone();
-        blend(&mut image, p, &frame, occlusion.as_ref())?;
-        Ok(image)
-    })?;
-    Ok(grained(image, frame, occlusion, look))
+    let weights = p.light.shadow_weights;
+    composited_onto(p.photo.clone(), weights, look, frame, occlusion)
 }
 
 /// [`composite_job_with`] composited into the job's own photo, which it takes (`p.photo` is left
@@ -238,12 +234,14 @@ pub fn composite_job_into(
     early: Option<EarlyMasks>,
 ) -> Result<Composited> {
     let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, early)?;
-    let image = timing::time("blend", || -> Result<_> {
-        let mut image = std::mem::take(&mut p.photo);
-        blend(&mut image, p, &frame, occlusion.as_ref())?;
-        Ok(image)
-    })?;
-    Ok(grained(image, frame, occlusion, look))
+    let weights = p.light.shadow_weights;
+    composited_onto(
+        std::mem::take(&mut p.photo),
+        weights,
+        look,
+        frame,
+        occlusion,
+    )
 }
 
 /// What the composite reads of the photo before it changes any pixel: its look around the props
@@ -261,25 +259,18 @@ fn measure_and_occlude(
     Ok((look, frame, occlusion))
 }
 
-/// The frame over `image` (the job's photo or a copy of it), the shadow tinted as the job's light
-/// says.
-fn blend(
-    image: &mut image::RgbImage,
-    p: &Prepared,
-    frame: &Frame,
-    occlusion: Option<&Occlusion>,
-) -> Result<()> {
-    composite_in_place(image, frame, p.light.shadow_weights, occlusion)?;
-    Ok(())
-}
-
-/// The photo's grain added where the props show.
-fn grained(
+/// The frame over `image` (the job's photo or a copy of it), the shadow tinted by
+/// `shadow_weights` (the job's light), and the photo's grain where the props show.
+fn composited_onto(
     mut image: image::RgbImage,
+    shadow_weights: [f32; 3],
+    look: Look,
     frame: Frame,
     occlusion: Option<Occlusion>,
-    look: Look,
-) -> Composited {
+) -> Result<Composited> {
+    timing::time("blend", || {
+        composite_in_place(&mut image, &frame, shadow_weights, occlusion.as_ref())
+    })?;
     timing::time("grain", || {
         look::add_grain(
             &mut image,
@@ -289,10 +280,10 @@ fn grained(
             GRAIN_SEED,
         )
     });
-    Composited {
+    Ok(Composited {
         image,
         frame,
         occlusion,
         look,
-    }
+    })
 }
