@@ -17,6 +17,8 @@
 //! with the pixels), then times the release `svm-insert` beside this example (`target/release/`)
 //! inserting `assets/props/chair.glb` at 1.0 m:
 //! - per photo, output JPEG and PNG, with detection and with `--objects … --method map`;
+//! - a 1920×1080 JPEG of a photo with nobody in it (`assets/test/photos/dog.jpg`, made the same
+//!   way), JPEG out with detection and the prop at a ground point (`--at`);
 //! - `svm-insert --version` (process start-up alone).
 //!
 //! Each configuration runs once to warm the file cache, then `--runs` times (default 5); the
@@ -122,10 +124,11 @@ fn unix_ms() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64() * 1e3)
 }
 
-/// The demo photo cropped to `w:h`, resized to `w×h`, with noise; and its boxes moved along.
-fn make_photo(root: &Path, w: u32, h: u32) -> (image::RgbImage, Vec<serde_json::Value>) {
-    let src = image::open(root.join("assets/demo/vtest.jpg"))
-        .unwrap_or_else(|e| fail(format!("demo photo: {e}")))
+/// The photo `rel` (under the repository root) cropped to `w:h` about its centre, resized to
+/// `w×h`, with noise; and the crop's `(x, y, width, height)` in its pixels.
+fn resized_photo(root: &Path, rel: &str, w: u32, h: u32) -> (image::RgbImage, [f64; 4]) {
+    let src = image::open(root.join(rel))
+        .unwrap_or_else(|e| fail(format!("{rel}: {e}")))
         .into_rgb8();
     let (sw, sh) = (f64::from(src.width()), f64::from(src.height()));
     let aspect = f64::from(w) / f64::from(h);
@@ -152,6 +155,37 @@ fn make_photo(root: &Path, w: u32, h: u32) -> (image::RgbImage, Vec<serde_json::
             *c = (i16::from(*c) + n).clamp(0, 255) as u8;
         }
     }
+    (img, [cx, cy, cw, ch])
+}
+
+/// Writes `img` to `path` as the benchmark's input JPEG; its bytes.
+fn write_input_jpeg(img: &image::RgbImage, path: &Path) -> Vec<u8> {
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, INPUT_JPEG_QUALITY)
+        .encode_image(img)
+        .unwrap_or_else(|e| fail(e.to_string()));
+    std::fs::write(path, &jpeg).unwrap_or_else(|e| fail(e.to_string()));
+    jpeg
+}
+
+/// The main command's arguments: `photo`, the prop at 1.0 m, `output` (overwritten).
+fn insert_args(photo: &Path, prop: &Path, output: &Path) -> Vec<String> {
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    vec![
+        s(photo),
+        "--prop".into(),
+        s(prop),
+        "--height".into(),
+        "1.0".into(),
+        "-o".into(),
+        s(output),
+        "--force".into(),
+    ]
+}
+
+/// The demo photo cropped to `w:h`, resized to `w×h`, with noise; and its boxes moved along.
+fn make_photo(root: &Path, w: u32, h: u32) -> (image::RgbImage, Vec<serde_json::Value>) {
+    let (img, [cx, cy, cw, _]) = resized_photo(root, "assets/demo/vtest.jpg", w, h);
     let text = std::fs::read_to_string(root.join("assets/demo/vtest.objects.json"))
         .unwrap_or_else(|e| fail(format!("demo objects: {e}")));
     let objects: Vec<serde_json::Value> =
@@ -395,11 +429,7 @@ fn main() {
         let (img, objects) = make_photo(&root, w, h);
         let photo = dir.join(format!("photo-{w}x{h}.jpg"));
         let objects_file = dir.join(format!("photo-{w}x{h}.objects.json"));
-        let mut jpeg = Vec::new();
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, INPUT_JPEG_QUALITY)
-            .encode_image(&img)
-            .unwrap_or_else(|e| fail(e.to_string()));
-        std::fs::write(&photo, &jpeg).unwrap_or_else(|e| fail(e.to_string()));
+        let jpeg = write_input_jpeg(&img, &photo);
         std::fs::write(
             &objects_file,
             serde_json::to_string(&objects).unwrap_or_else(|e| fail(e.to_string())),
@@ -428,16 +458,7 @@ fn main() {
                 let (floor_ms, out_size) =
                     *floor.get_or_insert_with(|| floor_ms(&photo, format, runs));
                 let output = dir.join(format!("out-{w}x{h}.{ext}"));
-                let mut args = vec![
-                    s(&photo),
-                    "--prop".into(),
-                    s(&prop),
-                    "--height".into(),
-                    "1.0".into(),
-                    "-o".into(),
-                    s(&output),
-                    "--force".into(),
-                ];
+                let mut args = insert_args(&photo, &prop, &output);
                 if objects_given {
                     args.extend(["--objects".into(), s(&objects_file)]);
                     args.extend(["--method".into(), "map".into()]);
@@ -453,6 +474,25 @@ fn main() {
                 ));
             }
         }
+    }
+
+    // A photo with nobody in it (a dog, a bicycle and a van): the prop stands at a ground point,
+    // and the detector finds no person to crop.
+    let name = format!(
+        "{}×{} JPEG → JPEG, detection, no people (--at)",
+        SIZES[0].0, SIZES[0].1
+    );
+    if wanted(&name) {
+        let (w, h) = SIZES[0];
+        let (img, _) = resized_photo(&root, "assets/test/photos/dog.jpg", w, h);
+        let photo = dir.join(format!("nobody-{w}x{h}.jpg"));
+        write_input_jpeg(&img, &photo);
+        let (floor_ms, _) = floor_ms(&photo, image::ImageFormat::Jpeg, runs);
+        let output = dir.join(format!("out-nobody-{w}x{h}.jpg"));
+        let mut args = insert_args(&photo, &prop, &output);
+        args.extend(["--at".into(), format!("{},{}", w / 2, h * 9 / 10)]);
+        args.extend(extra.iter().cloned());
+        rows.extend(bench(&exes, name, &args, runs, Some(floor_ms)));
     }
 
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();

@@ -244,3 +244,50 @@ fn the_models_run_without_the_graph_executors_profiling_on_every_thread() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The stage names of the `SVM_INSERT_TIMINGS=1` lines of `svm-insert detect PHOTO`.
+fn detect_stages(photo: &std::path::Path, dir: &std::path::Path) -> Vec<String> {
+    let out = bin()
+        .arg("detect")
+        .arg(photo)
+        .current_dir(dir)
+        .env("SVM_INSERT_TIMINGS", "1")
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .filter_map(|l| l.strip_prefix("svm-insert-timing\t"))
+        .filter_map(|l| l.split('\t').next())
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn movenet_loads_only_for_a_photo_with_people_to_crop() {
+    // MoveNet (detect::movenet::Lazy) loads on the first photo with a person to crop or confirm:
+    // a photo of nothing detects without it, the demo's crowd loads it.
+    let dir = scratch("movenet-lazy");
+    let empty = dir.join("empty.png");
+    image::RgbImage::from_fn(640, 480, |x, y| {
+        image::Rgb([90 + (x / 8) as u8, 120, 60 + (y / 8) as u8])
+    })
+    .save(&empty)
+    .unwrap();
+    let stages = detect_stages(&empty, &dir);
+    assert!(
+        stages.iter().any(|s| s == "load-boxes"),
+        "no timing lines: {stages:?}"
+    );
+    assert!(
+        !stages.iter().any(|s| s == "load-movenet"),
+        "MoveNet loaded for a photo without people: {stages:?}"
+    );
+    let (photo, _, _) = demo();
+    let stages = detect_stages(std::path::Path::new(&photo), &dir);
+    assert!(
+        stages.iter().any(|s| s == "load-movenet"),
+        "MoveNet not loaded for the demo's people: {stages:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

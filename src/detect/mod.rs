@@ -326,7 +326,7 @@ pub(crate) fn plain_graph_executor() -> Result<()> {
 #[derive(Debug)]
 pub struct Detector {
     boxes: BoxModel,
-    movenet: Option<movenet::MoveNet>,
+    movenet: Option<movenet::Lazy>,
     opts: DetectorOptions,
 }
 
@@ -358,7 +358,8 @@ pub struct RawBox {
 
 #[cfg(svm_torch)]
 impl Detector {
-    /// Loads the models (NanoDet or the custom model, and MoveNet unless `pose` is `Off`).
+    /// Loads the box model (NanoDet or the custom model); MoveNet, unless `pose` is `Off`, loads
+    /// on the first photo that needs a skeleton ([`movenet::Lazy`]).
     pub fn new(opts: &DetectorOptions) -> Result<Self> {
         if opts.threads > 0 {
             tch::set_num_threads(i32::try_from(opts.threads).unwrap_or(i32::MAX));
@@ -375,12 +376,10 @@ impl Detector {
             None => load_module("NanoDet", NANODET_PT)
                 .map(|m| BoxModel::NanoDet(nanodet::NanoDet::new(m))),
         })?;
+        // MoveNet loads on its first use (movenet::Lazy): many photos have no person to crop.
         let movenet = match opts.pose {
             PoseMode::Off => None,
-            _ => Some(movenet::MoveNet::new(crate::timing::time(
-                "load-movenet",
-                || load_module("MoveNet", MOVENET_PT),
-            )?)),
+            _ => Some(movenet::Lazy::new(|| load_module("MoveNet", MOVENET_PT))),
         };
         Ok(Self {
             boxes,
@@ -450,7 +449,7 @@ impl Detector {
         plain_graph_executor()?;
         let _guard = tch::no_grad_guard();
         match &self.movenet {
-            Some(m) => m.run(img, None),
+            Some(m) => m.get()?.run(img, None),
             None => Ok(Vec::new()),
         }
     }

@@ -88,6 +88,38 @@ pub struct Pose {
     pub score: f64,
 }
 
+/// A MoveNet loaded on its first use ([`Lazy::get`]): a photo whose boxes hold no person to crop
+/// and no doubtful person to confirm never loads it (40–90 ms of the detector's start-up on 2
+/// cores, `bench_command`'s `load-movenet`), and one with people loads it where it would have
+/// waited for it anyway, before the first crop pass.
+#[cfg(svm_torch)]
+#[derive(Debug)]
+pub struct Lazy {
+    load: fn() -> Result<CModule>,
+    model: std::sync::OnceLock<MoveNet>,
+}
+
+#[cfg(svm_torch)]
+impl Lazy {
+    /// A MoveNet that `load` makes on the first [`Lazy::get`].
+    pub fn new(load: fn() -> Result<CModule>) -> Self {
+        Self {
+            load,
+            model: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// The model, loaded now if it is not yet (a failed load is tried again on the next call).
+    pub fn get(&self) -> Result<&MoveNet> {
+        if let Some(m) = self.model.get() {
+            return Ok(m);
+        }
+        let m = MoveNet::new(crate::timing::time("load-movenet", self.load)?);
+        // Two threads may load it at once: the first stored is kept, the other dropped.
+        Ok(self.model.get_or_init(|| m))
+    }
+}
+
 /// MoveNet wrapper.
 #[cfg(svm_torch)]
 #[derive(Debug)]
@@ -369,7 +401,7 @@ pub struct CropPlan {
 #[cfg(svm_torch)]
 #[allow(clippy::too_many_arguments)]
 pub fn attach_keypoints(
-    m: &MoveNet,
+    m: &Lazy,
     full: &Tensor,
     w: u32,
     h: u32,
@@ -379,7 +411,7 @@ pub fn attach_keypoints(
     usability: &super::usability::UsabilityOptions,
 ) -> Result<()> {
     if matches!(mode, PoseMode::WholeImage | PoseMode::WholeThenCrops) {
-        let poses = m.run_tensor(full, w, h, None)?;
+        let poses = m.get()?.run_tensor(full, w, h, None)?;
         for (bi, pi) in match_poses(boxes, &poses).into_iter().enumerate() {
             if let (Some(pi), None) = (pi, &boxes[bi].keypoints) {
                 boxes[bi].keypoints = Some(poses[pi].keypoints.clone());
@@ -388,11 +420,14 @@ pub fn attach_keypoints(
     }
     if matches!(mode, PoseMode::WholeThenCrops | PoseMode::Crops) {
         let todo = plan_crops(boxes, w, h, plan, usability);
+        if todo.is_empty() {
+            return Ok(());
+        }
         let crops: Vec<[f64; 4]> = todo
             .iter()
             .map(|&bi| crop_around(&boxes[bi].bbox))
             .collect();
-        let found = m.run_mosaic(full, w, h, &crops, plan.per_pass)?;
+        let found = m.get()?.run_mosaic(full, w, h, &crops, plan.per_pass)?;
         for (&bi, poses) in todo.iter().zip(&found) {
             let one = std::slice::from_ref(&boxes[bi]);
             if let Some(Some(pi)) = match_poses(one, poses).first() {
@@ -409,7 +444,7 @@ pub fn attach_keypoints(
 /// ([`super::usability::whole_upright_skeleton`]) is returned with its keypoints.
 #[cfg(svm_torch)]
 pub fn confirm_people(
-    m: &MoveNet,
+    m: &Lazy,
     full: &Tensor,
     w: u32,
     h: u32,
@@ -423,7 +458,7 @@ pub fn confirm_people(
     candidates.sort_by(|a, b| super::area(&b.bbox).total_cmp(&super::area(&a.bbox)));
     candidates.truncate(plan.per_pass.clamp(1, MAX_POSES));
     let crops: Vec<[f64; 4]> = candidates.iter().map(|b| crop_around(&b.bbox)).collect();
-    let found = m.run_mosaic(full, w, h, &crops, plan.per_pass)?;
+    let found = m.get()?.run_mosaic(full, w, h, &crops, plan.per_pass)?;
     Ok(candidates
         .into_iter()
         .zip(found)
