@@ -70,3 +70,31 @@ fn no_cast_shadows_means_no_sun() {
         SunFinding::NoSun(_)
     ));
 }
+
+#[test]
+fn a_reading_of_the_photo_made_before_the_camera_gives_the_same_light() {
+    // The main command reads the pixels the light needs while the detector loads
+    // (`lighting::SunPhoto`, `environment::PhotoCells`) and looks the camera's rays up in them
+    // afterwards: the same sun and the same light probe as reading the photo then.
+    use svm_insert::lighting::environment::{PhotoCells, PhotoEnvironment};
+    use svm_insert::lighting::{estimate_sun_in, SunPhoto};
+    for (k, light) in [Light::sunny(60.0, 35.0), Light::overcast()]
+        .iter()
+        .enumerate()
+    {
+        let s = scene(640, 480, 4, light, 300 + k as u64).unwrap();
+        let direct = estimate_sun(&s.photo, &s.camera, &s.casters, &[]).unwrap();
+        let read = SunPhoto::new(&s.photo);
+        let from_read = estimate_sun_in(&read, &s.camera, &s.casters, &[]).unwrap();
+        assert_eq!(format!("{direct:?}"), format!("{from_read:?}"));
+        assert_eq!(
+            PhotoEnvironment::measure(&s.photo, &s.camera).unwrap(),
+            PhotoEnvironment::measure_cells(&PhotoCells::new(&s.photo), &s.camera).unwrap()
+        );
+    }
+    // A reading of another photo's size is refused, as the photo itself would be.
+    let s = scene(640, 480, 4, &Light::sunny(60.0, 35.0), 300).unwrap();
+    let other = scene(320, 240, 2, &Light::sunny(60.0, 35.0), 300).unwrap();
+    assert!(estimate_sun_in(&SunPhoto::new(&other.photo), &s.camera, &s.casters, &[]).is_err());
+    assert!(PhotoEnvironment::measure_cells(&PhotoCells::new(&other.photo), &s.camera).is_err());
+}

@@ -415,14 +415,19 @@ impl PropCache {
                         exif.as_ref(),
                         &args.camera,
                     );
+                    // While the detector loads, what the light will read of the pixels (after
+                    // the detection it would be on the critical path).
+                    let read = detector.is_some().then(|| {
+                        timing::time("light-read", || super::light::PhotoReading::new(&photo))
+                    });
                     if first_load {
                         let _ = memory::prefault_heap(memory::DETECTION_WORKING_SET_BYTES);
                     }
-                    (photo, cal)
+                    (photo, cal, read)
                 });
             (loaded, detector.map(|h| h.join()))
         });
-        let (photo, cal) = loaded?;
+        let (photo, cal, light_read) = loaded?;
         let cal = cal?;
         let detector =
             match detector {
@@ -533,7 +538,9 @@ impl PropCache {
             }
         }
         let positions: Vec<glam::DVec3> = layout.placements.iter().map(|p| p.position).collect();
-        let light = timing::time("light", || job_light(args, &photo, &cam, &est, &positions))?;
+        let light = timing::time("light", || {
+            job_light(args, &photo, &cam, &est, &positions, light_read.as_ref())
+        })?;
         if options.verbose && light.source == super::light::LightSource::Default {
             eprintln!("note: {}", light.note);
         }

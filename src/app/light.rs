@@ -23,7 +23,7 @@ use super::photo::PhotoEstimate;
 use super::Result;
 use crate::camera::Camera;
 use crate::composite;
-use crate::lighting::environment::PhotoEnvironment;
+use crate::lighting::environment::{PhotoCells, PhotoEnvironment};
 use crate::lighting::exposure::{self, CameraResponse};
 use crate::lighting::{self, sky, Caster, SunEstimate, SunFinding};
 use crate::objects::ObjectClass;
@@ -277,6 +277,25 @@ fn respond(
     r
 }
 
+/// What the light of a job reads of the photo's pixels, read from the photo alone: the main
+/// command reads it while the detector loads (the camera and the casters it needs come later),
+/// so that [`job_light`] only looks things up in it (~40 ms less after the detection at 12 MP).
+#[derive(Debug, Clone)]
+pub struct PhotoReading {
+    cells: PhotoCells,
+    sun: lighting::SunPhoto,
+}
+
+impl PhotoReading {
+    /// Reads `photo` (~7 ms at 1080p, ~37 ms at 12 MP).
+    pub fn new(photo: &image::RgbImage) -> Self {
+        Self {
+            cells: PhotoCells::new(photo),
+            sun: lighting::SunPhoto::new(photo),
+        }
+    }
+}
+
 /// Decide the light of a job (see the module doc); `positions` are where the props stand (world,
 /// for the ground albedo around them).
 pub fn job_light(
@@ -285,14 +304,22 @@ pub fn job_light(
     cam: &Camera,
     est: &PhotoEstimate,
     positions: &[DVec3],
+    read: Option<&PhotoReading>,
 ) -> Result<JobLight> {
     check(args)?;
     let ambient = composite::ambient_from_photo(photo);
     // The photo as a light probe (needs a camera of the photo's size; without it, uniform light).
-    let env = PhotoEnvironment::measure(photo, cam).ok();
+    let env = match read {
+        Some(r) => PhotoEnvironment::measure_cells(&r.cells, cam),
+        None => PhotoEnvironment::measure(photo, cam),
+    }
+    .ok();
     let (casters, hidden) = casters(est);
-    let finding = lighting::estimate_sun(photo, cam, &casters, &hidden)
-        .map_err(|e| super::Error::Internal(e.to_string()))?;
+    let finding = match read {
+        Some(r) => lighting::estimate_sun_in(&r.sun, cam, &casters, &hidden),
+        None => lighting::estimate_sun(photo, cam, &casters, &hidden),
+    }
+    .map_err(|e| super::Error::Internal(e.to_string()))?;
     let measured: Option<SunEstimate> = match &finding {
         SunFinding::Found(s) => Some(*s),
         SunFinding::NoSun(_) => None,

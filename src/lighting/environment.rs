@@ -143,8 +143,13 @@ pub struct PhotoEnvironment {
     pub ground: Hemisphere,
 }
 
-/// The photo read into a coarse grid of linear box means.
-struct Cells {
+/// The photo read into a coarse grid of linear box means: all that [`PhotoEnvironment`] reads of
+/// the pixels, made from the photo alone ([`PhotoCells::new`]) so that a caller can read it
+/// before the camera is known ([`PhotoEnvironment::measure_cells`]).
+#[derive(Debug, Clone)]
+pub struct PhotoCells {
+    /// The photo's size, pixels.
+    size: (u32, u32),
     cols: usize,
     rows: usize,
     cell_w: f64,
@@ -152,8 +157,9 @@ struct Cells {
     mean: Vec<[f32; 3]>,
 }
 
-impl Cells {
-    fn new(photo: &RgbImage) -> Self {
+impl PhotoCells {
+    /// Reads `photo` (about 2 ms at 1080p, 12 ms at 12 MP).
+    pub fn new(photo: &RgbImage) -> Self {
         let (w, h) = (photo.width() as usize, photo.height() as usize);
         let long = w.max(h).max(1);
         let cols = (w * CELLS_LONG_SIDE).div_ceil(long).clamp(1, w.max(1));
@@ -179,6 +185,7 @@ impl Cells {
             .map(|(s, &n)| s.map(|v| (v / f64::from(n.max(1))) as f32))
             .collect();
         Self {
+            size: photo.dimensions(),
             cols,
             rows,
             cell_w: w as f64 / cols as f64,
@@ -262,8 +269,12 @@ fn directions() -> impl Iterator<Item = DVec3> {
 impl PhotoEnvironment {
     /// The photo as a light probe through `cam` (see the module doc). About 2 ms at 1080p.
     pub fn measure(photo: &RgbImage, cam: &Camera) -> Result<Self, LightingError> {
-        check_size(photo, cam)?;
-        let cells = Cells::new(photo);
+        Self::measure_cells(&PhotoCells::new(photo), cam)
+    }
+
+    /// [`PhotoEnvironment::measure`] of the photo that `cells` were read from.
+    pub fn measure_cells(cells: &PhotoCells, cam: &Camera) -> Result<Self, LightingError> {
+        check_size(cells.size, cam)?;
         // Each direction's colour, or None where its hemisphere's mean stands in.
         let samples: Vec<(DVec3, Option<[f32; 3]>)> = directions()
             .map(|d| {

@@ -33,12 +33,11 @@ pub mod sky;
 pub mod synth;
 
 use glam::{DVec2, DVec3};
-use image::RgbImage;
 use thiserror::Error;
 
 use crate::camera::{Camera, CameraError};
 
-pub use search::estimate_sun;
+pub use search::{estimate_sun, estimate_sun_in, SunPhoto};
 
 /// Errors of the lighting estimation.
 #[derive(Debug, Error)]
@@ -171,11 +170,11 @@ pub fn sun_from_shadow(
 }
 
 /// Checks that the photo and the camera have the same size.
-pub(crate) fn check_size(photo: &RgbImage, camera: &Camera) -> Result<(), LightingError> {
-    if f64::from(photo.width()) != camera.width || f64::from(photo.height()) != camera.height {
+pub(crate) fn check_size((w, h): (u32, u32), camera: &Camera) -> Result<(), LightingError> {
+    if f64::from(w) != camera.width || f64::from(h) != camera.height {
         return Err(LightingError::SizeMismatch {
-            photo_w: photo.width(),
-            photo_h: photo.height(),
+            photo_w: w,
+            photo_h: h,
             cam_w: camera.width,
             cam_h: camera.height,
         });

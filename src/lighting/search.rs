@@ -59,18 +59,30 @@ const BOX_MARGIN_FRAC: f64 = 0.03;
 /// hardness is where the best fit falls on this log scale.
 const TIP_WIDTHS_M: [f64; 6] = [0.04, 0.08, 0.16, 0.32, 0.64, 1.28];
 
-/// The photo in linear light at the working resolution, and which pixels are hidden by boxes.
-struct Work {
+/// The photo in linear light at the search's working resolution (box-filtered by an integer
+/// factor to a long side of at most [`WORK_LONG_SIDE`]): all that [`estimate_sun`] reads of the
+/// pixels, made from the photo alone ([`SunPhoto::new`]) so that a caller can make it before the
+/// camera and the casters are known ([`estimate_sun_in`]).
+#[derive(Debug, Clone)]
+pub struct SunPhoto {
+    /// The photo's size, pixels.
+    size: (u32, u32),
     width: usize,
     height: usize,
     /// Full-image pixels per working pixel.
     scale: f64,
     rgb: Vec<[f32; 3]>,
+}
+
+/// A [`SunPhoto`] and which of its pixels the boxes hide.
+struct Work<'a> {
+    photo: &'a SunPhoto,
     hidden: Vec<bool>,
 }
 
-impl Work {
-    fn new(photo: &RgbImage, boxes: &[[f64; 4]]) -> Self {
+impl SunPhoto {
+    /// Reads `photo` (about 5 ms at 1080p, 25 ms at 12 MP).
+    pub fn new(photo: &RgbImage) -> Self {
         let long = photo.width().max(photo.height());
         let k = long.div_ceil(WORK_LONG_SIDE).max(1);
         let (w, h) = (photo.width() / k, photo.height() / k);
@@ -94,9 +106,20 @@ impl Work {
                 rgb.push(s.map(|v| v * norm));
             }
         }
-        let (w, h) = (w as usize, h as usize);
+        Self {
+            size: photo.dimensions(),
+            width: w as usize,
+            height: h as usize,
+            scale: f64::from(k),
+            rgb,
+        }
+    }
+}
+
+impl<'a> Work<'a> {
+    fn new(photo: &'a SunPhoto, boxes: &[[f64; 4]]) -> Self {
+        let (w, h, kf) = (photo.width, photo.height, photo.scale);
         let mut hidden = vec![false; w * h];
-        let kf = f64::from(k);
         for b in boxes {
             let m = BOX_MARGIN_FRAC * (b[3] - b[1]).abs();
             let clampx = |v: f64| (v / kf).clamp(0.0, w as f64) as usize;
@@ -107,37 +130,38 @@ impl Work {
                 hidden[y * w + x0..y * w + x1].fill(true);
             }
         }
-        Self {
-            width: w,
-            height: h,
-            scale: kf,
-            rgb,
-            hidden,
-        }
+        Self { photo, hidden }
     }
 
     /// Bilinear linear-RGB sample at a full-image pixel position; `None` outside the image or
     /// on a hidden pixel.
     #[inline]
     fn sample(&self, p: DVec2) -> Option<[f32; 3]> {
-        let x = p.x / self.scale - 0.5;
-        let y = p.y / self.scale - 0.5;
+        let SunPhoto {
+            width,
+            scale,
+            ref rgb,
+            height,
+            ..
+        } = *self.photo;
+        let x = p.x / scale - 0.5;
+        let y = p.y / scale - 0.5;
         if !(x >= 0.0 && y >= 0.0) {
             return None;
         }
         let (x0, y0) = (x as usize, y as usize);
-        if x0 + 1 >= self.width || y0 + 1 >= self.height {
+        if x0 + 1 >= width || y0 + 1 >= height {
             return None;
         }
-        let i = y0 * self.width + x0;
-        let near = if x - x0 as f64 > 0.5 { 1 } else { 0 }
-            + if y - y0 as f64 > 0.5 { self.width } else { 0 };
+        let i = y0 * width + x0;
+        let near =
+            if x - x0 as f64 > 0.5 { 1 } else { 0 } + if y - y0 as f64 > 0.5 { width } else { 0 };
         if self.hidden[i + near] {
             return None;
         }
         let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let (a, b) = (self.rgb[i], self.rgb[i + 1]);
-        let (c, d) = (self.rgb[i + self.width], self.rgb[i + self.width + 1]);
+        let (a, b) = (rgb[i], rgb[i + 1]);
+        let (c, d) = (rgb[i + width], rgb[i + width + 1]);
         let mut out = [0.0f32; 3];
         for k in 0..3 {
             let top = a[k] + (b[k] - a[k]) * fx;
@@ -290,7 +314,38 @@ pub fn estimate_sun(
     casters: &[Caster],
     hidden: &[[f64; 4]],
 ) -> Result<SunFinding, LightingError> {
-    check_size(photo, camera)?;
+    search(Pixels::Photo(photo), camera, casters, hidden)
+}
+
+/// [`estimate_sun`] on the photo that `sun` was read from.
+pub fn estimate_sun_in(
+    sun: &SunPhoto,
+    camera: &Camera,
+    casters: &[Caster],
+    hidden: &[[f64; 4]],
+) -> Result<SunFinding, LightingError> {
+    search(Pixels::Read(sun), camera, casters, hidden)
+}
+
+/// The pixels the search reads: the photo (read only if a caster is searched) or its reading.
+enum Pixels<'a> {
+    Photo(&'a RgbImage),
+    Read(&'a SunPhoto),
+}
+
+fn search(
+    pixels: Pixels<'_>,
+    camera: &Camera,
+    casters: &[Caster],
+    hidden: &[[f64; 4]],
+) -> Result<SunFinding, LightingError> {
+    check_size(
+        match pixels {
+            Pixels::Photo(p) => p.dimensions(),
+            Pixels::Read(s) => s.size,
+        },
+        camera,
+    )?;
     let mut casters: Vec<&Caster> = casters
         .iter()
         .filter(|c| c.height_m.is_finite() && c.height_m > 0.0 && c.foot_px.is_finite())
@@ -307,7 +362,15 @@ pub fn estimate_sun(
     casters.truncate(MAX_CASTERS);
     let mut boxes: Vec<[f64; 4]> = casters.iter().map(|c| c.bbox).collect();
     boxes.extend_from_slice(hidden);
-    let work = Work::new(photo, &boxes);
+    let read;
+    let sun = match pixels {
+        Pixels::Photo(p) => {
+            read = SunPhoto::new(p);
+            &read
+        }
+        Pixels::Read(s) => s,
+    };
+    let work = Work::new(sun, &boxes);
     let proj = GroundProjector::new(camera);
     let grounds: Vec<Ground> = casters
         .iter()
