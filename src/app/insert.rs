@@ -385,10 +385,11 @@ impl PropCache {
         // A JPEG output is re-encoded at the input's quality (estimated from its tables).
         let jpeg_quality = io::jpeg_quality::estimate_quality(&photo_bytes);
 
-        // The detector (libtorch and two models: the slowest start-up step) loads on a second
-        // thread while the photo decodes and is calibrated (its lines: CPU work that would
-        // otherwise share the cores with the detection). The first load also faults in the heap
-        // the first detection will use (this thread's), as libtorch's `dlopen` leaves this core
+        // The detector (libtorch and the box model: the slowest start-up step; MoveNet loads at
+        // its first use) loads on a second thread while the photo decodes and is calibrated (its
+        // lines: CPU work that would otherwise share the cores with the detection), and the
+        // light's reading of the pixels is made. The first load also faults in the heap the
+        // first detection will use (this thread's), as libtorch's `dlopen` leaves this core
         // idle: it holds the dynamic loader's lock for ~0.15 s, and the GPU start-up, which opens
         // its driver, waits behind it (README "The whole command against its floor").
         let first_load = args.camera.objects.is_none()
