@@ -6,6 +6,9 @@
 //! committed kite.jpg scaled), tiled (the default) and not, at 1 and 2 libtorch threads; (2) how many keypoints the pose modes find on the people of the
 //! committed test photos (whole image vs crops around the person boxes).
 //!
+//! `--precision auto|f32|bf16` sets the networks' arithmetic (default `auto`: bf16 where the CPU has
+//! it natively, `svm_insert_torch::detect::Precision`).
+//!
 //! `--labels DIR [--threads N] [--no-pose-check]` instead measures detection against labelled frames: `DIR/gt.json`
 //! in the development-set format (a list of frames with `file`, `objects` of `class`, `bbox_px`
 //! `[x1, y1, x2, y2]`, `usable_reference`; e.g. `../shared/data/dev/kitti`) and, where present,
@@ -21,7 +24,9 @@
 use std::path::Path;
 use std::time::Instant;
 
-use svm_insert_torch::detect::{movenet, nanodet, tiling, Detector, DetectorOptions, PoseMode};
+use svm_insert_torch::detect::{
+    movenet, nanodet, tiling, Detector, DetectorOptions, PoseMode, Precision,
+};
 use tch::{Kind, Tensor};
 
 /// "median (min)" of timings in ms: the median is the steady state, the min shows what the machine
@@ -39,6 +44,15 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
+    let precision = match arg_value(&args, "--precision") {
+        Some(p) => svm_insert_torch::app::options::parse_precision(&p)?,
+        None => Precision::Auto,
+    };
+    // Every detector below runs in this precision (`auto`: bf16 where the CPU has it natively).
+    let base = DetectorOptions {
+        precision,
+        ..DetectorOptions::default()
+    };
     if let Some(dir) = arg_value(&args, "--labels") {
         let threads = arg_value(&args, "--threads")
             .and_then(|s| s.parse().ok())
@@ -59,7 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..tiling::Tiling::default()
         };
         let pose_check = !args.iter().any(|a| a == "--no-pose-check");
-        return labels::run(Path::new(&dir), threads, t, pose_check);
+        return labels::run(Path::new(&dir), threads, t, pose_check, precision);
     }
     let iters: usize = args
         .iter()
@@ -74,15 +88,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dash = image::imageops::resize(&kite, 1242, 375, image::imageops::FilterType::Triangle);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!(
-        "# bench_detect ({iters} iterations per steady-state median; loadavg {})",
-        load.trim()
+        "# bench_detect ({iters} iterations per steady-state median; loadavg {}; networks in {})",
+        load.trim(),
+        if precision.uses_bf16() { "bf16" } else { "f32" }
     );
     println!("| threads | what | load ms | first call ms | steady ms: median (min) |");
     println!("| --- | --- | --- | --- | --- |");
     for threads in [1usize, 2] {
         let opts = DetectorOptions {
             threads,
-            ..DetectorOptions::default()
+            ..base.clone()
         };
         let (det, load_ms) = time(|| Detector::new(&opts));
         let det = det?;
@@ -146,7 +161,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         zoom_tiles: 0,
                         ..tiling::Tiling::default()
                     },
-                    ..DetectorOptions::default()
+                    ..base.clone()
                 })?;
                 let steady = median(
                     (0..iters)
@@ -159,7 +174,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let untiled = Detector::new(&DetectorOptions {
                     threads,
                     tiling: tiling::Tiling::off(),
-                    ..DetectorOptions::default()
+                    ..base.clone()
                 })?;
                 let steady = median((0..iters).map(|_| time(|| untiled.detect(img)).1).collect());
                 println!("| {threads} | detect step {name} (no tiles) | | | {steady} |");
@@ -168,7 +183,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let whole = Detector::new(&DetectorOptions {
             threads,
             pose: PoseMode::WholeImage,
-            ..DetectorOptions::default()
+            ..base.clone()
         })?;
         let steady = median((0..iters).map(|_| time(|| whole.detect(&hd)).1).collect());
         println!("| {threads} | detect step 1920×1080 (WholeImage) | | | {steady} |");
@@ -178,7 +193,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 DetectorOptions {
                     threads,
                     pose_all_people: true,
-                    ..DetectorOptions::default()
+                    ..base.clone()
                 },
             ),
             (
@@ -186,7 +201,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 DetectorOptions {
                     threads,
                     crops_per_pass: 6,
-                    ..DetectorOptions::default()
+                    ..base.clone()
                 },
             ),
         ] {
@@ -219,7 +234,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             max_pose_crops: max,
             crops_per_pass: per_pass,
             pose_all_people: all,
-            ..DetectorOptions::default()
+            ..base.clone()
         })?;
         let (mut people, mut with, mut kps, mut usable, mut passes) = (0, 0, 0, 0, 0);
         for img in &imgs {
@@ -413,9 +428,13 @@ mod labels {
         threads: usize,
         tiling: svm_insert_torch::detect::tiling::Tiling,
         pose_check: bool,
+        precision: svm_insert_torch::detect::Precision,
     ) -> Result<(), Box<dyn std::error::Error>> {
         let frames = super::labelled::read_frames(dir)?;
-        let defaults = DetectorOptions::default();
+        let defaults = DetectorOptions {
+            precision,
+            ..DetectorOptions::default()
+        };
         let det = Detector::new(&DetectorOptions {
             threads,
             tiling,

@@ -3,7 +3,8 @@
 //! then the estimate (`svm_insert::app::photo::estimate_photo_with`).
 //!
 //! `cargo run --release --example bench_real -- DIR [--methods map,learned,auto] [--no-detect]
-//! [--no-labels] [--true-horizon] [--true-camera] [--per-frame] [--threads N]`
+//! [--no-labels] [--true-horizon] [--true-camera] [--per-frame] [--threads N]
+//! [--precision auto|f32|bf16]`
 //!
 //! `DIR` holds `gt.json`: a list of frames with `file` (relative to `DIR`), `width`, `height`,
 //! `focal_px`, optionally `principal_point_px`, `horizon.{y_at_left_px, y_at_right_px}`,
@@ -26,10 +27,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use svm_insert::app::options::CameraOptions;
+use svm_insert::app::options::{parse_precision, CameraOptions, InputOptions};
 use svm_insert::app::photo::{estimate_photo_with, make_detector, PhotoEstimate};
 use svm_insert::camera::vfov_from_focal;
-use svm_insert::detect::Detector;
+use svm_insert::detect::{Detector, Precision};
 use svm_insert::estimate::{horizon_auc, horizon_error, Method, Source};
 use svm_insert::io;
 use svm_insert::objects::Object;
@@ -180,6 +181,7 @@ fn main() {
     let (mut labels, mut detect, mut per_frame, mut true_horizon) = (true, true, false, false);
     let mut true_camera = false;
     let mut threads = 1usize;
+    let mut precision = Precision::Auto;
     while let Some(a) = args.next() {
         match a.as_str() {
             "--methods" => {
@@ -202,6 +204,13 @@ fn main() {
                     .and_then(|t| t.parse().ok())
                     .unwrap_or_else(|| fail("--threads needs a number".into()))
             }
+            "--precision" => {
+                precision = args
+                    .next()
+                    .ok_or_else(|| "--precision needs auto, f32 or bf16".to_string())
+                    .and_then(|p| parse_precision(&p))
+                    .unwrap_or_else(|e| fail(e))
+            }
             _ if dir.is_none() => dir = Some(PathBuf::from(a)),
             other => fail(format!("unknown argument {other:?}")),
         }
@@ -214,8 +223,14 @@ fn main() {
         serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("{}: {e}", gt_path.display())));
     let scratch = std::env::temp_dir().join(format!("bench-real-{}", std::process::id()));
     std::fs::create_dir_all(&scratch).unwrap_or_else(|e| fail(e.to_string()));
-    let detector: Option<Detector> = detect
-        .then(|| make_detector(None, threads).unwrap_or_else(|e| fail(format!("detector: {e}"))));
+    let detector: Option<Detector> = detect.then(|| {
+        make_detector(&InputOptions {
+            threads,
+            precision,
+            ..InputOptions::default()
+        })
+        .unwrap_or_else(|e| fail(format!("detector: {e}")))
+    });
     let photos: Vec<(
         PathBuf,
         image::RgbImage,

@@ -217,6 +217,10 @@ fn bad_inputs_exit_2_with_one_line() {
             "missing.pt",
         ),
         (
+            vec![p(&photo), "--precision".into(), "f16".into()],
+            "expected auto, f32 or bf16",
+        ),
+        (
             vec![
                 p(&photo),
                 "--objects".into(),

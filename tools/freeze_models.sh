@@ -7,17 +7,11 @@
 # Needs g++ and LIBTORCH (libtorch 2.13.0, as for the build; tools/install-libtorch.sh). Runs once
 # after tools/convert.sh and tools/convert_segmentation.sh; its outputs are committed.
 #
-#   WORK  scratch directory for the compiled tool (default: a new mktemp -d)
+#   WORK  scratch directory for the compiled tool (default: a new mktemp -d; tools/torchscript_tool.sh)
 set -euo pipefail
 
-ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-: "${LIBTORCH:?set LIBTORCH to libtorch 2.13.0 (export LIBTORCH=\"\$(tools/install-libtorch.sh | tail -n1)\")}"
-WORK="${WORK:-$(mktemp -d)}"
-MODELS="$ROOT/assets/models"
-
-g++ -O2 -std=c++20 -w "$ROOT/tools/freeze_torchscript.cpp" -o "$WORK/freeze_torchscript" \
-    -I"$LIBTORCH/include" -I"$LIBTORCH/include/torch/csrc/api/include" \
-    -L"$LIBTORCH/lib" -Wl,-rpath,"$LIBTORCH/lib" -ltorch_cpu -lc10
+source "$(dirname "$0")/torchscript_tool.sh"
+build_tool freeze_torchscript
 
 freeze() { # NAME KIND D0 D1 D2 D3: freeze MODELS/NAME through a temporary file, then rename
     local tmp="$WORK/$1"

@@ -31,6 +31,8 @@
 #include <torch/csrc/jit/passes/freeze_module.h>
 #include <torch/script.h>
 
+#include "torchscript_tool.h"
+
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -41,33 +43,6 @@
 #include <vector>
 
 namespace {
-
-// Largest absolute difference between two outputs (tensors, or tuples/lists of them).
-double max_diff(const c10::IValue& a, const c10::IValue& b) {
-  if (a.isTensor() && b.isTensor()) {
-    auto x = a.toTensor().to(torch::kDouble);
-    auto y = b.toTensor().to(torch::kDouble);
-    if (x.sizes() != y.sizes()) throw std::runtime_error("output shapes differ");
-    return x.numel() == 0 ? 0.0 : (x - y).abs().max().item<double>();
-  }
-  if (a.isTuple() && b.isTuple()) {
-    const auto& xs = a.toTupleRef().elements();
-    const auto& ys = b.toTupleRef().elements();
-    if (xs.size() != ys.size()) throw std::runtime_error("output tuples differ in length");
-    double d = 0.0;
-    for (size_t i = 0; i < xs.size(); ++i) d = std::max(d, max_diff(xs[i], ys[i]));
-    return d;
-  }
-  if (a.isList() && b.isList()) {
-    auto xs = a.toListRef();
-    auto ys = b.toListRef();
-    if (xs.size() != ys.size()) throw std::runtime_error("output lists differ in length");
-    double d = 0.0;
-    for (size_t i = 0; i < xs.size(); ++i) d = std::max(d, max_diff(xs[i], ys[i]));
-    return d;
-  }
-  throw std::runtime_error("unsupported output type " + a.tagKind());
-}
 
 // The integers of a constant int list (a constant, or a list construct of constants).
 std::optional<std::vector<int64_t>> constant_ints(torch::jit::Value* v) {
@@ -156,17 +131,10 @@ std::string graph_text(torch::jit::Module& module) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc != 8) {
-    std::cerr << "usage: freeze_torchscript IN.pt OUT.pt float|int32 D0 D1 D2 D3\n";
-    return 2;
-  }
-  const std::string in = argv[1], out = argv[2], kind = argv[3];
-  if (kind != "float" && kind != "int32") {
-    std::cerr << "freeze_torchscript: input kind must be float or int32, not " << kind << "\n";
-    return 2;
-  }
-  std::vector<int64_t> shape;
-  for (int i = 4; i < 8; ++i) shape.push_back(std::atoll(argv[i]));
+  const auto args = tool::parse_args("freeze_torchscript", argc, argv);
+  if (!args) return 2;
+  const std::string& in = args->in;
+  const std::string& out = args->out;
   try {
     torch::NoGradGuard no_grad;
     auto original = torch::jit::load(in);
@@ -195,15 +163,12 @@ int main(int argc, char** argv) {
       std::cout << in << ": the same graph; left as it is\n";
       return 0;
     }
-    double worst = 0.0;
+    tool::Differences d;
     for (int seed = 0; seed < 3; ++seed) {
-      torch::manual_seed(seed);
-      auto x = kind == "float" ? torch::rand(shape) * 4.0 - 2.0
-                               : torch::randint(0, 256, shape, torch::kInt);
-      auto a = original.forward({x});
-      auto b = reloaded.forward({x});
-      worst = std::max(worst, max_diff(a, b));
+      const auto x = tool::seeded_input(*args, seed);
+      tool::add_differences(original.forward({x}), reloaded.forward({x}), d);
     }
+    const double worst = d.worst;
     std::cout << out << ": frozen; largest |frozen - original| on 3 seeded inputs: " << worst
               << "\n";
     if (!(worst <= 1e-3)) {

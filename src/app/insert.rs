@@ -183,7 +183,11 @@ type PropResult = std::result::Result<Arc<Prop>, String>;
 type OcclusionResult = Arc<Option<OcclusionMap>>;
 
 /// A detector's identity: its custom model (if any) and thread count.
-type DetectorKey = (Option<PathBuf>, usize);
+type DetectorKey = (Option<PathBuf>, usize, crate::detect::Precision);
+
+fn detector_key(input: &super::options::InputOptions) -> DetectorKey {
+    (input.detector.clone(), input.threads, input.precision)
+}
 
 /// The CPU side of the pipeline: props loaded once each (failures too). Thread-safe.
 #[derive(Debug, Default)]
@@ -192,7 +196,7 @@ pub struct PropCache {
     /// The props' contact-shadow maps (CPU work: made in the CPU stage, where the single command
     /// overlaps it with the GPU start-up, not in the GPU stage).
     occlusion: Mutex<HashMap<PathBuf, OcclusionResult>>,
-    /// Detectors loaded once per (custom model, threads).
+    /// Detectors loaded once per (custom model, threads, precision).
     detectors: Mutex<HashMap<DetectorKey, Arc<Detector>>>,
     /// The person-segmentation network, loaded on first use ([`super::compose`]).
     pub(super) segmenter: Mutex<Option<Arc<crate::detect::segment::Segmenter>>>,
@@ -271,20 +275,20 @@ impl PropCache {
     }
 
     /// Whether the detector for these options is loaded already.
-    fn has_detector(&self, model: Option<&Path>, threads: usize) -> bool {
-        let key = (model.map(Path::to_path_buf), threads);
+    fn has_detector(&self, input: &super::options::InputOptions) -> bool {
+        let key = detector_key(input);
         self.detectors
             .lock()
             .is_ok_and(|detectors| detectors.contains_key(&key))
     }
 
     /// The detector for these options, loaded once.
-    pub fn detector(&self, model: Option<&Path>, threads: usize) -> Result<Arc<Detector>> {
-        let key = (model.map(Path::to_path_buf), threads);
+    pub fn detector(&self, input: &super::options::InputOptions) -> Result<Arc<Detector>> {
+        let key = detector_key(input);
         if let Some(d) = self.detectors.lock().map_err(poisoned)?.get(&key) {
             return Ok(Arc::clone(d));
         }
-        let d = Arc::new(make_detector(model, threads)?);
+        let d = Arc::new(make_detector(input)?);
         Ok(Arc::clone(
             self.detectors
                 .lock()
@@ -392,21 +396,10 @@ impl PropCache {
         // first detection will use (this thread's), as libtorch's `dlopen` leaves this core
         // idle: it holds the dynamic loader's lock for ~0.15 s, and the GPU start-up, which opens
         // its driver, waits behind it (README "The whole command against its floor").
-        let first_load = args.camera.objects.is_none()
-            && !self.has_detector(
-                args.camera.input.detector.as_deref(),
-                args.camera.input.threads,
-            );
+        let first_load = args.camera.objects.is_none() && !self.has_detector(&args.camera.input);
         let (loaded, detector) = std::thread::scope(|s| {
             let detector = args.camera.objects.is_none().then(|| {
-                s.spawn(|| {
-                    timing::time("detector-load", || {
-                        self.detector(
-                            args.camera.input.detector.as_deref(),
-                            args.camera.input.threads,
-                        )
-                    })
-                })
+                s.spawn(|| timing::time("detector-load", || self.detector(&args.camera.input)))
             });
             let loaded = io::decode_photo(photo_path, &photo_bytes, args.camera.input.max_pixels)
                 .map(|(photo, exif)| {

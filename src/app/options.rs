@@ -106,6 +106,17 @@ pub fn parse_method(s: &str) -> Result<Method, String> {
     s.parse()
 }
 
+/// `--precision auto|f32|bf16`.
+pub fn parse_precision(s: &str) -> Result<crate::detect::Precision, String> {
+    use crate::detect::Precision;
+    match s {
+        "auto" => Ok(Precision::Auto),
+        "f32" => Ok(Precision::F32),
+        "bf16" => Ok(Precision::Bf16),
+        _ => Err(format!("expected auto, f32 or bf16, got {s:?}")),
+    }
+}
+
 /// `--prior CLASS=MEAN,SIGMA` (metres, 0 < sigma < mean < 100).
 pub fn parse_prior(s: &str) -> Result<(ObjectClass, HeightPrior), String> {
     let (class, rest) = s
@@ -155,6 +166,8 @@ pub struct InputOptions {
     pub detector: Option<PathBuf>,
     /// libtorch threads for detection.
     pub threads: usize,
+    /// The built-in detector's arithmetic.
+    pub precision: crate::detect::Precision,
     /// Refuse images with more pixels than this.
     pub max_pixels: u64,
 }
@@ -164,6 +177,7 @@ impl Default for InputOptions {
         Self {
             detector: None,
             threads: DEFAULT_THREADS,
+            precision: crate::detect::Precision::Auto,
             max_pixels: DEFAULT_MAX_PIXELS,
         }
     }

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use glam::DVec2;
 
-use super::options::{check_threads, CameraOptions};
+use super::options::{check_threads, CameraOptions, InputOptions};
 use super::{Error, Result, NO_REFERENCE_HINT};
 use crate::calibrate;
 use crate::detect::{Detection, Detector, DetectorOptions};
@@ -33,16 +33,19 @@ pub struct PhotoEstimate {
     pub line_segments: Vec<calibrate::Segment>,
 }
 
-/// Load the built-in detector, or a user's TorchScript model.
-pub fn make_detector(model: Option<&Path>, threads: usize) -> Result<Detector> {
+/// Load the built-in detector, or a user's TorchScript model (`input.detector`), with
+/// `input.threads` libtorch threads and the built-in networks in `input.precision`.
+pub fn make_detector(input: &InputOptions) -> Result<Detector> {
+    let model = input.detector.as_deref();
     if let Some(p) = model {
         if !p.is_file() {
             return Err(Error::NoDetectorModel(p.to_owned()));
         }
     }
-    check_threads(threads)?;
+    check_threads(input.threads)?;
     Detector::new(&DetectorOptions {
-        threads,
+        threads: input.threads,
+        precision: input.precision,
         custom_model: model.map(Path::to_path_buf),
         ..DetectorOptions::default()
     })
@@ -123,9 +126,7 @@ pub fn objects_of(
     let det = match detector {
         Some(d) => d,
         None => {
-            owned = timing::time("detector-load", || {
-                make_detector(opts.input.detector.as_deref(), opts.input.threads)
-            })?;
+            owned = timing::time("detector-load", || make_detector(&opts.input))?;
             &owned
         }
     };

@@ -10,8 +10,9 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::app::options::{
-    parse_method, parse_pair, parse_place, parse_prior, parse_prop_height, parse_sun_from_shadow,
-    CameraOptions, InputOptions, InsertOptions, SunFromShadow, DEFAULT_THREADS,
+    parse_method, parse_pair, parse_place, parse_precision, parse_prior, parse_prop_height,
+    parse_sun_from_shadow, CameraOptions, InputOptions, InsertOptions, SunFromShadow,
+    DEFAULT_THREADS,
 };
 use crate::estimate::learned::TrainOptions;
 use crate::estimate::{HeightPrior, Method};
@@ -80,6 +81,11 @@ pub struct InputArgs {
     /// libtorch threads for detection.
     #[arg(long, default_value_t = DEFAULT_THREADS, value_name = "N")]
     pub threads: usize,
+    /// The built-in detector's arithmetic: `auto` runs its convolutions in bf16 where the CPU
+    /// has native bf16 (AVX512-BF16), about twice as fast; `f32` gives the same boxes on every
+    /// machine.
+    #[arg(long, default_value = "auto", value_parser = parse_precision)]
+    pub precision: crate::detect::Precision,
     /// Refuse images with more pixels than this (decompression-bomb guard).
     #[arg(long, default_value_t = DEFAULT_MAX_PIXELS, value_name = "N")]
     pub max_pixels: u64,
@@ -228,6 +234,7 @@ impl InputArgs {
         InputOptions {
             detector: self.detector.clone(),
             threads: self.threads,
+            precision: self.precision,
             max_pixels: self.max_pixels,
         }
     }

@@ -57,7 +57,7 @@ pub fn run_detect(a: &DetectArgs, out: Output) -> Result<(), CliError> {
         io::image_format_of(overlay)?;
     }
     let (img, _) = io::load_photo(&a.photo, a.input.max_pixels)?;
-    let det = make_detector(a.input.detector.as_deref(), a.input.threads)?;
+    let det = make_detector(&a.input.to_options())?;
     let dets = det
         .detect(&img)
         .map_err(|source| crate::app::Error::Detect {

@@ -205,11 +205,53 @@ pub enum PoseMode {
     Crops,
 }
 
+/// The arithmetic the built-in networks (NanoDet, MoveNet) run in.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// bf16 where the CPU has native bf16 arithmetic ([`native_bf16`]), f32 elsewhere.
+    #[default]
+    Auto,
+    /// f32 everywhere: the same boxes and keypoints on every machine.
+    F32,
+    /// bf16 convolutions (`assets/models/*-bf16.pt`, made by `tools/bf16_models.sh`) even where
+    /// the CPU only emulates bf16, which is slower than f32 there.
+    Bf16,
+}
+
+impl Precision {
+    /// Whether the networks run in bf16 on this machine.
+    pub fn uses_bf16(self) -> bool {
+        match self {
+            Precision::Auto => native_bf16(),
+            Precision::F32 => false,
+            Precision::Bf16 => true,
+        }
+    }
+}
+
+/// Whether this CPU has native bf16 arithmetic (AVX512-BF16: AMD Zen 4, Intel Cooper Lake and
+/// later), where oneDNN's bf16 convolutions run about twice as fast as f32 (README, "The whole
+/// command against its floor"); elsewhere oneDNN emulates bf16, slower than f32.
+pub fn native_bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Options of [`Detector::new`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DetectorOptions {
     /// libtorch intra-op threads (`tch::set_num_threads`, process-wide). 0 leaves libtorch's default.
     pub threads: usize,
+    /// The built-in networks' arithmetic (a custom model runs as it is).
+    #[serde(default)]
+    pub precision: Precision,
     /// A user TorchScript detector following torchvision's output convention, replacing NanoDet.
     pub custom_model: Option<PathBuf>,
     /// Minimum detector score of a kept box.
@@ -269,6 +311,7 @@ impl Default for DetectorOptions {
     fn default() -> Self {
         Self {
             threads: 1,
+            precision: Precision::Auto,
             custom_model: None,
             score_threshold: DEFAULT_SCORE_THRESHOLD,
             nms_iou: DEFAULT_NMS_IOU,
@@ -293,9 +336,16 @@ static NANODET_PT: &[u8] = include_bytes!("../../assets/models/nanodet-416.pt");
 /// MoveNet MultiPose Lightning 256×256, frozen f32 TorchScript (assets/models/PROVENANCE.md).
 #[cfg(svm_torch)]
 static MOVENET_PT: &[u8] = include_bytes!("../../assets/models/movenet-multipose-256.pt");
+/// [`NANODET_PT`] with its convolutions in bf16 (`tools/bf16_models.sh`; [`Precision`]).
+#[cfg(svm_torch)]
+static NANODET_BF16_PT: &[u8] = include_bytes!("../../assets/models/nanodet-416-bf16.pt");
+/// [`MOVENET_PT`] with its convolutions in bf16.
+#[cfg(svm_torch)]
+static MOVENET_BF16_PT: &[u8] = include_bytes!("../../assets/models/movenet-multipose-256-bf16.pt");
 
-/// Loads a TorchScript module from memory onto the CPU in f32 (the detector models are frozen f32
-/// already, `tools/freeze_models.sh`; a module with fp16 parameters is upcast).
+/// Loads a TorchScript module from memory onto the CPU, its parameters in f32 (the detector models
+/// are frozen already, `tools/freeze_models.sh`, and have none: their weights are constants of the
+/// graph, f32 or, in the `-bf16` copies, bf16; a module with fp16 parameters is upcast).
 #[cfg(svm_torch)]
 pub(crate) fn load_module(what: &str, bytes: &[u8]) -> Result<CModule> {
     let mut m = CModule::load_data_on_device(&mut std::io::Cursor::new(bytes), Device::Cpu)
@@ -369,17 +419,21 @@ impl Detector {
         // a one-photo run pays them in full, so they are off (here for any loading-time run, and
         // again on whichever thread runs a model: plain_graph_executor).
         plain_graph_executor()?;
+        let bf16 = opts.precision.uses_bf16();
         // One after the other: side by side on two threads measured no faster (2 shared cores,
         // with the GPU start-up beside them; examples/bench_command.rs).
         let boxes = crate::timing::time("load-boxes", || match &opts.custom_model {
             Some(p) => torchvision::TorchvisionDetector::load(p).map(BoxModel::Custom),
-            None => load_module("NanoDet", NANODET_PT)
+            None => load_module("NanoDet", if bf16 { NANODET_BF16_PT } else { NANODET_PT })
                 .map(|m| BoxModel::NanoDet(nanodet::NanoDet::new(m))),
         })?;
         // MoveNet loads on its first use (movenet::Lazy): many photos have no person to crop.
-        let movenet = match opts.pose {
-            PoseMode::Off => None,
-            _ => Some(movenet::Lazy::new(|| load_module("MoveNet", MOVENET_PT))),
+        let movenet = match (opts.pose, bf16) {
+            (PoseMode::Off, _) => None,
+            (_, false) => Some(movenet::Lazy::new(|| load_module("MoveNet", MOVENET_PT))),
+            (_, true) => Some(movenet::Lazy::new(|| {
+                load_module("MoveNet", MOVENET_BF16_PT)
+            })),
         };
         Ok(Self {
             boxes,
