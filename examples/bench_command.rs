@@ -21,8 +21,10 @@
 //!   way), JPEG out with detection and the prop at a ground point (`--at`);
 //! - `svm-insert --version` (process start-up alone).
 //!
-//! Each configuration runs once to warm the file cache, then `--runs` times (default 5); the
-//! table shows the median and the range of the whole process's wall-clock time (spawn to exit).
+//! Each configuration runs once to warm the file cache, then `--runs` times (default 5), each run
+//! after a pause of [`BETWEEN_RUNS`]; the table shows the median and the range of the whole
+//! command's wall-clock time (spawn to exit of the process started, which returns when its
+//! worker reports, `svm_insert::cli::detach`).
 //! The floor is measured in this process on the same photo with the same decode and encode calls
 //! the command makes (`svm_insert::io::decode_rgb`, then `svm_insert::io::encode_image_at` with the
 //! output's format and settings: a JPEG at the input's quality, as the command writes it), median of the same number of runs; the ratio is command ÷ floor. The per-stage breakdown comes from the command's own stage lines
@@ -33,13 +35,17 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use image::imageops::FilterType;
 use rand::{Rng, SeedableRng};
 
 /// Runs per configuration after the warm-up run.
 const DEFAULT_RUNS: usize = 5;
+/// Pause before each run: a command returns before its worker's memory is released
+/// (`svm_insert::cli::detach`; ~50 ms at 12 MP), and the pause keeps that release out of the next
+/// run's time, as for a user who runs one command.
+const BETWEEN_RUNS: Duration = Duration::from_millis(150);
 /// The photo sizes of the issue: 1080p and a 12-megapixel camera's 4:3 frame.
 const SIZES: [(u32, u32); 2] = [(1920, 1080), (4000, 3000)];
 /// Quality of the generated input JPEGs: a camera's usual setting.
@@ -216,6 +222,7 @@ fn make_photo(root: &Path, w: u32, h: u32) -> (image::RgbImage, Vec<serde_json::
 
 /// One timed run of the command: wall ms and the stage timings (summed per stage).
 fn run_once(exe: &Path, args: &[String]) -> (f64, BTreeMap<String, f64>) {
+    std::thread::sleep(BETWEEN_RUNS);
     let spawn_unix = unix_ms();
     let t0 = Instant::now();
     let out = Command::new(exe)

@@ -3,6 +3,9 @@ use clap::error::ErrorKind;
 use clap::Parser;
 
 fn main() {
+    // First, before any thread: the command's work runs in a forked worker, so that it returns
+    // before its memory is released (svm_insert::cli::detach).
+    let reporter = svm_insert::cli::detach::detach();
     // `SVM_INSERT_TIMINGS=1`: stage timings on standard error (svm_insert::timing).
     svm_insert::timing::record_main_entry();
     let t0 = std::time::Instant::now();
@@ -16,6 +19,10 @@ fn main() {
     let code = run();
     drop(runtime_dir);
     svm_insert::timing::record("main-total", t0.elapsed().as_secs_f64() * 1e3);
+    // Every output is written: the command returns with `code` now.
+    if let Some(r) = reporter {
+        r.report(code);
+    }
     // Skips libtorch's teardown when a model ran (svm_insert::torch::exit).
     svm_insert::torch::exit(code);
 }

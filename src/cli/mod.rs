@@ -12,6 +12,7 @@
 pub mod args;
 pub mod batch;
 pub mod commands;
+pub mod detach;
 pub mod study;
 
 use clap::{Parser, Subcommand};
