@@ -16,7 +16,9 @@
 //! - The worker dies with its parent (`PR_SET_PDEATHSIG`): a supervisor that kills the command
 //!   (`timeout`, `kill PID`) stops the work too; outputs are only ever renamed into place whole
 //!   (`crate::io::write_atomic`), so nothing half-written is left.
-//! - [`NO_FORK_ENV`] set to `1` runs the command in one process (for debuggers and profilers).
+//! - [`NO_FORK_ENV`] set to `1` runs the command in one process (for debuggers and profilers, and
+//!   for `time`/`getrusage`, which otherwise count only the parent's CPU time: the worker is not
+//!   a child the parent reaps).
 
 use std::io::Write;
 
