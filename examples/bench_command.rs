@@ -2,13 +2,16 @@
 //! photo's decode + encode.
 //!
 //! ```sh
-//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]… [--exe PATH] [--versus PATH] [--keep]
+//! cargo build --release && cargo run --release --example bench_command -- [--runs N] [--only TEXT] [--extra ARG]… [--exe PATH] [--versus PATH] [--versus-env KEY=VALUE]… [--keep]
 //! ```
 //! `--only TEXT` keeps the configurations whose name contains TEXT; each `--extra ARG` is appended
 //! to every photo command (e.g. `--extra --threads --extra 2` to compare a setting); `--exe PATH`
 //! times another `svm-insert` binary (an older build, for a before/after under the same load);
 //! `--versus PATH` times another binary too, its runs alternating with this build's run by run
 //! (rows marked `[versus]`), so that both see the same moments of a shared machine's load;
+//! `--versus-env KEY=VALUE` (repeatable) sets an environment variable for the `[versus]` runs,
+//! whose binary is this build's unless `--versus` names another (e.g. `--versus-env
+//! SVM_INSERT_NO_FORK=1`: the command in one process against the forked worker, `src/cli/detach.rs`);
 //! `--keep` keeps the generated photos and outputs (for profiling one command by hand).
 //!
 //! Generates a 1920×1080 and a 4000×3000 (12 MP) JPEG from the demo photo (`assets/demo/vtest.jpg`,
@@ -220,13 +223,21 @@ fn make_photo(root: &Path, w: u32, h: u32) -> (image::RgbImage, Vec<serde_json::
     (img, moved)
 }
 
+/// A binary to time, with the environment variables its runs get.
+struct Variant<'a> {
+    exe: &'a Path,
+    env: &'a [(String, String)],
+}
+
 /// One timed run of the command: wall ms and the stage timings (summed per stage).
-fn run_once(exe: &Path, args: &[String]) -> (f64, BTreeMap<String, f64>) {
+fn run_once(v: &Variant, args: &[String]) -> (f64, BTreeMap<String, f64>) {
+    let exe = v.exe;
     std::thread::sleep(BETWEEN_RUNS);
     let spawn_unix = unix_ms();
     let t0 = Instant::now();
     let out = Command::new(exe)
         .args(args)
+        .envs(v.env.iter().map(|(k, x)| (k, x)))
         .env(svm_insert::timing::ENV, "1")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -259,9 +270,9 @@ struct Row {
 }
 
 /// `runs` timed runs of each of `exes` (after one warm-up run each), alternating run by run; one
-/// row per binary, the first named `name`, the others `name [versus]`.
+/// row per variant, the first named `name`, the others `name [versus]`.
 fn bench(
-    exes: &[&Path],
+    exes: &[Variant],
     name: String,
     args: &[String],
     runs: usize,
@@ -372,6 +383,7 @@ fn main() {
     let mut extra: Vec<String> = Vec::new();
     let mut exe: Option<PathBuf> = None;
     let mut versus: Option<PathBuf> = None;
+    let mut versus_env: Vec<(String, String)> = Vec::new();
     let mut keep = false;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
@@ -393,10 +405,18 @@ fn main() {
             "--extra" => extra.push(value()),
             "--exe" => exe = Some(PathBuf::from(value())),
             "--versus" => versus = Some(PathBuf::from(value())),
+            "--versus-env" => {
+                let v = value();
+                let (k, x) = v
+                    .split_once('=')
+                    .filter(|(k, _)| !k.is_empty())
+                    .unwrap_or_else(|| fail(format!("--versus-env takes KEY=VALUE, got {v:?}")));
+                versus_env.push((k.to_owned(), x.to_owned()));
+            }
             "--keep" => keep = true,
             s => fail(format!(
                 "unknown argument {s} (--runs N, --only TEXT, --extra ARG, --exe PATH, \
-                 --versus PATH, --keep)"
+                 --versus PATH, --versus-env KEY=VALUE, --keep)"
             )),
         }
     }
@@ -416,9 +436,16 @@ fn main() {
             fail(format!("--versus {}: no such file", v.display()));
         }
     }
-    let exes: Vec<&Path> = std::iter::once(exe.as_path())
-        .chain(versus.as_deref())
-        .collect();
+    let mut exes = vec![Variant {
+        exe: exe.as_path(),
+        env: &[],
+    }];
+    if versus.is_some() || !versus_env.is_empty() {
+        exes.push(Variant {
+            exe: versus.as_deref().unwrap_or(exe.as_path()),
+            env: &versus_env,
+        });
+    }
     let dir = std::env::temp_dir().join(format!("svm-bench-command-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| fail(e.to_string()));
     let prop = root.join("assets/props/chair.glb");
@@ -509,6 +536,15 @@ fn main() {
         std::thread::available_parallelism().map_or(1, |c| c.get()),
         load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
     );
+    if let Some(v) = exes.get(1) {
+        let env: Vec<String> = v.env.iter().map(|(k, x)| format!("{k}={x}")).collect();
+        println!(
+            "`[versus]` rows: {}{}{}",
+            v.exe.display(),
+            if env.is_empty() { "" } else { " with " },
+            env.join(" ")
+        );
+    }
     println!();
     println!("| command | whole s: median (min–max) | floor s (decode + encode) | ratio |");
     println!("|---|---|---:|---:|");
