@@ -377,6 +377,88 @@ fn compare_jpeg_encoders(name: &str, img: &image::RgbImage, runs: usize) -> Vec<
     lines
 }
 
+/// The main command's two ways to write a JPEG output of a JPEG photo, on the photo decoded
+/// with a prop-sized rectangle changed (a fifth of each side, at the centre): re-encoding the
+/// whole composite at the photo's quality (`io::encode_image_at`, the path before the splice and
+/// the fallback) and splicing the changed blocks into the photo's own file (`io::jpeg_splice`).
+/// PSNR against the composite outside the rectangle: what the photo loses where nothing changed.
+fn compare_output_paths(name: &str, jpeg: &[u8], runs: usize) -> Vec<String> {
+    let mut composite = image::load_from_memory(jpeg)
+        .unwrap_or_else(|e| fail(e.to_string()))
+        .to_rgb8();
+    let (w, h) = composite.dimensions();
+    let rect = [w * 2 / 5, h * 2 / 5, w * 3 / 5, h * 3 / 5];
+    for y in rect[1]..rect[3] {
+        for x in rect[0]..rect[2] {
+            composite.put_pixel(x, y, image::Rgb([200, (x % 256) as u8, 60]));
+        }
+    }
+    let quality = svm_insert::io::jpeg_quality::estimate_quality(jpeg)
+        .unwrap_or(svm_insert::io::JPEG_QUALITY);
+    let reencode = |i: &image::RgbImage| {
+        svm_insert::io::encode_image_at(i, image::ImageFormat::Jpeg, quality)
+            .unwrap_or_else(|e| fail(e))
+    };
+    let splice = |i: &image::RgbImage| {
+        svm_insert::io::jpeg_splice::splice(jpeg, i, |x0, y0, x1, y1| {
+            x0 < rect[2] && rect[0] < x1 && y0 < rect[3] && rect[1] < y1
+        })
+        .unwrap_or_else(|e| fail(e.to_string()))
+    };
+    type Write<'a> = &'a dyn Fn(&image::RgbImage) -> Vec<u8>;
+    let paths: [(String, Write); 2] = [
+        (
+            format!("composite re-encoded at the photo's quality {quality} (4:4:4)"),
+            &reencode,
+        ),
+        (
+            "composite spliced into the photo's JPEG (io::jpeg_splice)".to_string(),
+            &splice,
+        ),
+    ];
+    let outside = |a: &image::RgbImage, b: &image::RgbImage| {
+        let mut m = (0.0f64, 0usize);
+        for (x, y, p) in a.enumerate_pixels() {
+            // A block's margin around the rectangle is left out: the splice re-codes its blocks.
+            if x + 16 >= rect[0] && x < rect[2] + 16 && y + 16 >= rect[1] && y < rect[3] + 16 {
+                continue;
+            }
+            let q = b.get_pixel(x, y);
+            for c in 0..3 {
+                let d = f64::from(p[c]) - f64::from(q[c]);
+                m.0 += d * d;
+                m.1 += 1;
+            }
+        }
+        let mse = m.0 / m.1.max(1) as f64;
+        if mse == 0.0 {
+            "∞ (identical)".to_string()
+        } else {
+            format!("{:.2}", 10.0 * (255.0f64 * 255.0 / mse).log10())
+        }
+    };
+    let mut lines = Vec::new();
+    for (label, write) in paths {
+        let mut times = Vec::new();
+        let mut bytes = Vec::new();
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            bytes = write(&composite);
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        let back = image::load_from_memory(&bytes)
+            .unwrap_or_else(|e| fail(e.to_string()))
+            .to_rgb8();
+        lines.push(format!(
+            "| {name} | {label} | {:.1} | {} | {} outside the changed blocks |",
+            median(&mut times),
+            bytes.len() / 1000,
+            outside(&composite, &back)
+        ));
+    }
+    lines
+}
+
 fn main() {
     let mut runs = DEFAULT_RUNS;
     let mut only: Option<String> = None;
@@ -455,6 +537,23 @@ fn main() {
     let mut rows = Vec::new();
     let mut sizes = Vec::new();
     let mut encoders = Vec::new();
+    if wanted("encoders") {
+        // The output paths on the committed JPEG photos too: real cameras' and encoders' files
+        // (4:2:0 and other samplings, their own tables), which a re-encode does not reproduce.
+        let mut photos = vec![root.join("assets/demo/vtest.jpg")];
+        let mut test_photos: Vec<PathBuf> = std::fs::read_dir(root.join("assets/test/photos"))
+            .unwrap_or_else(|e| fail(e.to_string()))
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "jpg"))
+            .collect();
+        test_photos.sort();
+        photos.extend(test_photos);
+        for p in photos {
+            let jpeg = std::fs::read(&p).unwrap_or_else(|e| fail(e.to_string()));
+            let name = p.strip_prefix(&root).unwrap_or(&p).display().to_string();
+            encoders.extend(compare_output_paths(&name, &jpeg, runs));
+        }
+    }
     let name = "svm-insert --version".to_owned();
     if wanted(&name) {
         rows.extend(bench(&exes, name, &["--version".into()], runs, None));
@@ -471,6 +570,7 @@ fn main() {
         .unwrap_or_else(|e| fail(e.to_string()));
         if wanted("encoders") {
             encoders.extend(compare_jpeg_encoders(&format!("{w}×{h}"), &img, runs));
+            encoders.extend(compare_output_paths(&format!("{w}×{h}"), &jpeg, runs));
         }
         for (ext, label, format) in [
             ("jpg", "JPEG", image::ImageFormat::Jpeg),

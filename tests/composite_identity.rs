@@ -2,7 +2,8 @@
 //! pipeline through the library (estimate, place, render, composite, encode, write), its PNG output
 //! decoded and compared pixel by pixel with the decoded input, against the composited frame's own
 //! float coverage (the render blurred to the photo's sharpness, issue 17; not its 8-bit layers,
-//! which round faint edges to zero).
+//! which round faint edges to zero). A JPEG output of a JPEG photo is spliced into the photo's
+//! file: there every MCU without prop or shadow decodes to the input's pixels.
 
 mod common;
 
@@ -11,9 +12,9 @@ use svm_insert::app::insert::{Inserter, JobOptions};
 use svm_insert::app::options::InsertOptions;
 use svm_insert::prop::PropScale;
 
-#[test]
-fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
-    let dir = scratch("identity");
+/// Runs the main pipeline on the demo with long hard shadows into `out`; returns the composited
+/// frame.
+fn insert_demo(out: &std::path::Path) -> svm_insert::render::Frame {
     let photo = root().join("assets/demo/vtest.jpg");
     let mut opts = InsertOptions::new(&photo, &root().join("assets/props/chair.glb"));
     opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
@@ -21,14 +22,76 @@ fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
     // Long, hard shadows from a low sun: more of the photo is touched, and faint matte edges too.
     opts.sun_elevation = Some(25.0);
     opts.shadow_softness = Some(0.0);
-    let out = dir.join("out.png");
-    opts.output = Some(out.clone());
+    opts.output = Some(out.to_owned());
     let inserter = Inserter::new().unwrap();
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
     let (rendered, ms) = inserter.render(&p).unwrap();
     let frame = inserter.composite(&p, &rendered).unwrap().frame;
     inserter.finish(p, &rendered, ms).unwrap();
+    frame
+}
 
+/// The largest horizontal and vertical sampling factors of a baseline JPEG (its SOF0): the MCU
+/// is 8 times them.
+fn mcu_size(jpeg: &[u8]) -> (u32, u32) {
+    let i = jpeg.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
+    let n = usize::from(jpeg[i + 9]);
+    let (mut h, mut v) = (1, 1);
+    for k in 0..n {
+        let f = jpeg[i + 11 + 3 * k];
+        h = h.max(u32::from(f >> 4));
+        v = v.max(u32::from(f & 15));
+    }
+    (8 * h, 8 * v)
+}
+
+#[test]
+fn jpeg_output_keeps_the_photos_blocks_outside_prop_and_shadow() {
+    let dir = scratch("identity-jpeg");
+    let out = dir.join("out.jpg");
+    let frame = insert_demo(&out);
+    let photo = root().join("assets/demo/vtest.jpg");
+    let bytes = std::fs::read(&photo).unwrap();
+    let (mw, mh) = mcu_size(&bytes);
+    assert_eq!((mw, mh), (8, 8), "the demo photo is 4:4:4");
+    let input = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let output = image::open(&out).unwrap().to_rgb8();
+    assert_eq!(input.dimensions(), output.dimensions());
+    let (w, h) = input.dimensions();
+    let (mut touched, mut changed) = (0usize, 0usize);
+    for by in (0..h).step_by(mh as usize) {
+        for bx in (0..w).step_by(mw as usize) {
+            let (x1, y1) = ((bx + mw).min(w), (by + mh).min(h));
+            let drawn = (by..y1).any(|y| {
+                (bx..x1).any(|x| frame.prop_at(x, y)[3] > 0.0 || frame.shadow_at(x, y) > 0.0)
+            });
+            let differs =
+                (by..y1).any(|y| (bx..x1).any(|x| input.get_pixel(x, y) != output.get_pixel(x, y)));
+            touched += usize::from(drawn);
+            changed += usize::from(differs);
+            assert!(
+                drawn || !differs,
+                "block at ({bx}, {by}) changed without prop or shadow in it"
+            );
+        }
+    }
+    assert!(
+        touched > 20 && changed > 20,
+        "touched {touched}, changed {changed} blocks"
+    );
+    println!(
+        "{touched} of {} blocks hold prop or shadow, {changed} decode to other pixels than the input's",
+        w.div_ceil(mw) * h.div_ceil(mh)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn pixels_without_prop_or_shadow_are_copied_bit_for_bit() {
+    let dir = scratch("identity");
+    let photo = root().join("assets/demo/vtest.jpg");
+    let out = dir.join("out.png");
+    let frame = insert_demo(&out);
     let input = image::open(&photo).unwrap().to_rgb8();
     let output = image::open(&out).unwrap().to_rgb8();
     assert_eq!(input.dimensions(), output.dimensions());

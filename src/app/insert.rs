@@ -131,6 +131,10 @@ pub struct Prepared {
     /// The quality a JPEG output is encoded at: the input's, estimated from its tables when the
     /// photo was read (`None`: [`io::JPEG_QUALITY`]).
     pub jpeg_quality: Option<u8>,
+    /// The photo's own JPEG when it is one stored upright: a JPEG output is spliced into it, so
+    /// that the blocks the props do not touch keep the photo's coefficients
+    /// ([`io::save_image_spliced`]).
+    pub source_jpeg: Option<Vec<u8>>,
     pub prop_path: PathBuf,
     pub prop: Arc<Prop>,
     pub size: PropSize,
@@ -386,7 +390,8 @@ impl PropCache {
         let photo_path = args.photo.as_path();
         let prop_path = args.prop.as_path();
         let s = options.camera_height_scale;
-        // A JPEG output is re-encoded at the input's quality (estimated from its tables).
+        // A JPEG output is spliced into the photo's own file; where the splice cannot take it
+        // (`io::jpeg_splice`), re-encoded at the input's quality (estimated from its tables).
         let jpeg_quality = io::jpeg_quality::estimate_quality(&photo_bytes);
 
         // The detector (libtorch and the box model: the slowest start-up step; MoveNet loads at
@@ -417,12 +422,16 @@ impl PropCache {
                     if first_load {
                         let _ = memory::prefault_heap(memory::DETECTION_WORKING_SET_BYTES);
                     }
-                    (photo, cal, read)
+                    // A JPEG stored upright is the file a JPEG output is spliced into.
+                    let upright = exif.as_ref().is_none_or(|e| e.orientation <= 1);
+                    (photo, cal, read, upright)
                 });
             (loaded, detector.map(|h| h.join()))
         });
-        let (photo, cal, light_read) = loaded?;
+        let (photo, cal, light_read, upright) = loaded?;
         let cal = cal?;
+        let source_jpeg =
+            (upright && photo_bytes.starts_with(&[0xFF, 0xD8])).then_some(photo_bytes);
         let detector =
             match detector {
                 None => None,
@@ -548,6 +557,7 @@ impl PropCache {
             camera: cam,
             photo,
             jpeg_quality,
+            source_jpeg,
             prop_path: prop_path.to_owned(),
             prop,
             size,
@@ -673,7 +683,13 @@ impl Inserter {
         let args = &p.args;
         let est = &p.estimate;
         let (out, frame, occlusion) = (&composited.image, &composited.frame, &composited.occlusion);
-        io::save_image_with_quality(&p.output, out, p.jpeg_quality)?;
+        io::save_image_spliced(
+            &p.output,
+            out,
+            p.jpeg_quality,
+            p.source_jpeg.as_deref(),
+            |x0, y0, x1, y1| composite::frame_touches(frame, x0, y0, x1, y1),
+        )?;
         if let Some(dir) = &args.layers {
             std::fs::create_dir_all(dir).map_err(|source| Error::LayersFolder {
                 path: dir.clone(),

@@ -203,7 +203,8 @@ pub struct InsertArgs {
     /// Shadow edge softness, 0 (hard) … 1 (soft) (default: from the photo's shadows, else 0.5).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub shadow_softness: Option<f32>,
-    /// Output image (.png or .jpg); default `PHOTO.svm.png` beside the photo.
+    /// Output image (.png or .jpg); default `PHOTO.svm.png` beside the photo. A .jpg of a JPEG
+    /// photo keeps the photo's own blocks wherever no prop or shadow is drawn.
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
     /// Also write the prop layer (RGBA), the shadow matte and the camera JSON into DIR.

@@ -146,7 +146,7 @@ pub fn composite_in_place(
             });
             let m = shadows[i].clamp(0.0, 1.0) * ws;
             let a = p[3].clamp(0.0, 1.0) * wp;
-            if a <= 0.0 && m <= 0.0 {
+            if leaves_pixel(a, m) {
                 continue;
             }
             for k in 0..3 {
@@ -156,6 +156,36 @@ pub fn composite_in_place(
         }
     }
     Ok(())
+}
+
+/// Whether a pixel with prop coverage `alpha` and shadow opacity `shadow` keeps the photo's
+/// value ([`composite_in_place`]'s test; a NaN changes it).
+fn leaves_pixel(alpha: f32, shadow: f32) -> bool {
+    alpha <= 0.0 && shadow <= 0.0
+}
+
+/// Whether compositing `frame` (and the grain where its props show) may change a pixel of the
+/// rectangle `x0..x1 × y0..y1`: some pixel there has prop coverage or shadow. Occlusion only
+/// takes changes away, so this holds for the occluded composite too.
+pub fn frame_touches(frame: &Frame, x0: u32, y0: u32, x1: u32, y1: u32) -> bool {
+    let r = frame.rect;
+    let (ax, ay) = (x0.max(r.x), y0.max(r.y));
+    let (bx, by) = (x1.min(r.x + r.width), y1.min(r.y + r.height));
+    if ax >= bx || ay >= by {
+        return false;
+    }
+    let rw = r.width as usize;
+    (ay..by).any(|y| {
+        let row = (y - r.y) as usize * rw;
+        (ax..bx).any(|x| {
+            let i = row + (x - r.x) as usize;
+            // A frame whose planes are short (never one the renderer made) counts as touching.
+            match (frame.prop.get(i), frame.shadow.get(i)) {
+                (Some(p), Some(&m)) => !leaves_pixel(p[3].clamp(0.0, 1.0), m.clamp(0.0, 1.0)),
+                _ => true,
+            }
+        })
+    })
 }
 
 /// Linear luminance weights of Rec. 709 / sRGB primaries.

@@ -9,6 +9,7 @@
 pub mod cache;
 pub mod exif;
 pub mod jpeg_quality;
+pub mod jpeg_splice;
 pub mod jpeg_strips;
 
 use std::fs;
@@ -355,6 +356,31 @@ pub fn save_image_with_quality(
             }
         })?;
     crate::timing::time("write", || write_atomic(path, &bytes))
+}
+
+/// [`save_image_with_quality`], and a JPEG output of a JPEG photo spliced into the photo's own
+/// file where it can be ([`jpeg_splice::splice`]): `source` is the photo's JPEG as read (its
+/// orientation upright, `img` its size), `touched(x0, y0, x1, y1)` says whether the composite may
+/// have changed a pixel of that rectangle. Blocks it did not touch keep their coefficients; a
+/// photo the splice does not take (progressive, CMYK, …) is re-encoded at `jpeg_quality` instead.
+pub fn save_image_spliced(
+    path: &Path,
+    img: &image::RgbImage,
+    jpeg_quality: Option<u8>,
+    source: Option<&[u8]>,
+    touched: impl Fn(u32, u32, u32, u32) -> bool,
+) -> Result<(), IoError> {
+    let format = image_format_of(path)?;
+    let spliced = match source {
+        Some(src) if format == image::ImageFormat::Jpeg => {
+            crate::timing::time("encode", || jpeg_splice::splice(src, img, touched)).ok()
+        }
+        _ => None,
+    };
+    match spliced {
+        Some(bytes) => crate::timing::time("write", || write_atomic(path, &bytes)),
+        None => save_image_with_quality(path, img, jpeg_quality),
+    }
 }
 
 /// [`load_rgb`] on bytes already read.
