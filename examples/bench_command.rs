@@ -400,7 +400,8 @@ fn compare_output_paths(name: &str, jpeg: &[u8], runs: usize) -> Vec<String> {
             .unwrap_or_else(|e| fail(e))
     };
     let splice = |i: &image::RgbImage| {
-        svm_insert::io::jpeg_splice::splice(jpeg, i, |x0, y0, x1, y1| {
+        let stored = svm_insert::io::jpeg_splice::Orientation::UPRIGHT;
+        svm_insert::io::jpeg_splice::splice(jpeg, i, stored, |x0, y0, x1, y1| {
             x0 < rect[2] && rect[0] < x1 && y0 < rect[3] && rect[1] < y1
         })
         .unwrap_or_else(|e| fail(e.to_string()))

@@ -38,8 +38,23 @@ fn children(pid: u32) -> Vec<u32> {
     out
 }
 
+/// The number of threads of process `pid` (`Threads:` of `/proc/PID/status`; 0 if gone).
+fn threads(pid: u32) -> usize {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("Threads:"))
+                .and_then(|n| n.trim().parse().ok())
+        })
+        .unwrap_or(0)
+}
+
 /// A command that runs long enough to be caught working: the demo photo's estimate with the
-/// built-in detector, its worker stopped (SIGSTOP) as soon as it is found.
+/// built-in detector, its worker stopped (SIGSTOP) as soon as it is found working. "Working":
+/// it has started a second thread, which it does only after it has set its death signal (right
+/// after the fork, single-threaded); stopped before that, a worker would not die with its
+/// command until it was continued.
 fn caught_working() -> (Child, u32) {
     let mut child = bin()
         .arg("estimate")
@@ -50,7 +65,7 @@ fn caught_working() -> (Child, u32) {
         .unwrap();
     let t0 = Instant::now();
     loop {
-        if let Some(&worker) = children(child.id()).first() {
+        if let Some(&worker) = children(child.id()).iter().find(|&&w| threads(w) > 1) {
             // SAFETY: sends a signal to a process this test started (through the command).
             assert_eq!(unsafe { libc::kill(worker as i32, libc::SIGSTOP) }, 0);
             return (child, worker);

@@ -15,8 +15,12 @@ use svm_insert::prop::PropScale;
 /// Runs the main pipeline on the demo with long hard shadows into `out`; returns the composited
 /// frame.
 fn insert_demo(out: &std::path::Path) -> svm_insert::render::Frame {
-    let photo = root().join("assets/demo/vtest.jpg");
-    let mut opts = InsertOptions::new(&photo, &root().join("assets/props/chair.glb"));
+    insert_demo_from(&root().join("assets/demo/vtest.jpg"), out)
+}
+
+/// [`insert_demo`] on `photo`, a file that shows the demo upright.
+fn insert_demo_from(photo: &std::path::Path, out: &std::path::Path) -> svm_insert::render::Frame {
+    let mut opts = InsertOptions::new(photo, &root().join("assets/props/chair.glb"));
     opts.camera.objects = Some(root().join("assets/demo/vtest.objects.json"));
     opts.height = PropScale::Height(1.0);
     // Long, hard shadows from a low sun: more of the photo is touched, and faint matte edges too.
@@ -82,6 +86,72 @@ fn jpeg_output_keeps_the_photos_blocks_outside_prop_and_shadow() {
     println!(
         "{touched} of {} blocks hold prop or shadow, {changed} decode to other pixels than the input's",
         w.div_ceil(mw) * h.div_ceil(mh)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The photo as `image` shows it upright: decoded, its EXIF orientation applied.
+fn upright(bytes: &[u8]) -> image::RgbImage {
+    let mut img = image::load_from_memory(bytes).unwrap();
+    let o = svm_insert::io::exif::read_exif(bytes)
+        .unwrap()
+        .map_or(1, |e| e.orientation);
+    img.apply_orientation(image::metadata::Orientation::from_exif(o as u8).unwrap());
+    img.into_rgb8()
+}
+
+#[test]
+fn a_photo_stored_on_its_side_is_spliced_as_stored() {
+    // The demo stored as a phone stores a portrait shot: turned 90° anticlockwise, with EXIF
+    // orientation 6 (turn 90° clockwise to view); 4:4:4, so every block is its own pixels.
+    let dir = scratch("identity-rotated");
+    let demo = image::open(root().join("assets/demo/vtest.jpg"))
+        .unwrap()
+        .to_rgb8();
+    let stored = image::imageops::rotate270(&demo);
+    let mut bytes = Vec::new();
+    let mut e = jpeg_encoder::Encoder::new(&mut bytes, 92);
+    e.set_sampling_factor(jpeg_encoder::SamplingFactor::F_1_1);
+    let six = svm_insert::io::jpeg_splice::Orientation::from_exif(6).unwrap();
+    e.add_app_segment(1, six.exif_segment()[4..].to_vec())
+        .unwrap();
+    let (w, h) = (stored.width() as u16, stored.height() as u16);
+    e.encode(stored.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    let photo = dir.join("portrait.jpg");
+    std::fs::write(&photo, &bytes).unwrap();
+    let input = upright(&bytes);
+    assert_eq!(input.dimensions(), demo.dimensions());
+
+    let out = dir.join("out.jpg");
+    let frame = insert_demo_from(&photo, &out);
+    let out_bytes = std::fs::read(&out).unwrap();
+    let output = upright(&out_bytes);
+    assert_eq!(output.dimensions(), input.dimensions());
+    // The output keeps the photo's blocks as stored: turned like the input, not re-encoded upright.
+    assert_eq!(
+        image::load_from_memory(&out_bytes).unwrap().width(),
+        u32::from(w)
+    );
+    let (mut touched, mut changed) = (0usize, 0usize);
+    for by in (0..input.height()).step_by(8) {
+        for bx in (0..input.width()).step_by(8) {
+            let drawn = (by..by + 8).any(|y| {
+                (bx..bx + 8).any(|x| frame.prop_at(x, y)[3] > 0.0 || frame.shadow_at(x, y) > 0.0)
+            });
+            let differs = (by..by + 8)
+                .any(|y| (bx..bx + 8).any(|x| input.get_pixel(x, y) != output.get_pixel(x, y)));
+            touched += usize::from(drawn);
+            changed += usize::from(differs);
+            assert!(
+                drawn || !differs,
+                "block at ({bx}, {by}) changed without prop or shadow in it"
+            );
+        }
+    }
+    assert!(
+        touched > 20 && changed > 20,
+        "touched {touched}, changed {changed} blocks"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

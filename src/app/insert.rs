@@ -131,10 +131,10 @@ pub struct Prepared {
     /// The quality a JPEG output is encoded at: the input's, estimated from its tables when the
     /// photo was read (`None`: [`io::JPEG_QUALITY`]).
     pub jpeg_quality: Option<u8>,
-    /// The photo's own JPEG when it is one stored upright: a JPEG output is spliced into it, so
-    /// that the blocks the props do not touch keep the photo's coefficients
+    /// The photo's own JPEG when it is one, and its EXIF orientation: a JPEG output is spliced
+    /// into it, so that the blocks the props do not touch keep the photo's coefficients
     /// ([`io::save_image_spliced`]).
-    pub source_jpeg: Option<Vec<u8>>,
+    pub source_jpeg: Option<(Vec<u8>, u16)>,
     pub prop_path: PathBuf,
     pub prop: Arc<Prop>,
     pub size: PropSize,
@@ -422,16 +422,17 @@ impl PropCache {
                     if first_load {
                         let _ = memory::prefault_heap(memory::DETECTION_WORKING_SET_BYTES);
                     }
-                    // A JPEG stored upright is the file a JPEG output is spliced into.
-                    let upright = exif.as_ref().is_none_or(|e| e.orientation <= 1);
-                    (photo, cal, read, upright)
+                    // How the photo is stored: a JPEG output is spliced into its file.
+                    let orientation = exif.as_ref().map_or(1, |e| e.orientation);
+                    (photo, cal, read, orientation)
                 });
             (loaded, detector.map(|h| h.join()))
         });
-        let (photo, cal, light_read, upright) = loaded?;
+        let (photo, cal, light_read, orientation) = loaded?;
         let cal = cal?;
-        let source_jpeg =
-            (upright && photo_bytes.starts_with(&[0xFF, 0xD8])).then_some(photo_bytes);
+        let source_jpeg = photo_bytes
+            .starts_with(&[0xFF, 0xD8])
+            .then_some((photo_bytes, orientation));
         let detector =
             match detector {
                 None => None,
@@ -687,7 +688,7 @@ impl Inserter {
             &p.output,
             out,
             p.jpeg_quality,
-            p.source_jpeg.as_deref(),
+            p.source_jpeg.as_ref().map(|(b, o)| (b.as_slice(), *o)),
             |x0, y0, x1, y1| composite::frame_touches(frame, x0, y0, x1, y1),
         )?;
         if let Some(dir) = &args.layers {

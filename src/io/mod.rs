@@ -359,21 +359,25 @@ pub fn save_image_with_quality(
 }
 
 /// [`save_image_with_quality`], and a JPEG output of a JPEG photo spliced into the photo's own
-/// file where it can be ([`jpeg_splice::splice`]): `source` is the photo's JPEG as read (its
-/// orientation upright, `img` its size), `touched(x0, y0, x1, y1)` says whether the composite may
-/// have changed a pixel of that rectangle. Blocks it did not touch keep their coefficients; a
-/// photo the splice does not take (progressive, CMYK, …) is re-encoded at `jpeg_quality` instead.
+/// file where it can be ([`jpeg_splice::splice`]): `source` is the photo's JPEG as read and its
+/// EXIF orientation (`img`, the composite, is upright), `touched(x0, y0, x1, y1)` says whether the
+/// composite may have changed a pixel of that rectangle of `img`. Blocks it did not touch keep
+/// their coefficients; a photo the splice does not take (progressive, CMYK, …) is re-encoded at
+/// `jpeg_quality` instead.
 pub fn save_image_spliced(
     path: &Path,
     img: &image::RgbImage,
     jpeg_quality: Option<u8>,
-    source: Option<&[u8]>,
+    source: Option<(&[u8], u16)>,
     touched: impl Fn(u32, u32, u32, u32) -> bool,
 ) -> Result<(), IoError> {
     let format = image_format_of(path)?;
     let spliced = match source {
-        Some(src) if format == image::ImageFormat::Jpeg => {
-            crate::timing::time("encode", || jpeg_splice::splice(src, img, touched)).ok()
+        Some((src, o)) if format == image::ImageFormat::Jpeg => {
+            let orientation = jpeg_splice::Orientation::from_exif(o.max(1));
+            orientation.and_then(|o| {
+                crate::timing::time("encode", || jpeg_splice::splice(src, img, o, touched)).ok()
+            })
         }
         _ => None,
     };

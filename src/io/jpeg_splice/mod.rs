@@ -16,12 +16,14 @@
 //! factors that divide the largest, with or without restart markers. Anything else (progressive
 //! or arithmetic coding, 12-bit samples, CMYK or Adobe RGB, several scans) is
 //! [`SpliceError::Unsupported`], and the caller re-encodes instead. EXIF, XMP and other
-//! application segments are dropped, as the re-encode drops them: the EXIF thumbnail would show
-//! the photo without the props.
+//! application segments are dropped, as the re-encode drops them (the EXIF thumbnail would show
+//! the photo without the props); a photo stored on its side or mirrored ([`Orientation`]) keeps
+//! its blocks as stored, and the output gets an EXIF segment that states only the orientation.
 //!
 //! # Conventions
-//! ITU-T T.81 throughout. Pixels as in [`crate::io`]: `x` right, `y` down, the image as stored
-//! (the caller splices only photos whose EXIF orientation is upright). A block is 8 × 8
+//! ITU-T T.81 throughout. Pixels as in [`crate::io`]: `x` right, `y` down; the composite and the
+//! `touched` rectangles upright (as the pipeline decodes the photo), the blocks as the file stores
+//! them. A block is 8 × 8
 //! samples of one component; an MCU is `8·Hmax × 8·Vmax` pixels. Colour: JFIF's YCbCr (BT.601,
 //! full range).
 
@@ -30,7 +32,7 @@ mod parse;
 
 use entropy::{BitReader, BitWriter, HuffSpec};
 use image::RgbImage;
-use parse::{corrupt, parse, Component, Parsed, DHT, EOI, SOI};
+use parse::{corrupt, parse, Component, Parsed, APP0, APP1, DHT, EOI, SOI};
 use thiserror::Error;
 
 use super::jpeg_quality::ZIGZAG;
@@ -67,6 +69,83 @@ const YCBCR: [[f32; 3]; 3] = [
     [-0.168_736, -0.331_264, 0.5],
     [0.5, -0.418_688, -0.081_312],
 ];
+
+/// How the photo is stored relative to the composite (which is upright): the EXIF orientation,
+/// 1–8 (TIFF 6.0 / EXIF 2.3 tag 0x0112: 1 as stored, 6 turned 90° clockwise to view, …).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Orientation(u16);
+
+impl Orientation {
+    /// As stored (EXIF 1).
+    pub const UPRIGHT: Orientation = Orientation(1);
+
+    /// The EXIF value, or `None` outside 1–8.
+    pub fn from_exif(v: u16) -> Option<Self> {
+        (1..=8).contains(&v).then_some(Self(v))
+    }
+
+    /// Where stored pixel `(x, y)` of a `w × h` stored image lands in the upright image (the
+    /// `image` crate's `apply_orientation`).
+    fn upright(self, x: usize, y: usize, w: usize, h: usize) -> (usize, usize) {
+        match self.0 {
+            2 => (w - 1 - x, y),
+            3 => (w - 1 - x, h - 1 - y),
+            4 => (x, h - 1 - y),
+            5 => (y, x),
+            6 => (h - 1 - y, x),
+            7 => (h - 1 - y, w - 1 - x),
+            8 => (y, w - 1 - x),
+            _ => (x, y),
+        }
+    }
+
+    /// The upright image's size for a `w × h` stored one.
+    fn upright_size(self, w: usize, h: usize) -> (usize, usize) {
+        if self.0 >= 5 {
+            (h, w)
+        } else {
+            (w, h)
+        }
+    }
+
+    /// The upright rectangle `[x0, y0, x1, y1)` a stored one covers.
+    fn upright_rect(
+        self,
+        x0: usize,
+        y0: usize,
+        x1: usize,
+        y1: usize,
+        w: usize,
+        h: usize,
+    ) -> [u32; 4] {
+        let (ax, ay) = self.upright(x0, y0, w, h);
+        let (bx, by) = self.upright(x1 - 1, y1 - 1, w, h);
+        [
+            ax.min(bx) as u32,
+            ay.min(by) as u32,
+            ax.max(bx) as u32 + 1,
+            ay.max(by) as u32 + 1,
+        ]
+    }
+
+    /// An EXIF APP1 segment (marker and length included) that states only this orientation
+    /// (TIFF big-endian, IFD0 with the one entry), for an output whose blocks stay as the photo
+    /// stores them.
+    pub fn exif_segment(self) -> Vec<u8> {
+        let mut body = b"Exif\0\0MM\0\x2a\0\0\0\x08".to_vec();
+        body.extend_from_slice(&1u16.to_be_bytes()); // one entry
+        body.extend_from_slice(&0x0112u16.to_be_bytes()); // Orientation
+        body.extend_from_slice(&3u16.to_be_bytes()); // SHORT
+        body.extend_from_slice(&1u32.to_be_bytes()); // one value
+        body.extend_from_slice(&self.0.to_be_bytes());
+        body.extend_from_slice(&[0, 0]); // the value field's padding
+        body.extend_from_slice(&0u32.to_be_bytes()); // no next IFD
+        let mut seg = vec![0xFF, APP1];
+        seg.extend_from_slice(&((body.len() + 2) as u16).to_be_bytes());
+        seg.extend_from_slice(&body);
+        seg
+    }
+}
 
 /// The DCT basis, transposed: `[x][u] = C(u)/2 · cos((2x + 1)uπ/16)`, `C(0) = 1/√2` (T.81 A.3.3).
 fn basis_t() -> [[f32; 8]; 8] {
@@ -119,6 +198,7 @@ fn forward_dct(samples: &[[f32; 8]; 8], quant: &[u16; 64], basis_t: &[[f32; 8]; 
 fn code_mcu(
     p: &Parsed<'_>,
     image: &RgbImage,
+    orientation: Orientation,
     mx: usize,
     my: usize,
     basis: &[[f32; 8]; 8],
@@ -126,6 +206,7 @@ fn code_mcu(
     let (mw, mh) = p.mcu_px();
     let (x0, y0) = (mx * mw, my * mh);
     let (w, h) = (p.width, p.height);
+    let uw = image.width() as usize;
     let raw: &[u8] = image.as_raw();
     // The MCU's pixels in YCbCr (edge pixels repeated past the image, as encoders pad).
     let mut ycc = vec![[0f32; 3]; mw * mh];
@@ -133,7 +214,8 @@ fn code_mcu(
         let y = (y0 + dy).min(h - 1);
         for dx in 0..mw {
             let x = (x0 + dx).min(w - 1);
-            let o = (y * w + x) * 3;
+            let (ux, uy) = orientation.upright(x, y, w, h);
+            let o = (uy * uw + ux) * 3;
             let rgb = [
                 f32::from(raw[o]),
                 f32::from(raw[o + 1]),
@@ -397,14 +479,16 @@ fn pass(p: &Parsed<'_>, new_blocks: &NewBlocks, sink: Sink) -> Result<Sink, Spli
 }
 
 /// The photo's JPEG `original` with the blocks of every MCU that `touched(x0, y0, x1, y1)` says
-/// the composite changed (pixels `x0..x1 × y0..y1`) coded anew from `image`, the composite; every
-/// other block keeps its coefficients. `image` must be the JPEG's size, as stored.
+/// the composite changed (pixels `x0..x1 × y0..y1` of the upright image) coded anew from `image`,
+/// the upright composite; every other block keeps its coefficients. `orientation` is how the file
+/// stores the photo (its EXIF orientation); `image` must be the photo's upright size.
 pub fn splice(
     original: &[u8],
     image: &RgbImage,
+    orientation: Orientation,
     touched: impl Fn(u32, u32, u32, u32) -> bool,
 ) -> Result<Vec<u8>, SpliceError> {
-    splice_with(original, image, touched, true)
+    splice_with(original, image, orientation, touched, true)
 }
 
 /// [`splice`], trying the photo's own Huffman tables first when `own_tables`, else coding the
@@ -412,16 +496,18 @@ pub fn splice(
 fn splice_with(
     original: &[u8],
     image: &RgbImage,
+    orientation: Orientation,
     touched: impl Fn(u32, u32, u32, u32) -> bool,
     own_tables: bool,
 ) -> Result<Vec<u8>, SpliceError> {
     let p = parse(original)?;
-    if (image.width() as usize, image.height() as usize) != (p.width, p.height) {
+    let (uw, uh) = orientation.upright_size(p.width, p.height);
+    if (image.width() as usize, image.height() as usize) != (uw, uh) {
         return Err(SpliceError::Size {
             got_w: image.width(),
             got_h: image.height(),
-            want_w: p.width as u32,
-            want_h: p.height as u32,
+            want_w: uw as u32,
+            want_h: uh as u32,
         });
     }
     let (mcus_x, mcus_y) = p.mcus();
@@ -430,10 +516,10 @@ fn splice_with(
     let mut touched_mcus = Vec::new();
     for my in 0..mcus_y {
         for mx in 0..mcus_x {
-            let (x0, y0) = ((mx * mw) as u32, (my * mh) as u32);
-            let x1 = ((mx + 1) * mw).min(p.width) as u32;
-            let y1 = ((my + 1) * mh).min(p.height) as u32;
-            if touched(x0, y0, x1, y1) {
+            let (x1, y1) = (((mx + 1) * mw).min(p.width), ((my + 1) * mh).min(p.height));
+            let [ax, ay, bx, by] =
+                orientation.upright_rect(mx * mw, my * mh, x1, y1, p.width, p.height);
+            if touched(ax, ay, bx, by) {
                 touched_mcus.push((mx, my));
             }
         }
@@ -441,7 +527,10 @@ fn splice_with(
     // The new MCUs' DCTs, on two threads when there are many (a large prop at 12 MP: thousands).
     let code = |mcus: &[(usize, usize)]| -> Vec<(usize, Vec<[i16; 64]>)> {
         (mcus.iter())
-            .map(|&(mx, my)| (my * mcus_x + mx, code_mcu(&p, image, mx, my, &basis)))
+            .map(|&(mx, my)| {
+                let blocks = code_mcu(&p, image, orientation, mx, my, &basis);
+                (my * mcus_x + mx, blocks)
+            })
             .collect()
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -509,7 +598,14 @@ fn splice_with(
     };
     let mut out = Vec::with_capacity(original.len() + 1024);
     out.extend_from_slice(&[0xFF, SOI]);
+    // The orientation stays stated (after JFIF's APP0, which comes first where there is one).
+    let exif = (orientation != Orientation::UPRIGHT).then(|| orientation.exif_segment());
+    let mut exif_written = false;
     for s in &p.kept {
+        if !exif_written && s.get(1) != Some(&APP0) {
+            out.extend_from_slice(exif.as_deref().unwrap_or_default());
+            exif_written = true;
+        }
         out.extend_from_slice(s);
     }
     out.extend_from_slice(&tables);

@@ -38,7 +38,14 @@ fn encode(img: &RgbImage, s: &Settings) -> Vec<u8> {
     if s.optimized {
         // Tables optimal for this image's symbols, which lack codes for others (jpeg-encoder's
         // own optimised files have one scan per component, which the splice does not take).
-        out = splice_with(&out, &decode(&out), |_, _, _, _| false, false).unwrap();
+        out = splice_with(
+            &out,
+            &decode(&out),
+            Orientation::UPRIGHT,
+            |_, _, _, _| false,
+            false,
+        )
+        .unwrap();
     }
     out
 }
@@ -66,9 +73,12 @@ fn check(s: &Settings, w: u32, h: u32) {
             composite.put_pixel(x, y, image::Rgb([250, (x % 200) as u8, 30]));
         }
     }
-    let out = splice(&original, &composite, |x0, y0, x1, y1| {
-        overlaps([x0, y0, x1, y1], rect)
-    })
+    let out = splice(
+        &original,
+        &composite,
+        Orientation::UPRIGHT,
+        |x0, y0, x1, y1| overlaps([x0, y0, x1, y1], rect),
+    )
     .unwrap();
     let got = decode(&out);
     // Chroma subsampling factors: a decoder's interpolating chroma upsampling reads one chroma
@@ -127,7 +137,10 @@ fn check(s: &Settings, w: u32, h: u32) {
         "PSNR {psnr:.1} dB inside the changed rectangle"
     );
     // Nothing changed: the same pixels everywhere, and with the photo's own tables the same scan.
-    let same = splice(&original, &decoded, |_, _, _, _| false).unwrap();
+    let same = splice(&original, &decoded, Orientation::UPRIGHT, |_, _, _, _| {
+        false
+    })
+    .unwrap();
     assert_eq!(decode(&same), decoded);
     assert_eq!(same.len(), original.len());
 }
@@ -175,7 +188,7 @@ fn what_the_splice_does_not_handle_is_said() {
     e.set_progressive(true);
     e.encode(img.as_raw(), 64, 48, ColorType::Rgb).unwrap();
     assert!(matches!(
-        splice(&prog, &img, |_, _, _, _| true),
+        splice(&prog, &img, Orientation::UPRIGHT, |_, _, _, _| true),
         Err(SpliceError::Unsupported(_))
     ));
     let s = Settings {
@@ -186,15 +199,22 @@ fn what_the_splice_does_not_handle_is_said() {
     };
     let good = encode(&img, &s);
     assert!(matches!(
-        splice(&good, &photo(65, 48), |_, _, _, _| true),
+        splice(&good, &photo(65, 48), Orientation::UPRIGHT, |_, _, _, _| {
+            true
+        }),
         Err(SpliceError::Size { .. })
     ));
     assert!(matches!(
-        splice(&good[..good.len() / 2], &img, |_, _, _, _| true),
+        splice(
+            &good[..good.len() / 2],
+            &img,
+            Orientation::UPRIGHT,
+            |_, _, _, _| true
+        ),
         Err(SpliceError::Corrupt(_))
     ));
     assert!(matches!(
-        splice(b"not a jpeg", &img, |_, _, _, _| true),
+        splice(b"not a jpeg", &img, Orientation::UPRIGHT, |_, _, _, _| true),
         Err(SpliceError::Corrupt(_))
     ));
 }
@@ -207,8 +227,83 @@ fn app_segments_other_than_jfif_icc_and_adobe_are_dropped() {
     e.add_exif_metadata(b"Exif\0\0fake").unwrap();
     e.add_icc_profile(b"not really a profile").unwrap();
     e.encode(img.as_raw(), 32, 32, ColorType::Rgb).unwrap();
-    let out = splice(&bytes, &decode(&bytes), |_, _, _, _| false).unwrap();
+    let out = splice(
+        &bytes,
+        &decode(&bytes),
+        Orientation::UPRIGHT,
+        |_, _, _, _| false,
+    )
+    .unwrap();
     let has = |b: &[u8], what: &[u8]| b.windows(what.len()).any(|w| w == what);
     assert!(has(&bytes, b"Exif\0\0") && !has(&out, b"Exif\0\0"));
     assert!(has(&out, b"ICC_PROFILE"));
+}
+
+#[test]
+fn rotated_photos_are_spliced_in_their_stored_orientation() {
+    // A photo stored on its side with EXIF orientation 6 (turn 90° clockwise to view), as phones
+    // write portrait shots; the composite is upright, as the pipeline decodes it.
+    let stored = photo(96, 64);
+    let s = Settings {
+        sampling: SamplingFactor::F_2_2,
+        restart: None,
+        optimized: false,
+        grey: false,
+    };
+    let plain = encode(&stored, &s);
+    let tiff = Orientation(6).exif_segment();
+    // The same file with the orientation segment after SOI (it has no APP0 of its own to follow).
+    let original = [&plain[..2], &tiff[..], &plain[2..]].concat();
+    let upright_of = |bytes: &[u8]| {
+        let mut img = image::DynamicImage::ImageRgb8(decode(bytes));
+        let o = crate::io::exif::read_exif(bytes)
+            .unwrap()
+            .unwrap()
+            .orientation;
+        img.apply_orientation(image::metadata::Orientation::from_exif(o as u8).unwrap());
+        img.into_rgb8()
+    };
+    let upright = upright_of(&original);
+    assert_eq!(upright.dimensions(), (64, 96));
+    let mut composite = upright.clone();
+    let rect = [10u32, 50, 30, 70];
+    for y in rect[1]..rect[3] {
+        for x in rect[0]..rect[2] {
+            composite.put_pixel(x, y, image::Rgb([255, 0, 255]));
+        }
+    }
+    let out = splice(&original, &composite, Orientation(6), |x0, y0, x1, y1| {
+        overlaps([x0, y0, x1, y1], rect)
+    })
+    .unwrap();
+    // Viewed upright, the output is the composite where it changed and the photo elsewhere.
+    let got = upright_of(&out);
+    assert_eq!(got.dimensions(), (64, 96));
+    let (mut near, mut same) = (0, 0);
+    for (x, y, p) in got.enumerate_pixels() {
+        // 16 px MCUs in stored pixels, one chroma sample (2 px) of blending beyond them.
+        let grown = [
+            rect[0].saturating_sub(18),
+            rect[1].saturating_sub(18),
+            rect[2] + 18,
+            rect[3] + 18,
+        ];
+        if overlaps([x, y, x + 1, y + 1], grown) {
+            near += 1;
+        } else {
+            assert_eq!(p, upright.get_pixel(x, y), "({x}, {y})");
+            same += 1;
+        }
+        // Inside the rectangle, away from its edge (4:2:0 chroma averages 2 × 2 pixels there).
+        let inner = [rect[0] + 2, rect[1] + 2, rect[2] - 2, rect[3] - 2];
+        if overlaps([x, y, x + 1, y + 1], inner) {
+            let c = composite.get_pixel(x, y);
+            let d: i32 = (0..3)
+                .map(|k| (i32::from(p[k]) - i32::from(c[k])).abs())
+                .max()
+                .unwrap();
+            assert!(d < 60, "({x}, {y}): {p:?} for {c:?}");
+        }
+    }
+    assert!(near > 0 && same > 1000);
 }
