@@ -307,3 +307,59 @@ fn rotated_photos_are_spliced_in_their_stored_orientation() {
     }
     assert!(near > 0 && same > 1000);
 }
+
+#[test]
+fn corrupt_files_are_refused_or_spliced_never_a_panic() {
+    // Deterministic mutations of valid files (bytes flipped, cut short, segments repeated): the
+    // splice must return, Ok or Err, whatever the bytes (library code does not panic).
+    let img = photo(72, 40);
+    let files: Vec<Vec<u8>> = [
+        (SamplingFactor::F_2_2, Some(3), false),
+        (SamplingFactor::F_1_1, None, true),
+        (SamplingFactor::F_2_1, Some(1), false),
+    ]
+    .into_iter()
+    .map(|(sampling, restart, optimized)| {
+        let s = Settings {
+            sampling,
+            restart,
+            optimized,
+            grey: false,
+        };
+        encode(&img, &s)
+    })
+    .collect();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let (mut ok, mut refused) = (0, 0);
+    for i in 0..600 {
+        let mut f = files[i % files.len()].clone();
+        match next() % 3 {
+            0 => {
+                for _ in 0..1 + next() % 4 {
+                    let at = (next() as usize) % f.len();
+                    f[at] ^= 1 << (next() % 8);
+                }
+            }
+            1 => f.truncate((next() as usize) % f.len()),
+            _ => {
+                let at = 2 + (next() as usize) % (f.len() / 4);
+                let piece = f[at..at + 40.min(f.len() - at)].to_vec();
+                f.splice(at..at, piece);
+            }
+        }
+        let touched =
+            |x0: u32, y0: u32, x1: u32, y1: u32| overlaps([x0, y0, x1, y1], [20, 10, 40, 30]);
+        match splice(&f, &img, Orientation::UPRIGHT, touched) {
+            Ok(_) => ok += 1,
+            Err(_) => refused += 1,
+        }
+    }
+    // Both outcomes occur: bit flips in the entropy data mostly still splice.
+    assert!(ok > 0 && refused > 0, "ok {ok}, refused {refused}");
+}
