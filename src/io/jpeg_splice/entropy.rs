@@ -120,6 +120,8 @@ pub struct BitReader<'a> {
     bits: u32,
     /// Set once the reader has reached a marker.
     at_marker: bool,
+    /// Zero bytes put in the buffer past a marker or the data's end (not in the stream).
+    padding: u32,
 }
 
 impl<'a> BitReader<'a> {
@@ -130,7 +132,27 @@ impl<'a> BitReader<'a> {
             acc: 0,
             bits: 0,
             at_marker: false,
+            padding: 0,
         }
+    }
+
+    /// Where the next unread bit is: the offset of its byte in the data, how many of that byte's
+    /// (top) bits are read already, and the byte's value; `None` if the reader has read into
+    /// the zeros past a marker. (The byte is found by walking back over the buffered bytes: in
+    /// entropy-coded data every 0xFF is followed by a stuffed 0x00.)
+    pub fn resume_point(&self) -> Option<(usize, u32, u8)> {
+        let real = self.bits.checked_sub(8 * self.padding)?;
+        let mut back = real.div_ceil(8);
+        let mut at = self.pos;
+        while back > 0 {
+            at = at.checked_sub(1)?;
+            if self.data.get(at) == Some(&0x00) && at > 0 && self.data.get(at - 1) == Some(&0xFF) {
+                at -= 1;
+            }
+            back -= 1;
+        }
+        let read = (8 - real % 8) % 8;
+        Some((at, read, self.data.get(at).copied().unwrap_or(0)))
     }
 
     fn fill(&mut self) {
@@ -150,23 +172,26 @@ impl<'a> BitReader<'a> {
             }
         }
         while self.bits <= 56 {
-            let mut byte = 0u8;
+            let mut byte = None;
             if !self.at_marker && self.pos < self.data.len() {
                 let b = self.data[self.pos];
                 if b == 0xFF {
                     match self.data.get(self.pos + 1) {
                         Some(0x00) => {
-                            byte = 0xFF;
+                            byte = Some(0xFF);
                             self.pos += 2;
                         }
                         _ => self.at_marker = true,
                     }
                 } else {
-                    byte = b;
+                    byte = Some(b);
                     self.pos += 1;
                 }
             }
-            self.acc |= u64::from(byte) << (56 - self.bits);
+            if byte.is_none() {
+                self.padding += 1;
+            }
+            self.acc |= u64::from(byte.unwrap_or(0)) << (56 - self.bits);
             self.bits += 8;
         }
     }
@@ -275,6 +300,7 @@ impl<'a> BitReader<'a> {
         self.acc = 0;
         self.bits = 0;
         self.at_marker = false;
+        self.padding = 0;
         // Fill bytes (0xFF) may precede the marker.
         while self.data.get(self.pos) == Some(&0xFF) && self.data.get(self.pos + 1) == Some(&0xFF) {
             self.pos += 1;
@@ -375,6 +401,14 @@ impl BitWriter {
             acc: 0,
             bits: 0,
         }
+    }
+
+    /// Starts the output with `copied`, a stretch of the photo's coded data taken as it is,
+    /// and the top `read` bits of `byte`, the byte it stops in ([`BitReader::resume_point`]).
+    pub fn resume(&mut self, copied: &[u8], read: u32, byte: u8) {
+        self.out.extend_from_slice(copied);
+        self.acc = u64::from(byte) >> (8 - read.min(8));
+        self.bits = read;
     }
 
     /// Codes one block (`mask`: its [`nonzero_mask`]); a symbol without a code is an error (the

@@ -278,7 +278,8 @@ enum Sink {
 /// A class's encoding tables by id (`None`: the id is not used).
 type Encoders = [Option<entropy::Encoder>; 4];
 
-/// An output block, or a restart, as the decoding side hands them to the coding side.
+/// An output block, a restart, or the photo's coded data up to here taken as it is, as the
+/// decoding side hands them to the coding side.
 #[derive(Clone, Copy)]
 enum Item {
     Block {
@@ -287,6 +288,15 @@ enum Item {
         coefs: [i16; 64],
     },
     Restart,
+    /// The scan's bytes before `end` and the top `read` bits of the byte at `end` (`byte`);
+    /// the next restart's index and the DC predictions there (at most four components).
+    Copied {
+        end: usize,
+        read: u8,
+        byte: u8,
+        rst: u8,
+        pred: [i32; 4],
+    },
 }
 
 /// The blocks of a new MCU, by MCU index (row-major).
@@ -302,10 +312,13 @@ const MIN_PARALLEL_BLOCKS: usize = 4096;
 const MIN_PARALLEL_MCUS: usize = 256;
 
 /// Decodes the scan and hands `emit` each output block (the MCU's new block where `new_blocks`
-/// has it) and each restart, in order; `emit` returns `false` to stop.
+/// has it) and each restart, in order; `emit` returns `false` to stop. The MCUs before
+/// `copy_before` (none of them new) are handed over as one [`Item::Copied`] of the photo's own
+/// coded bytes instead: coded with the photo's tables they would come out as those bytes.
 fn decode_scan(
     p: &Parsed<'_>,
     new_blocks: &NewBlocks,
+    copy_before: usize,
     mut emit: impl FnMut(Item) -> bool,
 ) -> Result<(), SpliceError> {
     let table = |t: &[Option<HuffSpec>; 4], i: usize| -> Result<entropy::Decoder, SpliceError> {
@@ -324,14 +337,42 @@ fn decode_scan(
     let mut pred = vec![0i32; p.comps.len()];
     let mut block = [0i16; 64];
     let mut rst = 0u8;
-    for m in 0..mcus_x * mcus_y {
+    let total = mcus_x * mcus_y;
+    let copied = |reader: &BitReader<'_>, rst: u8, pred: &[i32]| -> Result<Item, SpliceError> {
+        let (end, read, byte) = reader
+            .resume_point()
+            .ok_or_else(|| corrupt("the scan's data ends inside an MCU"))?;
+        let mut at = [0i32; 4];
+        at[..pred.len()].copy_from_slice(pred);
+        Ok(Item::Copied {
+            end,
+            read: read as u8,
+            byte,
+            rst,
+            pred: at,
+        })
+    };
+    for m in 0..total {
         if p.restart > 0 && m > 0 && m % p.restart == 0 {
             reader.restart(rst)?;
             rst = (rst + 1) & 7;
             pred.iter_mut().for_each(|v| *v = 0);
-            if !emit(Item::Restart) {
+            if m > copy_before && !emit(Item::Restart) {
                 return Ok(());
             }
+        }
+        if m == copy_before && !emit(copied(&reader, rst, &pred)?) {
+            return Ok(());
+        }
+        if m < copy_before {
+            for (ci, c) in p.comps.iter().enumerate() {
+                let (bw, bh) = p.blocks_per_mcu(c);
+                for _ in 0..bw * bh {
+                    let (dc, ac) = (&decoders[ci].0, &decoders[ci].1);
+                    reader.block(dc, ac, &mut pred[ci], &mut block)?;
+                }
+            }
+            continue;
         }
         let replaced = new_blocks.get(&m);
         let mut k = 0;
@@ -359,12 +400,16 @@ fn decode_scan(
             }
         }
     }
+    if copy_before >= total {
+        emit(copied(&reader, rst, &pred)?);
+    }
     Ok(())
 }
 
 /// The coding side of a pass: the output's DC predictions and restarts, and the sink.
 struct Consumer<'a> {
     comps: &'a [Component],
+    scan: &'a [u8],
     pred: Vec<i32>,
     rst: u8,
     sink: Sink,
@@ -373,6 +418,24 @@ struct Consumer<'a> {
 impl Consumer<'_> {
     fn take(&mut self, item: &Item) -> Result<(), SpliceError> {
         match *item {
+            Item::Copied {
+                end,
+                read,
+                byte,
+                rst,
+                pred,
+            } => {
+                if let Sink::Code { writer, .. } = &mut self.sink {
+                    let copied = self
+                        .scan
+                        .get(..end)
+                        .ok_or_else(|| corrupt("a copy past the scan"))?;
+                    writer.resume(copied, u32::from(read), byte);
+                }
+                self.rst = rst;
+                let n = self.pred.len();
+                self.pred.copy_from_slice(&pred[..n]);
+            }
             Item::Restart => {
                 if let Sink::Code { writer, .. } = &mut self.sink {
                     writer.restart(self.rst);
@@ -413,9 +476,15 @@ impl Consumer<'_> {
 
 /// One pass over the scan into `sink`: decoding on this thread and coding on a second one for a
 /// large scan (the two halves take about as long), else both here.
-fn pass(p: &Parsed<'_>, new_blocks: &NewBlocks, sink: Sink) -> Result<Sink, SpliceError> {
+fn pass(
+    p: &Parsed<'_>,
+    new_blocks: &NewBlocks,
+    copy_before: usize,
+    sink: Sink,
+) -> Result<Sink, SpliceError> {
     let mut consumer = Consumer {
         comps: &p.comps,
+        scan: p.scan,
         pred: vec![0; p.comps.len()],
         rst: 0,
         sink,
@@ -434,11 +503,13 @@ fn pass(p: &Parsed<'_>, new_blocks: &NewBlocks, sink: Sink) -> Result<Sink, Spli
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     if blocks < MIN_PARALLEL_BLOCKS || cores < 2 {
         let mut failed = None;
-        decode_scan(p, new_blocks, |item| match consumer.take(&item) {
-            Ok(()) => true,
-            Err(e) => {
-                failed = Some(e);
-                false
+        decode_scan(p, new_blocks, copy_before, |item| {
+            match consumer.take(&item) {
+                Ok(()) => true,
+                Err(e) => {
+                    failed = Some(e);
+                    false
+                }
             }
         })?;
         return match failed {
@@ -457,7 +528,7 @@ fn pass(p: &Parsed<'_>, new_blocks: &NewBlocks, sink: Sink) -> Result<Sink, Spli
             Ok(consumer.sink)
         });
         let mut chunk = Vec::with_capacity(CHUNK_ITEMS);
-        let decoded = decode_scan(p, new_blocks, |item| {
+        let decoded = decode_scan(p, new_blocks, copy_before, |item| {
             chunk.push(item);
             if chunk.len() < CHUNK_ITEMS {
                 return true;
@@ -559,17 +630,20 @@ fn splice_with(
                 Box::new([mk(&ac[0])?, mk(&ac[1])?, mk(&ac[2])?, mk(&ac[3])?]),
             ))
         };
-    let coded = |dc, ac| {
+    let coded = |dc, ac, copy_before| {
         let sink = Sink::Code {
             writer: BitWriter::new(p.scan.len() + p.scan.len() / 8),
             dc,
             ac,
         };
-        pass(&p, &new_blocks, sink).map(writer_bytes)
+        pass(&p, &new_blocks, copy_before, sink).map(writer_bytes)
     };
     let (dc, ac) = encoders(&p.dc, &p.ac)?;
     let first = if own_tables {
-        coded(dc, ac)
+        // With the photo's own tables, the MCUs before the first new one are its own bytes.
+        let (mx, my) = p.mcus();
+        let first_new = new_blocks.keys().copied().min().unwrap_or(mx * my);
+        coded(dc, ac, first_new)
     } else {
         Err(SpliceError::MissingCode)
     };
@@ -580,7 +654,7 @@ fn splice_with(
                 dc: Box::new([[0; 256]; 4]),
                 ac: Box::new([[0; 256]; 4]),
             };
-            let Sink::Count { dc: dcc, ac: acc } = pass(&p, &new_blocks, count)? else {
+            let Sink::Count { dc: dcc, ac: acc } = pass(&p, &new_blocks, 0, count)? else {
                 return Err(corrupt("internal: the count pass lost its counts"));
             };
             let used_dc: Vec<usize> = p.comps.iter().map(|c| c.td).collect();
@@ -592,7 +666,7 @@ fn splice_with(
             let dcs = [0, 1, 2, 3].map(|i| spec(&dcc, &used_dc, i));
             let acs = [0, 1, 2, 3].map(|i| spec(&acc, &used_ac, i));
             let (dc, ac) = encoders(&dcs, &acs)?;
-            (dht_segment(&dcs, &acs), coded(dc, ac)?)
+            (dht_segment(&dcs, &acs), coded(dc, ac, 0)?)
         }
         Err(e) => return Err(e),
     };

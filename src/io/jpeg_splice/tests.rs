@@ -143,6 +143,28 @@ fn check(s: &Settings, w: u32, h: u32) {
     .unwrap();
     assert_eq!(decode(&same), decoded);
     assert_eq!(same.len(), original.len());
+    // Its coded data is the photo's, byte for byte (copied, or coded again with the same tables).
+    let scan = |b: &[u8]| {
+        let i = b.windows(2).position(|w| w == [0xFF, 0xDA]).unwrap();
+        let len = usize::from(u16::from_be_bytes([b[i + 2], b[i + 3]]));
+        b[i + 2 + len..].to_vec()
+    };
+    assert!(
+        scan(&same) == scan(&original),
+        "the untouched splice's scan differs"
+    );
+    // And with the photo's own tables (which have every code: the standard ones), a splice's
+    // coded data starts with the photo's up to the first new MCU.
+    let (a, b) = (scan(&out), scan(&original));
+    let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    let first_row = (rect[1] / mh) as usize;
+    assert!(
+        s.optimized
+            || first_row == 0
+            || common * 4 > b.len() * first_row / (h as usize / mh as usize + 1),
+        "only {common} of {} bytes in common before the first new MCU row {first_row}",
+        b.len()
+    );
 }
 
 #[test]
