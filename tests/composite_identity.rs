@@ -49,17 +49,15 @@ fn mcu_size(jpeg: &[u8]) -> (u32, u32) {
     (8 * h, 8 * v)
 }
 
-#[test]
-fn jpeg_output_keeps_the_photos_blocks_outside_prop_and_shadow() {
-    let dir = scratch("identity-jpeg");
-    let out = dir.join("out.jpg");
-    let frame = insert_demo(&out);
-    let photo = root().join("assets/demo/vtest.jpg");
-    let bytes = std::fs::read(&photo).unwrap();
-    let (mw, mh) = mcu_size(&bytes);
-    assert_eq!((mw, mh), (8, 8), "the demo photo is 4:4:4");
-    let input = image::load_from_memory(&bytes).unwrap().to_rgb8();
-    let output = image::open(&out).unwrap().to_rgb8();
+/// Checks `output` against `input` block by block (`mw × mh` blocks): a block may decode to
+/// other pixels only where the frame draws prop or shadow in it. Returns the blocks with prop or
+/// shadow, those that changed, and all blocks.
+fn check_blocks(
+    frame: &svm_insert::render::Frame,
+    input: &image::RgbImage,
+    output: &image::RgbImage,
+    (mw, mh): (u32, u32),
+) -> (usize, usize, usize) {
     assert_eq!(input.dimensions(), output.dimensions());
     let (w, h) = input.dimensions();
     let (mut touched, mut changed) = (0usize, 0usize);
@@ -83,9 +81,23 @@ fn jpeg_output_keeps_the_photos_blocks_outside_prop_and_shadow() {
         touched > 20 && changed > 20,
         "touched {touched}, changed {changed} blocks"
     );
+    (touched, changed, (w.div_ceil(mw) * h.div_ceil(mh)) as usize)
+}
+
+#[test]
+fn jpeg_output_keeps_the_photos_blocks_outside_prop_and_shadow() {
+    let dir = scratch("identity-jpeg");
+    let out = dir.join("out.jpg");
+    let frame = insert_demo(&out);
+    let photo = root().join("assets/demo/vtest.jpg");
+    let bytes = std::fs::read(&photo).unwrap();
+    let (mw, mh) = mcu_size(&bytes);
+    assert_eq!((mw, mh), (8, 8), "the demo photo is 4:4:4");
+    let input = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let output = image::open(&out).unwrap().to_rgb8();
+    let (touched, changed, blocks) = check_blocks(&frame, &input, &output, (mw, mh));
     println!(
-        "{touched} of {} blocks hold prop or shadow, {changed} decode to other pixels than the input's",
-        w.div_ceil(mw) * h.div_ceil(mh)
+        "{touched} of {blocks} blocks hold prop or shadow, {changed} decode to other pixels than the input's"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -133,26 +145,7 @@ fn a_photo_stored_on_its_side_is_spliced_as_stored() {
         image::load_from_memory(&out_bytes).unwrap().width(),
         u32::from(w)
     );
-    let (mut touched, mut changed) = (0usize, 0usize);
-    for by in (0..input.height()).step_by(8) {
-        for bx in (0..input.width()).step_by(8) {
-            let drawn = (by..by + 8).any(|y| {
-                (bx..bx + 8).any(|x| frame.prop_at(x, y)[3] > 0.0 || frame.shadow_at(x, y) > 0.0)
-            });
-            let differs = (by..by + 8)
-                .any(|y| (bx..bx + 8).any(|x| input.get_pixel(x, y) != output.get_pixel(x, y)));
-            touched += usize::from(drawn);
-            changed += usize::from(differs);
-            assert!(
-                drawn || !differs,
-                "block at ({bx}, {by}) changed without prop or shadow in it"
-            );
-        }
-    }
-    assert!(
-        touched > 20 && changed > 20,
-        "touched {touched}, changed {changed} blocks"
-    );
+    check_blocks(&frame, &input, &output, (8, 8));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
