@@ -340,6 +340,21 @@ fn psnr(a: &image::RgbImage, b: &image::RgbImage) -> f64 {
     10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
 }
 
+/// Runs `write` `runs` times: its median ms, the last JPEG it wrote, and that JPEG decoded.
+fn timed_jpeg(runs: usize, write: impl Fn() -> Vec<u8>) -> (f64, Vec<u8>, image::RgbImage) {
+    let mut times = Vec::new();
+    let mut bytes = Vec::new();
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        bytes = write();
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let back = image::load_from_memory(&bytes)
+        .unwrap_or_else(|e| fail(e.to_string()))
+        .to_rgb8();
+    (median(&mut times), bytes, back)
+}
+
 /// The output JPEG encoder against the `image` crate's, on `img`: median ms, size, PSNR.
 fn compare_jpeg_encoders(name: &str, img: &image::RgbImage, runs: usize) -> Vec<String> {
     let mut lines = Vec::new();
@@ -357,19 +372,9 @@ fn compare_jpeg_encoders(name: &str, img: &image::RgbImage, runs: usize) -> Vec<
         ("image crate JpegEncoder", image_crate),
         ("svm_insert::io::encode_image (jpeg-encoder)", ours),
     ] {
-        let mut times = Vec::new();
-        let mut bytes = Vec::new();
-        for _ in 0..runs {
-            let t0 = Instant::now();
-            bytes = enc(img);
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
-        }
-        let back = image::load_from_memory(&bytes)
-            .unwrap_or_else(|e| fail(e.to_string()))
-            .to_rgb8();
+        let (ms, bytes, back) = timed_jpeg(runs, || enc(img));
         lines.push(format!(
-            "| {name} | {label} | {:.1} | {} | {:.2} |",
-            median(&mut times),
+            "| {name} | {label} | {ms:.1} | {} | {:.2} |",
             bytes.len() / 1000,
             psnr(img, &back)
         ));
@@ -440,19 +445,9 @@ fn compare_output_paths(name: &str, jpeg: &[u8], runs: usize) -> Vec<String> {
     };
     let mut lines = Vec::new();
     for (label, write) in paths {
-        let mut times = Vec::new();
-        let mut bytes = Vec::new();
-        for _ in 0..runs {
-            let t0 = Instant::now();
-            bytes = write(&composite);
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
-        }
-        let back = image::load_from_memory(&bytes)
-            .unwrap_or_else(|e| fail(e.to_string()))
-            .to_rgb8();
+        let (ms, bytes, back) = timed_jpeg(runs, || write(&composite));
         lines.push(format!(
-            "| {name} | {label} | {:.1} | {} | {} outside the changed blocks |",
-            median(&mut times),
+            "| {name} | {label} | {ms:.1} | {} | {} outside the changed blocks |",
             bytes.len() / 1000,
             outside(&composite, &back)
         ));

@@ -641,8 +641,7 @@ fn splice_with(
     let (dc, ac) = encoders(&p.dc, &p.ac)?;
     let first = if own_tables {
         // With the photo's own tables, the MCUs before the first new one are its own bytes.
-        let (mx, my) = p.mcus();
-        let first_new = new_blocks.keys().copied().min().unwrap_or(mx * my);
+        let first_new = new_blocks.keys().copied().min().unwrap_or(mcus_x * mcus_y);
         coded(dc, ac, first_new)
     } else {
         Err(SpliceError::MissingCode)
