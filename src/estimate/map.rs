@@ -12,7 +12,7 @@
 
 use crate::camera;
 
-use super::knowledge::{knowledge_value, EstimateOptions, HeightPrior, Knowledge};
+use super::knowledge::{knowledge_value, EstimateOptions, HeightPrior, Knowledge, Source};
 
 /// Camera height prior when unknown: log-normal with this median (metres): photos are most often
 /// taken at a standing person's eye level.
@@ -376,6 +376,26 @@ pub(super) fn golden(
     }
 }
 
+/// Whether the MAP search moves the focal: when it is unknown or only the broad prior's, not when
+/// it was measured (vanishing points, EXIF) or given. The boxes of objects standing on the ground
+/// inform the focal only through second-order terms of the pitch (to first order the implied
+/// height ratio `(v_b − v_t)/(v_b − v_h)` does not depend on it), so letting them move a measured
+/// focal moved it along the direction the data barely constrain, wherever the other terms pulled
+/// the camera height: on the demo's camera, 7.07 m up (PETS 2009's calibration of that view), the
+/// eye-level prior shortened the lines' focal by 7–16 % over three frames and set the camera
+/// 0.7–2.4 m low (README, **Real photos**). Its uncertainty still counts in the reported sigmas
+/// ([`solve_map`]'s Laplace approximation keeps it free).
+fn focal_searched(focal: Knowledge) -> bool {
+    match focal {
+        Knowledge::Fixed { .. } => false,
+        Knowledge::Prior { source, .. } => !matches!(
+            source,
+            Source::VanishingPoints | Source::Exif | Source::User
+        ),
+        Knowledge::Unknown => true,
+    }
+}
+
 /// A solved camera: angles, focal, height and their sigmas (pitch rad, focal px, height m).
 pub(super) struct Solution {
     pub(super) pitch: f64,
@@ -391,7 +411,7 @@ pub(super) fn solve_map(problem: &Problem, image_height: f64) -> Solution {
     let focal_of_vfov = |v: f64| 0.5 * image_height / (0.5 * v).tan();
     let pitch_free =
         problem.horizon_row.is_none() && !matches!(problem.pitch, Knowledge::Fixed { .. });
-    let focal_free = !matches!(problem.focal, Knowledge::Fixed { .. });
+    let focal_free = focal_searched(problem.focal);
     let pitch0 = knowledge_value(problem.pitch).unwrap_or(0.0);
     let focal0 =
         knowledge_value(problem.focal).unwrap_or_else(|| focal_of_vfov(VFOV_PRIOR_MEAN_RAD));
@@ -455,10 +475,11 @@ pub(super) fn solve_map(problem: &Problem, image_height: f64) -> Solution {
     let pitch = problem.effective_pitch(best.0, focal);
     let (h, _) = problem.profile(pitch, focal, &mut buf);
 
-    // Laplace approximation over the free coordinates (pitch, ln f, ln h).
+    // Laplace approximation over the free coordinates (pitch, ln f, ln h); a measured focal,
+    // held in the search, is still uncertain by its prior.
     let free = [
         pitch_free,
-        focal_free,
+        !matches!(problem.focal, Knowledge::Fixed { .. }),
         !matches!(problem.height, Knowledge::Fixed { .. }),
     ];
     let x0 = [pitch, focal.ln(), h.ln()];

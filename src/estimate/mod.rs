@@ -620,6 +620,65 @@ mod tests {
     }
 
     #[test]
+    fn a_measured_focal_is_held_by_the_boxes() {
+        // An elevated camera (7 m, pitched 16°) with people at several depths whose heights
+        // scatter as real people's do; the lines measured its focal 10 % short. The boxes carry
+        // almost no information on the focal: they must not move a measured one (the eye-level
+        // prior would pull it, and the camera height with it, toward a lower camera), while a
+        // focal known only from the broad prior still moves.
+        let f = camera::focal_from_vfov(27f64.to_radians(), 576.0).unwrap();
+        let cam = Camera::new(768.0, 576.0, f, 16f64.to_radians(), 0.0, 7.0).unwrap();
+        let objs = scene(
+            &cam,
+            &[
+                (15.0, -1.0, 1.78),
+                (18.0, 2.0, 1.66),
+                (21.0, -3.0, 1.80),
+                (24.0, 1.0, 1.62),
+                (17.0, 4.0, 1.75),
+            ],
+        );
+        assert_eq!(objs.len(), 5);
+        let measured = 0.9 * f;
+        let pitch = Knowledge::Prior {
+            mean: 17f64.to_radians(),
+            sigma: 2f64.to_radians(),
+            source: Source::VanishingPoints,
+        };
+        let with_focal = |focal_px: Knowledge| {
+            let known = CameraKnowledge {
+                pitch,
+                roll: fixed(0.0),
+                focal_px,
+                ..Default::default()
+            };
+            estimate(768.0, 576.0, &objs, &known, &EstimateOptions::default()).unwrap()
+        };
+        let prior = |source: Source| Knowledge::Prior {
+            mean: measured,
+            sigma: 0.15 * measured,
+            source,
+        };
+        let held = with_focal(prior(Source::VanishingPoints));
+        // (held exactly: the search runs in ln f)
+        assert!((held.camera.camera.focal_px / measured - 1.0).abs() < 1e-12);
+        assert!(held.camera.focal_sigma_px > 0.0);
+        let exif = with_focal(prior(Source::Exif));
+        assert!((exif.camera.camera.focal_px / measured - 1.0).abs() < 1e-12);
+        // The same numbers as only the broad prior's: the search moves the focal.
+        let free = with_focal(prior(Source::Prior));
+        assert!(
+            (free.camera.camera.focal_px - measured).abs() > 0.01 * measured,
+            "{}",
+            free.camera.camera.focal_px
+        );
+        // Held, the focal's uncertainty still widens the camera height's.
+        let exact = with_focal(fixed(measured));
+        assert!((exact.camera.camera.height_m - held.camera.camera.height_m).abs() < 1e-9);
+        assert!(held.camera.height_sigma_m > exact.camera.height_sigma_m);
+    }
+
+    #[test]
     fn roll_is_rectified() {
         let f = camera::focal_from_vfov(50f64.to_radians(), 1080.0).unwrap();
         let cam = Camera::new(1920.0, 1080.0, f, 0.15, 8f64.to_radians(), 2.0).unwrap();
