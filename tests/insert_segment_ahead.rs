@@ -1,6 +1,6 @@
-//! The main command segments the people who may stand in front of the props beside the render
-//! (`Inserter::render_and_segment`); its composite is the one the composite's own segmentation
-//! gives, byte for byte.
+//! The main command segments the people who may stand in front of the props, and measures the
+//! photo's edges and noise around them, beside the render (`Inserter::render_and_segment`); its
+//! composite is the one the composite's own segmentation and measurement give, byte for byte.
 
 mod common;
 
@@ -30,11 +30,11 @@ fn masks_made_beside_the_render_give_the_same_composite() {
     let ahead = dir.join("ahead.png");
     opts.output = Some(ahead.clone());
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
-    let ((frame, ms), early) = inserter.render_and_segment(&p).unwrap();
-    assert!(early.is_some(), "a person stands in front of a chair");
+    let ((frame, ms), made) = inserter.render_and_segment(&p).unwrap();
+    assert!(made.has_masks(), "a person stands in front of a chair");
     let occluded = inserter.composite(&p, &frame).unwrap().occlusion.is_some();
     assert!(occluded, "the composite occludes the chair");
-    inserter.finish_with(p, &frame, ms, early).unwrap();
+    inserter.finish_with(p, &frame, ms, made).unwrap();
 
     let after = dir.join("after.png");
     opts.output = Some(after.clone());
@@ -53,7 +53,7 @@ fn nobody_in_front_of_the_props_loads_no_network() {
     opts.output = Some(dir.join("out.png"));
     let inserter = Inserter::new().unwrap();
     let p = inserter.prepare(&opts, JobOptions::default()).unwrap();
-    let (_, early) = inserter.render_and_segment(&p).unwrap();
-    assert!(early.is_none(), "chairs beside people: no candidate");
+    let (_, made) = inserter.render_and_segment(&p).unwrap();
+    assert!(!made.has_masks(), "chairs beside people: no candidate");
     let _ = std::fs::remove_dir_all(&dir);
 }

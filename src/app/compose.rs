@@ -120,6 +120,30 @@ pub struct EarlyMasks {
     masks: Vec<PersonMask>,
 }
 
+/// What the composite reads of the photo alone, made while the GPU renders the frame
+/// ([`Inserter::render_and_segment`](super::insert::Inserter::render_and_segment)): the masks of
+/// [`segment_ahead`] and the photo's edges and noise around the props ([`edges_ahead`]). The
+/// composite made with it is the one made without.
+#[derive(Debug, Default)]
+pub struct Ahead {
+    pub(super) masks: Option<EarlyMasks>,
+    pub(super) edges: Option<look::PhotoEdges>,
+}
+
+impl Ahead {
+    /// Whether people's masks were made (someone may stand in front of a prop).
+    pub fn has_masks(&self) -> bool {
+        self.masks.is_some()
+    }
+}
+
+/// The photo's side of the look around the job's props ([`look::PhotoEdges`]), which needs no
+/// frame: the main command measures it beside the render.
+pub fn edges_ahead(p: &Prepared) -> Result<look::PhotoEdges> {
+    let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
+    Ok(look::PhotoEdges::measure(&p.photo, &boxes))
+}
+
 /// The masks of every person that can stand in front of a prop, made before the frame is rendered
 /// (the main command runs this beside the render: the segmentation is CPU work and the render
 /// leaves a core idle for much of its time). `None` when there is no candidate (the network is
@@ -209,17 +233,17 @@ pub struct Composited {
 /// by nearer people, over the photo (the shadow tinted as the job's light says), with the photo's
 /// grain on the props.
 pub fn composite_job(cache: &PropCache, p: &Prepared, frame: &Frame) -> Result<Composited> {
-    composite_job_with(cache, p, frame, None)
+    composite_job_with(cache, p, frame, Ahead::default())
 }
 
-/// [`composite_job`] with the people's masks of [`segment_ahead`], if they were made.
+/// [`composite_job`] with what was made of the photo beside the render ([`Ahead`]).
 pub fn composite_job_with(
     cache: &PropCache,
     p: &Prepared,
     frame: &Frame,
-    early: Option<EarlyMasks>,
+    ahead: Ahead,
 ) -> Result<Composited> {
-    let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, early)?;
+    let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, ahead)?;
     let weights = p.light.shadow_weights;
     composited_onto(p.photo.clone(), weights, look, frame, occlusion)
 }
@@ -231,9 +255,9 @@ pub fn composite_job_into(
     cache: &PropCache,
     p: &mut Prepared,
     frame: &Frame,
-    early: Option<EarlyMasks>,
+    ahead: Ahead,
 ) -> Result<Composited> {
-    let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, early)?;
+    let (look, frame, occlusion) = measure_and_occlude(cache, p, frame, ahead)?;
     let weights = p.light.shadow_weights;
     composited_onto(
         std::mem::take(&mut p.photo),
@@ -250,12 +274,15 @@ fn measure_and_occlude(
     cache: &PropCache,
     p: &Prepared,
     frame: &Frame,
-    early: Option<EarlyMasks>,
+    ahead: Ahead,
 ) -> Result<(Look, Frame, Option<Occlusion>)> {
-    let boxes: Vec<[f64; 4]> = prop_extents(p)?.iter().map(|e| e.bbox_px).collect();
-    let look = timing::time("look-measure", || look::measure(&p.photo, frame, &boxes));
+    let edges = match ahead.edges {
+        Some(e) => e,
+        None => timing::time("look-photo", || edges_ahead(p))?,
+    };
+    let look = timing::time("look-measure", || edges.look(frame));
     let frame = timing::time("look-blur", || look::blur_frame(frame, look.blur_sigma_px));
-    let occlusion = timing::time("occlusion", || occlusion(cache, p, &frame, early))?;
+    let occlusion = timing::time("occlusion", || occlusion(cache, p, &frame, ahead.masks))?;
     Ok((look, frame, occlusion))
 }
 

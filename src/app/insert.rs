@@ -636,23 +636,29 @@ impl Inserter {
         Ok((frame, ms(t0)))
     }
 
-    /// [`Inserter::render`], with the masks of the people who may stand in front of the props
-    /// segmented meanwhile on a second thread ([`super::compose::segment_ahead`]: CPU work, while
-    /// the render leaves a core idle much of the time). A failed segmentation is left for the
-    /// composite to redo and report.
+    /// [`Inserter::render`], with what the composite reads of the photo alone made meanwhile on
+    /// other threads ([`super::compose::Ahead`]: the masks of the people who may stand in front
+    /// of the props, [`super::compose::segment_ahead`], and the photo's edges and noise around
+    /// them, [`super::compose::edges_ahead`]): CPU work, while the render leaves a core idle
+    /// much of the time. What fails there is left for the composite to redo and report.
     pub fn render_and_segment(
         &self,
         p: &Prepared,
-    ) -> Result<((Frame, f64), Option<super::compose::EarlyMasks>)> {
-        let (rendered, early) = std::thread::scope(|s| {
-            let early = s.spawn(|| {
+    ) -> Result<((Frame, f64), super::compose::Ahead)> {
+        let (rendered, masks, edges) = std::thread::scope(|s| {
+            let masks = s.spawn(|| {
                 timing::time("segment-ahead", || {
                     super::compose::segment_ahead(&self.cache, p)
                 })
             });
-            (self.render(p), early.join())
+            let edges = s.spawn(|| timing::time("look-photo", || super::compose::edges_ahead(p)));
+            (self.render(p), masks.join(), edges.join())
         });
-        Ok((rendered?, early.ok().and_then(|r| r.ok()).flatten()))
+        let ahead = super::compose::Ahead {
+            masks: masks.ok().and_then(|r| r.ok()).flatten(),
+            edges: edges.ok().and_then(|r| r.ok()),
+        };
+        Ok((rendered?, ahead))
     }
 
     /// The composite of a prepared job's frame as [`Inserter::finish`] makes it (the camera's
@@ -663,23 +669,23 @@ impl Inserter {
 
     /// The last CPU stage: composite, encode and write the output (and layers, overlay, JSON).
     pub fn finish(&self, p: Prepared, frame: &Frame, render_ms: f64) -> Result<Finished> {
-        self.finish_with(p, frame, render_ms, None)
+        self.finish_with(p, frame, render_ms, super::compose::Ahead::default())
     }
 
-    /// [`Inserter::finish`] with the people's masks made beside the render
-    /// ([`Inserter::render_and_segment`]).
+    /// [`Inserter::finish`] with what was made of the photo beside the render
+    /// ([`Inserter::render_and_segment`]): the same output, sooner.
     pub fn finish_with(
         &self,
         p: Prepared,
         frame: &Frame,
         render_ms: f64,
-        early: Option<super::compose::EarlyMasks>,
+        ahead: super::compose::Ahead,
     ) -> Result<Finished> {
         let t0 = Instant::now();
         let mut p = p;
         // The photo is composited in place: nothing below reads its own pixels again.
         let composited = timing::time("composite", || {
-            super::compose::composite_job_into(&self.cache, &mut p, frame, early)
+            super::compose::composite_job_into(&self.cache, &mut p, frame, ahead)
         })?;
         let args = &p.args;
         let est = &p.estimate;
@@ -778,9 +784,9 @@ pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertO
         .map_err(|_| Error::Internal("the GPU start-up thread panicked".into()))?;
     let p = prepared?;
     let inserter = Inserter::with_renderer(renderer?, cache);
-    let ((frame, render_ms), early) = inserter.render_and_segment(&p)?;
+    let ((frame, render_ms), ahead) = inserter.render_and_segment(&p)?;
     timing::record("render", render_ms);
-    let finished = inserter.finish_with(p, &frame, render_ms, early)?;
+    let finished = inserter.finish_with(p, &frame, render_ms, ahead)?;
     Ok(InsertOutcome {
         finished,
         adapter: inserter.adapter_description(),

@@ -110,24 +110,25 @@ fn edge_widths_par(
     region: [u32; 4],
     keep: &(dyn Fn(u32, u32) -> bool + Sync),
 ) -> Vec<f64> {
-    edge_widths_rows_par(grey, w, h, region, keep)
+    edges_rows_par(grey, w, h, region, keep)
         .into_iter()
         .flatten()
+        .map(|(_, wd)| wd)
         .collect()
 }
 
-/// [`edge_widths_rows`] with the rows of `region` split over the cores.
-fn edge_widths_rows_par(
+/// [`edges_rows`] with the rows of `region` split over the cores.
+fn edges_rows_par(
     grey: &[f32],
     w: usize,
     h: usize,
     region: [u32; 4],
     keep: &(dyn Fn(u32, u32) -> bool + Sync),
-) -> Vec<Vec<f64>> {
+) -> Vec<Vec<(u32, f64)>> {
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(MAX_THREADS));
     let rows = region[3].saturating_sub(region[1]);
     if threads < 2 || rows < 2 * threads as u32 {
-        return edge_widths_rows(grey, w, h, region, keep);
+        return edges_rows(grey, w, h, region, keep);
     }
     let per = rows.div_ceil(threads as u32);
     std::thread::scope(|scope| {
@@ -137,9 +138,7 @@ fn edge_widths_rows_par(
                     region[1] + t * per,
                     (region[1] + (t + 1) * per).min(region[3]),
                 );
-                scope.spawn(move || {
-                    edge_widths_rows(grey, w, h, [region[0], y0, region[2], y1], keep)
-                })
+                scope.spawn(move || edges_rows(grey, w, h, [region[0], y0, region[2], y1], keep))
             })
             .collect();
         parts
@@ -174,6 +173,23 @@ fn edge_widths_rows(
     region: [u32; 4],
     keep: &dyn Fn(u32, u32) -> bool,
 ) -> Vec<Vec<f64>> {
+    edges_rows(grey, w, h, region, keep)
+        .into_iter()
+        .map(|row| row.into_iter().map(|(_, wd)| wd).collect())
+        .collect()
+}
+
+/// The edges of [`edge_widths_rows`], each with the column of its steepest pixel: `(x, width)`.
+/// `keep` is asked of that pixel alone, after the edge's other tests and before its width, so
+/// the edges of `keep = always` filtered by `keep` afterwards are the same, in the same order
+/// ([`PhotoEdges`] measures the photo so, before the frame that `keep` reads exists).
+fn edges_rows(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &dyn Fn(u32, u32) -> bool,
+) -> Vec<Vec<(u32, f64)>> {
     let at = |x: usize, y: usize| grey[y * w + x];
     let r = MAX_EDGE_HALF_WIDTH_PX;
     let (x0, y0) = (region[0] as usize, region[1] as usize);
@@ -228,7 +244,7 @@ fn edge_widths_rows(
                 *v = sample(k);
             }
             if let Some(wd) = rise_width(&profile, r) {
-                out.push(wd);
+                out.push((x as u32, wd));
             }
         }
     }
@@ -306,41 +322,69 @@ pub fn noise_sigma(
     region: [u32; 4],
     keep: &dyn Fn(u32, u32) -> bool,
 ) -> f64 {
+    noise_of_blocks(
+        noise_blocks(grey, w, h, region, keep)
+            .into_iter()
+            .map(|(_, _, sd)| sd)
+            .collect(),
+    )
+}
+
+/// Whether `keep` holds for every pixel of the noise block at `(bx, by)`.
+fn block_kept(bx: u32, by: u32, keep: &dyn Fn(u32, u32) -> bool) -> bool {
     let b = NOISE_BLOCK_PX;
-    let mut stds = Vec::new();
+    (by..by + b).all(|y| (bx..bx + b).all(|x| keep(x, y)))
+}
+
+/// The noise blocks of `region` for which `keep` holds on every pixel: `(bx, by, σ)`, σ the
+/// standard deviation of the block's high-pass residual, in rows then columns. Those of
+/// `keep = always` filtered by [`block_kept`] afterwards are the same ([`PhotoEdges`]).
+fn noise_blocks(
+    grey: &[f32],
+    w: usize,
+    h: usize,
+    region: [u32; 4],
+    keep: &dyn Fn(u32, u32) -> bool,
+) -> Vec<(u32, u32, f64)> {
+    let b = NOISE_BLOCK_PX;
+    let mut out = Vec::new();
     let (x1, y1) = (region[2].min(w as u32 - 1), region[3].min(h as u32 - 1));
     let mut by = region[1].max(1);
     while by + b <= y1 {
         let mut bx = region[0].max(1);
         while bx + b <= x1 {
-            let mut ok = true;
-            let (mut s, mut s2, mut n) = (0.0f64, 0.0f64, 0.0f64);
-            'block: for y in by..by + b {
-                for x in bx..bx + b {
-                    if !keep(x, y) {
-                        ok = false;
-                        break 'block;
-                    }
-                    let (xu, yu) = (x as usize, y as usize);
-                    let mut m = 0.0f32;
-                    for dy in 0..3 {
-                        for dx in 0..3 {
-                            m += grey[(yu + dy - 1) * w + xu + dx - 1];
+            if block_kept(bx, by, keep) {
+                let (mut s, mut s2, mut n) = (0.0f64, 0.0f64, 0.0f64);
+                for y in by..by + b {
+                    for x in bx..bx + b {
+                        let (xu, yu) = (x as usize, y as usize);
+                        let mut m = 0.0f32;
+                        for dy in 0..3 {
+                            for dx in 0..3 {
+                                m += grey[(yu + dy - 1) * w + xu + dx - 1];
+                            }
                         }
+                        let r = f64::from(grey[yu * w + xu] - m / 9.0);
+                        s += r;
+                        s2 += r * r;
+                        n += 1.0;
                     }
-                    let r = f64::from(grey[yu * w + xu] - m / 9.0);
-                    s += r;
-                    s2 += r * r;
-                    n += 1.0;
                 }
-            }
-            if ok && n > 1.0 {
-                stds.push(((s2 - s * s / n) / (n - 1.0)).max(0.0).sqrt());
+                if n > 1.0 {
+                    out.push((bx, by, ((s2 - s * s / n) / (n - 1.0)).max(0.0).sqrt()));
+                }
             }
             bx += b;
         }
         by += b;
     }
+    out
+}
+
+/// The noise σ from the blocks' residual standard deviations (in [`noise_blocks`]' order); 0
+/// when there are none.
+fn noise_of_blocks(mut stds: Vec<f64>) -> f64 {
+    let b = NOISE_BLOCK_PX;
     if stds.is_empty() {
         return 0.0;
     }
@@ -381,77 +425,152 @@ pub fn regions(b: [f64; 4], img_w: u32, img_h: u32) -> ([u32; 4], [u32; 4]) {
 }
 
 /// Measures the photo's look around the props (their image boxes) and the rendered frame's own
-/// edge width.
+/// edge width: [`PhotoEdges::measure`], then [`PhotoEdges::look`].
 pub fn measure(photo: &RgbImage, frame: &Frame, boxes: &[[f64; 4]]) -> Look {
-    let (w, h) = (photo.width() as usize, photo.height() as usize);
-    if boxes.is_empty() || frame.rect.is_empty() {
+    if frame.rect.is_empty() {
         return Look::default();
     }
-    let areas: Vec<([u32; 4], [u32; 4])> = boxes
-        .iter()
-        .map(|&b| regions(b, photo.width(), photo.height()))
-        .collect();
-    // Only the rows the regions reach (and the neighbours the measures read) are turned to
-    // grey: the measures then see exactly what they would in the whole photo's grey.
-    let pad = MAX_EDGE_HALF_WIDTH_PX as u32 + 1;
-    let top = areas.iter().map(|(b, g)| b[1].min(g[1])).min().unwrap_or(0);
-    let bottom = areas.iter().map(|(b, g)| b[3].max(g[3])).max().unwrap_or(0);
-    let (ya, yb) = (top.saturating_sub(pad), (bottom + pad).min(h as u32));
-    let grey = luma_rows(photo, ya, yb);
-    let hs = (yb - ya) as usize;
-    let up = |r: [u32; 4]| [r[0], r[1] - ya, r[2], r[3] - ya];
-    let off_prop = |x: u32, y: u32| {
-        let y = y + ya;
-        frame.prop_at(x, y)[3] <= 0.0 && frame.shadow_at(x, y) <= 0.0
-    };
-    // The bands span the photo's width, and the props' bands overlap: each row is measured
-    // once, and every band takes the widths of its rows (the same widths, as many times, as
-    // measuring each band on its own: the median is of the same values).
-    let bands: Vec<[u32; 4]> = areas.iter().map(|(b, _)| up(*b)).collect();
-    let ra = bands.iter().map(|b| b[1]).min().unwrap_or(0);
-    let rb = bands.iter().map(|b| b[3]).max().unwrap_or(0);
-    let per_row = edge_widths_rows_par(&grey, w, hs, [0, ra, w as u32, rb], &off_prop);
-    let (mut widths, mut noises) = (Vec::new(), Vec::new());
-    for (band, &(_, ground)) in bands.iter().zip(&areas) {
-        for row in &per_row[(band[1] - ra) as usize..(band[3] - ra) as usize] {
-            widths.extend_from_slice(row);
+    PhotoEdges::measure(photo, boxes).look(frame)
+}
+
+/// The photo's half of [`measure`], which needs no frame: its edges in the props' bands and the
+/// noise blocks of their ground, before the prop and shadow pixels are left out. The main command
+/// makes it while the GPU renders the frame; [`PhotoEdges::look`] then takes out what the frame
+/// covers, with the same result as measuring with the frame at hand.
+#[derive(Debug, Clone, Default)]
+pub struct PhotoEdges {
+    /// `None` without props.
+    parts: Option<PhotoParts>,
+}
+
+#[derive(Debug, Clone)]
+struct PhotoParts {
+    /// The photo row of the measured rows' first (the rows below are counted from it).
+    ya: u32,
+    /// Per prop, its band's rows `[r0, r1)`.
+    bands: Vec<(u32, u32)>,
+    /// The first row of `rows`.
+    ra: u32,
+    /// The edges `(x, width)` of every row the bands reach.
+    rows: Vec<Vec<(u32, f64)>>,
+    /// Per prop, its ground's noise blocks `(bx, by, σ)`.
+    blocks: Vec<Vec<(u32, u32, f64)>>,
+}
+
+impl PhotoEdges {
+    /// The photo's side of the look around the props at `boxes` (their image boxes).
+    pub fn measure(photo: &RgbImage, boxes: &[[f64; 4]]) -> Self {
+        let (w, h) = (photo.width() as usize, photo.height() as usize);
+        if boxes.is_empty() {
+            return Self::default();
         }
-        let n = noise_sigma(&grey, w, hs, up(ground), &off_prop);
-        if n > 0.0 {
-            noises.push(n);
+        let areas: Vec<([u32; 4], [u32; 4])> = boxes
+            .iter()
+            .map(|&b| regions(b, photo.width(), photo.height()))
+            .collect();
+        // Only the rows the regions reach (and the neighbours the measures read) are turned to
+        // grey: the measures then see exactly what they would in the whole photo's grey.
+        let pad = MAX_EDGE_HALF_WIDTH_PX as u32 + 1;
+        let top = areas.iter().map(|(b, g)| b[1].min(g[1])).min().unwrap_or(0);
+        let bottom = areas.iter().map(|(b, g)| b[3].max(g[3])).max().unwrap_or(0);
+        let (ya, yb) = (top.saturating_sub(pad), (bottom + pad).min(h as u32));
+        let grey = luma_rows(photo, ya, yb);
+        let hs = (yb - ya) as usize;
+        let up = |r: [u32; 4]| [r[0], r[1] - ya, r[2], r[3] - ya];
+        // The bands span the photo's width, and the props' bands overlap: each row is measured
+        // once, and every band takes the widths of its rows (the same widths, as many times, as
+        // measuring each band on its own: the median is of the same values).
+        let bands: Vec<(u32, u32)> = areas
+            .iter()
+            .map(|(b, _)| {
+                let b = up(*b);
+                (b[1], b[3])
+            })
+            .collect();
+        let ra = bands.iter().map(|b| b.0).min().unwrap_or(0);
+        let rb = bands.iter().map(|b| b.1).max().unwrap_or(0);
+        let all = |_: u32, _: u32| true;
+        let rows = edges_rows_par(&grey, w, hs, [0, ra, w as u32, rb], &all);
+        let blocks = areas
+            .iter()
+            .map(|&(_, ground)| noise_blocks(&grey, w, hs, up(ground), &all))
+            .collect();
+        Self {
+            parts: Some(PhotoParts {
+                ya,
+                bands,
+                ra,
+                rows,
+                blocks,
+            }),
         }
     }
-    let photo_edge = (widths.len() >= MIN_EDGES)
-        .then(|| median(widths))
-        .flatten();
-    // The render's own edges: its alpha as a grey image over the frame's rectangle.
-    let r = frame.rect;
-    let alpha: Vec<f32> = frame
-        .prop
-        .iter()
-        .map(|p| 255.0 * p[3].clamp(0.0, 1.0))
-        .collect();
-    let prop_widths = edge_widths_par(
-        &alpha,
-        r.width as usize,
-        r.height as usize,
-        [0, 0, r.width, r.height],
-        &|_, _| true,
-    );
-    let prop_edge = (prop_widths.len() >= MIN_EDGES)
-        .then(|| median(prop_widths))
-        .flatten();
-    let blur_sigma_px = match (photo_edge, prop_edge) {
-        (Some(p), Some(q)) if p > q => {
-            ((p * p - q * q).sqrt() / EDGE_WIDTH_PER_SIGMA).min(MAX_BLUR_SIGMA_PX)
+
+    /// The look: the photo's edges and noise blocks off the frame's prop and shadow, and the
+    /// rendered frame's own edge width.
+    pub fn look(&self, frame: &Frame) -> Look {
+        let Some(parts) = &self.parts else {
+            return Look::default();
+        };
+        if frame.rect.is_empty() {
+            return Look::default();
         }
-        _ => 0.0,
-    };
-    Look {
-        photo_edge_width_px: photo_edge,
-        prop_edge_width_px: prop_edge,
-        blur_sigma_px,
-        noise_sigma: median(noises).unwrap_or(0.0).min(MAX_NOISE_SIGMA),
+        let ya = parts.ya;
+        let off_prop = |x: u32, y: u32| {
+            let y = y + ya;
+            frame.prop_at(x, y)[3] <= 0.0 && frame.shadow_at(x, y) <= 0.0
+        };
+        let (mut widths, mut noises) = (Vec::new(), Vec::new());
+        for (&(r0, r1), blocks) in parts.bands.iter().zip(&parts.blocks) {
+            for (i, row) in parts.rows[(r0 - parts.ra) as usize..(r1 - parts.ra) as usize]
+                .iter()
+                .enumerate()
+            {
+                let y = r0 + i as u32;
+                widths.extend(row.iter().filter(|e| off_prop(e.0, y)).map(|e| e.1));
+            }
+            let stds = blocks
+                .iter()
+                .filter(|b| block_kept(b.0, b.1, &off_prop))
+                .map(|b| b.2)
+                .collect();
+            let n = noise_of_blocks(stds);
+            if n > 0.0 {
+                noises.push(n);
+            }
+        }
+        let photo_edge = (widths.len() >= MIN_EDGES)
+            .then(|| median(widths))
+            .flatten();
+        // The render's own edges: its alpha as a grey image over the frame's rectangle.
+        let r = frame.rect;
+        let alpha: Vec<f32> = frame
+            .prop
+            .iter()
+            .map(|p| 255.0 * p[3].clamp(0.0, 1.0))
+            .collect();
+        let prop_widths = edge_widths_par(
+            &alpha,
+            r.width as usize,
+            r.height as usize,
+            [0, 0, r.width, r.height],
+            &|_, _| true,
+        );
+        let prop_edge = (prop_widths.len() >= MIN_EDGES)
+            .then(|| median(prop_widths))
+            .flatten();
+        let blur_sigma_px = match (photo_edge, prop_edge) {
+            (Some(p), Some(q)) if p > q => {
+                ((p * p - q * q).sqrt() / EDGE_WIDTH_PER_SIGMA).min(MAX_BLUR_SIGMA_PX)
+            }
+            _ => 0.0,
+        };
+        Look {
+            photo_edge_width_px: photo_edge,
+            prop_edge_width_px: prop_edge,
+            blur_sigma_px,
+            noise_sigma: median(noises).unwrap_or(0.0).min(MAX_NOISE_SIGMA),
+        }
     }
 }
 
@@ -608,6 +727,38 @@ mod tests {
     }
 
     #[test]
+    fn noise_blocks_masked_afterwards_are_the_blocks_measured_masked() {
+        // Seeded noise on a gradient; the mask takes a corner and a stripe.
+        let (w, h) = (120usize, 80usize);
+        let mut seed = 11u32;
+        let grey: Vec<f32> = (0..w * h)
+            .map(|i| {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                60.0 + (i % w) as f32 * 0.5 + (seed >> 24) as f32 / 32.0
+            })
+            .collect();
+        let mask = |x: u32, y: u32| !((50..54).contains(&x) || (x < 30 && y < 30));
+        let region = [0, 0, w as u32, h as u32];
+        let masked = noise_blocks(&grey, w, h, region, &mask);
+        let all = noise_blocks(&grey, w, h, region, &|_, _| true);
+        let filtered: Vec<(u32, u32, f64)> = all
+            .iter()
+            .copied()
+            .filter(|b| block_kept(b.0, b.1, &mask))
+            .collect();
+        assert_eq!(filtered, masked);
+        assert!(
+            all.len() > masked.len() + 10,
+            "{} {}",
+            all.len(),
+            masked.len()
+        );
+        let sigma = noise_sigma(&grey, w, h, region, &mask);
+        assert!(sigma > 0.0);
+        assert_eq!(sigma, noise_of_blocks(masked.iter().map(|b| b.2).collect()));
+    }
+
+    #[test]
     fn overlapping_bands_measured_row_by_row_give_each_bands_own_widths() {
         // Ramps of several widths across the image, rows shifted, plus a little noise.
         let (w, h) = (160usize, 90usize);
@@ -631,7 +782,7 @@ mod tests {
             .iter()
             .flat_map(|&b| edge_widths(&grey, w, h, b, &keep))
             .collect();
-        let rows = edge_widths_rows_par(&grey, w, h, [0, 5, w as u32, 80], &keep);
+        let rows = edges_rows_par(&grey, w, h, [0, 5, w as u32, 80], &keep);
         let mut shared: Vec<f64> = bands
             .iter()
             .flat_map(|b| {
@@ -639,8 +790,30 @@ mod tests {
                     .iter()
                     .flatten()
             })
-            .copied()
+            .map(|e| e.1)
             .collect();
+        // Measured without a mask, then filtered by it: the same edges in the same order as
+        // measured with it (what `PhotoEdges` does before the frame exists). The mask covers
+        // part of the second ramp.
+        let mask = |x: u32, y: u32| !(x > 95 && x < 110 && y > 20 && y < 50);
+        let masked = edges_rows_par(&grey, w, h, [0, 5, w as u32, 80], &mask);
+        let all = edges_rows_par(&grey, w, h, [0, 5, w as u32, 80], &|_, _| true);
+        let filtered: Vec<Vec<(u32, f64)>> = all
+            .iter()
+            .enumerate()
+            .map(|(i, row)| {
+                let y = 5 + i as u32;
+                row.iter().copied().filter(|e| mask(e.0, y)).collect()
+            })
+            .collect();
+        assert_eq!(filtered, masked);
+        let count = |r: &[Vec<(u32, f64)>]| r.iter().map(Vec::len).sum::<usize>();
+        assert!(
+            count(&all) > count(&masked) + 20,
+            "{} {}",
+            count(&all),
+            count(&masked)
+        );
         assert!(each.len() > 100, "{}", each.len());
         each.sort_by(f64::total_cmp);
         shared.sort_by(f64::total_cmp);
