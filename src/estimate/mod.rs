@@ -21,8 +21,10 @@
 //! variables, so that hypotheses of different focal/pitch are comparable) over the free camera
 //! parameters, with broad priors on what is unknown. A roll known only as a prior (the
 //! calibration's) is refined too when at least `ROLL_MIN_REFS` (3) objects are usable: the posterior
-//! is scanned over roll, each value rectifying the boxes anew. Uncertainties come from the Laplace
-//! approximation (the Hessian of the negative log posterior at the optimum).
+//! is scanned over roll, each value rectifying the boxes anew. A focal measured by vanishing points
+//! or EXIF is held at its value (the boxes barely constrain it; `map::focal_searched`). Uncertainties
+//! come from the Laplace approximation (the Hessian of the negative log posterior at the optimum,
+//! over every parameter not fixed, a held focal included).
 //!
 //! The learned alternative, ScaleNet's camera-height cascade ([`Method::Learned`] = SN-L3,
 //! [`Method::LearnedL1`] = SN-L1), is in [`learned`], trained on the scenes of [`synth`].
