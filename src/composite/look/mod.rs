@@ -158,28 +158,16 @@ pub fn edge_widths(
     region: [u32; 4],
     keep: &dyn Fn(u32, u32) -> bool,
 ) -> Vec<f64> {
-    edge_widths_rows(grey, w, h, region, keep)
-        .into_iter()
-        .flatten()
-        .collect()
-}
-
-/// [`edge_widths`] row by row: one list per row `region[1] .. region[3]` (empty for the rows
-/// too near the image's top or bottom to measure).
-fn edge_widths_rows(
-    grey: &[f32],
-    w: usize,
-    h: usize,
-    region: [u32; 4],
-    keep: &dyn Fn(u32, u32) -> bool,
-) -> Vec<Vec<f64>> {
     edges_rows(grey, w, h, region, keep)
         .into_iter()
-        .map(|row| row.into_iter().map(|(_, wd)| wd).collect())
+        .flatten()
+        .map(|(_, wd)| wd)
         .collect()
 }
 
-/// The edges of [`edge_widths_rows`], each with the column of its steepest pixel: `(x, width)`.
+/// [`edge_widths`] row by row, each edge with the column of its steepest pixel: `(x, width)`,
+/// one list per row `region[1] .. region[3]` (empty for the rows too near the image's top or
+/// bottom to measure).
 /// `keep` is asked of that pixel alone, after the edge's other tests and before its width, so
 /// the edges of `keep = always` filtered by `keep` afterwards are the same, in the same order
 /// ([`PhotoEdges`] measures the photo so, before the frame that `keep` reads exists).
