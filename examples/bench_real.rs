@@ -13,7 +13,10 @@
 //! Prints, per box source (labelled / detected) and method: frames answered and how many of them
 //! measured the height from references, the camera-height error (mean / median / bias, metres),
 //! the object-height error of the usable labelled objects (mean, metres; detections matched at
-//! IoU ≥ 0.5), the horizon AUC, the median focal and vertical-FOV errors and the time per frame. With labelled
+//! IoU ≥ 0.5), the horizon AUC (the estimate's horizon: the ground plane's) and the level
+//! horizon's AUC (`svm_insert::estimate::level_horizon`: the lines' level, beside the ground the
+//! boxes stand on; the KITTI truth is the LiDAR road plane, the York Urban truth the line
+//! through the photos' horizontal vanishing points), the median focal and vertical-FOV errors and the time per frame. With labelled
 //! boxes, every labelled car and pedestrian is given, usable as `usable_reference` says.
 //! `--per-frame` also lists, per frame, how far the usable references stand above (+) or below (−)
 //! the ground-truth road plane where `DIR/label_2` has KITTI's 3-D labels
@@ -67,6 +70,7 @@ struct Result1 {
     from_refs: bool,
     obj_errs: Vec<f64>,
     horizon_err: Option<f64>,
+    level_err: Option<f64>,
     focal_err: f64,
     vfov_err_deg: f64,
     ms: f64,
@@ -115,6 +119,13 @@ fn measure(frame: &Frame, pe: &PhotoEstimate, labelled: bool, ms: f64) -> Result
         horizon_err: frame.horizon.as_ref().map(|g| {
             horizon_error(
                 (line.y_at_left, line.y_at_right),
+                (g.y_at_left_px, g.y_at_right_px),
+                frame.height,
+            )
+        }),
+        level_err: frame.horizon.as_ref().map(|g| {
+            horizon_error(
+                (pe.level.line.y_at_left, pe.level.line.y_at_right),
                 (g.y_at_left_px, g.y_at_right_px),
                 frame.height,
             )
@@ -266,10 +277,10 @@ fn main() {
     );
     println!();
     println!(
-        "| boxes    | method     | answered | from refs | h_cam err mean | median | bias   | obj err mean | horizon AUC | focal err med | vfov err med | ms/frame |"
+        "| boxes    | method     | answered | from refs | h_cam err mean | median | bias   | obj err mean | horizon AUC | level AUC | focal err med | vfov err med | ms/frame |"
     );
     println!(
-        "|----------|------------|---------:|----------:|---------------:|-------:|-------:|-------------:|------------:|--------------:|-------------:|---------:|"
+        "|----------|------------|---------:|----------:|---------------:|-------:|-------:|-------------:|------------:|----------:|--------------:|-------------:|---------:|"
     );
     let mut per_frame_rows = Vec::new();
     // per frame, the range of its references' offsets from the road plane (its labels read once)
@@ -336,13 +347,15 @@ fn main() {
                         if per_frame {
                             let off = &ground[n];
                             per_frame_rows.push(format!(
-                                "| {label:<8} | {:<10} | {:<16} | {:>6.2} | {:>6} | {:>5} | {:>8} | {off:>13} |",
+                                "| {label:<8} | {:<10} | {:<16} | {:>6.2} | {:>6} | {:>5} | {:>8} | {:>8} | {off:>13} |",
                                 format!("{method:?}").to_lowercase(),
                                 frame.file,
                                 m.h_cam,
                                 m.h_err.map_or("—".into(), |e| format!("{e:+.2}")),
                                 if m.from_refs { "refs" } else { "prior" },
                                 m.horizon_err
+                                    .map_or("—".into(), |e| format!("{:.1}", e * frame.height)),
+                                m.level_err
                                     .map_or("—".into(), |e| format!("{:.1}", e * frame.height)),
                             ));
                         }
@@ -358,6 +371,7 @@ fn main() {
             let abs: Vec<f64> = h_errs.iter().map(|e| e.abs()).collect();
             let obj: Vec<f64> = results.iter().flat_map(|r| r.obj_errs.clone()).collect();
             let hz: Vec<f64> = results.iter().filter_map(|r| r.horizon_err).collect();
+            let lz: Vec<f64> = results.iter().filter_map(|r| r.level_err).collect();
             let focal: Vec<f64> = results.iter().map(|r| r.focal_err).collect();
             let vfov: Vec<f64> = results.iter().map(|r| r.vfov_err_deg).collect();
             let dash = |v: f64, d: usize| {
@@ -368,7 +382,7 @@ fn main() {
                 }
             };
             println!(
-                "| {label:<8} | {:<10} | {:>5}/{:<2} | {:>9} | {:>14} | {:>6} | {:>6} | {:>12} | {:>10}% | {:>12}% | {:>11}° | {:>8.0} |",
+                "| {label:<8} | {:<10} | {:>5}/{:<2} | {:>9} | {:>14} | {:>6} | {:>6} | {:>12} | {:>10}% | {:>8}% | {:>12}% | {:>11}° | {:>8.0} |",
                 format!("{method:?}").to_lowercase(),
                 results.len(),
                 results.len() + failures,
@@ -378,6 +392,7 @@ fn main() {
                 dash(mean(&h_errs), 3),
                 dash(mean(&obj), 3),
                 dash(100.0 * horizon_auc(&hz), 1),
+                dash(100.0 * horizon_auc(&lz), 1),
                 dash(100.0 * median(&focal), 1),
                 dash(median(&vfov), 2),
                 mean(&results.iter().map(|r| r.ms).collect::<Vec<_>>()),
@@ -387,10 +402,10 @@ fn main() {
     if per_frame {
         println!();
         println!(
-            "| boxes    | method     | frame            | h_cam  | error  | from  | horizon px | refs' ground vs road plane, m |"
+            "| boxes    | method     | frame            | h_cam  | error  | from  | horizon px | level px | refs' ground vs road plane, m |"
         );
         println!(
-            "|----------|------------|------------------|-------:|-------:|-------|-----------:|--------------:|"
+            "|----------|------------|------------------|-------:|-------:|-------|-----------:|---------:|--------------:|"
         );
         for r in per_frame_rows {
             println!("{r}");

@@ -9,6 +9,10 @@ use serde::{Deserialize, Serialize};
 use crate::estimate::{Estimate, Method};
 use crate::objects::Object;
 
+/// The summary prints the level horizon when it is this many pixels or more from the ground's at
+/// either end (below a pixel the two lines would print the same).
+const LEVEL_SHOWN_PX: f64 = 1.0;
+
 /// Schema tag of the estimate JSON.
 pub const ESTIMATE_SCHEMA: &str = "svm-insert/estimate@1";
 
@@ -55,6 +59,35 @@ pub struct CameraJson {
     pub focal_35mm: f64,
     /// The estimation method that ran; it decided the values whose source is `objects`.
     pub method: Method,
+    /// The level horizon: the lines' level, where the horizon above is the ground plane's
+    /// (`crate::estimate::level_horizon`; absent where no calibration ran).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub level: Option<LevelJson>,
+}
+
+/// The level horizon (`camera.level`): pitch and roll of the horizontal plane through the camera
+/// and its horizon line, where `camera.pitch_deg`, `roll_deg` and `horizon` are the ground
+/// plane's (they differ by the ground's slope).
+#[derive(Debug, Clone, Serialize)]
+pub struct LevelJson {
+    pub pitch_deg: f64,
+    pub pitch_sigma_deg: f64,
+    pub roll_deg: f64,
+    pub horizon: HorizonJson,
+}
+
+impl LevelJson {
+    pub fn new(l: &crate::estimate::LevelHorizon) -> Self {
+        Self {
+            pitch_deg: l.pitch.to_degrees(),
+            pitch_sigma_deg: l.pitch_sigma.to_degrees(),
+            roll_deg: l.roll.to_degrees(),
+            horizon: HorizonJson {
+                y_at_left_px: l.line.y_at_left,
+                y_at_right_px: l.line.y_at_right,
+            },
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -197,6 +230,7 @@ impl EstimateJson {
             focal_sigma_px: e.camera.focal_sigma_px,
             focal_35mm: c.focal_35mm(),
             method: e.method,
+            level: None,
         };
         let objects = objects
             .iter()
@@ -269,6 +303,23 @@ impl EstimateJson {
             c.horizon.y_at_left_px,
             c.horizon.y_at_right_px,
         );
+        if let Some(l) = &c.level {
+            let apart = (l.horizon.y_at_left_px - c.horizon.y_at_left_px)
+                .abs()
+                .max((l.horizon.y_at_right_px - c.horizon.y_at_right_px).abs());
+            if apart >= LEVEL_SHOWN_PX {
+                s.push_str(&format!(
+                    "level: pitch {:+.1}° ± {:.1}°, roll {:+.1}°, horizon y {:.0}…{:.0} px (the \
+                     lines' level; the horizon above is the ground plane's, which the people \
+                     and cars stand on)\n",
+                    l.pitch_deg,
+                    l.pitch_sigma_deg,
+                    l.roll_deg,
+                    l.horizon.y_at_left_px,
+                    l.horizon.y_at_right_px,
+                ));
+            }
+        }
         for (i, o) in self.objects.iter().enumerate() {
             let status = if !o.usable {
                 format!("not used: {}", o.reason)

@@ -16,7 +16,7 @@ use crate::detect::{Detection, Detector, DetectorOptions};
 use crate::estimate::{self, Knowledge, Source};
 use crate::io;
 use crate::objects::Object;
-use crate::report::{EstimateJson, ImageInfo};
+use crate::report::{EstimateJson, ImageInfo, LevelJson};
 use crate::timing;
 
 /// The result of estimating one photo.
@@ -25,6 +25,8 @@ pub struct PhotoEstimate {
     pub height: u32,
     pub objects: Vec<Object>,
     pub estimate: estimate::Estimate,
+    /// The level horizon (the lines' level, beside the ground plane of `estimate`'s camera).
+    pub level: estimate::LevelHorizon,
     pub json: EstimateJson,
     /// One-line warnings for the user (e.g. the camera height came from the prior alone).
     pub warnings: Vec<String>,
@@ -215,6 +217,24 @@ pub fn estimate_photo_calibrated(
         path: path.to_owned(),
         source,
     })?;
+    let lines = estimate::LinesLevel {
+        horizon_line_sigma: Some(cal.horizon_line_sigma),
+        roll: matches!(
+            cal.roll.source,
+            calibrate::Source::VanishingPoints | calibrate::Source::User
+        )
+        .then_some(cal.roll.value),
+    };
+    let level = estimate::level_horizon(
+        &known,
+        &lines,
+        &est.camera,
+        estimate::GROUND_SLOPE_SIGMA_RAD,
+    )
+    .map_err(|source| Error::Estimate {
+        path: path.to_owned(),
+        source,
+    })?;
     let mut warnings = Vec::new();
     if est.camera.height_source == Source::Prior {
         let why = if objects.is_empty() {
@@ -239,6 +259,7 @@ pub fn estimate_photo_calibrated(
         &objects,
         &est,
     );
+    json.camera.level = Some(LevelJson::new(&level));
     // The roll is the calibration's, unless the boxes refined it.
     json.camera.sources.roll = Some(if est.camera.roll_refined {
         Source::Objects.name()
@@ -250,6 +271,7 @@ pub fn estimate_photo_calibrated(
         height: h,
         objects,
         estimate: est,
+        level,
         json,
         warnings,
         line_segments: std::mem::take(&mut cal.line_segments),

@@ -129,6 +129,11 @@ pub struct Calibration {
     /// Sigma of ln f (the refinement's native parameter; the focal's uncertainty is
     /// multiplicative).
     pub ln_focal_sigma: f64,
+    /// Sigma of the pitch (radians) as far as the horizon *line* goes: [`Self::pitch`]'s sigma
+    /// without the principal point's term where horizontal vanishing points were found (the line
+    /// through them does not move with the principal point), else the same sigma. The level
+    /// horizon (`crate::estimate::level_horizon`) weighs the lines with it.
+    pub horizon_line_sigma: f64,
     /// What was found.
     pub vanishing_points: VanishingPoints,
     /// Number of LSD segments used.
@@ -520,77 +525,84 @@ pub fn calibrate<'a>(
         ..init
     };
     let vps_found = init.use_zenith || !init.horizontal.is_empty();
-    let (pitch, roll, focal, ln_f_sigma, vanishing_points, assigned) = if vps_found {
-        let opts = vp::RefineOptions {
-            priors,
-            use_zenith: init.use_zenith,
-            scale,
-            pp_fixed: user.principal_point.is_some(),
-        };
-        let r = vp::refine(&segs, pp, &det, &init, &opts);
-        let pick = |i: usize, value: f64, prior_src: Source| -> Measured {
-            let sp = priors[i].sigma;
-            let s = r.sigma[i];
-            let source = if sp == 0.0 {
-                Source::User
-            } else if s * s < 0.5 * sp * sp {
-                // The data carried more information than the prior.
-                Source::VanishingPoints
-            } else {
-                prior_src
+    let (pitch, horizon_line_sigma, roll, focal, ln_f_sigma, vanishing_points, assigned) =
+        if vps_found {
+            let opts = vp::RefineOptions {
+                priors,
+                use_zenith: init.use_zenith,
+                scale,
+                pp_fixed: user.principal_point.is_some(),
             };
-            Measured {
-                value,
-                sigma: s,
-                source,
+            let r = vp::refine(&segs, pp, &det, &init, &opts);
+            let pick = |i: usize, value: f64, prior_src: Source| -> Measured {
+                let sp = priors[i].sigma;
+                let s = r.sigma[i];
+                let source = if sp == 0.0 {
+                    Source::User
+                } else if s * s < 0.5 * sp * sp {
+                    // The data carried more information than the prior.
+                    Source::VanishingPoints
+                } else {
+                    prior_src
+                };
+                Measured {
+                    value,
+                    sigma: s,
+                    source,
+                }
+            };
+            let mut pm = pick(0, r.pitch, pitch_prior.2);
+            let mut line_sigma = pm.sigma;
+            if user.principal_point.is_none() && pm.source != Source::User {
+                // The principal point is assumed at the centre; its unknown offset along the
+                // vertical (sigma vp::PP_SIGMA of the larger side) moves the pitch by offset / f
+                // for the same horizon line.
+                let s_pp = vp::PP_SIGMA * scale / r.focal;
+                pm.sigma = pm.sigma.hypot(s_pp);
+                if init.horizontal.is_empty() {
+                    // The zenith's polar alone: the line moves with the principal point too.
+                    line_sigma = pm.sigma;
+                }
             }
+            let rm = pick(1, r.roll, roll_prior.2);
+            let fm = pick(2, r.focal, f_source);
+            let horizontal_set: Vec<usize> = init.horizontal.clone();
+            let vps = VanishingPoints {
+                zenith: init.use_zenith.then_some(r.zenith_vp),
+                horizontal: r.horizontal_vps.clone(),
+                other: det
+                    .others
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| !horizontal_set.contains(i))
+                    .map(|(_, v)| v.point)
+                    .collect(),
+            };
+            (pm, line_sigma, rm, fm, r.sigma[2], vps, r.assigned)
+        } else {
+            let m = |(v, s, src): (f64, f64, Source)| Measured {
+                value: v,
+                sigma: s,
+                source: src,
+            };
+            (
+                m(pitch_prior),
+                pitch_prior.1,
+                m(roll_prior),
+                Measured {
+                    value: f_mean,
+                    sigma: 0.0,
+                    source: f_source,
+                },
+                f_sigma,
+                VanishingPoints {
+                    zenith: None,
+                    horizontal: Vec::new(),
+                    other: det.others.iter().map(|v| v.point).collect(),
+                },
+                0,
+            )
         };
-        let mut pm = pick(0, r.pitch, pitch_prior.2);
-        if user.principal_point.is_none() && pm.source != Source::User {
-            // The principal point is assumed at the centre; its unknown offset along the
-            // vertical (sigma vp::PP_SIGMA of the larger side) moves the pitch by offset / f
-            // for the same horizon line.
-            let s_pp = vp::PP_SIGMA * scale / r.focal;
-            pm.sigma = pm.sigma.hypot(s_pp);
-        }
-        let rm = pick(1, r.roll, roll_prior.2);
-        let fm = pick(2, r.focal, f_source);
-        let horizontal_set: Vec<usize> = init.horizontal.clone();
-        let vps = VanishingPoints {
-            zenith: init.use_zenith.then_some(r.zenith_vp),
-            horizontal: r.horizontal_vps.clone(),
-            other: det
-                .others
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| !horizontal_set.contains(i))
-                .map(|(_, v)| v.point)
-                .collect(),
-        };
-        (pm, rm, fm, r.sigma[2], vps, r.assigned)
-    } else {
-        let m = |(v, s, src): (f64, f64, Source)| Measured {
-            value: v,
-            sigma: s,
-            source: src,
-        };
-        (
-            m(pitch_prior),
-            m(roll_prior),
-            Measured {
-                value: f_mean,
-                sigma: 0.0,
-                source: f_source,
-            },
-            f_sigma,
-            VanishingPoints {
-                zenith: None,
-                horizontal: Vec::new(),
-                other: det.others.iter().map(|v| v.point).collect(),
-            },
-            0,
-        )
-    };
     let focal_px = Measured {
         // User values exactly as given (the refinement works in ln f).
         value: user.focal_px.unwrap_or(focal.value),
@@ -612,6 +624,7 @@ pub fn calibrate<'a>(
         roll,
         focal_px,
         ln_focal_sigma: ln_f_sigma,
+        horizon_line_sigma,
         vanishing_points,
         segments: segs.len(),
         line_segments: all,

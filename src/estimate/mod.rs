@@ -36,13 +36,15 @@
 //!
 //! Code layout: this file prepares the objects and reports the [`Estimate`]; what is known before
 //! estimating (priors, camera knowledge, method, options) is in `knowledge.rs`, the MAP solver in
-//! `map.rs`, the fixed-height baseline in `baselines.rs`, the paper's metrics in `metrics.rs`.
+//! `map.rs`, the fixed-height baseline in `baselines.rs`, the paper's metrics in `metrics.rs`, the
+//! level horizon (the lines' level beside the ground plane the boxes stand on) in `level.rs`.
 
 pub mod learned;
 pub mod synth;
 
 mod baselines;
 mod knowledge;
+mod level;
 mod map;
 mod metrics;
 
@@ -59,6 +61,7 @@ pub use knowledge::{
     CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Priors, Source, AUTO_METHOD,
     CAR_HEIGHT_PRIOR, DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, PERSON_HEIGHT_PRIOR,
 };
+pub use level::{level_horizon, LevelHorizon, LinesLevel, GROUND_SLOPE_SIGMA_RAD};
 use map::{solve_map, AngleTerms, Problem, Ref, Solution};
 pub use map::{
     CAMERA_HEIGHT_PRIOR_LOG_SIGMA, CAMERA_HEIGHT_PRIOR_MEDIAN_M, PITCH_PRIOR_SIGMA_RAD,
