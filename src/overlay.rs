@@ -1,6 +1,7 @@
 //! Diagnostic overlay in the style of the paper's figures: usable references' boxes in green, the
 //! unusable and the outliers in red, boxes with the reprojected top in blue, the horizon dashed in
-//! yellow, a 1 m ground grid in light grey that fades with distance and stops before its lines
+//! yellow (the ground plane's; the level horizon dotted in cyan where it is apart from it,
+//! [`crate::estimate::level_horizon`]), a 1 m ground grid in light grey that fades with distance and stops before its lines
 //! merge, the camera printed at the top and a legend of the colours below it.
 //!
 //! # Conventions
@@ -10,8 +11,8 @@
 use glam::{DVec2, DVec3};
 use image::{Rgb, RgbImage};
 
-use crate::camera::Camera;
-use crate::estimate::Estimate;
+use crate::camera::{Camera, HorizonLine};
+use crate::estimate::{lines_apart_px, Estimate, LEVEL_SHOWN_PX};
 use crate::objects::Object;
 
 /// Ground-grid spacing (metres).
@@ -24,34 +25,35 @@ const GRID_DEPTH_M: f64 = 40.0;
 const GREEN: Rgb<u8> = Rgb([40, 220, 60]);
 const BLUE: Rgb<u8> = Rgb([40, 120, 255]);
 const HORIZON: Rgb<u8> = Rgb([255, 220, 40]);
+const LEVEL: Rgb<u8> = Rgb([60, 230, 230]);
 const GRID: Rgb<u8> = Rgb([230, 230, 230]);
 const RED: Rgb<u8> = Rgb([255, 60, 60]);
 const TEXT: Rgb<u8> = Rgb([255, 255, 255]);
 /// Dash and gap length of the horizon line (pixels).
 const DASH_PX: f64 = 14.0;
+/// Dot and gap length of the level horizon's line (pixels): dotted, unlike the horizon's dashes.
+const DOT_PX: f64 = 3.0;
 
-/// Draw the overlay over a copy of the photo.
-pub fn draw(photo: &RgbImage, estimate: &Estimate, objects: &[Object]) -> RgbImage {
+/// Draw the overlay over a copy of the photo, with the level horizon where one is given and it is
+/// [`LEVEL_SHOWN_PX`] or more from the camera's (the ground plane's).
+pub fn draw(
+    photo: &RgbImage,
+    estimate: &Estimate,
+    objects: &[Object],
+    level: Option<&HorizonLine>,
+) -> RgbImage {
     let mut img = photo.clone();
     let cam = &estimate.camera.camera;
     let thick = ((img.width().min(img.height()) as f64) / 400.0)
         .round()
         .max(1.0) as i64;
     draw_grid(&mut img, cam, (thick / 2).max(1));
-    // Horizon, dashed.
     let line = cam.horizon_line();
-    let (a, b) = (
-        DVec2::new(0.0, line.y_at_left),
-        DVec2::new(cam.width, line.y_at_right),
-    );
-    let len = (b - a).length();
-    let mut t = 0.0;
-    while t < len {
-        let p = a + (b - a) * (t / len);
-        let q = a + (b - a) * ((t + DASH_PX).min(len) / len);
-        draw_line(&mut img, p, q, HORIZON, thick);
-        t += 2.0 * DASH_PX;
+    let level = level.filter(|l| lines_apart_px(l, &line) >= LEVEL_SHOWN_PX);
+    if let Some(l) = level {
+        draw_broken_line(&mut img, cam.width, l, DOT_PX, 2.0 * DOT_PX, LEVEL, thick);
     }
+    draw_broken_line(&mut img, cam.width, &line, DASH_PX, DASH_PX, HORIZON, thick);
     for (o, r) in objects.iter().zip(&estimate.objects) {
         let colour = if !o.usable || (r.used && !r.inlier) {
             RED
@@ -77,8 +79,32 @@ pub fn draw(photo: &RgbImage, estimate: &Estimate, objects: &[Object]) -> RgbIma
     );
     let scale = text_scale(&img);
     draw_banner(&mut img, &text, scale);
-    draw_legend(&mut img, scale);
+    draw_legend(&mut img, scale, level.is_some());
     img
+}
+
+/// A horizon line across an image `width` wide, in pieces `on` long with `off` between them.
+fn draw_broken_line(
+    img: &mut RgbImage,
+    width: f64,
+    line: &HorizonLine,
+    on: f64,
+    off: f64,
+    c: Rgb<u8>,
+    thick: i64,
+) {
+    let (a, b) = (
+        DVec2::new(0.0, line.y_at_left),
+        DVec2::new(width, line.y_at_right),
+    );
+    let len = (b - a).length();
+    let mut t = 0.0;
+    while t < len {
+        let p = a + (b - a) * (t / len);
+        let q = a + (b - a) * ((t + on).min(len) / len);
+        draw_line(img, p, q, c, thick);
+        t += on + off;
+    }
 }
 
 /// [`draw`], with the reason a command refused written on a red band across the bottom (wrapped
@@ -87,9 +113,10 @@ pub fn draw_refusal(
     photo: &RgbImage,
     estimate: &Estimate,
     objects: &[Object],
+    level: Option<&HorizonLine>,
     reason: &str,
 ) -> RgbImage {
-    let mut img = draw(photo, estimate, objects);
+    let mut img = draw(photo, estimate, objects, level);
     let scale = text_scale(&img);
     let per_line = ((img.width().saturating_sub(6 * scale)) / (GLYPH_PX * scale)).max(1) as usize;
     let lines = wrap(&format!("refused: {reason}"), per_line);
@@ -211,15 +238,19 @@ fn draw_grid(img: &mut RgbImage, cam: &Camera, thick: i64) {
     }
 }
 
-/// The legend of the colours, on a dark box below the banner at the left.
-fn draw_legend(img: &mut RgbImage, scale: u32) {
-    let entries: [(Rgb<u8>, &str); 5] = [
+/// The legend of the colours, on a dark box below the banner at the left; the level horizon's
+/// entry where it is drawn.
+fn draw_legend(img: &mut RgbImage, scale: u32, with_level: bool) {
+    let mut entries: Vec<(Rgb<u8>, &str)> = vec![
         (GREEN, "person/car: a usable reference"),
         (RED, "not usable, or an outlier"),
         (BLUE, "top reprojected by the camera"),
         (HORIZON, "horizon (dashed)"),
-        (GRID, "1 m ground grid"),
     ];
+    if with_level {
+        entries.push((LEVEL, "level horizon (dotted)"));
+    }
+    entries.push((GRID, "1 m ground grid"));
     let line_h = (GLYPH_PX + 3) * scale;
     let swatch = GLYPH_PX * scale;
     let widest = entries
@@ -398,7 +429,7 @@ mod tests {
         };
         let e = estimate(640.0, 480.0, &objs, &known, &EstimateOptions::default()).unwrap();
         let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
-        let img = draw(&photo, &e, &objs);
+        let img = draw(&photo, &e, &objs, None);
         let count = |c: Rgb<u8>| img.pixels().filter(|p| **p == c).count();
         assert!(count(GREEN) > 100);
         assert!(count(BLUE) > 100);
@@ -409,6 +440,45 @@ mod tests {
         assert!((0..640).any(|x| *img.get_pixel(x, v0) == HORIZON));
         // Banner text is white.
         assert!((0..20).any(|y| (0..640).any(|x| *img.get_pixel(x, y) == Rgb([255, 255, 255]))));
+    }
+
+    #[test]
+    fn the_level_horizon_is_dotted_where_it_is_apart_from_the_ground() {
+        let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
+        let fixed = |v| Knowledge::Fixed {
+            value: v,
+            source: Source::User,
+        };
+        let known = CameraKnowledge {
+            pitch: fixed(0.05),
+            focal_px: fixed(f),
+            ..Default::default()
+        };
+        let e = estimate(640.0, 480.0, &[], &known, &EstimateOptions::default()).unwrap();
+        let ground = e.camera.camera.horizon_line();
+        let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
+        let count = |img: &RgbImage, c: Rgb<u8>| img.pixels().filter(|p| **p == c).count();
+        // 20 px below the ground's horizon: drawn on its row, and named in the legend.
+        let level = HorizonLine {
+            y_at_left: ground.y_at_left + 20.0,
+            y_at_right: ground.y_at_right + 20.0,
+        };
+        let img = draw(&photo, &e, &[], Some(&level));
+        let row = level.y_at_left.round() as u32;
+        let on_row = (0..640)
+            .filter(|&x| *img.get_pixel(x, row) == LEVEL)
+            .count();
+        // Dotted: a third of the row at most (dots of 3 px, gaps of 6 px), and more than a few dots.
+        assert!(on_row > 40 && on_row < 640 / 2, "{on_row}");
+        assert!(count(&img, HORIZON) > 200);
+        // The same line as the ground's (within a pixel): not drawn, no legend entry.
+        let same = HorizonLine {
+            y_at_left: ground.y_at_left + 0.5,
+            y_at_right: ground.y_at_right + 0.5,
+        };
+        let img_same = draw(&photo, &e, &[], Some(&same));
+        assert_eq!(count(&img_same, LEVEL), 0);
+        assert_eq!(img_same, draw(&photo, &e, &[], None));
     }
 
     /// Issue 19.4: the grid thins out with distance and stops before its lines merge into a band
@@ -459,7 +529,7 @@ mod tests {
         };
         let e = estimate(640.0, 480.0, &[], &known, &EstimateOptions::default()).unwrap();
         let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
-        let img = draw_refusal(&photo, &e, &[], "a reason long enough to be wrapped onto a second line of the band at the bottom of the image");
+        let img = draw_refusal(&photo, &e, &[], None, "a reason long enough to be wrapped onto a second line of the band at the bottom of the image");
         let red_rows = (400..480)
             .filter(|&y| {
                 let p = img.get_pixel(639, y).0;

@@ -9,10 +9,6 @@ use serde::{Deserialize, Serialize};
 use crate::estimate::{Estimate, Method};
 use crate::objects::Object;
 
-/// The summary prints the level horizon when it is this many pixels or more from the ground's at
-/// either end (below a pixel the two lines would print the same).
-const LEVEL_SHOWN_PX: f64 = 1.0;
-
 /// Schema tag of the estimate JSON.
 pub const ESTIMATE_SCHEMA: &str = "svm-insert/estimate@1";
 
@@ -304,10 +300,12 @@ impl EstimateJson {
             c.horizon.y_at_right_px,
         );
         if let Some(l) = &c.level {
-            let apart = (l.horizon.y_at_left_px - c.horizon.y_at_left_px)
-                .abs()
-                .max((l.horizon.y_at_right_px - c.horizon.y_at_right_px).abs());
-            if apart >= LEVEL_SHOWN_PX {
+            let line = |h: &HorizonJson| crate::camera::HorizonLine {
+                y_at_left: h.y_at_left_px,
+                y_at_right: h.y_at_right_px,
+            };
+            let apart = crate::estimate::lines_apart_px(&line(&l.horizon), &line(&c.horizon));
+            if apart >= crate::estimate::LEVEL_SHOWN_PX {
                 s.push_str(&format!(
                     "level: pitch {:+.1}° ± {:.1}°, roll {:+.1}°, horizon y {:.0}…{:.0} px (the \
                      lines' level; the horizon above is the ground plane's, which the people \

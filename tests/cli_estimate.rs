@@ -89,6 +89,12 @@ fn estimate_json_follows_the_schema_and_recovers_the_camera() {
     assert_eq!(c["sources"]["horizon"], "user");
     assert_eq!(c["sources"]["focal"], "user");
     assert_eq!(c["sources"]["height"], "objects");
+    // A horizon the user gave is the level horizon too.
+    assert!(
+        (c["level"]["pitch_deg"].as_f64().unwrap() - 6.0).abs() < 1e-6,
+        "{c}"
+    );
+    assert!((c["level"]["horizon"]["y_at_left_px"].as_f64().unwrap() - horizon_y).abs() < 1e-6);
     let objs = v["objects"].as_array().unwrap();
     assert_eq!(objs.len(), 4);
     for o in objs {
@@ -140,6 +146,17 @@ fn horizon_unknown_is_estimated_from_the_people() {
     assert_eq!(v["camera"]["sources"]["roll"], "objects", "{v}");
     assert!((v["camera"]["pitch_deg"].as_f64().unwrap() - 10.0).abs() < 1.0);
     assert!((v["camera"]["height_m"].as_f64().unwrap() - 3.0).abs() < 0.15);
+    // A blank photo has no lines: the level follows the people's ground, widened by the slope.
+    let level = &v["camera"]["level"];
+    assert!(
+        (level["pitch_deg"].as_f64().unwrap() - 10.0).abs() < 1.5,
+        "{level}"
+    );
+    assert!(
+        level["pitch_sigma_deg"].as_f64().unwrap()
+            > v["camera"]["pitch_sigma_deg"].as_f64().unwrap(),
+        "{v}"
+    );
 }
 
 #[test]

@@ -525,8 +525,13 @@ impl PropCache {
                 // The overlay is what shows why: write it, with the reason, before refusing.
                 if let Some(path) = &args.overlay {
                     let why = refusal.to_string();
-                    let img =
-                        crate::overlay::draw_refusal(&photo, &est.estimate, &est.objects, &why);
+                    let img = crate::overlay::draw_refusal(
+                        &photo,
+                        &est.estimate,
+                        &est.objects,
+                        Some(&est.level.line),
+                        &why,
+                    );
                     io::save_image(path, &img)?;
                 }
                 // The refusal names both options; the prior-height warning would repeat them.
@@ -721,7 +726,7 @@ impl Inserter {
             )?;
         }
         if let Some(path) = &args.overlay {
-            let img = crate::overlay::draw(out, &est.estimate, &est.objects);
+            let img = crate::overlay::draw(out, &est.estimate, &est.objects, Some(&est.level.line));
             io::save_image(path, &img)?;
         }
         match args.json.as_deref() {

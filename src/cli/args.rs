@@ -152,7 +152,7 @@ pub struct EstimateArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Write a diagnostic image: boxes (green usable, red not or outliers), reprojected tops
-    /// (blue), horizon (yellow), 1 m ground grid, a legend.
+    /// (blue), horizon (yellow; the level horizon dotted cyan where apart), 1 m ground grid, a legend.
     #[arg(long, value_name = "FILE")]
     pub overlay: Option<PathBuf>,
     /// Overwrite existing output files.
@@ -216,7 +216,8 @@ pub struct InsertArgs {
     #[arg(long, value_name = "FILE")]
     pub export_scene: Option<PathBuf>,
     /// Write a diagnostic image: boxes (green usable, red not or outliers), reprojected tops
-    /// (blue), horizon (yellow), 1 m ground grid, a legend; written even when the command refuses.
+    /// (blue), horizon (yellow; the level horizon dotted cyan where apart), 1 m ground grid, a
+    /// legend; written even when the command refuses.
     #[arg(long, value_name = "FILE")]
     pub overlay: Option<PathBuf>,
     /// Write the `svm-insert/estimate@1` JSON of the camera to FILE (`-` for standard output).

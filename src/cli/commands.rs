@@ -170,7 +170,7 @@ pub fn run_estimate(a: &EstimateArgs, out: Output) -> Result<(), CliError> {
     }
     if let Some(path) = &a.overlay {
         let (photo, _) = io::load_photo(&a.photo, a.camera.input.max_pixels)?;
-        let img = crate::overlay::draw(&photo, &r.estimate, &r.objects);
+        let img = crate::overlay::draw(&photo, &r.estimate, &r.objects, Some(&r.level.line));
         io::save_image(path, &img)?;
     }
     let text = r.json.to_json();

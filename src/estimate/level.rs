@@ -35,6 +35,19 @@ use super::{CameraEstimate, CameraKnowledge, Knowledge, Result, PITCH_PRIOR_SIGM
 /// drainage); the ground in front of a camera is most often within a few per cent of level.
 pub const GROUND_SLOPE_SIGMA_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
 
+/// The level horizon is shown (the summary's `level:` line, the overlay's dotted line) when it is
+/// this many pixels or more from the ground's at either end of the image: below a pixel the two
+/// lines print and draw the same.
+pub const LEVEL_SHOWN_PX: f64 = 1.0;
+
+/// How far apart two horizon lines are: the larger of their distances at the image's two ends
+/// (pixels).
+pub fn lines_apart_px(a: &HorizonLine, b: &HorizonLine) -> f64 {
+    (a.y_at_left - b.y_at_left)
+        .abs()
+        .max((a.y_at_right - b.y_at_right).abs())
+}
+
 /// What the lines measured, as the level horizon uses it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinesLevel {

@@ -61,7 +61,9 @@ pub use knowledge::{
     CameraKnowledge, EstimateOptions, HeightPrior, Knowledge, Method, Priors, Source, AUTO_METHOD,
     CAR_HEIGHT_PRIOR, DETECTOR_NOISE_FRAC, OUTLIER_PRIOR, PERSON_HEIGHT_PRIOR,
 };
-pub use level::{level_horizon, LevelHorizon, LinesLevel, GROUND_SLOPE_SIGMA_RAD};
+pub use level::{
+    level_horizon, lines_apart_px, LevelHorizon, LinesLevel, GROUND_SLOPE_SIGMA_RAD, LEVEL_SHOWN_PX,
+};
 use map::{solve_map, AngleTerms, Problem, Ref, Solution};
 pub use map::{
     CAMERA_HEIGHT_PRIOR_LOG_SIGMA, CAMERA_HEIGHT_PRIOR_MEDIAN_M, PITCH_PRIOR_SIGMA_RAD,
