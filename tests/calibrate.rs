@@ -159,6 +159,17 @@ fn check(cam: &Camera, manhattan: bool, tol_horizon_frac: f64, tol_f: f64) {
         "{cal:#?}"
     );
     assert!(cal.vps_found && cal.vanishing_points.zenith.is_some());
+    // Horizontal vanishing points fix the horizon line whatever the principal point: the line's
+    // sigma leaves out the principal point's term, and is honest too.
+    assert!(!cal.vanishing_points.horizontal.is_empty(), "{cal:#?}");
+    assert!(
+        cal.horizon_line_sigma > 0.0 && cal.horizon_line_sigma < cal.pitch.sigma,
+        "{cal:#?}"
+    );
+    assert!(
+        (cal.pitch.value - cam.pitch).abs() < 4.0 * cal.horizon_line_sigma + 1e-3,
+        "{cal:#?}"
+    );
 }
 
 #[test]
@@ -346,6 +357,7 @@ fn no_lines_fall_back_to_priors() {
     assert_eq!(cal.focal_px.source, Source::Prior);
     assert_eq!(cal.pitch.value, 0.0);
     assert!(cal.pitch.sigma > 10f64.to_radians());
+    assert_eq!(cal.horizon_line_sigma, cal.pitch.sigma);
     assert!(cal.ln_focal_sigma > 0.3);
     let f26 = 26.0 * 900f64.hypot(600.0) / svm_insert::camera::FULL_FRAME_DIAGONAL_MM;
     assert!((cal.focal_px.value - f26).abs() < 1e-9);
