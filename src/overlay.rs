@@ -408,6 +408,19 @@ mod tests {
     use crate::estimate::{estimate, CameraKnowledge, EstimateOptions, Knowledge, Source};
     use crate::objects::ObjectClass;
 
+    /// Pitch 0.05 rad and focal `f` given by the user.
+    fn given_camera(f: f64) -> CameraKnowledge {
+        let fixed = |v| Knowledge::Fixed {
+            value: v,
+            source: Source::User,
+        };
+        CameraKnowledge {
+            pitch: fixed(0.05),
+            focal_px: fixed(f),
+            ..Default::default()
+        }
+    }
+
     #[test]
     fn overlay_draws_boxes_horizon_and_grid() {
         let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
@@ -418,15 +431,7 @@ mod tests {
             ObjectClass::Person,
             [foot.x - 20.0, head.y, foot.x + 20.0, foot.y],
         )];
-        let fixed = |v| Knowledge::Fixed {
-            value: v,
-            source: Source::User,
-        };
-        let known = CameraKnowledge {
-            pitch: fixed(0.05),
-            focal_px: fixed(f),
-            ..Default::default()
-        };
+        let known = given_camera(f);
         let e = estimate(640.0, 480.0, &objs, &known, &EstimateOptions::default()).unwrap();
         let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));
         let img = draw(&photo, &e, &objs, None);
@@ -445,15 +450,7 @@ mod tests {
     #[test]
     fn the_level_horizon_is_dotted_where_it_is_apart_from_the_ground() {
         let f = crate::camera::focal_from_vfov(50f64.to_radians(), 480.0).unwrap();
-        let fixed = |v| Knowledge::Fixed {
-            value: v,
-            source: Source::User,
-        };
-        let known = CameraKnowledge {
-            pitch: fixed(0.05),
-            focal_px: fixed(f),
-            ..Default::default()
-        };
+        let known = given_camera(f);
         let e = estimate(640.0, 480.0, &[], &known, &EstimateOptions::default()).unwrap();
         let ground = e.camera.camera.horizon_line();
         let photo = RgbImage::from_pixel(640, 480, Rgb([0, 0, 0]));

@@ -25,6 +25,25 @@ pub struct HorizonJson {
     pub y_at_right_px: f64,
 }
 
+impl From<crate::camera::HorizonLine> for HorizonJson {
+    fn from(l: crate::camera::HorizonLine) -> Self {
+        Self {
+            y_at_left_px: l.y_at_left,
+            y_at_right_px: l.y_at_right,
+        }
+    }
+}
+
+impl HorizonJson {
+    /// The line it describes.
+    pub fn line(&self) -> crate::camera::HorizonLine {
+        crate::camera::HorizonLine {
+            y_at_left: self.y_at_left_px,
+            y_at_right: self.y_at_right_px,
+        }
+    }
+}
+
 /// What decided each camera value: `user`, `vanishing-points`, `exif`, `objects` (the estimation
 /// method, from the people and cars), `prior`.
 #[derive(Debug, Clone, Serialize)]
@@ -78,10 +97,7 @@ impl LevelJson {
             pitch_deg: l.pitch.to_degrees(),
             pitch_sigma_deg: l.pitch_sigma.to_degrees(),
             roll_deg: l.roll.to_degrees(),
-            horizon: HorizonJson {
-                y_at_left_px: l.line.y_at_left,
-                y_at_right_px: l.line.y_at_right,
-            },
+            horizon: l.line.into(),
         }
     }
 }
@@ -210,10 +226,7 @@ impl EstimateJson {
             principal_point_px: [c.principal_point.x, c.principal_point.y],
             pitch_deg: c.pitch.to_degrees(),
             roll_deg: c.roll.to_degrees(),
-            horizon: HorizonJson {
-                y_at_left_px: line.y_at_left,
-                y_at_right_px: line.y_at_right,
-            },
+            horizon: line.into(),
             height_m: c.height_m,
             height_sigma_m: e.camera.height_sigma_m,
             sources: SourcesJson {
@@ -300,11 +313,7 @@ impl EstimateJson {
             c.horizon.y_at_right_px,
         );
         if let Some(l) = &c.level {
-            let line = |h: &HorizonJson| crate::camera::HorizonLine {
-                y_at_left: h.y_at_left_px,
-                y_at_right: h.y_at_right_px,
-            };
-            let apart = crate::estimate::lines_apart_px(&line(&l.horizon), &line(&c.horizon));
+            let apart = crate::estimate::lines_apart_px(&l.horizon.line(), &c.horizon.line());
             if apart >= crate::estimate::LEVEL_SHOWN_PX {
                 s.push_str(&format!(
                     "level: pitch {:+.1}° ± {:.1}°, roll {:+.1}°, horizon y {:.0}…{:.0} px (the \

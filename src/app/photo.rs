@@ -218,7 +218,7 @@ pub fn estimate_photo_calibrated(
         source,
     })?;
     let lines = estimate::LinesLevel {
-        horizon_line_sigma: Some(cal.horizon_line_sigma),
+        horizon_line_sigma: cal.horizon_line_sigma,
         roll: matches!(
             cal.roll.source,
             calibrate::Source::VanishingPoints | calibrate::Source::User

@@ -52,8 +52,8 @@ pub fn lines_apart_px(a: &HorizonLine, b: &HorizonLine) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinesLevel {
     /// The sigma of the lines' horizon line as a pitch (radians;
-    /// [`crate::calibrate::Calibration::horizon_line_sigma`]); `None`: the pitch prior's sigma.
-    pub horizon_line_sigma: Option<f64>,
+    /// [`crate::calibrate::Calibration::horizon_line_sigma`]).
+    pub horizon_line_sigma: f64,
     /// The roll the lines measured (radians), if they did.
     pub roll: Option<f64>,
 }
@@ -88,7 +88,7 @@ pub fn level_horizon(
         (Some(_), _) | (None, Knowledge::Fixed { .. }) => (cam.pitch, est.pitch_sigma),
         (None, Knowledge::Prior { mean, sigma, .. }) => fuse(
             (mean, sigma),
-            lines.horizon_line_sigma.unwrap_or(sigma),
+            lines.horizon_line_sigma,
             (cam.pitch, est.pitch_sigma),
             slope_sigma,
         ),
@@ -232,7 +232,7 @@ mod tests {
         let level = level_horizon(
             &known,
             &LinesLevel {
-                horizon_line_sigma: Some(line_sigma),
+                horizon_line_sigma: line_sigma,
                 roll: Some(0.0),
             },
             &e.camera,
@@ -262,7 +262,7 @@ mod tests {
         let l = level_horizon(
             &given,
             &LinesLevel {
-                horizon_line_sigma: None,
+                horizon_line_sigma: 0.0,
                 roll: None,
             },
             &e.camera,
