@@ -335,6 +335,43 @@ fn a_demo_run_prints_no_third_party_lines() {
     }
 }
 
+/// A street with cars and nobody in it: the camera height is measured from the cars, so the
+/// refusal asks only for a ground point (`--at`), naming what measured the height, and does not
+/// send the user to `--camera-height`.
+#[test]
+fn the_refusal_with_a_measured_camera_asks_only_for_a_ground_point() {
+    let dir = scratch("refused-cars");
+    let (photo, _) = demo();
+    let cars = dir.join("cars.json");
+    std::fs::write(
+        &cars,
+        r#"[{"class": "car", "bbox": [300, 260, 420, 330]},
+            {"class": "car", "bbox": [520, 330, 700, 440]}]"#,
+    )
+    .unwrap();
+    let out = dir.join("out.png");
+    let st = bin()
+        .arg(&photo)
+        .arg("--objects")
+        .arg(&cars)
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert_eq!(st.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("no usable person"), "{err}");
+    assert!(err.contains("measured from 2 cars"), "{err}");
+    assert!(
+        err.contains("--at") && !err.contains("--camera-height"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
 /// Issue 19: when the main command refuses (nothing to stand beside), `--overlay` is written all
 /// the same, showing the camera and why; the composite is not.
 #[test]

@@ -512,9 +512,7 @@ impl PropCache {
                         eprintln!("note: {n}");
                     }
                 }
-                Err(Error::NothingToStandBeside {
-                    path: photo_path.to_owned(),
-                })
+                Err(nothing_to_stand_beside(photo_path, &est))
             } else {
                 Ok(layout)
             }
@@ -797,4 +795,46 @@ pub fn insert_photo(args: &InsertOptions, options: JobOptions) -> Result<InsertO
         adapter: inserter.adapter_description(),
         total_ms: ms(t0),
     })
+}
+
+/// The refusal when no prop could be placed: with the way out that fits what is known of the
+/// camera (a measured or given height needs only a ground point).
+fn nothing_to_stand_beside(photo_path: &Path, est: &super::photo::PhotoEstimate) -> Error {
+    use crate::estimate::Source;
+    use crate::objects::ObjectClass;
+    let count = |class: ObjectClass| {
+        (est.estimate.objects.iter())
+            .filter(|o| o.used && o.inlier)
+            .filter(|o| est.objects.get(o.index).is_some_and(|x| x.class == class))
+            .count()
+    };
+    let (why, hint) = match est.estimate.camera.height_source {
+        Source::Prior => (String::new(), super::NO_REFERENCE_HINT),
+        Source::Objects => {
+            let named: Vec<String> = [
+                (ObjectClass::Car, "car", "cars"),
+                (ObjectClass::Person, "person", "people"),
+            ]
+            .into_iter()
+            .map(|(c, one, many)| (count(c), if count(c) == 1 { one } else { many }))
+            .filter(|&(n, _)| n > 0)
+            .map(|(n, name)| format!("{n} {name}"))
+            .collect();
+            let from = if named.is_empty() {
+                "the boxes".to_owned()
+            } else {
+                named.join(" and ")
+            };
+            (
+                format!(" (the camera height is measured from {from})"),
+                super::AT_HINT,
+            )
+        }
+        _ => (" (the camera height is given)".to_owned(), super::AT_HINT),
+    };
+    Error::NothingToStandBeside {
+        path: photo_path.to_owned(),
+        why,
+        hint,
+    }
 }

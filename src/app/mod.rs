@@ -42,6 +42,10 @@ pub const NO_REFERENCE_HINT: &str =
     "pass --camera-height M to set the camera height, and --at X,Y \
      to stand a prop at an image point on the ground";
 
+/// The refusal's hint where the camera height is known (measured from cars, or given): only the
+/// ground point is missing.
+pub const AT_HINT: &str = "pass --at X,Y to stand a prop at an image point on the ground";
+
 /// Errors of the use cases: each stage's error with the file it concerns.
 #[derive(Debug, Error)]
 pub enum Error {
@@ -85,11 +89,15 @@ pub enum Error {
     #[error("{}: {source}", path.display())]
     PlaceAt { path: PathBuf, source: SceneError },
     /// Nothing to stand a prop beside.
-    #[error(
-        "{}: no usable person to stand the prop beside; {NO_REFERENCE_HINT}",
-        path.display()
-    )]
-    NothingToStandBeside { path: PathBuf },
+    #[error("{}: no usable person to stand the prop beside{why}; {hint}", path.display())]
+    NothingToStandBeside {
+        path: PathBuf,
+        /// What the camera height came from, where it is known (" (the camera height is
+        /// measured from 2 cars)"), else empty.
+        why: String,
+        /// [`NO_REFERENCE_HINT`] where the height is the prior's, else [`AT_HINT`].
+        hint: &'static str,
+    },
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] RenderError),
