@@ -5,7 +5,7 @@
 //! within 1.5 px of each other (median) and 5 px (worst). Both precisions are forced, so the test
 //! runs the same on a CPU without native bf16 (there, slower), and some score or edge must move
 //! (bit-identical outputs would mean the bf16 models never ran). Measured: edges within 0.2 px,
-//! keypoint medians up to 0.6 px and worst 2.7 px (README, "The whole command against its floor").
+//! keypoint medians up to 0.6 px and worst 2.7 px (docs/speed.md, "The whole command against its floor").
 
 mod common;
 

@@ -400,7 +400,7 @@ impl PropCache {
         // light's reading of the pixels is made. The first load also faults in the heap the
         // first detection will use (this thread's), as libtorch's `dlopen` leaves this core
         // idle: it holds the dynamic loader's lock for ~0.15 s, and the GPU start-up, which opens
-        // its driver, waits behind it (README "The whole command against its floor").
+        // its driver, waits behind it (docs/speed.md "The whole command against its floor").
         let first_load = args.camera.objects.is_none() && !self.has_detector(&args.camera.input);
         let (loaded, detector) = std::thread::scope(|s| {
             let detector = args.camera.objects.is_none().then(|| {

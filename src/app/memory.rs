@@ -48,7 +48,7 @@ pub fn keep_freed_memory() -> bool {
 
 /// Working set of the detector's first call, rounded up: on a 1920×1080 photo it faults in
 /// 26–27 k pages (~105 MB: NanoDet's three-view strip and MoveNet's crops), where a second call on
-/// the same photo faults ~1.6 k (README "The whole command against its floor", seventh pass).
+/// the same photo faults ~1.6 k (docs/speed.md "The whole command against its floor", seventh pass).
 pub const DETECTION_WORKING_SET_BYTES: usize = 128 << 20;
 /// The blocks [`prefault_heap`] touches: under glibc's largest mmap threshold
 /// (`KEEP_IN_HEAP_BYTES`), so that they come from the heap, where the next stage's blocks reuse

@@ -46,7 +46,7 @@ pub const DEFAULT_SHADOW_SOFTNESS: f32 = 0.5;
 /// With OpenMP's passive wait ([`crate::torch::prefer_passive_openmp`]) two threads are no slower
 /// than one when the cores are busy, and faster when they are free: whole command with detection,
 /// five alternating pairs at load average 1.4–2.0, median 1.95 → 1.90 s at 12 MP (faster in 5 of
-/// 5) and 1.52 → 1.43 s at 1080p (3 of 5); README, issue 18.
+/// 5) and 1.52 → 1.43 s at 1080p (3 of 5); docs/speed.md, issue 18.
 pub const DEFAULT_THREADS: usize = 2;
 
 /// A bad option value.

@@ -231,7 +231,7 @@ impl Precision {
 }
 
 /// Whether this CPU has native bf16 arithmetic (AVX512-BF16: AMD Zen 4, Intel Cooper Lake and
-/// later), where oneDNN's bf16 convolutions run about twice as fast as f32 (README, "The whole
+/// later), where oneDNN's bf16 convolutions run about twice as fast as f32 (docs/speed.md, "The whole
 /// command against its floor"); elsewhere oneDNN emulates bf16, slower than f32.
 pub fn native_bf16() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -363,7 +363,7 @@ pub(crate) fn load_module(what: &str, bytes: &[u8]) -> Result<CModule> {
 /// so setting it where the models load does not reach the thread that runs them: the main command
 /// loads the detector on a second thread and detects on the main one, where each model's first
 /// calls then paid the profiling run and the optimisation passes (~0.1 s of the first detection at
-/// 1080p, README "The whole command against its floor"). Every public entry that runs a model
+/// 1080p, docs/speed.md "The whole command against its floor"). Every public entry that runs a model
 /// calls this first; it is a thread-local store.
 #[cfg(svm_torch)]
 pub(crate) fn plain_graph_executor() -> Result<()> {

@@ -122,7 +122,7 @@ impl NanoDet {
         // permuted contiguous copy is that layout): oneDNN's convolutions then run without
         // reordering every activation to and from their blocked layout, and the max pool takes
         // ATen's vectorised channels-last kernel. The same boxes (differences ~1e-5 px); the
-        // detect step 1920×1080 426 → 244 ms on one thread (examples/bench_detect.rs, README).
+        // detect step 1920×1080 426 → 244 ms on one thread (examples/bench_detect.rs, docs/detection.md).
         // An input in that layout already (the tiled strip) is not copied: its permuted view is
         // contiguous.
         let cl = input

@@ -5,7 +5,7 @@
 //!
 //! NanoDet-m sees a 1242×375 dash-cam frame stretched into 416×416: a car 60 px tall in the frame
 //! is 20 px wide there and its features are gone. Four 375-px tiles of the same frame show it at
-//! 1.1× instead (examples/bench_detect.rs `--labels`, README "Detection").
+//! 1.1× instead (examples/bench_detect.rs `--labels`, docs/detection.md).
 //!
 //! # Choosing the tiles ([`plan_tiles`])
 //! No tiles when the photo's long side is at most [`MIN_DOWNSCALE`] × 416 (a 640×480 or 768×576
@@ -113,7 +113,7 @@ pub const BAND_ZOOM_TILES: usize = 3;
 /// found 6 of 6 usable cars under 25 px instead of 4 and one wrong box less, but one frame fewer
 /// ended with a correct usable reference (11 against 12 of 13), and it made the 1242×375 detect
 /// step about 1.7 times as long (1376 against 816 ms at one thread on the loaded machine), beyond
-/// the 250 ms budget (README "Detection"; examples/bench_detect.rs `--labels --zoom-tiles 3`).
+/// the 250 ms budget (docs/detection.md; examples/bench_detect.rs `--labels --zoom-tiles 3`).
 pub const DEFAULT_ZOOM_TILES: usize = 0;
 /// Default zoom of the horizon-band tiles over the row of tiles: 2, so that a 20 px car is ~45
 /// px in the network input (5–6 stride-8 cells, NanoDet-m's smallest reliable objects) instead of

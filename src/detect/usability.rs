@@ -237,7 +237,7 @@ pub fn judge(boxes: &[RawBox], width: u32, height: u32, o: &UsabilityOptions) ->
 /// nearer car box matched no labelled car, one at 0.54 lay in a `DontCare` region, and the one at
 /// 0.56 matched a car KITTI marks as largely occluded (no usable reference) at IoU 0.50; the
 /// found usable references lie at most 0.40 inside one, so the usability limit of 0.3 would drop
-/// one of them (README "Detection").
+/// one of them (docs/detection.md).
 pub const HIDDEN_CAR_FRACTION: f64 = 0.5;
 
 /// Whether car box `i` lies more than [`HIDDEN_CAR_FRACTION`] inside the box of a nearer car:

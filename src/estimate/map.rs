@@ -383,7 +383,7 @@ pub(super) fn golden(
 /// focal moved it along the direction the data barely constrain, wherever the other terms pulled
 /// the camera height: on the demo's camera, 7.07 m up (PETS 2009's calibration of that view), the
 /// eye-level prior shortened the lines' focal by 7–16 % over three frames and set the camera
-/// 0.7–2.4 m low (README, **Real photos**). Its uncertainty still counts in the reported sigmas
+/// 0.7–2.4 m low (docs/real-photos.md, **Real photos**). Its uncertainty still counts in the reported sigmas
 /// ([`solve_map`]'s Laplace approximation keeps it free).
 fn focal_searched(focal: Knowledge) -> bool {
     match focal {

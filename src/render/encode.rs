@@ -44,7 +44,7 @@ const TARGET_STEP_PX: u32 = 64;
 /// viewport, and a batch's largest frame made the targets ~2× the area of a typical one
 /// (`bench_batch`'s 50 photos: 1856 × 448 kept against ~1300 × 300 used). 1.5 measured ~10 ms
 /// less rasteriser CPU per 1080p photo than never shrinking, and no more than replacing them
-/// on every size change (README, "Batch, sixth pass").
+/// on every size change (docs/speed.md, "Batch, sixth pass").
 const SHRINK_ABOVE_AREA_RATIO: f64 = 1.5;
 
 /// Mirror of `Globals` in `shaders/common.wgsl`.

@@ -57,7 +57,7 @@ pub const OPENMP_WAIT_POLICY_VAR: &str = "OMP_WAIT_POLICY";
 /// Makes libtorch's OpenMP threads sleep between parallel regions instead of spinning, unless the
 /// user chose a policy ([`OPENMP_WAIT_POLICY_VAR`] set): with `--threads 2` on a machine whose cores
 /// are busy with other work, spinning threads took 6–8 s for a 1080p detection that passive ones
-/// finish in 1.7–2.7 s (examples/bench_command.rs, `--extra --threads --extra 2`; README). Sets an
+/// finish in 1.7–2.7 s (examples/bench_command.rs, `--extra --threads --extra 2`; docs/speed.md). Sets an
 /// environment variable: call before any thread starts (and before the plugin loads).
 pub fn prefer_passive_openmp() {
     if std::env::var_os(OPENMP_WAIT_POLICY_VAR).is_none() {
