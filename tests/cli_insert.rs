@@ -12,6 +12,20 @@ fn demo() -> (PathBuf, PathBuf) {
     )
 }
 
+/// The main command on `photo` with `objects`, the shipped chair and output `out`; callers add
+/// the rest.
+fn chair(photo: &Path, objects: &Path, out: &Path) -> std::process::Command {
+    let mut cmd = bin();
+    cmd.arg(photo)
+        .arg("--objects")
+        .arg(objects)
+        .arg("--prop")
+        .arg(root().join("assets/props/chair.glb"))
+        .arg("-o")
+        .arg(out);
+    cmd
+}
+
 #[test]
 fn demo_composite_changes_only_pixels_near_people() {
     let dir = scratch("demo");
@@ -19,14 +33,8 @@ fn demo_composite_changes_only_pixels_near_people() {
     let out = dir.join("out.png");
     let layers = dir.join("layers");
     let overlay = dir.join("overlay.png");
-    let st = bin()
-        .arg(&photo)
-        .arg("--objects")
-        .arg(&objects)
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .args(["--height", "1.0", "-o"])
-        .arg(&out)
+    let st = chair(&photo, &objects, &out)
+        .args(["--height", "1.0"])
         .arg("--layers")
         .arg(&layers)
         .arg("--overlay")
@@ -61,16 +69,7 @@ fn demo_composite_changes_only_pixels_near_people() {
 
     // A second run refuses to overwrite without --force, and leaves the file alone.
     let before = std::fs::read(&out).unwrap();
-    let st = bin()
-        .arg(&photo)
-        .arg("--objects")
-        .arg(&objects)
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let st = chair(&photo, &objects, &out).output().unwrap();
     assert_eq!(st.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&st.stderr).contains("--force"));
     assert_eq!(std::fs::read(&out).unwrap(), before);
@@ -297,14 +296,8 @@ fn a_demo_run_prints_no_third_party_lines() {
     let dir = scratch("quiet-stack");
     let (photo, objects) = demo();
     for runtime_dir in [None, Some("relative/not-a-dir")] {
-        let mut cmd = bin();
-        cmd.arg(&photo)
-            .arg("--objects")
-            .arg(&objects)
-            .arg("--prop")
-            .arg(root().join("assets/props/chair.glb"))
-            .args(["--height", "1.0", "--force", "-o"])
-            .arg(dir.join("out.png"));
+        let mut cmd = chair(&photo, &objects, &dir.join("out.png"));
+        cmd.args(["--height", "1.0", "--force"]);
         match runtime_dir {
             None => cmd.env_remove("XDG_RUNTIME_DIR"),
             Some(v) => cmd.env("XDG_RUNTIME_DIR", v),
@@ -350,16 +343,7 @@ fn the_refusal_with_a_measured_camera_asks_only_for_a_ground_point() {
     )
     .unwrap();
     let out = dir.join("out.png");
-    let st = bin()
-        .arg(&photo)
-        .arg("--objects")
-        .arg(&cars)
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let st = chair(&photo, &cars, &out).output().unwrap();
     let err = String::from_utf8_lossy(&st.stderr);
     assert_eq!(st.status.code(), Some(2), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -381,14 +365,7 @@ fn the_overlay_is_written_when_the_command_refuses() {
     let nobody = dir.join("nobody.json");
     std::fs::write(&nobody, "[]").unwrap();
     let (out, overlay) = (dir.join("out.png"), dir.join("overlay.png"));
-    let st = bin()
-        .arg(&photo)
-        .arg("--objects")
-        .arg(&nobody)
-        .arg("--prop")
-        .arg(root().join("assets/props/chair.glb"))
-        .arg("-o")
-        .arg(&out)
+    let st = chair(&photo, &nobody, &out)
         .arg("--overlay")
         .arg(&overlay)
         .output()
@@ -454,15 +431,9 @@ fn the_cached_contact_shadow_map_gives_the_same_image() {
     let (photo, objects) = demo();
     let run = |env: &[(&str, &Path)], out: &str| {
         let out = dir.join(out);
-        let st = bin()
+        let st = chair(&photo, &objects, &out)
             .envs(env.iter().copied())
-            .arg(&photo)
-            .arg("--objects")
-            .arg(&objects)
-            .arg("--prop")
-            .arg(root().join("assets/props/chair.glb"))
-            .args(["--height", "1.0", "--force", "-o"])
-            .arg(&out)
+            .args(["--height", "1.0", "--force"])
             .output()
             .unwrap();
         assert_ok(&st);
