@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo run --release --example bench_calibrate -- DIR [--split all|even|odd] [--per-image]
-//!     [--gt-principal-point] [--with-objects] [--check-gt] [--original-gt FILE]
+//!     [--gt-principal-point] [--with-objects] [--check-gt] [--original-gt FILE] [--scale S]
 //! ```
 //!
 //! Prints the horizon AUC (max error at x = 0 and x = W over the image height, area under the
@@ -16,6 +16,8 @@
 //! the other). `--gt-principal-point` gives the calibration its known principal point from
 //! `principal_point_px` (known-intrinsics setting; the default is the blind image centre).
 //! `--dump-segments IMAGE` prints the LSD segments as CSV instead (for comparisons).
+//! `--scale S` (0 < S ≤ 1) shrinks every photo by S and scales its ground truth with it
+//! (`support/labelled.rs`, `scaled_gt`): the calibration on small photos.
 //! `--with-objects` also runs the whole estimate (`svm_insert::app::photo::estimate_photo_with`: the
 //! built-in detector's people and cars fused with the calibration by the MAP estimator) and
 //! prints the horizon AUC of the fused camera; photos without a usable person keep the
@@ -46,6 +48,9 @@ use clap::Parser;
 use std::time::Instant;
 
 use svm_insert::calibrate::{calibrate, load_oriented, vp, Source, UserCamera};
+
+#[path = "support/labelled.rs"]
+mod labelled;
 
 /// Largest horizon error of the AUC metric, in image heights (the standard 0.25).
 const AUC_MAX_ERROR: f64 = 0.25;
@@ -178,6 +183,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let use_gt_pp = args.iter().any(|a| a == "--gt-principal-point");
     let with_objects = args.iter().any(|a| a == "--with-objects");
     let check = args.iter().any(|a| a == "--check-gt");
+    // The photos shrunk by S, their ground truth with them (`labelled::scaled_gt`).
+    let scale: Option<f64> = match args.iter().position(|a| a == "--scale") {
+        Some(i) => Some(
+            args.get(i + 1)
+                .and_then(|s| s.parse().ok())
+                .ok_or("--scale S, S in (0, 1]")?,
+        ),
+        None => None,
+    };
     let original = match args.iter().position(|a| a == "--original-gt") {
         Some(i) => {
             let path = args.get(i + 1).ok_or("--original-gt FILE")?;
@@ -201,8 +215,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let camera_args = Wrap::parse_from(["bench"]).camera.to_options();
     let (mut herr_obj, mut fused) = (vec![], 0usize);
-    let gt: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("gt.json"))?)?;
+    let text = std::fs::read_to_string(dir.join("gt.json"))?;
+    let text = match scale {
+        Some(s) => labelled::scaled_gt(&text, s)?,
+        None => text,
+    };
+    let gt: serde_json::Value = serde_json::from_str(&text)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;
     let (mut herr, mut vfov_err, mut roll_err, mut times) = (vec![], vec![], vec![], vec![]);
     // Per photo: file, horizon error at x = 0 and x = W, signed at the principal-point column,
@@ -219,6 +237,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let file = e["file"].as_str().ok_or("entry without file")?;
         let (img, exif) = load_oriented(dir.join(file))?;
+        let img = match (
+            e.get("shrunk_by"),
+            e["width"].as_f64(),
+            e["height"].as_f64(),
+        ) {
+            (Some(_), Some(w), Some(h)) => {
+                image::DynamicImage::ImageRgb8(labelled::shrink(&img.to_rgb8(), w, h))
+            }
+            _ => img,
+        };
         let t = Instant::now();
         let user = UserCamera {
             principal_point: e["principal_point_px"]

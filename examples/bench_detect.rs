@@ -9,7 +9,9 @@
 //! `--precision auto|f32|bf16` sets the networks' arithmetic (default `auto`: bf16 where the CPU has
 //! it natively, `svm_insert_torch::detect::Precision`).
 //!
-//! `--labels DIR [--threads N] [--no-pose-check]` instead measures detection against labelled frames: `DIR/gt.json`
+//! `--labels DIR [--threads N] [--no-pose-check] [--scale S]` instead measures detection against
+//! labelled frames (with `--scale`, shrunk by S, the labels and `DontCare` regions with them):
+//! `DIR/gt.json`
 //! in the development-set format (a list of frames with `file`, `objects` of `class`, `bbox_px`
 //! `[x1, y1, x2, y2]`, `usable_reference`; e.g. `../shared/data/dev/kitti`) and, where present,
 //! KITTI `DIR/label_2/<stem>.txt` for the `DontCare` regions. Prints the recall of the usable
@@ -73,7 +75,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..tiling::Tiling::default()
         };
         let pose_check = !args.iter().any(|a| a == "--no-pose-check");
-        return labels::run(Path::new(&dir), threads, t, pose_check, precision);
+        let scale = arg_value(&args, "--scale").and_then(|s| s.parse().ok());
+        return labels::run(Path::new(&dir), threads, t, pose_check, precision, scale);
     }
     let iters: usize = args
         .iter()
@@ -429,8 +432,9 @@ mod labels {
         tiling: svm_insert_torch::detect::tiling::Tiling,
         pose_check: bool,
         precision: svm_insert_torch::detect::Precision,
+        scale: Option<f64>,
     ) -> Result<(), Box<dyn std::error::Error>> {
-        let frames = super::labelled::read_frames(dir)?;
+        let frames = super::labelled::read_frames(dir, scale)?;
         let defaults = DetectorOptions {
             precision,
             ..DetectorOptions::default()
@@ -456,12 +460,19 @@ mod labels {
         let mut lines = Vec::new();
         for f in &frames {
             let img = image::open(dir.join(&f.file))?.to_rgb8();
+            let img = match (f.shrunk_by, f.width) {
+                (Some(_), Some(w)) => super::labelled::shrink(&img, w, f.height),
+                _ => img,
+            };
             // one untimed call per frame size would hide the first call's cost; the detector is warm
             // after the first frame, and every frame has the same size class
             let t = Instant::now();
             let dets = det.detect(&img)?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
-            let dc = dont_care(dir, &f.file);
+            let [sx, sy] = f.shrunk_by.unwrap_or([1.0, 1.0]);
+            let dc: Vec<[f64; 4]> = (dont_care(dir, &f.file).into_iter())
+                .map(|b| [b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy])
+                .collect();
             // precision: one-to-one greedy matching, best score first
             let mut order: Vec<usize> = (0..dets.len()).collect();
             order.sort_by(|&a, &b| dets[b].score.total_cmp(&dets[a].score));

@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release --example bench_real -- DIR [--methods map,learned,auto] [--no-detect]
 //! [--no-labels] [--true-horizon] [--true-camera] [--per-frame] [--threads N]
-//! [--precision auto|f32|bf16]`
+//! [--precision auto|f32|bf16] [--scale S]`
 //!
 //! `DIR` holds `gt.json`: a list of frames with `file` (relative to `DIR`), `width`, `height`,
 //! `focal_px`, optionally `principal_point_px`, `horizon.{y_at_left_px, y_at_right_px}`,
@@ -25,7 +25,9 @@
 //! perfect horizon leaves to the boxes and the height priors. `--true-camera` adds a row with the
 //! whole ground-truth camera given (horizon, roll, focal, principal point and camera height): its
 //! object-height error is what the boxes, the height priors and one ground plane leave when the
-//! camera is exactly right (its camera-height error is zero by construction).
+//! camera is exactly right (its camera-height error is zero by construction). `--scale S`
+//! (0 < S ≤ 1) measures the same frames shrunk by S, their ground truth scaled with them
+//! (`labelled::scaled_gt`): how the estimate holds up on small photos.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -40,7 +42,7 @@ use svm_insert::objects::Object;
 
 #[path = "support/labelled.rs"]
 mod labelled;
-use labelled::{ground_offsets, reference_class, Frame};
+use labelled::{ground_offsets, read_frames, reference_class, shrink, Frame};
 
 /// Matching of detections to labelled objects (the usual detection criterion).
 const MATCH_IOU: f64 = 0.5;
@@ -193,8 +195,16 @@ fn main() {
     let mut true_camera = false;
     let mut threads = 1usize;
     let mut precision = Precision::Auto;
+    let mut scale: Option<f64> = None;
     while let Some(a) = args.next() {
         match a.as_str() {
+            "--scale" => {
+                scale = Some(
+                    args.next()
+                        .and_then(|t| t.parse().ok())
+                        .unwrap_or_else(|| fail("--scale needs a number in (0, 1]".into())),
+                )
+            }
             "--methods" => {
                 let v = args
                     .next()
@@ -227,11 +237,7 @@ fn main() {
         }
     }
     let dir = dir.unwrap_or_else(|| fail("usage: bench_real DIR [options]".into()));
-    let gt_path = dir.join("gt.json");
-    let text = std::fs::read_to_string(&gt_path)
-        .unwrap_or_else(|e| fail(format!("{}: {e}", gt_path.display())));
-    let frames: Vec<Frame> =
-        serde_json::from_str(&text).unwrap_or_else(|e| fail(format!("{}: {e}", gt_path.display())));
+    let frames: Vec<Frame> = read_frames(&dir, scale).unwrap_or_else(|e| fail(e));
     let scratch = std::env::temp_dir().join(format!("bench-real-{}", std::process::id()));
     std::fs::create_dir_all(&scratch).unwrap_or_else(|e| fail(e.to_string()));
     let detector: Option<Detector> = detect.then(|| {
@@ -252,6 +258,10 @@ fn main() {
             let p = dir.join(&f.file);
             let (img, exif) =
                 io::load_photo(&p, io::DEFAULT_MAX_PIXELS).unwrap_or_else(|e| fail(e.to_string()));
+            let img = match (f.shrunk_by, f.width) {
+                (Some(_), Some(w)) => shrink(&img, w, f.height),
+                _ => img,
+            };
             (p, img, exif)
         })
         .collect();

@@ -1,5 +1,5 @@
 //! The labelled-frames format of the development sets (`DIR/gt.json`: KITTI, York Urban), shared
-//! by `bench_real` and `bench_detect --labels`.
+//! by `bench_real`, `bench_detect --labels` and (`--scale`) `bench_calibrate`.
 //!
 //! # Conventions
 //! A list of frames: `file` (relative to `DIR`), `height` and `focal_px` (pixels), optionally
@@ -45,13 +45,75 @@ pub struct Frame {
     pub camera_height_m: Option<f64>,
     #[serde(default)]
     pub objects: Vec<GtObject>,
+    /// `[sx, sy]`, the factors its photo was shrunk by, where [`scaled_gt`] made the frame.
+    #[serde(default)]
+    pub shrunk_by: Option<[f64; 2]>,
 }
 
-/// Read `DIR/gt.json`.
-pub fn read_frames(dir: &Path) -> Result<Vec<Frame>, String> {
+/// Read `DIR/gt.json`; with `scale` (`--scale S`), the ground truth of its photos shrunk by S
+/// ([`scaled_gt`]).
+pub fn read_frames(dir: &Path, scale: Option<f64>) -> Result<Vec<Frame>, String> {
     let path = dir.join("gt.json");
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = match scale {
+        Some(s) => scaled_gt(&text, s).map_err(|e| format!("{}: {e}", path.display()))?,
+        None => text,
+    };
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// `--scale S` (0 < S ≤ 1): the text of a `gt.json` for its photos shrunk by S, as a smaller
+/// camera or a thumbnail would show them: each frame's photo is to be shrunk to
+/// `round(width·S) × round(height·S)` ([`shrink`]), and its pixel quantities are scaled by the
+/// factors that size gives along each axis (`width`, `height`, `focal_px`, `principal_point_px`,
+/// `horizon`, the objects' `bbox_px`); metres and angles are kept, and `shrunk_by` records the
+/// factors. Every frame needs `width` and `height`.
+pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
+    if !(scale > 0.0 && scale <= 1.0) {
+        return Err(format!("--scale {scale} must be in (0, 1]"));
+    }
+    let mut gt: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let frames = gt.as_array_mut().ok_or("gt.json must be a list")?;
+    for f in frames {
+        let (Some(w), Some(h)) = (f["width"].as_f64(), f["height"].as_f64()) else {
+            return Err("--scale needs each frame's width and height".into());
+        };
+        let (nw, nh) = ((w * scale).round().max(1.0), (h * scale).round().max(1.0));
+        let (sx, sy) = (nw / w, nh / h);
+        // JSON pointers: a field the frame lacks stays absent.
+        let times = |f: &mut serde_json::Value, at: &str, k: f64| {
+            if let Some(v) = f.pointer_mut(at) {
+                if let Some(x) = v.as_f64() {
+                    *v = serde_json::json!(x * k);
+                }
+            }
+        };
+        f["width"] = serde_json::json!(nw);
+        f["height"] = serde_json::json!(nh);
+        times(f, "/focal_px", sy);
+        times(f, "/principal_point_px/0", sx);
+        times(f, "/principal_point_px/1", sy);
+        times(f, "/horizon/y_at_left_px", sy);
+        times(f, "/horizon/y_at_right_px", sy);
+        let n = f["objects"].as_array().map_or(0, Vec::len);
+        for o in 0..n {
+            for (i, k) in [sx, sy, sx, sy].into_iter().enumerate() {
+                times(f, &format!("/objects/{o}/bbox_px/{i}"), k);
+            }
+        }
+        f["shrunk_by"] = serde_json::json!([sx, sy]);
+    }
+    serde_json::to_string(&gt).map_err(|e| e.to_string())
+}
+
+/// A photo shrunk to `w × h` (Lanczos3): the photos of a [`scaled_gt`] frame.
+pub fn shrink(img: &image::RgbImage, w: f64, h: f64) -> image::RgbImage {
+    image::imageops::resize(
+        img,
+        w as u32,
+        h as u32,
+        image::imageops::FilterType::Lanczos3,
+    )
 }
 
 /// The reference class of a labelled object (vans, trucks, cyclists are none).
