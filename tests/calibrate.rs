@@ -172,9 +172,9 @@ fn check(cam: &Camera, manhattan: bool, tol_horizon_frac: f64, tol_f: f64) {
     );
 }
 
-#[test]
-fn manhattan_street_looking_down_with_roll() {
-    let cam = Camera::new(
+/// The 640 × 480 camera looking down 6° with a 3° roll that the street tests draw.
+fn looking_down_with_roll() -> Camera {
+    Camera::new(
         640.0,
         480.0,
         600.0,
@@ -182,8 +182,12 @@ fn manhattan_street_looking_down_with_roll() {
         3f64.to_radians(),
         1.6,
     )
-    .unwrap();
-    check(&cam, true, 0.005, 0.03);
+    .unwrap()
+}
+
+#[test]
+fn manhattan_street_looking_down_with_roll() {
+    check(&looking_down_with_roll(), true, 0.005, 0.03);
 }
 
 #[test]
@@ -198,6 +202,37 @@ fn manhattan_street_looking_up_portrait_strong_roll() {
     )
     .unwrap();
     check(&cam, true, 0.005, 0.03);
+}
+
+/// A thumbnail: the Manhattan street drawn at 640 × 480 and shrunk to 160 × 120 and 256 × 192
+/// (thin, low-contrast lines, as in a web thumbnail). LSD reads such a photo up-sampled to 400 px
+/// on its long side rather than sub-sampled by its usual 0.8 (`calibrate::LSD_MIN_SIDE`).
+#[test]
+fn a_thumbnail_keeps_its_vanishing_points() {
+    let full = looking_down_with_roll();
+    let drawn = render(&full, &scene(true)).to_luma8();
+    // (size, focal tolerance). Read at LSD's 0.8 the focal was 14 % short at 160 × 120 (and left
+    // to the prior) and 6.4 % at 256 × 192; read at 400 px, 7.9 % and 2.1 %.
+    for (w, h, tol_f) in [(160u32, 120u32, 0.10), (256, 192, 0.04)] {
+        let small = DynamicImage::ImageLuma8(image::imageops::resize(
+            &drawn,
+            w,
+            h,
+            image::imageops::FilterType::Triangle,
+        ));
+        let s = f64::from(w) / 640.0;
+        let (fw, fh) = (f64::from(w), f64::from(h));
+        let cam = Camera::new(fw, fh, 600.0 * s, full.pitch, full.roll, 1.6).unwrap();
+        let cal = calibrate(&small, None, &UserCamera::default()).unwrap();
+        let (a, b) = (cam.horizon_line(), cal.camera(1.6).unwrap().horizon_line());
+        let err = (a.y_at_left - b.y_at_left)
+            .abs()
+            .max((a.y_at_right - b.y_at_right).abs());
+        assert!(err < 0.015 * fh, "{w}x{h}: horizon {err} px: {cal:#?}");
+        assert_eq!(cal.focal_px.source, Source::VanishingPoints, "{w}x{h}");
+        let rel_f = (cal.focal_px.value / cam.focal_px - 1.0).abs();
+        assert!(rel_f < tol_f, "{w}x{h}: focal error {rel_f}: {cal:#?}");
+    }
 }
 
 #[test]

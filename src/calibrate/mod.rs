@@ -4,7 +4,8 @@
 //!
 //! Pipeline of [`calibrate`]:
 //! 1. grey image, box-downscaled by an integer factor to at most [`MAX_WORK_SIDE`] pixels, then
-//!    LSD's own Gaussian sub-sampling by 0.8 ([`lsd`]);
+//!    LSD's own Gaussian sub-sampling by 0.8 ([`lsd`]), or up-sampling where that would leave
+//!    fewer than `LSD_MIN_SIDE` (400) pixels on the long side;
 //! 2. LSD segments → zenith and other VPs by RANSAC in homogeneous coordinates ([`vp::detect`]);
 //! 3. the horizon/focal hypothesis that explains the most segment length ([`vp::initialise`]);
 //! 4. a joint robust Gauss–Newton refinement of pitch, roll, ln f and the horizontal directions'
@@ -48,6 +49,17 @@ pub const MAX_WORK_SIDE: u32 = 800;
 const LSD_SCALE: f64 = 0.8;
 /// LSD paper §4: "sigma_scale" = 0.6.
 const LSD_SIGMA_SCALE: f64 = 0.6;
+/// Smallest long side (pixels) of the image LSD reads. LSD's tolerances are in pixels (its 2-px
+/// gradient quantisation noise, its region growing), and the calibration was developed on LSD
+/// images of 497–614 px (KITTI, York Urban and PETS at 0.8). Below this, a small photo's
+/// structures give too few segments long enough to trust: York Urban's photos shrunk to 320 × 240
+/// gave a horizon AUC of 91.6 % (96.3 % at full size), 94.3 % read at this size; shrunk to
+/// 160 × 120, 80.2 % and 87.0 % (`bench_calibrate -- DIR --scale S`; docs/real-photos.md, **Small
+/// photos**).
+const LSD_MIN_SIDE: f64 = 400.0;
+/// …reached by up-sampling the photo at most this much (LSD's own Gaussian sampling): more adds
+/// interpolated pixels, not segments (160 × 120 photos read at 400 px, 2.5×: 55 %; same section).
+const LSD_MAX_UPSAMPLE: f64 = 1.6;
 /// Shortest segment used for VPs, as a fraction of the larger image side (tuned on the even half
 /// of the development set: 2.5 % is 16 px on a 640 × 480 photo).
 const MIN_SEGMENT_FRACTION: f64 = 0.025;
@@ -388,23 +400,31 @@ pub fn detect_segments(img: &DynamicImage) -> Vec<Segment> {
     segments_of_grey(&grey, k)
 }
 
+/// The scale LSD samples a working copy of long side `long_side` at: its 0.8, except that the
+/// image it reads is at least [`LSD_MIN_SIDE`] on its long side, up-sampled by at most
+/// [`LSD_MAX_UPSAMPLE`].
+fn lsd_scale(long_side: usize) -> f64 {
+    LSD_SCALE.max((LSD_MIN_SIDE / long_side.max(1) as f64).min(LSD_MAX_UPSAMPLE))
+}
+
 fn segments_of_grey(grey: &lsd::GrayImage, k: u32) -> Vec<Segment> {
-    let small = gaussian_sampling(grey, LSD_SCALE);
+    let lsd_scale = lsd_scale(grey.width.max(grey.height));
+    let small = gaussian_sampling(grey, lsd_scale);
     let segs = lsd::detect(&small, 0.0);
     let k = k as f64;
     // Sample x of the sub-sampled image was taken at source pixel index x/scale, so the
     // continuous coordinate X maps to (X − ½)/scale + ½ in the box-downscaled copy, then ·k.
     let map = |p: [f64; 2]| {
         [
-            k * ((p[0] - 0.5) / LSD_SCALE + 0.5),
-            k * ((p[1] - 0.5) / LSD_SCALE + 0.5),
+            k * ((p[0] - 0.5) / lsd_scale + 0.5),
+            k * ((p[1] - 0.5) / lsd_scale + 0.5),
         ]
     };
     segs.into_iter()
         .map(|s| Segment {
             p1: map(s.p1),
             p2: map(s.p2),
-            width: s.width * k / LSD_SCALE,
+            width: s.width * k / lsd_scale,
             log_nfa: s.log_nfa,
         })
         .collect()
