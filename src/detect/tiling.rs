@@ -9,7 +9,8 @@
 //!
 //! # Choosing the tiles ([`plan_tiles`])
 //! No tiles when the photo's long side is at most [`MIN_DOWNSCALE`] × 416 (a 640×480 or 768×576
-//! photo: the whole-photo pass already sees it at ≥ half resolution). Otherwise, among the grids of
+//! photo: the whole-photo pass already sees it at ≥ half resolution) and it is no more than
+//! [`MAX_WHOLE_STRETCH`] times as wide as tall (or tall as wide). Otherwise, among the grids of
 //! at most [`Tiling::max_tiles`] tiles of aspect [`Tiling::aspect`] (square by default) covering
 //! the photo with neighbours overlapping by at least [`Tiling::min_overlap`] of the side, each tile
 //! at least 416 / [`MAX_UPSCALE`] px tall unless the photo is less and inside the photo, the one
@@ -64,6 +65,14 @@ pub const NET_SIDE: f64 = 416.0;
 /// then shows it at half resolution or more, and NanoDet-m finds the people of the committed
 /// 640–773 px test photos there (tests/detect_photos.rs).
 pub const MIN_DOWNSCALE: f64 = 2.0;
+/// …and its aspect ratio (long side over short side) at most this: the whole-photo pass stretches
+/// the photo into the square input, so a 621×188 frame (a dash-cam frame at half size) shows its
+/// cars 3.3 times too narrow there, and NanoDet-m found 1 of the 29 labelled cars and pedestrians
+/// of the 13 KITTI development frames shrunk so (the whole frames: 24), 20 with tiles
+/// (`bench_detect --labels`, docs/detection.md). 2 is the `ZOOM_MIN_ASPECT` of a wide frame;
+/// photos of 16:9 and squarer (COCO's range, which the network was trained on) keep the whole
+/// pass only.
+pub const MAX_WHOLE_STRETCH: f64 = 2.0;
 /// Tiles are upscaled at most this much into the network input: 1, no tile smaller than the input
 /// (416 px) unless the photo is (a 375 px tall frame: one row of 375 px tall tiles). Upscaling adds
 /// no detail, only tiles.
@@ -215,7 +224,10 @@ fn starts(len: i64, side: i64, n: usize) -> Vec<i64> {
 /// module doc).
 pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
     let (wf, hf) = (f64::from(w), f64::from(h));
-    if t.max_tiles == 0 || wf.max(hf) <= MIN_DOWNSCALE * NET_SIDE || t.aspect <= 0.0 {
+    // The whole-photo pass stretches the photo into the square input by its aspect ratio.
+    let stretch = (wf / hf).max(hf / wf);
+    let whole_pass_enough = wf.max(hf) <= MIN_DOWNSCALE * NET_SIDE && stretch <= MAX_WHOLE_STRETCH;
+    if t.max_tiles == 0 || whole_pass_enough || t.aspect <= 0.0 {
         return Vec::new();
     }
     let a = t.aspect;
@@ -541,6 +553,17 @@ mod tests {
         // small photos: the whole-photo pass only
         assert!(plan_tiles(640, 480, &t).is_empty());
         assert!(plan_tiles(768, 576, &t).is_empty());
+        assert!(plan_tiles(640, 360, &t).is_empty());
+        // a small photo too wide for the whole pass alone (a dash-cam frame at half size): one
+        // row of tiles as tall as the photo, upscaled into the network
+        let k = plan_tiles(621, 188, &t);
+        assert_eq!(k.len(), 4, "{k:?}");
+        assert!(k
+            .iter()
+            .all(|r| r[1] == 0 && r[3] == 188 && r[2] - r[0] == 188));
+        assert_eq!((k[0][0], k[3][2]), (0, 621));
+        // and a tall one
+        assert_eq!(plan_tiles(188, 621, &t).len(), 4);
         // a dash-cam frame: one row of 375 px tiles over the full width
         let k = plan_tiles(1242, 375, &t);
         assert_eq!(k.len(), 4, "{k:?}");
