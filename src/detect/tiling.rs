@@ -275,7 +275,16 @@ pub fn plan_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
 pub fn plan_zoom_tiles(w: u32, h: u32, t: &Tiling) -> Vec<[i64; 4]> {
     let (wf, hf) = (f64::from(w), f64::from(h));
     let n = t.zoom_tiles;
-    if n == 0 || t.zoom.is_nan() || t.zoom <= 1.0 || wf < ZOOM_MIN_ASPECT * hf || t.aspect <= 0.0 {
+    // A small photo gets no band: its row of tiles (there for its aspect, MAX_WHOLE_STRETCH)
+    // already shows it to the network at its native resolution or more.
+    let small = wf.max(hf) <= MIN_DOWNSCALE * NET_SIDE;
+    if n == 0
+        || t.zoom.is_nan()
+        || t.zoom <= 1.0
+        || wf < ZOOM_MIN_ASPECT * hf
+        || t.aspect <= 0.0
+        || small
+    {
         return Vec::new();
     }
     let Some(row_tile) = plan_tiles(w, h, t).first().copied() else {
