@@ -5,6 +5,7 @@
 //! ```text
 //! cargo run --release --example bench_calibrate -- DIR [--split all|even|odd] [--per-image]
 //!     [--gt-principal-point] [--with-objects] [--check-gt] [--original-gt FILE] [--scale S]
+//!     [--crop C]
 //! ```
 //!
 //! Prints the horizon AUC (max error at x = 0 and x = W over the image height, area under the
@@ -17,7 +18,9 @@
 //! `principal_point_px` (known-intrinsics setting; the default is the blind image centre).
 //! `--dump-segments IMAGE` prints the LSD segments as CSV instead (for comparisons).
 //! `--scale S` (0 < S ≤ 1) shrinks every photo by S and scales its ground truth with it
-//! (`support/labelled.rs`, `scaled_gt`): the calibration on small photos.
+//! (`support/labelled.rs`, `scaled_gt`): the calibration on small photos. `--crop C` keeps the
+//! centre C of every photo, its ground truth moved with it (`cropped_gt`): a zoomed photo, whose
+//! field of view is narrower than the focal prior's (after `--scale`, if both are given).
 //! `--with-objects` also runs the whole estimate (`svm_insert::app::photo::estimate_photo_with`: the
 //! built-in detector's people and cars fused with the calibration by the MAP estimator) and
 //! prints the horizon AUC of the fused camera; photos without a usable person keep the
@@ -183,15 +186,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let use_gt_pp = args.iter().any(|a| a == "--gt-principal-point");
     let with_objects = args.iter().any(|a| a == "--with-objects");
     let check = args.iter().any(|a| a == "--check-gt");
-    // The photos shrunk by S, their ground truth with them (`labelled::scaled_gt`).
-    let scale: Option<f64> = match args.iter().position(|a| a == "--scale") {
-        Some(i) => Some(
-            args.get(i + 1)
+    // The photos shrunk by S, their ground truth with them (`labelled::scaled_gt`), and the centre
+    // C of each, as a zoomed photo of the scene (`labelled::cropped_gt`).
+    let fraction = |name: &str| -> Result<Option<f64>, String> {
+        match args.iter().position(|a| a == name) {
+            Some(i) => args
+                .get(i + 1)
                 .and_then(|s| s.parse().ok())
-                .ok_or("--scale S, S in (0, 1]")?,
-        ),
-        None => None,
+                .map(Some)
+                .ok_or(format!("{name} needs a number in (0, 1]")),
+            None => Ok(None),
+        }
     };
+    let (scale, crop) = (fraction("--scale")?, fraction("--crop")?);
     let original = match args.iter().position(|a| a == "--original-gt") {
         Some(i) => {
             let path = args.get(i + 1).ok_or("--original-gt FILE")?;
@@ -220,6 +227,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(s) => labelled::scaled_gt(&text, s)?,
         None => text,
     };
+    let text = match crop {
+        Some(c) => labelled::cropped_gt(&text, c)?,
+        None => text,
+    };
     let gt: serde_json::Value = serde_json::from_str(&text)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;
     let (mut herr, mut vfov_err, mut roll_err, mut times) = (vec![], vec![], vec![], vec![]);
@@ -244,6 +255,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ) {
             (Some(_), Some(w), Some(h)) => {
                 image::DynamicImage::ImageRgb8(labelled::shrink(&img.to_rgb8(), w, h))
+            }
+            _ => img,
+        };
+        let cut = e["cropped_at"]
+            .as_array()
+            .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]));
+        let img = match (cut, e["width"].as_f64(), e["height"].as_f64()) {
+            (Some(at), Some(w), Some(h)) => {
+                image::DynamicImage::ImageRgb8(labelled::crop(&img.to_rgb8(), at, w, h))
             }
             _ => img,
         };

@@ -106,6 +106,81 @@ pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
     serde_json::to_string(&gt).map_err(|e| e.to_string())
 }
 
+/// `--crop C` (0 < C ≤ 1): the text of a `gt.json` for the centre `C` of its photos, as a zoomed
+/// (cropped, telephoto) photo of the same scene: each photo is cut to
+/// `round(width·C) × round(height·C)` at `cropped_at` `[x0, y0]` ([`crop`]); the focal is kept,
+/// so the field of view narrows; the horizon, the principal point and the objects' boxes move by
+/// the offset, objects not wholly inside are dropped, and `vfov_deg` is recomputed. Every frame
+/// needs `width`, `height` and `focal_px`.
+pub fn cropped_gt(text: &str, c: f64) -> Result<String, String> {
+    if !(c > 0.0 && c <= 1.0) {
+        return Err(format!("--crop {c} must be in (0, 1]"));
+    }
+    let mut gt: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let frames = gt.as_array_mut().ok_or("gt.json must be a list")?;
+    for f in frames {
+        let (Some(w), Some(h), Some(focal)) = (
+            f["width"].as_f64(),
+            f["height"].as_f64(),
+            f["focal_px"].as_f64(),
+        ) else {
+            return Err("--crop needs each frame's width, height and focal_px".into());
+        };
+        let (nw, nh) = ((w * c).round().max(1.0), (h * c).round().max(1.0));
+        let (x0, y0) = (((w - nw) / 2.0).floor(), ((h - nh) / 2.0).floor());
+        if let (Some(yl), Some(yr)) = (
+            f.pointer("/horizon/y_at_left_px").and_then(|v| v.as_f64()),
+            f.pointer("/horizon/y_at_right_px").and_then(|v| v.as_f64()),
+        ) {
+            let y = |x: f64| yl + (yr - yl) * x / w;
+            f["horizon"] = serde_json::json!({
+                "y_at_left_px": y(x0) - y0,
+                "y_at_right_px": y(x0 + nw) - y0,
+            });
+        }
+        if let Some(pp) = f["principal_point_px"]
+            .as_array()
+            .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]))
+        {
+            f["principal_point_px"] = serde_json::json!([pp[0] - x0, pp[1] - y0]);
+        }
+        if let Some(objects) = f["objects"].as_array() {
+            let inside: Vec<serde_json::Value> = objects
+                .iter()
+                .filter_map(|o| {
+                    let b: Vec<f64> = o["bbox_px"]
+                        .as_array()?
+                        .iter()
+                        .filter_map(|v| v.as_f64())
+                        .collect();
+                    let b = [
+                        b.first()? - x0,
+                        b.get(1)? - y0,
+                        b.get(2)? - x0,
+                        b.get(3)? - y0,
+                    ];
+                    (b[0] >= 0.0 && b[1] >= 0.0 && b[2] <= nw && b[3] <= nh).then(|| {
+                        let mut o = o.clone();
+                        o["bbox_px"] = serde_json::json!(b);
+                        o
+                    })
+                })
+                .collect();
+            f["objects"] = serde_json::Value::Array(inside);
+        }
+        f["width"] = serde_json::json!(nw);
+        f["height"] = serde_json::json!(nh);
+        f["vfov_deg"] = serde_json::json!(2.0 * (0.5 * nh / focal).atan().to_degrees());
+        f["cropped_at"] = serde_json::json!([x0, y0]);
+    }
+    serde_json::to_string(&gt).map_err(|e| e.to_string())
+}
+
+/// The `w × h` cut of a photo at `[x0, y0]`: the photos of a [`cropped_gt`] frame.
+pub fn crop(img: &image::RgbImage, at: [f64; 2], w: f64, h: f64) -> image::RgbImage {
+    image::imageops::crop_imm(img, at[0] as u32, at[1] as u32, w as u32, h as u32).to_image()
+}
+
 /// A photo shrunk to `w × h` (Lanczos3): the photos of a [`scaled_gt`] frame.
 pub fn shrink(img: &image::RgbImage, w: f64, h: f64) -> image::RgbImage {
     image::imageops::resize(
