@@ -816,7 +816,10 @@ fn nothing_to_stand_beside(photo_path: &Path, est: &super::photo::PhotoEstimate)
                 (ObjectClass::Person, "person", "people"),
             ]
             .into_iter()
-            .map(|(c, one, many)| (count(c), if count(c) == 1 { one } else { many }))
+            .map(|(c, one, many)| {
+                let n = count(c);
+                (n, if n == 1 { one } else { many })
+            })
             .filter(|&(n, _)| n > 0)
             .map(|(n, name)| format!("{n} {name}"))
             .collect();
