@@ -460,10 +460,7 @@ mod labels {
         let mut lines = Vec::new();
         for f in &frames {
             let img = image::open(dir.join(&f.file))?.to_rgb8();
-            let img = match (f.shrunk_by, f.width) {
-                (Some(_), Some(w)) => super::labelled::shrink(&img, w, f.height),
-                _ => img,
-            };
+            let img = f.photo_of(img);
             // one untimed call per frame size would hide the first call's cost; the detector is warm
             // after the first frame, and every frame has the same size class
             let t = Instant::now();

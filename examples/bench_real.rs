@@ -42,7 +42,7 @@ use svm_insert::objects::Object;
 
 #[path = "support/labelled.rs"]
 mod labelled;
-use labelled::{ground_offsets, read_frames, reference_class, shrink, Frame};
+use labelled::{ground_offsets, read_frames, reference_class, Frame};
 
 /// Matching of detections to labelled objects (the usual detection criterion).
 const MATCH_IOU: f64 = 0.5;
@@ -258,10 +258,7 @@ fn main() {
             let p = dir.join(&f.file);
             let (img, exif) =
                 io::load_photo(&p, io::DEFAULT_MAX_PIXELS).unwrap_or_else(|e| fail(e.to_string()));
-            let img = match (f.shrunk_by, f.width) {
-                (Some(_), Some(w)) => shrink(&img, w, f.height),
-                _ => img,
-            };
+            let img = f.photo_of(img);
             (p, img, exif)
         })
         .collect();

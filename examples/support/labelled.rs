@@ -50,6 +50,17 @@ pub struct Frame {
     pub shrunk_by: Option<[f64; 2]>,
 }
 
+impl Frame {
+    /// The frame's photo as its ground truth sees it: shrunk to its size where [`scaled_gt`]
+    /// made the frame, else as loaded.
+    pub fn photo_of(&self, img: image::RgbImage) -> image::RgbImage {
+        match (self.shrunk_by, self.width) {
+            (Some(_), Some(w)) => shrink(&img, w, self.height),
+            _ => img,
+        }
+    }
+}
+
 /// Read `DIR/gt.json`; with `scale` (`--scale S`), the ground truth of its photos shrunk by S
 /// ([`scaled_gt`]).
 pub fn read_frames(dir: &Path, scale: Option<f64>) -> Result<Vec<Frame>, String> {
@@ -69,16 +80,7 @@ pub fn read_frames(dir: &Path, scale: Option<f64>) -> Result<Vec<Frame>, String>
 /// `horizon`, the objects' `bbox_px`); metres and angles are kept, and `shrunk_by` records the
 /// factors. Every frame needs `width` and `height`.
 pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
-    if !(scale > 0.0 && scale <= 1.0) {
-        return Err(format!("--scale {scale} must be in (0, 1]"));
-    }
-    let mut gt: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
-    let frames = gt.as_array_mut().ok_or("gt.json must be a list")?;
-    for f in frames {
-        let (Some(w), Some(h)) = (f["width"].as_f64(), f["height"].as_f64()) else {
-            return Err("--scale needs each frame's width and height".into());
-        };
-        let (nw, nh) = ((w * scale).round().max(1.0), (h * scale).round().max(1.0));
+    each_frame_resized(text, "--scale", scale, |f, [w, h], [nw, nh]| {
         let (sx, sy) = (nw / w, nh / h);
         // JSON pointers: a field the frame lacks stays absent.
         let times = |f: &mut serde_json::Value, at: &str, k: f64| {
@@ -88,8 +90,6 @@ pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
                 }
             }
         };
-        f["width"] = serde_json::json!(nw);
-        f["height"] = serde_json::json!(nh);
         times(f, "/focal_px", sy);
         times(f, "/principal_point_px/0", sx);
         times(f, "/principal_point_px/1", sy);
@@ -102,6 +102,35 @@ pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
             }
         }
         f["shrunk_by"] = serde_json::json!([sx, sy]);
+        Ok(())
+    })
+}
+
+/// The frames of a `gt.json` text, each given `edit(frame, [width, height], [new width, new
+/// height])` for its photo resized by `fraction` (0 < fraction ≤ 1, checked as option `name`),
+/// then its new size; the edited text.
+fn each_frame_resized(
+    text: &str,
+    name: &str,
+    fraction: f64,
+    mut edit: impl FnMut(&mut serde_json::Value, [f64; 2], [f64; 2]) -> Result<(), String>,
+) -> Result<String, String> {
+    if !(fraction > 0.0 && fraction <= 1.0) {
+        return Err(format!("{name} {fraction} must be in (0, 1]"));
+    }
+    let mut gt: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let frames = gt.as_array_mut().ok_or("gt.json must be a list")?;
+    for f in frames {
+        let (Some(w), Some(h)) = (f["width"].as_f64(), f["height"].as_f64()) else {
+            return Err(format!("{name} needs each frame's width and height"));
+        };
+        let new = [
+            (w * fraction).round().max(1.0),
+            (h * fraction).round().max(1.0),
+        ];
+        edit(f, [w, h], new)?;
+        f["width"] = serde_json::json!(new[0]);
+        f["height"] = serde_json::json!(new[1]);
     }
     serde_json::to_string(&gt).map_err(|e| e.to_string())
 }
@@ -113,20 +142,10 @@ pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
 /// the offset, objects not wholly inside are dropped, and `vfov_deg` is recomputed. Every frame
 /// needs `width`, `height` and `focal_px`.
 pub fn cropped_gt(text: &str, c: f64) -> Result<String, String> {
-    if !(c > 0.0 && c <= 1.0) {
-        return Err(format!("--crop {c} must be in (0, 1]"));
-    }
-    let mut gt: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
-    let frames = gt.as_array_mut().ok_or("gt.json must be a list")?;
-    for f in frames {
-        let (Some(w), Some(h), Some(focal)) = (
-            f["width"].as_f64(),
-            f["height"].as_f64(),
-            f["focal_px"].as_f64(),
-        ) else {
-            return Err("--crop needs each frame's width, height and focal_px".into());
-        };
-        let (nw, nh) = ((w * c).round().max(1.0), (h * c).round().max(1.0));
+    each_frame_resized(text, "--crop", c, |f, [w, h], [nw, nh]| {
+        let focal = f["focal_px"]
+            .as_f64()
+            .ok_or("--crop needs each frame's focal_px")?;
         let (x0, y0) = (((w - nw) / 2.0).floor(), ((h - nh) / 2.0).floor());
         if let (Some(yl), Some(yr)) = (
             f.pointer("/horizon/y_at_left_px").and_then(|v| v.as_f64()),
@@ -168,12 +187,10 @@ pub fn cropped_gt(text: &str, c: f64) -> Result<String, String> {
                 .collect();
             f["objects"] = serde_json::Value::Array(inside);
         }
-        f["width"] = serde_json::json!(nw);
-        f["height"] = serde_json::json!(nh);
         f["vfov_deg"] = serde_json::json!(2.0 * (0.5 * nh / focal).atan().to_degrees());
         f["cropped_at"] = serde_json::json!([x0, y0]);
-    }
-    serde_json::to_string(&gt).map_err(|e| e.to_string())
+        Ok(())
+    })
 }
 
 /// The `w × h` cut of a photo at `[x0, y0]`: the photos of a [`cropped_gt`] frame.
