@@ -8,7 +8,8 @@ use std::path::PathBuf;
 use glam::{DVec2, DVec3};
 use image::{DynamicImage, GrayImage, Luma, Rgb, RgbImage};
 use svm_insert::calibrate::{
-    calibrate, decode_oriented, load_oriented, read_exif, FocalFrom, Source, UserCamera,
+    calibrate, decode_oriented, load_oriented, read_exif, Calibration, FocalFrom, Source,
+    UserCamera,
 };
 use svm_insert::camera::Camera;
 
@@ -135,15 +136,24 @@ fn scene(manhattan: bool) -> Vec<(DVec3, DVec3)> {
     s
 }
 
-fn check(cam: &Camera, manhattan: bool, tol_horizon_frac: f64, tol_f: f64) {
-    let img = render(cam, &scene(manhattan));
-    let cal = calibrate(&img, None, &UserCamera::default()).expect("calibrate");
-    let est = cal.camera(cam.height_m).expect("camera");
-    let (a, b) = (cam.horizon_line(), est.horizon_line());
-    let err = (a.y_at_left - b.y_at_left)
+/// The larger of the two image-edge distances (pixels) between `truth`'s horizon and the
+/// calibration's.
+fn horizon_error_px(truth: &Camera, cal: &Calibration) -> f64 {
+    let est = cal.camera(truth.height_m).expect("camera");
+    let (a, b) = (truth.horizon_line(), est.horizon_line());
+    (a.y_at_left - b.y_at_left)
         .abs()
         .max((a.y_at_right - b.y_at_right).abs())
-        / cam.height;
+}
+
+fn check(cam: &Camera, manhattan: bool, tol_horizon_frac: f64, tol_f: f64) {
+    check_drawing(cam, &scene(manhattan), tol_horizon_frac, tol_f);
+}
+
+fn check_drawing(cam: &Camera, drawing: &[(DVec3, DVec3)], tol_horizon_frac: f64, tol_f: f64) {
+    let img = render(cam, drawing);
+    let cal = calibrate(&img, None, &UserCamera::default()).expect("calibrate");
+    let err = horizon_error_px(cam, &cal) / cam.height;
     assert!(err < tol_horizon_frac, "horizon error {err}: {cal:#?}");
     assert!(
         (cal.roll.value - cam.roll).abs() < 0.3f64.to_radians(),
@@ -224,15 +234,65 @@ fn a_thumbnail_keeps_its_vanishing_points() {
         let (fw, fh) = (f64::from(w), f64::from(h));
         let cam = Camera::new(fw, fh, 600.0 * s, full.pitch, full.roll, 1.6).unwrap();
         let cal = calibrate(&small, None, &UserCamera::default()).unwrap();
-        let (a, b) = (cam.horizon_line(), cal.camera(1.6).unwrap().horizon_line());
-        let err = (a.y_at_left - b.y_at_left)
-            .abs()
-            .max((a.y_at_right - b.y_at_right).abs());
+        let err = horizon_error_px(&cam, &cal);
         assert!(err < 0.015 * fh, "{w}x{h}: horizon {err} px: {cal:#?}");
         assert_eq!(cal.focal_px.source, Source::VanishingPoints, "{w}x{h}");
         let rel_f = (cal.focal_px.value / cam.focal_px - 1.0).abs();
         assert!(rel_f < tol_f, "{w}x{h}: focal error {rel_f}: {cal:#?}");
     }
+}
+
+/// Telephoto photos without EXIF: the Manhattan street turned 35° and seen from 45 m further
+/// back at 76 mm equivalent (a phone's 3× camera), its world lines' endpoints jittered by up to
+/// 10 cm (imperfect facades), six draws. Such lines converge too weakly to overrule the main
+/// camera's 26 mm prior 3σ away: under it alone the median focal error was 17.8 % and the median
+/// horizon error 15 px. The generic prior's telephoto component
+/// (`calibrate::TELEPHOTO_FOCAL_35MM`) lets the lines decide: 4.6 % and 6 px.
+#[test]
+fn telephoto_photos_get_their_focal_from_the_lines() {
+    use rand::{Rng, SeedableRng};
+    let cam = Camera::new(
+        640.0,
+        480.0,
+        1400.0,
+        (-2f64).to_radians(),
+        2f64.to_radians(),
+        1.6,
+    )
+    .unwrap();
+    let (c, s) = (35f64.to_radians().cos(), 35f64.to_radians().sin());
+    let far = |p: DVec3| {
+        let p = p + DVec3::new(0.0, 0.0, 20.0);
+        DVec3::new(c * p.x + s * p.z, p.y, -s * p.x + c * p.z) - DVec3::new(0.0, 0.0, 65.0)
+    };
+    let (mut focal_errors, mut horizon_errors) = (Vec::new(), Vec::new());
+    for seed in 1..=6 {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut jitter = || {
+            DVec3::new(
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            )
+        };
+        let street: Vec<(DVec3, DVec3)> = scene(true)
+            .into_iter()
+            .map(|(a, b)| (far(a) + jitter(), far(b) + jitter()))
+            .collect();
+        let cal = calibrate(&render(&cam, &street), None, &UserCamera::default()).unwrap();
+        horizon_errors.push(horizon_error_px(&cam, &cal));
+        focal_errors.push((cal.focal_px.value / cam.focal_px - 1.0).abs());
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        0.5 * (v[2] + v[3])
+    };
+    let (f, h) = (median(&mut focal_errors), median(&mut horizon_errors));
+    assert!(f < 0.08, "median focal error {f}: {focal_errors:?}");
+    assert!(
+        h < 0.02 * cam.height,
+        "median horizon error {h} px: {horizon_errors:?}"
+    );
 }
 
 #[test]
@@ -776,13 +836,6 @@ fn one_horizontal_vp_fixes_the_horizon_whatever_the_principal_point() {
     let img = render(&cam, &straight_street());
     let cal = calibrate(&img, None, &UserCamera::default()).unwrap();
     assert!(!cal.vanishing_points.horizontal.is_empty(), "{cal:#?}");
-    let est = cal.camera(1.6).unwrap();
-    let (a, b) = (cam.horizon_line(), est.horizon_line());
-    let err = (a.y_at_left - b.y_at_left)
-        .abs()
-        .max((a.y_at_right - b.y_at_right).abs());
-    assert!(
-        err < 2.0,
-        "horizon error {err} px: {a:?} vs {b:?}: {cal:#?}"
-    );
+    let err = horizon_error_px(&cam, &cal);
+    assert!(err < 2.0, "horizon error {err} px: {cal:#?}");
 }

@@ -143,8 +143,15 @@ fn bad_inputs_fail_cleanly() {
     let mut c = base(&chair, &objects);
     c.extend(["--height".into(), "NaN".into()]);
     cases.push((c, "height"));
+    // A ground point above the horizon (given, so that the case does not depend on the
+    // calibration).
     let mut c = base(&chair, &objects);
-    c.extend(["--at".into(), "100,10".into()]);
+    c.extend([
+        "--at".into(),
+        "100,10".into(),
+        "--horizon-y".into(),
+        "300".into(),
+    ]);
     cases.push((c, "horizon"));
     let mut c = base(&chair, &objects);
     c.extend(["--sun-elevation".into(), "120".into()]);

@@ -13,7 +13,10 @@
 //!    the same objective** ([`vp::refine`]). Its inverse Hessian gives each quantity's sigma, and
 //!    a quantity's source is whichever contributed more information to it: the segments
 //!    (`vanishing-points`) or its prior term (`exif` / `prior`). User values are fixed
-//!    (sigma 0, `user`) and the rest is refined given them.
+//!    (sigma 0, `user`) and the rest is refined given them;
+//! 5. without a user or EXIF focal, steps 3–4 run once under each component of the generic
+//!    focal prior, the phone main camera's 26 mm and a 60 mm telephoto
+//!    ([`TELEPHOTO_FOCAL_35MM`]), and the fit with the larger Laplace evidence is kept.
 //!
 //! The pitch's sigma also carries the unknown principal-point offset (the centre is assumed;
 //! see [`vp::PP_SIGMA`]), which moves the pitch, not the horizon line.
@@ -63,12 +66,25 @@ const LSD_MAX_UPSAMPLE: f64 = 1.6;
 /// Shortest segment used for VPs, as a fraction of the larger image side (tuned on the even half
 /// of the development set: 2.5 % is 16 px on a 640 × 480 photo).
 const MIN_SEGMENT_FRACTION: f64 = 0.025;
-/// Generic focal prior: 26 mm 35 mm-equivalent, the main ("wide") camera of most smartphones
-/// (Apple's iPhone 11–15 specifications list 26 mm; Samsung Galaxy S2x main cameras 23–26 mm).
+/// Generic focal prior, main component: 26 mm 35 mm-equivalent, the main ("wide") camera of
+/// most smartphones (Apple's iPhone 11–15 specifications list 26 mm; Samsung Galaxy S2x main
+/// cameras 23–26 mm).
 pub const PRIOR_FOCAL_35MM: f64 = 26.0;
-/// Sigma of ln f for the generic prior: 0.35 (covers ~13–52 mm equivalent at 2σ: ultra-wide to
-/// 2× telephoto phone cameras and compact zooms).
+/// Sigma of ln f for each component of the generic prior: 0.35 (the main one covers ~13–52 mm
+/// equivalent at 2σ: ultra-wide to 2× telephoto phone cameras and compact zooms).
 pub const PRIOR_LN_FOCAL_SIGMA: f64 = 0.35;
+/// The generic focal prior is a mixture of two log-normal components: the main camera above
+/// ([`PRIOR_FOCAL_35MM`], weight 1 − [`TELEPHOTO_WEIGHT`]) and a telephoto at 60 mm equivalent
+/// with the same sigma of ln f (covering ~30–120 mm at 2σ: phones' 2×, 3× and 5× cameras at
+/// 52, 77 and 120 mm, compact zooms, and crops of a wider photo). A photo without EXIF is fitted
+/// under each component and the fit with the larger Laplace evidence is kept ([`vp::fit_cost`]
+/// plus [`neg_log_prior`]): narrow views, whose lines converge too weakly to overrule a 26 mm
+/// prior 3σ away, get their focal from the lines again (docs/real-photos.md, **Zoomed photos**).
+pub const TELEPHOTO_FOCAL_35MM: f64 = 60.0;
+/// Weight of the telephoto component: 0.2, a judgement (most photos are taken with a phone's
+/// main camera; the telephoto is the second most used). The evidence must favour the telephoto
+/// fit by ln(0.8 / 0.2) ≈ 1.4 more than the main camera's before it is kept.
+pub const TELEPHOTO_WEIGHT: f64 = 0.2;
 /// Sigma of ln f for an EXIF focal: 0.05 (35 mm equivalents are rounded to whole mm, ~4 % at
 /// 26 mm, and some phones report the uncropped sensor's value).
 pub const EXIF_LN_FOCAL_SIGMA: f64 = 0.05;
@@ -469,6 +485,33 @@ impl Pixels<'_> {
     }
 }
 
+/// One fit of the vanishing-point model under one set of priors.
+struct Fit {
+    priors: [vp::Prior; 3],
+    init: vp::Init,
+    /// `None`: no vanishing point agreed with any hypothesis.
+    refined: Option<vp::Refined>,
+}
+
+/// The prior part of a fit's negative log Laplace evidence under one mixture component of weight
+/// `weight`: the Gaussian priors' `½ z²` at the fit, minus ln `weight`, plus the focal's Occam
+/// factor `½ ln(1 + σ² I)` (σ the component's sigma of ln f, I the data's information about ln f).
+/// Pitch and roll have the same prior under every component, so their Occam factors cancel and
+/// are left out. The data part is [`vp::fit_cost`].
+fn neg_log_prior(fit: &vp::Refined, priors: &[vp::Prior; 3], weight: f64) -> f64 {
+    let z2 = |i: usize, x: f64| {
+        let p = priors[i];
+        if p.sigma > 0.0 {
+            ((x - p.mean) / p.sigma).powi(2)
+        } else {
+            0.0
+        }
+    };
+    let prior = 0.5 * (z2(0, fit.pitch) + z2(1, fit.roll) + z2(2, fit.focal.ln()));
+    let occam = 0.5 * (priors[2].sigma.powi(2) * fit.data_info[2]).ln_1p();
+    prior - weight.ln() + occam
+}
+
 /// Calibrate one photo (already EXIF-oriented, see [`load_oriented`]).
 pub fn calibrate<'a>(
     image: impl Into<Pixels<'a>>,
@@ -537,23 +580,60 @@ pub fn calibrate<'a>(
 
     let fr = vp::Frame { pp, scale };
     let det = vp::detect(&segs, &fr, SEED);
-    let init = vp::initialise(&segs, &det, &fr, &priors);
-    let init = vp::Init {
-        pitch: user.pitch.unwrap_or(init.pitch),
-        roll: user.roll.unwrap_or(init.roll),
-        focal: user.focal_px.unwrap_or(init.focal),
-        ..init
-    };
-    let vps_found = init.use_zenith || !init.horizontal.is_empty();
-    let (pitch, horizon_line_sigma, roll, focal, ln_f_sigma, vanishing_points, assigned) =
-        if vps_found {
+    let fit_under = |priors: [vp::Prior; 3]| -> Fit {
+        let init = vp::initialise(&segs, &det, &fr, &priors);
+        let init = vp::Init {
+            pitch: user.pitch.unwrap_or(init.pitch),
+            roll: user.roll.unwrap_or(init.roll),
+            focal: user.focal_px.unwrap_or(init.focal),
+            ..init
+        };
+        let refined = (init.use_zenith || !init.horizontal.is_empty()).then(|| {
             let opts = vp::RefineOptions {
                 priors,
                 use_zenith: init.use_zenith,
                 scale,
                 pp_fixed: user.principal_point.is_some(),
             };
-            let r = vp::refine(&segs, pp, &det, &init, &opts);
+            vp::refine(&segs, pp, &det, &init, &opts)
+        });
+        Fit {
+            priors,
+            init,
+            refined,
+        }
+    };
+    let mut fit = fit_under(priors);
+    if f_source == Source::Prior {
+        // The generic prior is a mixture (see [`TELEPHOTO_FOCAL_35MM`]): fit under its telephoto
+        // component too and keep the fit with the larger evidence.
+        let mut tele = priors;
+        tele[2] = vp::Prior {
+            mean: (f_mean * TELEPHOTO_FOCAL_35MM / PRIOR_FOCAL_35MM).ln(),
+            sigma: PRIOR_LN_FOCAL_SIGMA,
+        };
+        let tele = fit_under(tele);
+        if let (Some(a), Some(b)) = (&fit.refined, &tele.refined) {
+            if let Some(spread) = vp::residual_spread(&segs, &fr, a) {
+                let evidence = |r: &vp::Refined, priors: &[vp::Prior; 3], weight: f64| {
+                    vp::fit_cost(&segs, &fr, r, spread) + neg_log_prior(r, priors, weight)
+                };
+                let wide = evidence(a, &fit.priors, 1.0 - TELEPHOTO_WEIGHT);
+                let telephoto = evidence(b, &tele.priors, TELEPHOTO_WEIGHT);
+                if telephoto < wide {
+                    fit = tele;
+                }
+            }
+        }
+    }
+    let Fit {
+        priors,
+        init,
+        refined,
+    } = fit;
+    let vps_found = refined.is_some();
+    let (pitch, horizon_line_sigma, roll, focal, ln_f_sigma, vanishing_points, assigned) =
+        if let Some(r) = refined {
             let pick = |i: usize, value: f64, prior_src: Source| -> Measured {
                 let sp = priors[i].sigma;
                 let s = r.sigma[i];
