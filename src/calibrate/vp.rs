@@ -31,6 +31,9 @@ use rand::{Rng, SeedableRng};
 
 use super::lsd::Segment;
 
+mod evidence;
+pub use evidence::{fit_cost, residual_spread};
+
 /// Most horizontal VPs searched for after the zenith.
 pub const MAX_HORIZONTAL: usize = 4;
 /// RANSAC inlier threshold on the sine of the angle between a segment and the line joining its
@@ -144,6 +147,15 @@ pub struct Frame {
 impl Frame {
     fn norm(&self, p: [f64; 2]) -> DVec2 {
         (DVec2::new(p[0], p[1]) - self.pp) / self.scale
+    }
+    /// Pixel homogeneous → the normalised homogeneous coordinates of [`Line`]s (the inverse of
+    /// [`Self::to_pixel`], up to scale).
+    fn normalise_pixel(&self, p: [f64; 3]) -> DVec3 {
+        DVec3::new(
+            p[0] - p[2] * self.pp.x,
+            p[1] - p[2] * self.pp.y,
+            p[2] * self.scale,
+        )
     }
     /// Normalised homogeneous VP → pixel homogeneous.
     fn to_pixel(&self, v: DVec3) -> [f64; 3] {
@@ -449,17 +461,7 @@ pub struct Init {
 /// Length of the segments (in units of the frame's scale) that pass within [`INLIER_SIN`] of one
 /// of the homogeneous pixel points `vps`; and, separately, of those whose best point is `vps[0]`.
 fn consensus(lines: &[Line], fr: &Frame, vps: &[[f64; 3]]) -> (f64, f64) {
-    let norm: Vec<DVec3> = vps
-        .iter()
-        .map(|p| {
-            // Pixel homogeneous → normalised homogeneous (the inverse of `Frame::to_pixel`).
-            DVec3::new(
-                p[0] - p[2] * fr.pp.x,
-                p[1] - p[2] * fr.pp.y,
-                p[2] * fr.scale,
-            )
-        })
-        .collect();
+    let norm: Vec<DVec3> = vps.iter().map(|&p| fr.normalise_pixel(p)).collect();
     let (mut all, mut first) = (0.0, 0.0);
     for l in lines {
         let mut best = (INLIER_SIN, None);
@@ -690,66 +692,6 @@ pub struct Refined {
     pub assigned: usize,
     /// Whether the vertical direction took part (segments may be assigned to `zenith_vp`).
     pub use_zenith: bool,
-}
-
-/// Each segment's image-space residual under a fit: the distance (pixels) of its endpoints from
-/// the line joining its midpoint to the fit's best vanishing point, `½ length · sin α` for the
-/// angle α between the two lines, with α at most the assignment gate (`ASSIGN_SIN`) — a segment
-/// no vanishing point explains counts as if it were at the gate. Unlike the refinement's
-/// residual on the sphere, which shrinks as the focal grows for the same pixels, this one is in
-/// the units of the segments' own noise, so two fits with different focals compare on it.
-fn image_residuals(segs: &[Segment], fr: &Frame, fit: &Refined) -> Vec<(f64, bool)> {
-    let lines = lines_of(segs, fr);
-    let mut vps: Vec<DVec3> = Vec::new();
-    if fit.use_zenith {
-        vps.push(normalised(fr, fit.zenith_vp));
-    }
-    vps.extend(fit.horizontal_vps.iter().map(|&p| normalised(fr, p)));
-    lines
-        .iter()
-        .map(|l| {
-            let sin = vps.iter().map(|&v| residual(l, v)).fold(1.0, f64::min);
-            let half = 0.5 * l.len * fr.scale;
-            (half * sin.min(ASSIGN_SIN), sin < ASSIGN_SIN)
-        })
-        .collect()
-}
-
-/// Pixel homogeneous point → the normalised homogeneous coordinates of [`Line`]s (the inverse
-/// of [`Frame::to_pixel`]).
-fn normalised(fr: &Frame, p: [f64; 3]) -> DVec3 {
-    DVec3::new(
-        p[0] - p[2] * fr.pp.x,
-        p[1] - p[2] * fr.pp.y,
-        p[2] * fr.scale,
-    )
-}
-
-/// Robust spread (pixels; 1.4826 × the median) of the image-space residuals of the segments a
-/// fit explains ([`image_residuals`]); `None` with fewer than three.
-pub fn residual_spread(segs: &[Segment], fr: &Frame, fit: &Refined) -> Option<f64> {
-    let mut e: Vec<f64> = image_residuals(segs, fr, fit)
-        .into_iter()
-        .filter_map(|(e, inside)| inside.then_some(e))
-        .collect();
-    if e.len() < 3 {
-        return None;
-    }
-    e.sort_by(f64::total_cmp);
-    Some((1.4826 * e[e.len() / 2]).max(1e-3))
-}
-
-/// The robust cost of a fit's segments, in the units of the Gaussian priors' `½ z²`, on the
-/// refinement's scale: `Σ (c² / 2k²) ln(1 + (e / (c s))²)` over every segment, with `e` its
-/// image-space residual ([`image_residuals`]), `s` the residual spread `spread` (pixels; give
-/// two fits the same one to compare them), `c` = `CAUCHY_SCALE` and `k` = `NOISE_INFLATION`
-/// (the refinement's robust function and its tempering of correlated segment errors).
-pub fn fit_cost(segs: &[Segment], fr: &Frame, fit: &Refined, spread: f64) -> f64 {
-    let (c, k) = (CAUCHY_SCALE, NOISE_INFLATION);
-    image_residuals(segs, fr, fit)
-        .into_iter()
-        .map(|(e, _)| (c * c / (2.0 * k * k)) * (e / (c * spread)).powi(2).ln_1p())
-        .sum()
 }
 
 struct SphereSeg {
