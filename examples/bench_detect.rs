@@ -434,7 +434,7 @@ mod labels {
         precision: svm_insert_torch::detect::Precision,
         scale: Option<f64>,
     ) -> Result<(), Box<dyn std::error::Error>> {
-        let frames = super::labelled::read_frames(dir, scale)?;
+        let frames = super::labelled::read_frames(dir, scale, None)?;
         let defaults = DetectorOptions {
             precision,
             ..DetectorOptions::default()

@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release --example bench_real -- DIR [--methods map,learned,auto] [--no-detect]
 //! [--no-labels] [--true-horizon] [--true-camera] [--per-frame] [--threads N]
-//! [--precision auto|f32|bf16] [--scale S]`
+//! [--precision auto|f32|bf16] [--scale S | --crop C]`
 //!
 //! `DIR` holds `gt.json`: a list of frames with `file` (relative to `DIR`), `width`, `height`,
 //! `focal_px`, optionally `principal_point_px`, `horizon.{y_at_left_px, y_at_right_px}`,
@@ -27,7 +27,9 @@
 //! object-height error is what the boxes, the height priors and one ground plane leave when the
 //! camera is exactly right (its camera-height error is zero by construction). `--scale S`
 //! (0 < S ≤ 1) measures the same frames shrunk by S, their ground truth scaled with them
-//! (`labelled::scaled_gt`): how the estimate holds up on small photos.
+//! (`labelled::scaled_gt`): how the estimate holds up on small photos. `--crop C` measures the
+//! centre C of every frame, its ground truth moved with it and the objects not wholly inside
+//! dropped (`labelled::cropped_gt`): a zoomed (telephoto) photo of the same scene.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -195,15 +197,20 @@ fn main() {
     let mut true_camera = false;
     let mut threads = 1usize;
     let mut precision = Precision::Auto;
-    let mut scale: Option<f64> = None;
+    let (mut scale, mut crop): (Option<f64>, Option<f64>) = (None, None);
     while let Some(a) = args.next() {
         match a.as_str() {
-            "--scale" => {
-                scale = Some(
+            "--scale" | "--crop" => {
+                let v = Some(
                     args.next()
                         .and_then(|t| t.parse().ok())
-                        .unwrap_or_else(|| fail("--scale needs a number in (0, 1]".into())),
-                )
+                        .unwrap_or_else(|| fail(format!("{a} needs a number in (0, 1]"))),
+                );
+                if a == "--scale" {
+                    scale = v
+                } else {
+                    crop = v
+                }
             }
             "--methods" => {
                 let v = args
@@ -237,7 +244,7 @@ fn main() {
         }
     }
     let dir = dir.unwrap_or_else(|| fail("usage: bench_real DIR [options]".into()));
-    let frames: Vec<Frame> = read_frames(&dir, scale).unwrap_or_else(|e| fail(e));
+    let frames: Vec<Frame> = read_frames(&dir, scale, crop).unwrap_or_else(|e| fail(e));
     let scratch = std::env::temp_dir().join(format!("bench-real-{}", std::process::id()));
     std::fs::create_dir_all(&scratch).unwrap_or_else(|e| fail(e.to_string()));
     let detector: Option<Detector> = detect.then(|| {

@@ -48,28 +48,39 @@ pub struct Frame {
     /// `[sx, sy]`, the factors its photo was shrunk by, where [`scaled_gt`] made the frame.
     #[serde(default)]
     pub shrunk_by: Option<[f64; 2]>,
+    /// `[x0, y0]`, where its photo was cut, where [`cropped_gt`] made the frame.
+    #[serde(default)]
+    pub cropped_at: Option<[f64; 2]>,
 }
 
 impl Frame {
-    /// The frame's photo as its ground truth sees it: shrunk to its size where [`scaled_gt`]
-    /// made the frame, else as loaded.
+    /// The frame's photo as its ground truth sees it: cut where [`cropped_gt`] made the frame,
+    /// shrunk to its size where [`scaled_gt`] did, else as loaded.
     pub fn photo_of(&self, img: image::RgbImage) -> image::RgbImage {
-        match (self.shrunk_by, self.width) {
-            (Some(_), Some(w)) => shrink(&img, w, self.height),
+        match (self.shrunk_by, self.cropped_at, self.width) {
+            (Some(_), _, Some(w)) => shrink(&img, w, self.height),
+            (_, Some(at), Some(w)) => crop(&img, at, w, self.height),
             _ => img,
         }
     }
 }
 
 /// Read `DIR/gt.json`; with `scale` (`--scale S`), the ground truth of its photos shrunk by S
-/// ([`scaled_gt`]).
-pub fn read_frames(dir: &Path, scale: Option<f64>) -> Result<Vec<Frame>, String> {
+/// ([`scaled_gt`]); with `crop` (`--crop C`), of their centre C ([`cropped_gt`]). Not both.
+pub fn read_frames(
+    dir: &Path,
+    scale: Option<f64>,
+    crop: Option<f64>,
+) -> Result<Vec<Frame>, String> {
     let path = dir.join("gt.json");
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let text = match scale {
-        Some(s) => scaled_gt(&text, s).map_err(|e| format!("{}: {e}", path.display()))?,
-        None => text,
-    };
+    let text = match (scale, crop) {
+        (Some(_), Some(_)) => return Err("--scale and --crop cannot be combined".into()),
+        (Some(s), None) => scaled_gt(&text, s),
+        (None, Some(c)) => cropped_gt(&text, c),
+        (None, None) => Ok(text),
+    }
+    .map_err(|e| format!("{}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
