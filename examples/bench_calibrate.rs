@@ -5,7 +5,7 @@
 //! ```text
 //! cargo run --release --example bench_calibrate -- DIR [--split all|even|odd] [--per-image]
 //!     [--gt-principal-point] [--with-objects] [--check-gt] [--original-gt FILE] [--scale S]
-//!     [--crop C]
+//!     [--crop C] [--exif true|stale]
 //! ```
 //!
 //! Prints the horizon AUC (max error at x = 0 and x = W over the image height, area under the
@@ -21,6 +21,9 @@
 //! (`support/labelled.rs`, `scaled_gt`): the calibration on small photos. `--crop C` keeps the
 //! centre C of every photo, its ground truth moved with it (`cropped_gt`): a zoomed photo, whose
 //! field of view is narrower than the focal prior's (after `--scale`, if both are given).
+//! `--exif true` gives every photo the EXIF focal (35 mm equivalent, whole mm) its ground-truth
+//! focal implies; `--exif stale` the one of the photo before `--crop`, as phones' and editors'
+//! crops keep the capture's EXIF (a focal too short by the crop factor).
 //! `--with-objects` also runs the whole estimate (`svm_insert::app::photo::estimate_photo_with`: the
 //! built-in detector's people and cars fused with the calibration by the MAP estimator) and
 //! prints the horizon AUC of the fused camera; photos without a usable person keep the
@@ -199,6 +202,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     };
     let (scale, crop) = (fraction("--scale")?, fraction("--crop")?);
+    // `--exif true|stale`: whether the EXIF focal given is the photo's own or, stale, the one of
+    // the photo before `--crop`.
+    let stale_exif: Option<bool> = match args.iter().position(|a| a == "--exif") {
+        Some(i) => match args.get(i + 1).map(String::as_str) {
+            Some("true") => Some(false),
+            Some("stale") => Some(true),
+            _ => return Err("--exif needs true or stale".into()),
+        },
+        None => None,
+    };
     let original = match args.iter().position(|a| a == "--original-gt") {
         Some(i) => {
             let path = args.get(i + 1).ok_or("--original-gt FILE")?;
@@ -258,6 +271,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             _ => img,
         };
+        let uncropped_diagonal = f64::from(img.width()).hypot(f64::from(img.height()));
         let cut = e["cropped_at"]
             .as_array()
             .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]));
@@ -266,6 +280,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 image::DynamicImage::ImageRgb8(labelled::crop(&img.to_rgb8(), at, w, h))
             }
             _ => img,
+        };
+        // `--exif true|stale`: a 35 mm-equivalent focal as EXIF would give it, for the photo as
+        // measured or (stale) for the photo as loaded, before `--crop`.
+        let exif = match stale_exif {
+            None => exif,
+            Some(stale) => {
+                let f = e["focal_px"].as_f64().ok_or("--exif needs focal_px")?;
+                let diagonal = if stale {
+                    uncropped_diagonal
+                } else {
+                    f64::from(img.width()).hypot(f64::from(img.height()))
+                };
+                Some(svm_insert::calibrate::ExifInfo {
+                    orientation: 1,
+                    focal_35mm: Some(
+                        (f * svm_insert::camera::FULL_FRAME_DIAGONAL_MM / diagonal).round(),
+                    ),
+                    ..Default::default()
+                })
+            }
         };
         let t = Instant::now();
         let user = UserCamera {

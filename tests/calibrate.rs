@@ -13,6 +13,8 @@ use svm_insert::calibrate::{
 };
 use svm_insert::camera::Camera;
 
+mod common;
+
 fn assets() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/test/calibrate")
 }
@@ -552,63 +554,37 @@ fn all_eight_orientations_are_applied() {
 
 // ---- asset generator -------------------------------------------------------------------------
 
-/// A little-endian TIFF/EXIF block with IFD0 (Orientation, ExifIFD pointer) and an Exif IFD.
-fn exif_app1(orientation: u16, exif_tags: &[(u16, u16, Vec<u32>)]) -> Vec<u8> {
-    // Entry: tag, type (3 SHORT, 4 LONG, 5 RATIONAL), values (RATIONAL as num, den pairs).
-    let mut ifd0 = vec![(0x0112u16, 3u16, vec![orientation as u32])];
-    let ifd0_len = 2 + 12 * 2 + 4;
-    let exif_off = 8 + ifd0_len;
-    ifd0.push((0x8769, 4, vec![exif_off as u32]));
-    let mut out = b"II*\0".to_vec();
-    out.extend_from_slice(&8u32.to_le_bytes());
-    let write_ifd = |out: &mut Vec<u8>, entries: &[(u16, u16, Vec<u32>)], start: usize| {
-        let n = entries.len();
-        let mut data_off = start + 2 + 12 * n + 4;
-        let mut data = Vec::new();
-        out.extend_from_slice(&(n as u16).to_le_bytes());
-        for (tag, ty, vals) in entries {
-            out.extend_from_slice(&tag.to_le_bytes());
-            out.extend_from_slice(&ty.to_le_bytes());
-            let count = if *ty == 5 { vals.len() / 2 } else { vals.len() };
-            out.extend_from_slice(&(count as u32).to_le_bytes());
-            match ty {
-                3 => {
-                    out.extend_from_slice(&(vals[0] as u16).to_le_bytes());
-                    out.extend_from_slice(&[0, 0]);
-                }
-                4 => out.extend_from_slice(&vals[0].to_le_bytes()),
-                _ => {
-                    out.extend_from_slice(&(data_off as u32).to_le_bytes());
-                    for v in vals {
-                        data.extend_from_slice(&v.to_le_bytes());
-                    }
-                    data_off += 4 * vals.len();
-                }
-            }
-        }
-        out.extend_from_slice(&0u32.to_le_bytes());
-        out.extend_from_slice(&data);
+/// A crop that kept its capture's EXIF: the street drawn at 640 × 480, its centre 480 × 480 cut
+/// out, with the capture's `FocalLengthIn35mmFilm` (26 mm, for 640 × 480: 408 px over the crop's
+/// diagonal, against its true 600 px) and `PixelXDimension` × `PixelYDimension` 640 × 480. The
+/// EXIF describes another frame, so its focal is not used and the lines measure it; the same crop
+/// whose EXIF states its own size keeps the EXIF focal.
+#[test]
+fn a_crop_that_kept_its_captures_exif_is_measured_from_its_lines() {
+    let drawn = render(&looking_down_with_roll(), &scene(true));
+    let square = drawn.crop_imm(80, 0, 480, 480);
+    let exif = |w: u32, h: u32| {
+        common::exif_app1(
+            1,
+            &[
+                (0xA405, 3, vec![26]),
+                (0xA002, 4, vec![w]),
+                (0xA003, 4, vec![h]),
+            ],
+        )
     };
-    write_ifd(&mut out, &ifd0, 8);
-    assert_eq!(out.len(), exif_off);
-    write_ifd(&mut out, exif_tags, exif_off);
-    let mut app1 = vec![0xFF, 0xE1];
-    let len = (2 + 6 + out.len()) as u16;
-    app1.extend_from_slice(&len.to_be_bytes());
-    app1.extend_from_slice(b"Exif\0\0");
-    app1.extend_from_slice(&out);
-    app1
-}
-
-fn jpeg_with_exif(img: &DynamicImage, app1: Option<Vec<u8>>) -> Vec<u8> {
-    let mut jpg = Vec::new();
-    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 95);
-    img.write_with_encoder(enc).unwrap();
-    match app1 {
-        // Insert right after SOI (FF D8).
-        Some(a) => [&jpg[..2], &a[..], &jpg[2..]].concat(),
-        None => jpg,
-    }
+    let (img, info) =
+        decode_oriented(&common::jpeg_with_exif(&square, Some(exif(640, 480)))).unwrap();
+    let cal = calibrate(&img, info.as_ref(), &UserCamera::default()).unwrap();
+    assert_eq!(cal.exif_other_frame, Some([640, 480]));
+    assert_eq!(cal.focal_px.source, Source::VanishingPoints, "{cal:#?}");
+    let rel_f = (cal.focal_px.value / 600.0 - 1.0).abs();
+    assert!(rel_f < 0.05, "focal error {rel_f}: {cal:#?}");
+    let (img, info) =
+        decode_oriented(&common::jpeg_with_exif(&square, Some(exif(480, 480)))).unwrap();
+    let cal = calibrate(&img, info.as_ref(), &UserCamera::default()).unwrap();
+    assert_eq!(cal.exif_other_frame, None);
+    assert_eq!(cal.focal_px.source, Source::Exif);
 }
 
 #[test]
@@ -621,22 +597,22 @@ fn generate_assets() {
         Rgb(quadrant_colour(x, y, ws, hs))
     }));
     for o in 1..=8u16 {
-        let bytes = jpeg_with_exif(&pattern, Some(exif_app1(o, &[])));
+        let bytes = common::jpeg_with_exif(&pattern, Some(common::exif_app1(o, &[])));
         std::fs::write(dir.join(format!("orient{o}.jpg")), bytes).unwrap();
     }
     let grey = DynamicImage::ImageLuma8(GrayImage::from_fn(40, 30, |x, y| {
         Luma([(x * 3 + y * 2) as u8])
     }));
     // FocalLength 4.25 mm (RATIONAL 425/100), FocalLengthIn35mmFilm 28.
-    let app = exif_app1(1, &[(0x920A, 5, vec![425, 100]), (0xA405, 3, vec![28])]);
+    let app = common::exif_app1(1, &[(0x920A, 5, vec![425, 100]), (0xA405, 3, vec![28])]);
     std::fs::write(
         dir.join("focal35_28mm.jpg"),
-        jpeg_with_exif(&grey, Some(app)),
+        common::jpeg_with_exif(&grey, Some(app)),
     )
     .unwrap();
     // FocalLength 5 mm, FocalPlaneXResolution 15875 px/inch (= 625 px/mm), unit inch,
     // PixelXDimension 4000, PixelYDimension 3000.
-    let app = exif_app1(
+    let app = common::exif_app1(
         1,
         &[
             (0x920A, 5, vec![5, 1]),
@@ -646,8 +622,12 @@ fn generate_assets() {
             (0xA003, 4, vec![3000]),
         ],
     );
-    std::fs::write(dir.join("focalplane.jpg"), jpeg_with_exif(&grey, Some(app))).unwrap();
-    std::fs::write(dir.join("noexif.jpg"), jpeg_with_exif(&grey, None)).unwrap();
+    std::fs::write(
+        dir.join("focalplane.jpg"),
+        common::jpeg_with_exif(&grey, Some(app)),
+    )
+    .unwrap();
+    std::fs::write(dir.join("noexif.jpg"), common::jpeg_with_exif(&grey, None)).unwrap();
 }
 
 #[test]

@@ -549,6 +549,53 @@ fn palette_cmyk_grey_alpha_and_rgba16_photos_work_through_estimate_and_insert() 
     }
 }
 
+/// A crop that kept its capture's EXIF (26 mm for a 4032 × 3024 frame, on a 640 × 640 photo):
+/// its focal is not used, and one warning line says why and what to pass.
+#[test]
+fn a_crop_with_its_captures_exif_is_warned_about() {
+    let dir = scratch("stale-exif");
+    let photo = dir.join("crop.jpg");
+    let grey = image::DynamicImage::ImageLuma8(image::GrayImage::from_fn(640, 640, |x, y| {
+        image::Luma([((x / 40 + y / 40) % 2 * 120 + 60) as u8])
+    }));
+    let exif = |w: u32, h: u32| {
+        common::exif_app1(
+            1,
+            &[
+                (0xA405, 3, vec![26]),
+                (0xA002, 4, vec![w]),
+                (0xA003, 4, vec![h]),
+            ],
+        )
+    };
+    let empty = dir.join("empty.json");
+    std::fs::write(&empty, "[]").unwrap();
+    for ((w, h), warned) in [((4032, 3024), true), ((640, 640), false)] {
+        std::fs::write(&photo, common::jpeg_with_exif(&grey, Some(exif(w, h)))).unwrap();
+        let st = bin()
+            .arg("estimate")
+            .arg(&photo)
+            .arg("--objects")
+            .arg(&empty)
+            .args(["--camera-height", "1.6", "--json", "-"])
+            .output()
+            .unwrap();
+        assert_ok(&st);
+        let err = String::from_utf8_lossy(&st.stderr);
+        let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
+        let v: serde_json::Value = serde_json::from_slice(&st.stdout).unwrap();
+        if warned {
+            assert_eq!(warnings.len(), 1, "{err}");
+            assert!(warnings[0].contains("4032×3024 frame"), "{err}");
+            assert!(warnings[0].contains("--focal-35mm"), "{err}");
+            assert_ne!(v["camera"]["sources"]["focal"], "exif", "{v}");
+        } else {
+            assert!(warnings.is_empty(), "{err}");
+            assert_eq!(v["camera"]["sources"]["focal"], "exif", "{v}");
+        }
+    }
+}
+
 /// Issue 14: a photo without a usable reference still gets a camera: the measured (here: given)
 /// angles, the height from the eye-level prior, `sources.height = "prior"`, a one-line warning, exit 0.
 #[test]

@@ -236,6 +236,14 @@ pub fn estimate_photo_calibrated(
         source,
     })?;
     let mut warnings = Vec::new();
+    if let Some([a, b]) = cal.exif_other_frame {
+        warnings.push(format!(
+            "{}: the EXIF focal length describes a {a}×{b} frame, not this {w}×{h} photo \
+             (cropped after capture?), so it was not used; pass --focal-35mm MM if you know \
+             the crop's",
+            path.display()
+        ));
+    }
     if est.camera.height_source == Source::Prior {
         let why = if objects.is_empty() {
             "no people or cars"

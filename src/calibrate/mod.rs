@@ -175,6 +175,10 @@ pub struct Calibration {
     pub segments_assigned: usize,
     /// Whether a vertical or horizontal VP was found.
     pub vps_found: bool,
+    /// `[width, height]` of the frame the photo's EXIF focal describes, where that is another
+    /// frame than the photo ([`ExifInfo::other_frame`]: a crop that kept its capture's EXIF). That
+    /// focal was not used.
+    pub exif_other_frame: Option<[u32; 2]>,
     /// Principal point the pitch refers to (the image centre unless the user gave one).
     pub principal_point: [f64; 2],
     /// Image size the calibration refers to.
@@ -730,6 +734,10 @@ pub fn calibrate<'a>(
         line_segments: all,
         segments_assigned: assigned,
         vps_found,
+        exif_other_frame: exif
+            .filter(|e| user.focal_px.is_none() && (e.focal_35mm.is_some() || e.focal_mm.is_some()))
+            .and_then(|e| e.other_frame(w, h))
+            .map(|(a, b)| [a, b]),
         principal_point: [pp.x, pp.y],
         width: w,
         height: h,

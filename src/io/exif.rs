@@ -22,6 +22,12 @@ const MM_PER_CM: f64 = 10.0;
 /// ~4 mm) to 60 mm (medium format is ~54 mm). Outside it the tags are taken to be inconsistent.
 const SENSOR_WIDTH_MM: (f64, f64) = (1.0, 60.0);
 
+/// Largest relative difference between the aspect ratio of the frame the EXIF describes
+/// (`PixelXDimension` × `PixelYDimension`) and the image's for the EXIF focal to be used: 2 %
+/// (encoders round odd sizes to whole 8- or 16-pixel blocks: 4032 × 3024 stored as 4032 × 3016 is
+/// 0.3 %).
+const ASPECT_TOLERANCE: f64 = 0.02;
+
 /// What the EXIF block says about the camera.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ExifInfo {
@@ -51,9 +57,19 @@ pub enum FocalFrom {
 
 impl ExifInfo {
     /// Focal length in pixels for an image of `width × height` pixels (as decoded), with the
-    /// route used. `None` when the tags are missing or inconsistent.
+    /// route used. `None` when the tags are missing or inconsistent, or when the EXIF describes
+    /// another frame: its `PixelXDimension` × `PixelYDimension` have another aspect ratio than the
+    /// image (beyond [`ASPECT_TOLERANCE`], either orientation), as after a crop by a tool that kept
+    /// the capture's EXIF. Its focal then belongs to the uncropped frame, too short by the crop
+    /// factor (docs/real-photos.md, **Stale EXIF after a crop**).
     pub fn focal_px(&self, width: u32, height: u32) -> Option<(f64, FocalFrom)> {
+        if self.other_frame(width, height).is_some() || width == 0 || height == 0 {
+            return None;
+        }
         let (w, h) = (width as f64, height as f64);
+        let dw = w.max(h);
+        // The frame the tags describe: PixelX/YDimension when given, else the decoded image.
+        let sw = self.pixel_dims.map_or(dw, |(a, b)| a.max(b) as f64);
         if let Some(f35) = self.focal_35mm.filter(|f| *f > 0.0) {
             return Some((
                 f35 * w.hypot(h) / FULL_FRAME_DIAGONAL_MM,
@@ -63,20 +79,21 @@ impl ExifInfo {
         let f_mm = self.focal_mm.filter(|f| *f > 0.0)?;
         let ppmm = self.focal_plane_px_per_mm.filter(|r| *r > 0.0)?;
         // The focal-plane resolution refers to the full sensor readout, whose size is
-        // PixelX/YDimension when given, else the decoded image's.
-        let (sw, sh) = self.pixel_dims.map_or((w.max(h), w.min(h)), |(a, b)| {
-            (a.max(b) as f64, a.min(b) as f64)
-        });
-        // Consistency: same aspect ratio (within 2 %) and a plausible sensor size.
-        let (dw, dh) = (w.max(h), w.min(h));
-        if ((sw / sh) / (dw / dh) - 1.0).abs() > 0.02 {
-            return None;
-        }
+        // PixelX/YDimension when given, else the decoded image's; and a plausible sensor size.
         let sensor_mm = sw / ppmm;
         if !(SENSOR_WIDTH_MM.0..=SENSOR_WIDTH_MM.1).contains(&sensor_mm) {
             return None;
         }
         Some((f_mm * ppmm * dw / sw, FocalFrom::FocalPlane))
+    }
+
+    /// `PixelXDimension` × `PixelYDimension` as stored, where they give another aspect ratio than
+    /// a `width × height` image (beyond [`ASPECT_TOLERANCE`], either orientation): the EXIF
+    /// describes another frame, such as the capture a crop was cut from.
+    pub fn other_frame(&self, width: u32, height: u32) -> Option<(u32, u32)> {
+        let (a, b) = self.pixel_dims?;
+        let aspect = |x: u32, y: u32| f64::from(x.max(y)) / f64::from(x.min(y).max(1));
+        ((aspect(a, b) / aspect(width, height) - 1.0).abs() > ASPECT_TOLERANCE).then_some((a, b))
     }
 }
 
@@ -149,4 +166,37 @@ pub fn read_exif(bytes: &[u8]) -> Result<Option<ExifInfo>, ExifError> {
         pixel_dims,
         camera,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn phone(pixel_dims: Option<(u32, u32)>) -> ExifInfo {
+        ExifInfo {
+            orientation: 1,
+            focal_35mm: Some(26.0),
+            pixel_dims,
+            ..ExifInfo::default()
+        }
+    }
+
+    #[test]
+    fn the_35mm_focal_follows_a_resize_but_not_a_crop() {
+        let capture = phone(Some((4032, 3024)));
+        // The capture, rotated for display, and a copy resized to half.
+        for (w, h) in [(4032, 3024), (3024, 4032), (2016, 1512)] {
+            let (f, from) = capture.focal_px(w, h).expect("focal");
+            let want = 26.0 * f64::from(w).hypot(f64::from(h)) / FULL_FRAME_DIAGONAL_MM;
+            assert!((f - want).abs() < 1e-9, "{w}x{h}");
+            assert_eq!(from, FocalFrom::Equivalent35mm);
+        }
+        // A square crop and a 16:9 crop of the capture with its EXIF kept: not its focal.
+        assert_eq!(capture.focal_px(3024, 3024), None);
+        assert_eq!(capture.focal_px(4032, 2268), None);
+        assert_eq!(capture.other_frame(3024, 3024), Some((4032, 3024)));
+        assert_eq!(capture.other_frame(1512, 2016), None);
+        // Without PixelX/YDimension nothing tells a crop: the focal is used.
+        assert!(phone(None).focal_px(3024, 3024).is_some());
+    }
 }

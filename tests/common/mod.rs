@@ -101,3 +101,62 @@ pub fn annotated_test_photos() -> Vec<(String, serde_json::Value, image::RgbImag
         })
         .collect()
 }
+
+/// A little-endian TIFF/EXIF block with IFD0 (Orientation, ExifIFD pointer) and an Exif IFD.
+pub fn exif_app1(orientation: u16, exif_tags: &[(u16, u16, Vec<u32>)]) -> Vec<u8> {
+    // Entry: tag, type (3 SHORT, 4 LONG, 5 RATIONAL), values (RATIONAL as num, den pairs).
+    let mut ifd0 = vec![(0x0112u16, 3u16, vec![orientation as u32])];
+    let ifd0_len = 2 + 12 * 2 + 4;
+    let exif_off = 8 + ifd0_len;
+    ifd0.push((0x8769, 4, vec![exif_off as u32]));
+    let mut out = b"II*\0".to_vec();
+    out.extend_from_slice(&8u32.to_le_bytes());
+    let write_ifd = |out: &mut Vec<u8>, entries: &[(u16, u16, Vec<u32>)], start: usize| {
+        let n = entries.len();
+        let mut data_off = start + 2 + 12 * n + 4;
+        let mut data = Vec::new();
+        out.extend_from_slice(&(n as u16).to_le_bytes());
+        for (tag, ty, vals) in entries {
+            out.extend_from_slice(&tag.to_le_bytes());
+            out.extend_from_slice(&ty.to_le_bytes());
+            let count = if *ty == 5 { vals.len() / 2 } else { vals.len() };
+            out.extend_from_slice(&(count as u32).to_le_bytes());
+            match ty {
+                3 => {
+                    out.extend_from_slice(&(vals[0] as u16).to_le_bytes());
+                    out.extend_from_slice(&[0, 0]);
+                }
+                4 => out.extend_from_slice(&vals[0].to_le_bytes()),
+                _ => {
+                    out.extend_from_slice(&(data_off as u32).to_le_bytes());
+                    for v in vals {
+                        data.extend_from_slice(&v.to_le_bytes());
+                    }
+                    data_off += 4 * vals.len();
+                }
+            }
+        }
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(&data);
+    };
+    write_ifd(&mut out, &ifd0, 8);
+    assert_eq!(out.len(), exif_off);
+    write_ifd(&mut out, exif_tags, exif_off);
+    let mut app1 = vec![0xFF, 0xE1];
+    let len = (2 + 6 + out.len()) as u16;
+    app1.extend_from_slice(&len.to_be_bytes());
+    app1.extend_from_slice(b"Exif\0\0");
+    app1.extend_from_slice(&out);
+    app1
+}
+
+pub fn jpeg_with_exif(img: &image::DynamicImage, app1: Option<Vec<u8>>) -> Vec<u8> {
+    let mut jpg = Vec::new();
+    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 95);
+    img.write_with_encoder(enc).unwrap();
+    match app1 {
+        // Insert right after SOI (FF D8).
+        Some(a) => [&jpg[..2], &a[..], &jpg[2..]].concat(),
+        None => jpg,
+    }
+}
