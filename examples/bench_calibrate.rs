@@ -425,7 +425,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         n += 1;
         if per_image {
             println!(
-                "{file:>10} err {:.4} vfov {:6.2} (gt {:6.2}) roll {:6.2} (gt {:6.2}) pitch {:6.2}±{:.2} src f {:?} segs {} asg {} zen {} hor {} t {:.1} ms",
+                "{file:>10} err {:.4} vfov {:6.2} (gt {:6.2}) roll {:6.2} (gt {:6.2}) pitch {:6.2}±{:.2} src f {:?}{} segs {} asg {} zen {} hor {} t {:.1} ms",
                 err,
                 est_vfov,
                 gt_vfov.unwrap_or(f64::NAN),
@@ -434,6 +434,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cal.pitch.value.to_degrees(),
                 cal.pitch.sigma.to_degrees(),
                 cal.focal_px.source,
+                if cal.telephoto_prior { " (telephoto prior)" } else { "" },
                 cal.segments,
                 cal.segments_assigned,
                 cal.vanishing_points.zenith.is_some(),

@@ -165,6 +165,8 @@ fn check_drawing(cam: &Camera, drawing: &[(DVec3, DVec3)], tol_horizon_frac: f64
     assert!(rel_f < tol_f, "focal error {rel_f}: {cal:#?}");
     assert_eq!(cal.focal_px.source, Source::VanishingPoints);
     assert_eq!(cal.pitch.source, Source::VanishingPoints);
+    // The streets these checks draw are seen at 28–32 mm equivalent: the main camera's prior.
+    assert!(!cal.telephoto_prior, "{cal:#?}");
     // The sigmas are honest: the errors are within 4 sigma.
     assert!(
         (cal.pitch.value - cam.pitch).abs() < 4.0 * cal.pitch.sigma + 1e-3,
@@ -268,6 +270,7 @@ fn telephoto_photos_get_their_focal_from_the_lines() {
         DVec3::new(c * p.x + s * p.z, p.y, -s * p.x + c * p.z) - DVec3::new(0.0, 0.0, 65.0)
     };
     let (mut focal_errors, mut horizon_errors) = (Vec::new(), Vec::new());
+    let mut telephoto = 0;
     for seed in 1..=6 {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let mut jitter = || {
@@ -284,12 +287,17 @@ fn telephoto_photos_get_their_focal_from_the_lines() {
         let cal = calibrate(&render(&cam, &street), None, &UserCamera::default()).unwrap();
         horizon_errors.push(horizon_error_px(&cam, &cal));
         focal_errors.push((cal.focal_px.value / cam.focal_px - 1.0).abs());
+        telephoto += usize::from(cal.telephoto_prior);
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         0.5 * (v[2] + v[3])
     };
     let (f, h) = (median(&mut focal_errors), median(&mut horizon_errors));
+    assert!(
+        telephoto >= 4,
+        "{telephoto} of 6 fits under the telephoto prior"
+    );
     assert!(f < 0.08, "median focal error {f}: {focal_errors:?}");
     assert!(
         h < 0.02 * cam.height,

@@ -175,6 +175,9 @@ pub struct Calibration {
     pub segments_assigned: usize,
     /// Whether a vertical or horizontal VP was found.
     pub vps_found: bool,
+    /// Whether the fit kept is the one under the generic focal prior's telephoto component
+    /// ([`TELEPHOTO_FOCAL_35MM`]) rather than the main camera's.
+    pub telephoto_prior: bool,
     /// `[width, height]` of the frame the photo's EXIF focal describes, where that is another
     /// frame than the photo ([`ExifInfo::other_frame`]: a crop that kept its capture's EXIF). That
     /// focal was not used.
@@ -608,6 +611,7 @@ pub fn calibrate<'a>(
         }
     };
     let mut fit = fit_under(priors);
+    let mut telephoto_prior = false;
     if f_source == Source::Prior {
         // The generic prior is a mixture (see [`TELEPHOTO_FOCAL_35MM`]): fit under its telephoto
         // component too and keep the fit with the larger evidence.
@@ -626,6 +630,7 @@ pub fn calibrate<'a>(
                 let telephoto = evidence(b, &tele.priors, TELEPHOTO_WEIGHT);
                 if telephoto < wide {
                     fit = tele;
+                    telephoto_prior = true;
                 }
             }
         }
@@ -734,6 +739,7 @@ pub fn calibrate<'a>(
         line_segments: all,
         segments_assigned: assigned,
         vps_found,
+        telephoto_prior,
         exif_other_frame: exif
             .filter(|e| user.focal_px.is_none() && (e.focal_35mm.is_some() || e.focal_mm.is_some()))
             .and_then(|e| e.other_frame(w, h))
