@@ -77,8 +77,8 @@ pub const PRIOR_LN_FOCAL_SIGMA: f64 = 0.35;
 /// ([`PRIOR_FOCAL_35MM`], weight 1 − [`TELEPHOTO_WEIGHT`]) and a telephoto at 60 mm equivalent
 /// with the same sigma of ln f (covering ~30–120 mm at 2σ: phones' 2×, 3× and 5× cameras at
 /// 52, 77 and 120 mm, compact zooms, and crops of a wider photo). A photo without EXIF is fitted
-/// under each component and the fit with the larger Laplace evidence is kept ([`vp::fit_cost`]
-/// plus [`neg_log_prior`]): narrow views, whose lines converge too weakly to overrule a 26 mm
+/// under each component and the fit with the larger Laplace evidence is kept
+/// ([`vp::ImageResiduals::cost`] plus [`neg_log_prior`]): narrow views, whose lines converge too weakly to overrule a 26 mm
 /// prior 3σ away, get their focal from the lines again (docs/real-photos.md, **Zoomed photos**).
 pub const TELEPHOTO_FOCAL_35MM: f64 = 60.0;
 /// Weight of the telephoto component: 0.2, a judgement (most photos are taken with a phone's
@@ -504,7 +504,7 @@ struct Fit {
 /// `weight`: the Gaussian priors' `½ z²` at the fit, minus ln `weight`, plus the focal's Occam
 /// factor `½ ln(1 + σ² I)` (σ the component's sigma of ln f, I the data's information about ln f).
 /// Pitch and roll have the same prior under every component, so their Occam factors cancel and
-/// are left out. The data part is [`vp::fit_cost`].
+/// are left out. The data part is [`vp::ImageResiduals::cost`].
 fn neg_log_prior(fit: &vp::Refined, priors: &[vp::Prior; 3], weight: f64) -> f64 {
     let z2 = |i: usize, x: f64| {
         let p = priors[i];
@@ -622,12 +622,14 @@ pub fn calibrate<'a>(
         };
         let tele = fit_under(tele);
         if let (Some(a), Some(b)) = (&fit.refined, &tele.refined) {
-            if let Some(spread) = vp::residual_spread(&segs, &fr, a) {
-                let evidence = |r: &vp::Refined, priors: &[vp::Prior; 3], weight: f64| {
-                    vp::fit_cost(&segs, &fr, r, spread) + neg_log_prior(r, priors, weight)
-                };
-                let wide = evidence(a, &fit.priors, 1.0 - TELEPHOTO_WEIGHT);
-                let telephoto = evidence(b, &tele.priors, TELEPHOTO_WEIGHT);
+            let (ra, rb) = (
+                vp::image_residuals(&segs, &fr, a),
+                vp::image_residuals(&segs, &fr, b),
+            );
+            // Both fits' segments at the main fit's residual spread.
+            if let Some(spread) = ra.spread() {
+                let wide = ra.cost(spread) + neg_log_prior(a, &fit.priors, 1.0 - TELEPHOTO_WEIGHT);
+                let telephoto = rb.cost(spread) + neg_log_prior(b, &tele.priors, TELEPHOTO_WEIGHT);
                 if telephoto < wide {
                     fit = tele;
                     telephoto_prior = true;

@@ -32,7 +32,7 @@ use rand::{Rng, SeedableRng};
 use super::lsd::Segment;
 
 mod evidence;
-pub use evidence::{fit_cost, residual_spread};
+pub use evidence::{image_residuals, ImageResiduals};
 
 /// Most horizontal VPs searched for after the zenith.
 pub const MAX_HORIZONTAL: usize = 4;

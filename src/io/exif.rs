@@ -67,9 +67,6 @@ impl ExifInfo {
             return None;
         }
         let (w, h) = (width as f64, height as f64);
-        let dw = w.max(h);
-        // The frame the tags describe: PixelX/YDimension when given, else the decoded image.
-        let sw = self.pixel_dims.map_or(dw, |(a, b)| a.max(b) as f64);
         if let Some(f35) = self.focal_35mm.filter(|f| *f > 0.0) {
             return Some((
                 f35 * w.hypot(h) / FULL_FRAME_DIAGONAL_MM,
@@ -80,6 +77,8 @@ impl ExifInfo {
         let ppmm = self.focal_plane_px_per_mm.filter(|r| *r > 0.0)?;
         // The focal-plane resolution refers to the full sensor readout, whose size is
         // PixelX/YDimension when given, else the decoded image's; and a plausible sensor size.
+        let dw = w.max(h);
+        let sw = self.pixel_dims.map_or(dw, |(a, b)| a.max(b) as f64);
         let sensor_mm = sw / ppmm;
         if !(SENSOR_WIDTH_MM.0..=SENSOR_WIDTH_MM.1).contains(&sensor_mm) {
             return None;

@@ -19,46 +19,55 @@ use super::{
 /// no vanishing point explains counts as if it were at the gate. Unlike the refinement's
 /// residual on the sphere, which shrinks as the focal grows for the same pixels, this one is in
 /// the units of the segments' own noise, so two fits with different focals compare on it.
-fn image_residuals(segs: &[Segment], fr: &Frame, fit: &Refined) -> Vec<(f64, bool)> {
-    let lines = lines_of(segs, fr);
+pub struct ImageResiduals {
+    /// Per segment: the residual (pixels) and whether it is inside the gate.
+    each: Vec<(f64, bool)>,
+}
+
+/// The [`ImageResiduals`] of `segs` under `fit`.
+pub fn image_residuals(segs: &[Segment], fr: &Frame, fit: &Refined) -> ImageResiduals {
     let mut vps: Vec<DVec3> = Vec::new();
     if fit.use_zenith {
         vps.push(fr.normalise_pixel(fit.zenith_vp));
     }
     vps.extend(fit.horizontal_vps.iter().map(|&p| fr.normalise_pixel(p)));
-    lines
+    let each = lines_of(segs, fr)
         .iter()
         .map(|l| {
             let sin = vps.iter().map(|&v| residual(l, v)).fold(1.0, f64::min);
             let half = 0.5 * l.len * fr.scale;
             (half * sin.min(ASSIGN_SIN), sin < ASSIGN_SIN)
         })
-        .collect()
-}
-
-/// Robust spread (pixels; 1.4826 × the median) of the image-space residuals of the segments a
-/// fit explains ([`image_residuals`]); `None` with fewer than three.
-pub fn residual_spread(segs: &[Segment], fr: &Frame, fit: &Refined) -> Option<f64> {
-    let mut e: Vec<f64> = image_residuals(segs, fr, fit)
-        .into_iter()
-        .filter_map(|(e, inside)| inside.then_some(e))
         .collect();
-    if e.len() < 3 {
-        return None;
-    }
-    e.sort_by(f64::total_cmp);
-    Some((1.4826 * e[e.len() / 2]).max(1e-3))
+    ImageResiduals { each }
 }
 
-/// The robust cost of a fit's segments, in the units of the Gaussian priors' `½ z²`, on the
-/// refinement's scale: `Σ (c² / 2k²) ln(1 + (e / (c s))²)` over every segment, with `e` its
-/// image-space residual ([`image_residuals`]), `s` the residual spread `spread` (pixels; give
-/// two fits the same one to compare them), `c` = `CAUCHY_SCALE` and `k` = `NOISE_INFLATION`
-/// (the refinement's robust function and its tempering of correlated segment errors).
-pub fn fit_cost(segs: &[Segment], fr: &Frame, fit: &Refined, spread: f64) -> f64 {
-    let (c, k) = (CAUCHY_SCALE, NOISE_INFLATION);
-    image_residuals(segs, fr, fit)
-        .into_iter()
-        .map(|(e, _)| (c * c / (2.0 * k * k)) * (e / (c * spread)).powi(2).ln_1p())
-        .sum()
+impl ImageResiduals {
+    /// Robust spread (pixels; 1.4826 × the median) of the residuals of the segments the fit
+    /// explains; `None` with fewer than three.
+    pub fn spread(&self) -> Option<f64> {
+        let mut e: Vec<f64> = self
+            .each
+            .iter()
+            .filter_map(|&(e, inside)| inside.then_some(e))
+            .collect();
+        if e.len() < 3 {
+            return None;
+        }
+        e.sort_by(f64::total_cmp);
+        Some((1.4826 * e[e.len() / 2]).max(1e-3))
+    }
+
+    /// The robust cost of the segments, in the units of the Gaussian priors' `½ z²`, on the
+    /// refinement's scale: `Σ (c² / 2k²) ln(1 + (e / (c s))²)` over every segment, with `e` its
+    /// residual, `s` the residual spread `spread` (pixels; give two fits the same one to compare
+    /// them), `c` = `CAUCHY_SCALE` and `k` = `NOISE_INFLATION` (the refinement's robust function
+    /// and its tempering of correlated segment errors).
+    pub fn cost(&self, spread: f64) -> f64 {
+        let (c, k) = (CAUCHY_SCALE, NOISE_INFLATION);
+        self.each
+            .iter()
+            .map(|&(e, _)| (c * c / (2.0 * k * k)) * (e / (c * spread)).powi(2).ln_1p())
+            .sum()
+    }
 }
