@@ -5,7 +5,7 @@
 //! ```text
 //! cargo run --release --example bench_calibrate -- DIR [--split all|even|odd] [--per-image]
 //!     [--gt-principal-point] [--with-objects] [--check-gt] [--original-gt FILE] [--scale S]
-//!     [--crop C] [--exif true|stale]
+//!     [--crop C] [--portrait] [--exif true|stale]
 //! ```
 //!
 //! Prints the horizon AUC (max error at x = 0 and x = W over the image height, area under the
@@ -21,6 +21,8 @@
 //! (`support/labelled.rs`, `scaled_gt`): the calibration on small photos. `--crop C` keeps the
 //! centre C of every photo, its ground truth moved with it (`cropped_gt`): a zoomed photo, whose
 //! field of view is narrower than the focal prior's (after `--scale`, if both are given).
+//! `--portrait` cuts each landscape photo's centre 3 : 4 portrait at full height
+//! (`portrait_gt`), the shape of most phone photos (after `--crop`, if both are given).
 //! `--exif true` gives every photo the EXIF focal (35 mm equivalent, whole mm) its ground-truth
 //! focal implies; `--exif stale` the one of the photo before `--crop`, as phones' and editors'
 //! crops keep the capture's EXIF (a focal too short by the crop factor).
@@ -243,6 +245,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let text = match crop {
         Some(c) => labelled::cropped_gt(&text, c)?,
         None => text,
+    };
+    let text = if args.iter().any(|a| a == "--portrait") {
+        labelled::portrait_gt(&text)?
+    } else {
+        text
     };
     let gt: serde_json::Value = serde_json::from_str(&text)?;
     let entries = gt.as_array().ok_or("gt.json must be an array")?;

@@ -91,7 +91,8 @@ pub fn read_frames(
 /// `horizon`, the objects' `bbox_px`); metres and angles are kept, and `shrunk_by` records the
 /// factors. Every frame needs `width` and `height`.
 pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
-    each_frame_resized(text, "--scale", scale, |f, [w, h], [nw, nh]| {
+    let size = by_fraction("--scale", scale)?;
+    each_frame_resized(text, "--scale", size, |f, [w, h], [nw, nh]| {
         let (sx, sy) = (nw / w, nh / h);
         // JSON pointers: a field the frame lacks stays absent.
         let times = |f: &mut serde_json::Value, at: &str, k: f64| {
@@ -117,28 +118,36 @@ pub fn scaled_gt(text: &str, scale: f64) -> Result<String, String> {
     })
 }
 
-/// The frames of a `gt.json` text, each given `edit(frame, [width, height], [new width, new
-/// height])` for its photo resized by `fraction` (0 < fraction ≤ 1, checked as option `name`),
-/// then its new size; the edited text.
-fn each_frame_resized(
-    text: &str,
-    name: &str,
-    fraction: f64,
-    mut edit: impl FnMut(&mut serde_json::Value, [f64; 2], [f64; 2]) -> Result<(), String>,
-) -> Result<String, String> {
+/// The new size of a photo shrunk or cut to `fraction` of each side (0 < fraction ≤ 1, checked as
+/// option `name`).
+fn by_fraction(name: &str, fraction: f64) -> Result<impl Fn([f64; 2]) -> [f64; 2], String> {
     if !(fraction > 0.0 && fraction <= 1.0) {
         return Err(format!("{name} {fraction} must be in (0, 1]"));
     }
+    Ok(move |[w, h]: [f64; 2]| {
+        [
+            (w * fraction).round().max(1.0),
+            (h * fraction).round().max(1.0),
+        ]
+    })
+}
+
+/// The frames of a `gt.json` text, each given `edit(frame, [width, height], [new width, new
+/// height])` for its photo resized to `size([width, height])` (option `name`'s), then its new
+/// size; the edited text.
+fn each_frame_resized(
+    text: &str,
+    name: &str,
+    size: impl Fn([f64; 2]) -> [f64; 2],
+    mut edit: impl FnMut(&mut serde_json::Value, [f64; 2], [f64; 2]) -> Result<(), String>,
+) -> Result<String, String> {
     let mut gt: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
     let frames = gt.as_array_mut().ok_or("gt.json must be a list")?;
     for f in frames {
         let (Some(w), Some(h)) = (f["width"].as_f64(), f["height"].as_f64()) else {
             return Err(format!("{name} needs each frame's width and height"));
         };
-        let new = [
-            (w * fraction).round().max(1.0),
-            (h * fraction).round().max(1.0),
-        ];
+        let new = size([w, h]);
         edit(f, [w, h], new)?;
         f["width"] = serde_json::json!(new[0]);
         f["height"] = serde_json::json!(new[1]);
@@ -153,55 +162,72 @@ fn each_frame_resized(
 /// the offset, objects not wholly inside are dropped, and `vfov_deg` is recomputed. Every frame
 /// needs `width`, `height` and `focal_px`.
 pub fn cropped_gt(text: &str, c: f64) -> Result<String, String> {
-    each_frame_resized(text, "--crop", c, |f, [w, h], [nw, nh]| {
-        let focal = f["focal_px"]
-            .as_f64()
-            .ok_or("--crop needs each frame's focal_px")?;
-        let (x0, y0) = (((w - nw) / 2.0).floor(), ((h - nh) / 2.0).floor());
-        if let (Some(yl), Some(yr)) = (
-            f.pointer("/horizon/y_at_left_px").and_then(|v| v.as_f64()),
-            f.pointer("/horizon/y_at_right_px").and_then(|v| v.as_f64()),
-        ) {
-            let y = |x: f64| yl + (yr - yl) * x / w;
-            f["horizon"] = serde_json::json!({
-                "y_at_left_px": y(x0) - y0,
-                "y_at_right_px": y(x0 + nw) - y0,
-            });
+    each_frame_resized(text, "--crop", by_fraction("--crop", c)?, cut)
+}
+
+/// `--portrait`: the text of a `gt.json` for the centre 3 : 4 portrait cut of each landscape
+/// photo, at its full height, as [`cropped_gt`] cuts (portrait photos stay as they are): the
+/// shape most phone photos have, from the landscape development sets.
+pub fn portrait_gt(text: &str) -> Result<String, String> {
+    let portrait = |[w, h]: [f64; 2]| {
+        if w > h {
+            [(0.75 * h).round().max(1.0), h]
+        } else {
+            [w, h]
         }
-        if let Some(pp) = f["principal_point_px"]
-            .as_array()
-            .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]))
-        {
-            f["principal_point_px"] = serde_json::json!([pp[0] - x0, pp[1] - y0]);
-        }
-        if let Some(objects) = f["objects"].as_array() {
-            let inside: Vec<serde_json::Value> = objects
-                .iter()
-                .filter_map(|o| {
-                    let b: Vec<f64> = o["bbox_px"]
-                        .as_array()?
-                        .iter()
-                        .filter_map(|v| v.as_f64())
-                        .collect();
-                    let b = [
-                        b.first()? - x0,
-                        b.get(1)? - y0,
-                        b.get(2)? - x0,
-                        b.get(3)? - y0,
-                    ];
-                    (b[0] >= 0.0 && b[1] >= 0.0 && b[2] <= nw && b[3] <= nh).then(|| {
-                        let mut o = o.clone();
-                        o["bbox_px"] = serde_json::json!(b);
-                        o
-                    })
+    };
+    each_frame_resized(text, "--portrait", portrait, cut)
+}
+
+/// A frame cut from `[w, h]` to its centre `[nw, nh]` (see [`cropped_gt`]).
+fn cut(f: &mut serde_json::Value, [w, h]: [f64; 2], [nw, nh]: [f64; 2]) -> Result<(), String> {
+    let focal = f["focal_px"]
+        .as_f64()
+        .ok_or("a cut needs each frame's focal_px")?;
+    let (x0, y0) = (((w - nw) / 2.0).floor(), ((h - nh) / 2.0).floor());
+    if let (Some(yl), Some(yr)) = (
+        f.pointer("/horizon/y_at_left_px").and_then(|v| v.as_f64()),
+        f.pointer("/horizon/y_at_right_px").and_then(|v| v.as_f64()),
+    ) {
+        let y = |x: f64| yl + (yr - yl) * x / w;
+        f["horizon"] = serde_json::json!({
+            "y_at_left_px": y(x0) - y0,
+            "y_at_right_px": y(x0 + nw) - y0,
+        });
+    }
+    if let Some(pp) = f["principal_point_px"]
+        .as_array()
+        .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]))
+    {
+        f["principal_point_px"] = serde_json::json!([pp[0] - x0, pp[1] - y0]);
+    }
+    if let Some(objects) = f["objects"].as_array() {
+        let inside: Vec<serde_json::Value> = objects
+            .iter()
+            .filter_map(|o| {
+                let b: Vec<f64> = o["bbox_px"]
+                    .as_array()?
+                    .iter()
+                    .filter_map(|v| v.as_f64())
+                    .collect();
+                let b = [
+                    b.first()? - x0,
+                    b.get(1)? - y0,
+                    b.get(2)? - x0,
+                    b.get(3)? - y0,
+                ];
+                (b[0] >= 0.0 && b[1] >= 0.0 && b[2] <= nw && b[3] <= nh).then(|| {
+                    let mut o = o.clone();
+                    o["bbox_px"] = serde_json::json!(b);
+                    o
                 })
-                .collect();
-            f["objects"] = serde_json::Value::Array(inside);
-        }
-        f["vfov_deg"] = serde_json::json!(2.0 * (0.5 * nh / focal).atan().to_degrees());
-        f["cropped_at"] = serde_json::json!([x0, y0]);
-        Ok(())
-    })
+            })
+            .collect();
+        f["objects"] = serde_json::Value::Array(inside);
+    }
+    f["vfov_deg"] = serde_json::json!(2.0 * (0.5 * nh / focal).atan().to_degrees());
+    f["cropped_at"] = serde_json::json!([x0, y0]);
+    Ok(())
 }
 
 /// The `w × h` cut of a photo at `[x0, y0]`: the photos of a [`cropped_gt`] frame.
